@@ -1,0 +1,1 @@
+//! Rigid-body dynamics of the planar arm (being written).

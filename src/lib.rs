@@ -1,0 +1,12 @@
+//! EKF allocator: the control allocator of Evain et al., "Nonlinear Dynamic Inversion for
+//! Redundant Systems using the EKF Formalism" (ACC 2016), with its baselines, the planar arm it is
+//! demonstrated on, and both shipped as FMI 2.0 Co-Simulation units.
+//!
+//! Layers, each knowing only the ones above it in this list:
+//! * [`kinematics`], [`dynamics`]: the planar serial arm.
+//! * [`alloc`]: allocators (the paper's EKF, first- and second-order, and the baselines).
+//! * [`scenario`]: the paper's closed loop (§IV-B), native.
+
+pub mod alloc;
+pub mod dynamics;
+pub mod kinematics;
