@@ -1,1 +1,564 @@
-//! Rigid-body dynamics of the planar arm (being written).
+//! Rigid-body dynamics of the planar serial arm (paper §IV, eq. 18): q̈ = A(q)⁻¹ (u − Cq(q, q̇)).
+//!
+//! The arm is made of uniform beams of mass per unit length ρ in a horizontal plane (no gravity,
+//! no friction): link i has mass m_i = ρ l_i, its centre of mass at mid-length and inertia
+//! I_i = m_i l_i² / 12 about it.
+//!
+//! # Derivation
+//!
+//! In the absolute angles θ = T q (T lower-triangular ones, θ_k = q_1 + … + q_k) the velocity of
+//! the centre of mass of link i is v_i = Σ_a c_ia θ̇_a e⊥(θ_a) with c_ia = l_a (a < i), l_i / 2
+//! (a = i), 0 (a > i). The kinetic energy is therefore T = ½ θ̇ᵀ M(θ) θ̇ with
+//!
+//! * M_ab = μ_ab cos(θ_a − θ_b),  μ_ab = Σ_i m_i c_ia c_ib + δ_ab I_a, i.e. with R_b = Σ_{i>b} m_i
+//!   μ_ab = l_a l_b (m_b / 2 + R_b) for a < b, and μ_aa = l_a² (m_a / 3 + R_a).
+//!
+//! Lagrange's equations in θ give M θ̈ + c_θ = τ_θ with c_θ,a = Σ_b μ_ab sin(θ_a − θ_b) θ̇_b², and
+//! the Christoffel-form matrix is C_θ,ab = μ_ab sin(θ_a − θ_b) θ̇_b (so that Ṁ − 2C_θ has entries
+//! −μ_ab sin(θ_a − θ_b)(θ̇_a + θ̇_b), skew). The joint torques do the work uᵀ q̇ = τ_θᵀ θ̇, so
+//! u = Tᵀ τ_θ and, T being constant,
+//!
+//! * A = Tᵀ M T,  Cq = Tᵀ c_θ,  C = Tᵀ C_θ T,
+//!
+//! where Tᵀ x is a suffix sum and Tᵀ X T a two-dimensional suffix sum. Everything is O(n²) with n
+//! sines and cosines (cos(θ_a − θ_b) and sin(θ_a − θ_b) come from those of θ_a and θ_b), and the
+//! acceleration adds an O(n³) in-place Cholesky factorisation.
+//!
+//! [`ArmDynamics::kinetic_energy`] is computed independently, in O(n), from the velocities of the
+//! centres of mass, so that it checks the inertia matrix.
+//!
+//! Nothing in [`ArmDynamics::mass_matrix`], [`ArmDynamics::coriolis`],
+//! [`ArmDynamics::coriolis_matrix`], [`ArmDynamics::acceleration`] or [`ArmDynamics::kinetic_energy`] allocates: every workspace is built in [`ArmDynamics::new`].
+
+use nalgebra::DMatrix;
+
+/// The model constants and the trigonometry of the last configuration.
+#[derive(Clone, Debug)]
+struct Geometry {
+    lengths: Vec<f64>,
+    masses: Vec<f64>,
+    /// I_i = m_i l_i² / 12.
+    inertias: Vec<f64>,
+    /// μ_ab of the module documentation, symmetric, n × n.
+    mu: DMatrix<f64>,
+    /// cos θ_k, sin θ_k and θ̇_k of the last [`Geometry::absolute`].
+    cos: Vec<f64>,
+    sin: Vec<f64>,
+    theta_dot: Vec<f64>,
+}
+
+/// The geometry and the workspaces of one acceleration (split from the integrator's buffers, and
+/// from each other, so that they can be borrowed at once).
+#[derive(Clone, Debug)]
+struct Model {
+    geo: Geometry,
+    /// A, then its Cholesky factor (lower triangle).
+    a: DMatrix<f64>,
+    /// Cq, then u − Cq.
+    rhs: Vec<f64>,
+}
+
+impl Geometry {
+    fn n(&self) -> usize {
+        self.lengths.len()
+    }
+
+    /// cos θ, sin θ and θ̇ (θ̇ only when `qd` is given).
+    fn absolute(&mut self, q: &[f64], qd: Option<&[f64]>) {
+        let n = self.n();
+        assert_eq!(q.len(), n, "q has {} entries for {} joints", q.len(), n);
+        let mut theta = 0.0;
+        for (k, qk) in q.iter().enumerate() {
+            theta += qk;
+            let (s, c) = theta.sin_cos();
+            self.sin[k] = s;
+            self.cos[k] = c;
+        }
+        if let Some(qd) = qd {
+            assert_eq!(qd.len(), n, "q̇ has {} entries for {} joints", qd.len(), n);
+            let mut w = 0.0;
+            for (k, qdk) in qd.iter().enumerate() {
+                w += qdk;
+                self.theta_dot[k] = w;
+            }
+        }
+    }
+
+    /// sin(θ_a − θ_b) from the last [`Geometry::absolute`].
+    fn sin_diff(&self, a: usize, b: usize) -> f64 {
+        self.sin[a] * self.cos[b] - self.cos[a] * self.sin[b]
+    }
+
+    /// A = Tᵀ M T into `out`, from the last [`Geometry::absolute`].
+    fn fill_mass(&self, out: &mut DMatrix<f64>) {
+        let n = self.n();
+        assert_eq!(out.shape(), (n, n), "A must be {n} × {n}");
+        for b in 0..n {
+            for a in 0..n {
+                out[(a, b)] = if a == b {
+                    self.mu[(a, a)]
+                } else {
+                    self.mu[(a, b)] * (self.cos[a] * self.cos[b] + self.sin[a] * self.sin[b])
+                };
+            }
+        }
+        congruence_t(out);
+    }
+
+    /// Cq = Tᵀ c_θ into `out`, from the last [`Geometry::absolute`] with velocities.
+    fn fill_coriolis(&self, out: &mut [f64]) {
+        let n = self.n();
+        assert_eq!(out.len(), n, "Cq must have {n} entries");
+        for (a, o) in out.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for b in 0..n {
+                if b != a {
+                    let w = self.theta_dot[b];
+                    s += self.mu[(a, b)] * self.sin_diff(a, b) * w * w;
+                }
+            }
+            *o = s;
+        }
+        suffix_sum(out);
+    }
+}
+
+impl Model {
+    /// q̈ = A⁻¹ (u − Cq): A and Cq at (q, q̇), Cholesky in place on `self.a`, two triangular solves.
+    fn acceleration(&mut self, q: &[f64], qd: &[f64], u: &[f64], qdd: &mut [f64]) {
+        let n = self.geo.n();
+        assert_eq!(u.len(), n, "u has {} entries for {} joints", u.len(), n);
+        assert_eq!(qdd.len(), n, "q̈ has {} entries for {} joints", qdd.len(), n);
+        self.geo.absolute(q, Some(qd));
+        self.geo.fill_mass(&mut self.a);
+        self.geo.fill_coriolis(&mut self.rhs);
+        for (r, ui) in self.rhs.iter_mut().zip(u) {
+            *r = ui - *r;
+        }
+        if cholesky_in_place(&mut self.a) {
+            cholesky_solve(&self.a, &self.rhs, qdd);
+        } else {
+            // A is positive definite for positive masses; only non-finite inputs get here.
+            qdd.fill(f64::NAN);
+        }
+    }
+}
+
+/// X ← Tᵀ X T with T lower-triangular ones: (Tᵀ X T)_jk = Σ_{a ≥ j} Σ_{b ≥ k} X_ab.
+fn congruence_t(x: &mut DMatrix<f64>) {
+    let (r, c) = x.shape();
+    for b in 0..c {
+        for a in (0..r.saturating_sub(1)).rev() {
+            x[(a, b)] += x[(a + 1, b)];
+        }
+    }
+    for b in (0..c.saturating_sub(1)).rev() {
+        for a in 0..r {
+            x[(a, b)] += x[(a, b + 1)];
+        }
+    }
+}
+
+/// x ← Tᵀ x: x_j ← Σ_{a ≥ j} x_a.
+fn suffix_sum(x: &mut [f64]) {
+    for j in (0..x.len().saturating_sub(1)).rev() {
+        x[j] += x[j + 1];
+    }
+}
+
+/// Cholesky A = L Lᵀ on the lower triangle of `a` (the strict upper triangle is left as is);
+/// `false` when a pivot is not positive and finite.
+fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    let n = a.nrows();
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= a[(j, k)] * a[(j, k)];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[(j, j)] = d;
+        for i in j + 1..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= a[(i, k)] * a[(j, k)];
+            }
+            a[(i, j)] = s / d;
+        }
+    }
+    true
+}
+
+/// x = (L Lᵀ)⁻¹ b with L the lower triangle of `l`.
+fn cholesky_solve(l: &DMatrix<f64>, b: &[f64], x: &mut [f64]) {
+    let n = l.nrows();
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[(i, k)] * x[k];
+        }
+        x[i] = s / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut s = x[i];
+        for k in i + 1..n {
+            s -= l[(k, i)] * x[k];
+        }
+        x[i] = s / l[(i, i)];
+    }
+}
+
+/// The dynamics of a planar arm of uniform beams, with the integrator's workspaces.
+#[derive(Clone, Debug)]
+pub struct ArmDynamics {
+    model: Model,
+    rho: f64,
+}
+
+impl ArmDynamics {
+    /// Builds the dynamics; `None` when there is no link, or a length or ρ is not finite and positive.
+    pub fn new(lengths: &[f64], rho: f64) -> Option<Self> {
+        let ok = |x: f64| x.is_finite() && x > 0.0;
+        if lengths.is_empty() || !ok(rho) || lengths.iter().any(|l| !ok(*l)) {
+            return None;
+        }
+        let n = lengths.len();
+        let masses: Vec<f64> = lengths.iter().map(|l| rho * l).collect();
+        let inertias: Vec<f64> = masses
+            .iter()
+            .zip(lengths)
+            .map(|(m, l)| m * l * l / 12.0)
+            .collect();
+        // R_b = Σ_{i > b} m_i.
+        let mut tail = vec![0.0; n];
+        for b in (0..n - 1).rev() {
+            tail[b] = tail[b + 1] + masses[b + 1];
+        }
+        let mu = DMatrix::from_fn(n, n, |a, b| {
+            let (a, b) = (a.min(b), a.max(b));
+            if a == b {
+                lengths[a] * lengths[a] * (masses[a] / 3.0 + tail[a])
+            } else {
+                lengths[a] * lengths[b] * (masses[b] / 2.0 + tail[b])
+            }
+        });
+        Some(Self {
+            model: Model {
+                geo: Geometry {
+                    lengths: lengths.to_vec(),
+                    masses,
+                    inertias,
+                    mu,
+                    cos: vec![0.0; n],
+                    sin: vec![0.0; n],
+                    theta_dot: vec![0.0; n],
+                },
+                a: DMatrix::zeros(n, n),
+                rhs: vec![0.0; n],
+            },
+            rho,
+        })
+    }
+
+    /// The number of joints n.
+    pub fn n(&self) -> usize {
+        self.model.geo.n()
+    }
+
+    pub fn lengths(&self) -> &[f64] {
+        &self.model.geo.lengths
+    }
+
+    /// Mass per unit length ρ.
+    pub fn rho(&self) -> f64 {
+        self.rho
+    }
+
+    /// Link masses m_i = ρ l_i.
+    pub fn masses(&self) -> &[f64] {
+        &self.model.geo.masses
+    }
+
+    /// Link inertias about their centres of mass, m_i l_i² / 12.
+    pub fn inertias(&self) -> &[f64] {
+        &self.model.geo.inertias
+    }
+
+    /// The inertia matrix A(q) into `a` (n × n).
+    pub fn mass_matrix(&mut self, q: &[f64], a: &mut DMatrix<f64>) {
+        self.model.geo.absolute(q, None);
+        self.model.geo.fill_mass(a);
+    }
+
+    /// The Coriolis and centrifugal vector Cq(q, q̇) into `c` (n entries).
+    pub fn coriolis(&mut self, q: &[f64], qd: &[f64], c: &mut [f64]) {
+        self.model.geo.absolute(q, Some(qd));
+        self.model.geo.fill_coriolis(c);
+    }
+
+    /// The Christoffel-form matrix C(q, q̇) into `c` (n × n): Cq = C q̇ and Ȧ − 2C is skew.
+    pub fn coriolis_matrix(&mut self, q: &[f64], qd: &[f64], c: &mut DMatrix<f64>) {
+        let n = self.n();
+        assert_eq!(c.shape(), (n, n), "C must be {n} × {n}");
+        let m = &mut self.model.geo;
+        m.absolute(q, Some(qd));
+        for b in 0..n {
+            for a in 0..n {
+                c[(a, b)] = if a == b {
+                    0.0
+                } else {
+                    m.mu[(a, b)] * m.sin_diff(a, b) * m.theta_dot[b]
+                };
+            }
+        }
+        congruence_t(c);
+    }
+
+    /// q̈ = A(q)⁻¹ (u − Cq(q, q̇)) into `qdd` (eq. 18).
+    pub fn acceleration(&mut self, q: &[f64], qd: &[f64], u: &[f64], qdd: &mut [f64]) {
+        self.model.acceleration(q, qd, u, qdd);
+    }
+
+    /// The kinetic energy, from the velocities of the centres of mass (independently of A).
+    pub fn kinetic_energy(&mut self, q: &[f64], qd: &[f64]) -> f64 {
+        let m = &mut self.model.geo;
+        m.absolute(q, Some(qd));
+        let (mut vx, mut vy) = (0.0, 0.0); // velocity of the joint at the base of link k
+        let mut e = 0.0;
+        for k in 0..m.lengths.len() {
+            let (l, w) = (m.lengths[k], m.theta_dot[k]);
+            // d/dt (l e(θ)) = l θ̇ e⊥(θ) = l θ̇ (−sin θ, cos θ).
+            let (dx, dy) = (-l * w * m.sin[k], l * w * m.cos[k]);
+            let (cx, cy) = (vx + 0.5 * dx, vy + 0.5 * dy);
+            e += 0.5 * m.masses[k] * (cx * cx + cy * cy) + 0.5 * m.inertias[k] * w * w;
+            vx += dx;
+            vy += dy;
+        }
+        e
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic generator, so the tests need no extra crate.
+    struct Lcg(u64);
+    impl Lcg {
+        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+        }
+        fn vec(&mut self, n: usize, lo: f64, hi: f64) -> Vec<f64> {
+            (0..n).map(|_| self.uniform(lo, hi)).collect()
+        }
+    }
+
+    fn random_arm(n: usize, rng: &mut Lcg) -> ArmDynamics {
+        let l = rng.vec(n, 0.2, 1.0);
+        ArmDynamics::new(&l, rng.uniform(1.0, 5.0)).unwrap()
+    }
+
+    fn mass(d: &mut ArmDynamics, q: &[f64]) -> DMatrix<f64> {
+        let n = d.n();
+        let mut a = DMatrix::zeros(n, n);
+        d.mass_matrix(q, &mut a);
+        a
+    }
+
+    fn cq(d: &mut ArmDynamics, q: &[f64], qd: &[f64]) -> Vec<f64> {
+        let mut c = vec![0.0; d.n()];
+        d.coriolis(q, qd, &mut c);
+        c
+    }
+
+    fn quad(a: &DMatrix<f64>, x: &[f64]) -> f64 {
+        let x = nalgebra::DVector::from_column_slice(x);
+        (x.transpose() * a * &x)[0]
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        assert!(ArmDynamics::new(&[], 3.39).is_none());
+        for bad in [0.0, -0.4, f64::NAN, f64::INFINITY] {
+            assert!(
+                ArmDynamics::new(&[0.4, bad], 3.39).is_none(),
+                "length {bad}"
+            );
+            assert!(ArmDynamics::new(&[0.4, 0.4], bad).is_none(), "rho {bad}");
+        }
+        let d = ArmDynamics::new(&[0.4], 3.39).unwrap();
+        assert_eq!(d.n(), 1);
+        assert!((d.masses()[0] - 1.356).abs() < 1e-15);
+    }
+
+    /// A symmetric positive definite, and ½ q̇ᵀ A q̇ equal to the kinetic energy computed from the
+    /// centre-of-mass velocities, for n = 1…7 at random configurations.
+    #[test]
+    fn mass_matrix_spd_and_matches_kinetic_energy() {
+        let mut rng = Lcg(3);
+        for n in 1..=7 {
+            for _ in 0..20 {
+                let mut d = random_arm(n, &mut rng);
+                let q = rng.vec(n, -4.0, 4.0);
+                let qd = rng.vec(n, -5.0, 5.0);
+                let a = mass(&mut d, &q);
+                let scale = a.abs().max();
+                assert!(
+                    (&a - a.transpose()).abs().max() <= 1e-15 * scale,
+                    "A not symmetric, n = {n}"
+                );
+                let eig = a.clone().symmetric_eigen().eigenvalues;
+                assert!(eig.min() > 0.0, "A not positive definite, n = {n}: {eig}");
+                assert!(a.clone().cholesky().is_some());
+                let ke = d.kinetic_energy(&q, &qd);
+                assert!((0.5 * quad(&a, &qd) - ke).abs() <= 1e-13 * ke, "n = {n}");
+            }
+        }
+    }
+
+    /// The textbook two-link arm with uniform rods (e.g. Spong, Hutchinson & Vidyasagar, §7.4):
+    /// A11 = I1 + I2 + m1 lc1² + m2 (l1² + lc2² + 2 l1 lc2 cos q2), A12 = I2 + m2 (lc2² + l1 lc2 cos q2),
+    /// A22 = I2 + m2 lc2², and with h = −m2 l1 lc2 sin q2, Cq = (h q̇2² + 2h q̇1 q̇2, −h q̇1²).
+    #[test]
+    fn two_link_closed_form() {
+        let mut rng = Lcg(5);
+        for _ in 0..50 {
+            let (l1, l2, rho) = (
+                rng.uniform(0.1, 1.5),
+                rng.uniform(0.1, 1.5),
+                rng.uniform(0.5, 5.0),
+            );
+            let mut d = ArmDynamics::new(&[l1, l2], rho).unwrap();
+            let (m1, m2) = (rho * l1, rho * l2);
+            let (lc1, lc2) = (l1 / 2.0, l2 / 2.0);
+            let (i1, i2) = (m1 * l1 * l1 / 12.0, m2 * l2 * l2 / 12.0);
+            let q = rng.vec(2, -4.0, 4.0);
+            let qd = rng.vec(2, -10.0, 10.0);
+            let c2 = q[1].cos();
+            let a11 = i1 + i2 + m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * c2);
+            let a12 = i2 + m2 * (lc2 * lc2 + l1 * lc2 * c2);
+            let a22 = i2 + m2 * lc2 * lc2;
+            let expect = DMatrix::from_row_slice(2, 2, &[a11, a12, a12, a22]);
+            let a = mass(&mut d, &q);
+            assert!(
+                (&a - &expect).abs().max() < 1e-14 * a11,
+                "A = {a}, expected {expect}"
+            );
+            let h = -m2 * l1 * lc2 * q[1].sin();
+            let expect_c = [
+                h * qd[1] * qd[1] + 2.0 * h * qd[0] * qd[1],
+                -h * qd[0] * qd[0],
+            ];
+            let c = cq(&mut d, &q, &qd);
+            let sc = m2 * l1 * lc2 * (qd[0].abs() + qd[1].abs()).powi(2);
+            for k in 0..2 {
+                assert!(
+                    (c[k] - expect_c[k]).abs() < 1e-13 * sc,
+                    "Cq = {c:?}, expected {expect_c:?}"
+                );
+            }
+        }
+    }
+
+    /// Cq against Lagrange's equations for any n: Cq = Ȧ q̇ − ½ ∂(q̇ᵀ A q̇)/∂q, both terms by central
+    /// finite differences of A (Ȧ along q̇).
+    #[test]
+    fn coriolis_matches_lagrange_by_finite_differences() {
+        let mut rng = Lcg(13);
+        let eps = 1e-6;
+        for n in 1..=7 {
+            for _ in 0..10 {
+                let mut d = random_arm(n, &mut rng);
+                let q = rng.vec(n, -4.0, 4.0);
+                let qd = rng.vec(n, -5.0, 5.0);
+                let shifted = |dir: &[f64], s: f64| -> Vec<f64> {
+                    q.iter().zip(dir).map(|(a, b)| a + s * b).collect()
+                };
+                let a_dot = (mass(&mut d, &shifted(&qd, eps)) - mass(&mut d, &shifted(&qd, -eps)))
+                    / (2.0 * eps);
+                let mut expect = &a_dot * nalgebra::DVector::from_column_slice(&qd);
+                for j in 0..n {
+                    let mut e = vec![0.0; n];
+                    e[j] = 1.0;
+                    let dke = (quad(&mass(&mut d, &shifted(&e, eps)), &qd)
+                        - quad(&mass(&mut d, &shifted(&e, -eps)), &qd))
+                        / (2.0 * eps);
+                    expect[j] -= 0.5 * dke;
+                }
+                let c = cq(&mut d, &q, &qd);
+                let scale = mass(&mut d, &q).abs().max() * qd.iter().map(|x| x * x).sum::<f64>();
+                for j in 0..n {
+                    assert!(
+                        (c[j] - expect[j]).abs() < 1e-7 * scale,
+                        "n = {n}, j = {j}: {c:?} vs {expect}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Ȧ − 2C skew-symmetric (Ȧ by central differences along q̇), and C q̇ = Cq.
+    #[test]
+    fn a_dot_minus_two_c_is_skew() {
+        let mut rng = Lcg(17);
+        let eps = 1e-6;
+        for n in 1..=7 {
+            for _ in 0..10 {
+                let mut d = random_arm(n, &mut rng);
+                let q = rng.vec(n, -4.0, 4.0);
+                let qd = rng.vec(n, -5.0, 5.0);
+                let qp: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a + eps * b).collect();
+                let qm: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a - eps * b).collect();
+                let a_dot = (mass(&mut d, &qp) - mass(&mut d, &qm)) / (2.0 * eps);
+                let mut c = DMatrix::zeros(n, n);
+                d.coriolis_matrix(&q, &qd, &mut c);
+                let nmat = &a_dot - 2.0 * &c;
+                let scale = a_dot.abs().max().max(c.abs().max());
+                let sym = (&nmat + nmat.transpose()).abs().max();
+                assert!(
+                    sym < 1e-8 * scale.max(1e-12),
+                    "n = {n}: |N + Nᵀ| = {sym}, scale {scale}"
+                );
+                // Not vacuous: C is not itself skew, nor Ȧ zero, once n ≥ 2.
+                if n >= 2 {
+                    assert!(scale > 1e-3);
+                }
+                let cqd = &c * nalgebra::DVector::from_column_slice(&qd);
+                let v = cq(&mut d, &q, &qd);
+                let sv = c.abs().max() * qd.iter().map(|x| x.abs()).sum::<f64>();
+                for j in 0..n {
+                    assert!((cqd[j] - v[j]).abs() <= 1e-13 * sv, "C q̇ ≠ Cq at n = {n}");
+                }
+            }
+        }
+    }
+
+    /// The acceleration solves A q̈ + Cq = u, including for a long arm (n = 63).
+    #[test]
+    fn acceleration_solves_equation_of_motion() {
+        let mut rng = Lcg(19);
+        for n in [1, 2, 3, 5, 7, 20, 63] {
+            let l = rng.vec(n, 0.2, 1.0);
+            let mut d = ArmDynamics::new(&l, 3.39).unwrap();
+            let q = rng.vec(n, -4.0, 4.0);
+            let qd = rng.vec(n, -5.0, 5.0);
+            let u = rng.vec(n, -30.0, 30.0);
+            let mut qdd = vec![0.0; n];
+            d.acceleration(&q, &qd, &u, &mut qdd);
+            let a = mass(&mut d, &q);
+            let c = cq(&mut d, &q, &qd);
+            let r = &a * nalgebra::DVector::from_column_slice(&qdd);
+            let scale = u.iter().chain(&c).map(|x| x.abs()).fold(0.0, f64::max);
+            for j in 0..n {
+                let res = (r[j] + c[j] - u[j]).abs();
+                assert!(res < 1e-11 * scale, "n = {n}, j = {j}: residual {res}");
+            }
+        }
+    }
+}
