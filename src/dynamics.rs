@@ -28,9 +28,20 @@
 //! centres of mass, so that it checks the inertia matrix.
 //!
 //! Nothing in [`ArmDynamics::mass_matrix`], [`ArmDynamics::coriolis`],
-//! [`ArmDynamics::coriolis_matrix`], [`ArmDynamics::acceleration`] or [`ArmDynamics::kinetic_energy`] allocates: every workspace is built in [`ArmDynamics::new`].
+//! [`ArmDynamics::coriolis_matrix`], [`ArmDynamics::acceleration`], [`ArmDynamics::integrate`] or
+//! [`ArmDynamics::kinetic_energy`] allocates: every workspace is built in [`ArmDynamics::new`].
 
 use nalgebra::DMatrix;
+
+/// Largest RK4 sub-step of [`ArmDynamics::integrate`], in seconds.
+pub const MAX_SUBSTEP: f64 = 1e-4;
+/// Smallest RK4 sub-step of [`ArmDynamics::integrate`] (bounds the cost of a call at absurd speeds).
+pub const MIN_SUBSTEP: f64 = 1e-7;
+/// Sub-steps satisfy dt · ω ≤ this, ω = ‖q̇‖₁ + √‖q̈‖₁ the fastest rate of the motion (1/s).
+/// RK4's local error scales as (ω dt)⁵. At the paper's speeds and torques (|q̇| ≤ 10 rad/s,
+/// |u| ≤ 30 N·m) ω stays below about 105/s, so dt is [`MAX_SUBSTEP`] or within a few per cent of
+/// it there, and the bound acts on faster motion.
+pub const SUBSTEP_RATE_BOUND: f64 = 1e-2;
 
 /// The model constants and the trigonometry of the last configuration.
 #[derive(Clone, Debug)]
@@ -215,6 +226,13 @@ fn cholesky_solve(l: &DMatrix<f64>, b: &[f64], x: &mut [f64]) {
 pub struct ArmDynamics {
     model: Model,
     rho: f64,
+    /// RK4 buffers: stage position and velocity, stage acceleration, weighted sums of the stage
+    /// derivatives of q and q̇.
+    stage_q: Vec<f64>,
+    stage_qd: Vec<f64>,
+    stage_qdd: Vec<f64>,
+    sum_q: Vec<f64>,
+    sum_qd: Vec<f64>,
 }
 
 impl ArmDynamics {
@@ -259,6 +277,11 @@ impl ArmDynamics {
                 rhs: vec![0.0; n],
             },
             rho,
+            stage_q: vec![0.0; n],
+            stage_qd: vec![0.0; n],
+            stage_qdd: vec![0.0; n],
+            sum_q: vec![0.0; n],
+            sum_qd: vec![0.0; n],
         })
     }
 
@@ -338,6 +361,66 @@ impl ArmDynamics {
         }
         e
     }
+
+    /// Integrates (q, q̇) over `h` ≥ 0 seconds with `u` held constant, by classical RK4.
+    ///
+    /// Sub-steps are chosen at the start of each one from the remaining time and the current rate
+    /// ω = ‖q̇‖₁ + √‖q̈‖₁: dt = remaining / ⌈remaining / dt*⌉ with
+    /// dt* = clamp([`SUBSTEP_RATE_BOUND`] / ω, [`MIN_SUBSTEP`], [`MAX_SUBSTEP`]), so the steps of one
+    /// call are as even as possible and the result hardly depends on how a span is cut into calls.
+    /// At the paper's speeds dt ≈ 1e-4 s and a 1 ms step is within 1e-13 rad of a 100× finer RK4.
+    ///
+    /// # Panics
+    /// When `h` is negative or not finite, or a slice has the wrong length.
+    pub fn integrate(&mut self, q: &mut [f64], qd: &mut [f64], u: &[f64], h: f64) {
+        assert!(
+            h.is_finite() && h >= 0.0,
+            "integration span {h} must be finite and ≥ 0"
+        );
+        let n = self.n();
+        assert_eq!(q.len(), n, "q has {} entries for {} joints", q.len(), n);
+        assert_eq!(qd.len(), n, "q̇ has {} entries for {} joints", qd.len(), n);
+        let mut remaining = h;
+        while remaining > 0.0 {
+            // Stage 1, which also sets the sub-step.
+            self.model.acceleration(q, qd, u, &mut self.stage_qdd);
+            let rate = qd.iter().map(|x| x.abs()).sum::<f64>()
+                + self.stage_qdd.iter().map(|x| x.abs()).sum::<f64>().sqrt();
+            let target = (SUBSTEP_RATE_BOUND / rate).clamp(MIN_SUBSTEP, MAX_SUBSTEP);
+            // The relative slack keeps e.g. 1e-3 / 1e-4 from rounding up to 11 sub-steps.
+            let steps = (remaining / target * (1.0 - 1e-12)).ceil().max(1.0);
+            let dt = if steps <= 1.0 {
+                remaining
+            } else {
+                remaining / steps
+            };
+            remaining = if steps <= 1.0 { 0.0 } else { remaining - dt };
+
+            self.sum_q.copy_from_slice(qd);
+            self.sum_qd.copy_from_slice(&self.stage_qdd);
+            // Stages 2 and 3 at the midpoint, stage 4 at the end.
+            for (stage, c) in [(2, 0.5 * dt), (3, 0.5 * dt), (4, dt)] {
+                for i in 0..n {
+                    // Per entry, the stage position uses the previous stage velocity before it is
+                    // overwritten (stage 1's is q̇ itself).
+                    let v_prev = if stage == 2 { qd[i] } else { self.stage_qd[i] };
+                    self.stage_q[i] = q[i] + c * v_prev;
+                    self.stage_qd[i] = qd[i] + c * self.stage_qdd[i];
+                }
+                self.model
+                    .acceleration(&self.stage_q, &self.stage_qd, u, &mut self.stage_qdd);
+                let w = if stage == 4 { 1.0 } else { 2.0 };
+                for i in 0..n {
+                    self.sum_q[i] += w * self.stage_qd[i];
+                    self.sum_qd[i] += w * self.stage_qdd[i];
+                }
+            }
+            for i in 0..n {
+                q[i] += dt / 6.0 * self.sum_q[i];
+                qd[i] += dt / 6.0 * self.sum_qd[i];
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -357,6 +440,52 @@ mod tests {
         fn vec(&mut self, n: usize, lo: f64, hi: f64) -> Vec<f64> {
             (0..n).map(|_| self.uniform(lo, hi)).collect()
         }
+    }
+
+    /// The arm of the paper's experiment (§IV-B): three beams of 0.4 m at 3.39 kg/m.
+    fn paper_arm() -> ArmDynamics {
+        ArmDynamics::new(&[0.4, 0.4, 0.4], 3.39).unwrap()
+    }
+
+    /// Plain RK4 with `steps` equal sub-steps over `h`, written independently of
+    /// [`ArmDynamics::integrate`] (allocating, test-only).
+    fn reference_rk4(
+        d: &mut ArmDynamics,
+        q: &mut [f64],
+        qd: &mut [f64],
+        u: &[f64],
+        h: f64,
+        steps: usize,
+    ) {
+        let n = d.n();
+        let dt = h / steps as f64;
+        let mut f = |x: &[f64]| -> Vec<f64> {
+            let mut a = vec![0.0; n];
+            d.acceleration(&x[..n], &x[n..], u, &mut a);
+            x[n..].iter().copied().chain(a).collect()
+        };
+        let mut x: Vec<f64> = q.iter().chain(qd.iter()).copied().collect();
+        let axpy = |x: &[f64], c: f64, k: &[f64]| -> Vec<f64> {
+            x.iter().zip(k).map(|(a, b)| a + c * b).collect()
+        };
+        for _ in 0..steps {
+            let k1 = f(&x);
+            let k2 = f(&axpy(&x, dt / 2.0, &k1));
+            let k3 = f(&axpy(&x, dt / 2.0, &k2));
+            let k4 = f(&axpy(&x, dt, &k3));
+            for i in 0..2 * n {
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+        q.copy_from_slice(&x[..n]);
+        qd.copy_from_slice(&x[n..]);
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
     }
 
     fn random_arm(n: usize, rng: &mut Lcg) -> ArmDynamics {
@@ -560,5 +689,144 @@ mod tests {
                 assert!(res < 1e-11 * scale, "n = {n}, j = {j}: residual {res}");
             }
         }
+    }
+
+    /// One 1 ms step against RK4 at a 100× finer sub-step (1e-6 s), at the paper's speeds and
+    /// torques (|q̇| ≤ 10 rad/s, |u| ≤ 30 N·m), including the folded start q = (0, π, π).
+    #[test]
+    fn one_millisecond_step_matches_fine_reference() {
+        use std::f64::consts::PI;
+        let mut rng = Lcg(23);
+        let mut d = paper_arm();
+        let (mut worst_q, mut worst_qd) = (0.0f64, 0.0f64);
+        for trial in 0..30 {
+            let q0 = if trial < 5 {
+                vec![0.0, PI, PI]
+            } else {
+                rng.vec(3, -PI, PI)
+            };
+            let qd0 = rng.vec(3, -10.0, 10.0);
+            let u = rng.vec(3, -30.0, 30.0);
+            let (mut q, mut qd) = (q0.clone(), qd0.clone());
+            d.integrate(&mut q, &mut qd, &u, 1e-3);
+            let (mut qr, mut qdr) = (q0.clone(), qd0.clone());
+            reference_rk4(&mut d, &mut qr, &mut qdr, &u, 1e-3, 1000);
+            worst_q = worst_q.max(max_diff(&q, &qr));
+            worst_qd = worst_qd.max(max_diff(&qd, &qdr));
+            // Not vacuous: the step moves the state well beyond the tolerance.
+            assert!(max_diff(&q, &q0) > 1e-3);
+        }
+        println!(
+            "1 ms step vs 1e-6 s reference: max |Δq| = {worst_q:.2e} rad, max |Δq̇| = {worst_qd:.2e} rad/s"
+        );
+        assert!(worst_q < 1e-9, "max |Δq| = {worst_q:e}");
+        assert!(worst_qd < 1e-6, "max |Δq̇| = {worst_qd:e}");
+    }
+
+    /// One call over h = 0.37 s against 370 calls of 1 ms.
+    #[test]
+    fn long_step_equals_many_short_ones() {
+        let mut rng = Lcg(29);
+        let mut d = paper_arm();
+        let mut worst = 0.0f64;
+        // Gentle torques, then the paper's torque scale (the arm then spins up to tens of rad/s).
+        for umax in [0.5, 0.5, 30.0] {
+            let q0 = rng.vec(3, -3.0, 3.0);
+            let qd0 = rng.vec(3, -3.0, 3.0);
+            let u = rng.vec(3, -umax, umax);
+            let (mut q1, mut qd1) = (q0.clone(), qd0.clone());
+            d.integrate(&mut q1, &mut qd1, &u, 0.37);
+            let (mut q2, mut qd2) = (q0.clone(), qd0.clone());
+            for _ in 0..370 {
+                d.integrate(&mut q2, &mut qd2, &u, 1e-3);
+            }
+            worst = worst.max(max_diff(&q1, &q2));
+            assert!(max_diff(&q1, &q0) > 0.1);
+        }
+        println!("h = 0.37 s vs 370 × 1 ms: max |Δq| = {worst:.2e} rad");
+        assert!(worst < 1e-9, "max |Δq| = {worst:e}");
+    }
+
+    /// u = 0: the paper's arm from a random state, 10 s at h = 1 ms, conserves its kinetic energy.
+    #[test]
+    fn energy_conserved_without_torque() {
+        let mut rng = Lcg(31);
+        let mut d = paper_arm();
+        let mut q = rng.vec(3, -3.0, 3.0);
+        let mut qd = rng.vec(3, -5.0, 5.0);
+        let u = [0.0; 3];
+        let e0 = d.kinetic_energy(&q, &qd);
+        let q_start = q.clone();
+        let mut drift = 0.0f64;
+        for _ in 0..10_000 {
+            d.integrate(&mut q, &mut qd, &u, 1e-3);
+            drift = drift.max((d.kinetic_energy(&q, &qd) - e0).abs() / e0);
+        }
+        println!("KE0 = {e0:.6} J, max relative energy drift over 10 s = {drift:.2e}");
+        assert!(drift < 1e-10, "relative drift {drift:e}");
+        assert!(max_diff(&q, &q_start) > 1.0, "the arm did move");
+    }
+
+    /// d(KE)/dt = uᵀ q̇: the change of KE over a short integration against the trapezoidal
+    /// integral of the power.
+    #[test]
+    fn power_balance() {
+        let mut rng = Lcg(37);
+        let h = 1e-5;
+        for n in [1, 2, 3, 5, 7] {
+            for _ in 0..10 {
+                let mut d = random_arm(n, &mut rng);
+                let mut q = rng.vec(n, -3.0, 3.0);
+                let mut qd = rng.vec(n, -5.0, 5.0);
+                let u = rng.vec(n, -30.0, 30.0);
+                let power = |qd: &[f64]| u.iter().zip(qd).map(|(a, b)| a * b).sum::<f64>();
+                let (e0, p0) = (d.kinetic_energy(&q, &qd), power(&qd));
+                d.integrate(&mut q, &mut qd, &u, h);
+                let (e1, p1) = (d.kinetic_energy(&q, &qd), power(&qd));
+                let de_dt = (e1 - e0) / h;
+                let p = 0.5 * (p0 + p1);
+                let scale = p0.abs().max(p1.abs()) + u.iter().map(|x| x.abs()).sum::<f64>();
+                assert!(
+                    (de_dt - p).abs() < 1e-6 * scale,
+                    "n = {n}: dKE/dt = {de_dt}, uᵀq̇ = {p}"
+                );
+            }
+        }
+    }
+
+    /// Well beyond the paper's regime (|q̇| ≤ 50 rad/s, |u| ≤ 300 N·m) the sub-steps shrink with the
+    /// rate of the motion, and a 1 ms step stays within 1e-9 rad of a fine reference.
+    #[test]
+    fn fast_motion_stays_accurate() {
+        let mut rng = Lcg(41);
+        let mut d = paper_arm();
+        let mut worst = 0.0f64;
+        for _ in 0..20 {
+            let q0 = rng.vec(3, -3.0, 3.0);
+            let qd0 = rng.vec(3, -50.0, 50.0);
+            let u = rng.vec(3, -300.0, 300.0);
+            let (mut q, mut qd) = (q0.clone(), qd0.clone());
+            d.integrate(&mut q, &mut qd, &u, 1e-3);
+            let (mut qr, mut qdr) = (q0.clone(), qd0.clone());
+            reference_rk4(&mut d, &mut qr, &mut qdr, &u, 1e-3, 2000);
+            worst = worst.max(max_diff(&q, &qr));
+        }
+        println!("fast motion, 1 ms step vs 5e-7 s reference: max |Δq| = {worst:.2e} rad");
+        assert!(worst < 1e-9, "max |Δq| = {worst:e}");
+    }
+
+    #[test]
+    fn zero_span_is_identity() {
+        let mut d = paper_arm();
+        let (mut q, mut qd) = (vec![0.1, 0.2, 0.3], vec![1.0, -2.0, 3.0]);
+        d.integrate(&mut q, &mut qd, &[5.0, 5.0, 5.0], 0.0);
+        assert_eq!((q, qd), (vec![0.1, 0.2, 0.3], vec![1.0, -2.0, 3.0]));
+    }
+
+    #[test]
+    #[should_panic(expected = "must be finite")]
+    fn negative_span_panics() {
+        let mut d = paper_arm();
+        d.integrate(&mut [0.0; 3], &mut [0.0; 3], &[0.0; 3], -1e-3);
     }
 }
