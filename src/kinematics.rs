@@ -28,7 +28,9 @@ pub struct KinematicsWorkspace {
 
 impl KinematicsWorkspace {
     pub fn new(n: usize) -> Self {
-        Self { s: DMatrix::zeros(2, n) }
+        Self {
+            s: DMatrix::zeros(2, n),
+        }
     }
 }
 
@@ -38,7 +40,9 @@ impl PlanarArm {
         if lengths.is_empty() || lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
             return None;
         }
-        Some(Self { lengths: lengths.to_vec() })
+        Some(Self {
+            lengths: lengths.to_vec(),
+        })
     }
 
     /// The number of joints n.
@@ -135,7 +139,10 @@ mod tests {
     pub(crate) struct Lcg(pub u64);
     impl Lcg {
         pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
         }
     }
@@ -214,7 +221,11 @@ mod tests {
                 let ff = PlanarArm::feed_forward(&ws, &dq);
                 let resid = dy - Vector2::new(model[0], model[1]) - ff;
                 // Third-order remainder: |Δq|³ · reach.
-                assert!(resid.norm() < 1e-8, "Taylor residual {} at n = {n}", resid.norm());
+                assert!(
+                    resid.norm() < 1e-8,
+                    "Taylor residual {} at n = {n}",
+                    resid.norm()
+                );
                 // The first-order model alone is worse by the order of |Δq|².
                 let first = dy - Vector2::new((&j * &dqv)[0], (&j * &dqv)[1]);
                 assert!(first.norm() > 10.0 * resid.norm());

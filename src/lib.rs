@@ -7,6 +7,11 @@
 //! * [`alloc`]: allocators (the paper's EKF, first- and second-order, and the baselines).
 //! * [`scenario`]: the paper's closed loop (§IV-B), native.
 
+// Index loops mirror the equations of the paper; iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
+
 pub mod alloc;
+pub mod control;
 pub mod dynamics;
 pub mod kinematics;
+pub mod scenario;

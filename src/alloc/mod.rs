@@ -1,2 +1,347 @@
-//! Allocators: given the configuration q and a desired end-effector increment w = Δy over one
-//! sample, each returns the joint increment Δq to apply over that sample.
+//! Allocators: given the measured configuration q and the end-effector increment w = Δy_c wanted
+//! over one sample, each returns the joint increment Δq to command over that sample.
+//!
+//! Every method implements [`Allocator`], so any of them drives the same closed loop, FMU or C
+//! API. All of them are built once ([`build`]) with every workspace preallocated: a call to
+//! [`Allocator::allocate`] allocates nothing.
+
+mod baselines;
+mod ekf;
+pub mod linalg2;
+
+pub use baselines::{DampedLeastSquares, JacobianTranspose, NullSpaceGradient, PseudoInverse};
+pub use ekf::{Ekf, EkfOrder};
+
+use crate::kinematics::PlanarArm;
+use nalgebra::Vector2;
+
+/// Which allocator; the discriminants are the values of the FMU's `method` parameter and of the
+/// C API, so they never change meaning.
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// The paper's allocator: EKF over (Δq, Δ²q, Δy) with the second-order Taylor model (§III–IV).
+    Ekf2 = 0,
+    /// The first-order EKF of §II: state (Δq, Δy), model Δy = J Δq.
+    Ekf1 = 1,
+    /// Moore–Penrose pseudo-inverse, eq. (5).
+    PseudoInverse = 2,
+    /// Jacobian transpose with Buss's optimal step length.
+    JacobianTranspose = 3,
+    /// Damped least squares / singular robust inverse, eq. (6), with a fixed damping.
+    DlsFixed = 4,
+    /// Damped least squares with damping adapted to the smallest singular value.
+    DlsAdaptive = 5,
+    /// Pseudo-inverse plus a manipulability gradient projected on the null space of J, eq. (7).
+    NullSpaceGradient = 6,
+}
+
+impl Method {
+    pub const ALL: [Method; 7] = [
+        Method::Ekf2,
+        Method::Ekf1,
+        Method::PseudoInverse,
+        Method::JacobianTranspose,
+        Method::DlsFixed,
+        Method::DlsAdaptive,
+        Method::NullSpaceGradient,
+    ];
+
+    pub fn from_i32(v: i32) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| *m as i32 == v)
+    }
+
+    /// A short stable name, for tables, CSV headers and command lines.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Ekf2 => "ekf2",
+            Method::Ekf1 => "ekf1",
+            Method::PseudoInverse => "pinv",
+            Method::JacobianTranspose => "transpose",
+            Method::DlsFixed => "dls",
+            Method::DlsAdaptive => "dls-adaptive",
+            Method::NullSpaceGradient => "nullspace-gradient",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
+/// How the saturation / null-space measurement k of eqs. (22)–(23) is formed.
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NullSpaceMode {
+    /// The paper read literally: k = k1 [I 0] (I − M⁺M) (1, …, 1, 0, …, 0)ᵀ.
+    LiteralM = 0,
+    /// Projected on the null space of J: k = k1 (I − J⁺J) 1.
+    ProjectJ = 1,
+    /// No null-space term: k = 0 (the measurement then only damps Δq).
+    Zero = 2,
+}
+
+/// The EKF tuning, one value per block (the paper's §IV-A values are the defaults).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EkfTuning {
+    /// Process noise, Q = q I.
+    pub q: f64,
+    /// Initial covariance, P0 = p0 I.
+    pub p0: f64,
+    /// Measurement noise of the kinematic model, m1 of eq. (21).
+    pub r_model: f64,
+    /// Measurement noise of the constraint Δ²q = Δq², m2 of eq. (21).
+    pub r_square: f64,
+    /// Measurement noise of the saturation / null-space measurement k, m3 of eq. (21).
+    pub r_sat: f64,
+    /// Diagonal of the reference model F for the Δq, Δ²q and Δy blocks (eq. 20).
+    pub f: [f64; 3],
+    /// How k is formed.
+    pub null_space: NullSpaceMode,
+    /// A factor on k1 of eq. (23) (1 in the paper).
+    pub k_scale: f64,
+    /// Write the rate-saturated Δq back into the estimate v1 (the paper is silent).
+    pub clamp_state: bool,
+}
+
+impl Default for EkfTuning {
+    fn default() -> Self {
+        Self {
+            q: 4.0e-6,
+            p0: 5.0e-5,
+            r_model: 1.0e-5,
+            r_square: 1.0e-5,
+            r_sat: 1.23e-5,
+            f: [2.0 / 3.0, 4.0 / 9.0, 0.5],
+            null_space: NullSpaceMode::LiteralM,
+            k_scale: 1.0,
+            clamp_state: false,
+        }
+    }
+}
+
+/// Everything that defines an allocator besides the arm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AllocConfig {
+    /// Sampling period Ts (s).
+    pub ts: f64,
+    /// Largest joint rate q̇_sat (rad/s): every |Δq_i| is kept ≤ q̇_sat Ts.
+    pub qd_sat: f64,
+    /// Largest norm of w (m), w_max of eq. (23).
+    pub w_sat: f64,
+    pub ekf: EkfTuning,
+    /// Damping λ of the fixed DLS (m).
+    pub dls_lambda: f64,
+    /// Adaptive DLS: the damping grows to `dls_lambda_max` as σ_min falls below `dls_sigma_eps`.
+    pub dls_lambda_max: f64,
+    pub dls_sigma_eps: f64,
+    /// Gain of the manipulability gradient in the null-space method (rad per unit of gradient).
+    pub gradient_gain: f64,
+}
+
+impl Default for AllocConfig {
+    fn default() -> Self {
+        Self {
+            ts: 1.0e-3,
+            qd_sat: 10.0,
+            w_sat: 0.015,
+            ekf: EkfTuning::default(),
+            dls_lambda: 0.05,
+            dls_lambda_max: 0.1,
+            dls_sigma_eps: 0.1,
+            gradient_gain: 1.0e-3,
+        }
+    }
+}
+
+/// Why an allocator could not be built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConfigError(pub String);
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl AllocConfig {
+    /// Checks every field: finite, and positive where a zero would divide or make no sense.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError(format!(
+                    "{name} must be finite and > 0, got {v}"
+                )))
+            }
+        };
+        let nonneg = |name: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError(format!(
+                    "{name} must be finite and >= 0, got {v}"
+                )))
+            }
+        };
+        pos("Ts", self.ts)?;
+        pos("qd_sat", self.qd_sat)?;
+        pos("w_sat", self.w_sat)?;
+        nonneg("Q", self.ekf.q)?;
+        pos("P0", self.ekf.p0)?;
+        pos("R_model", self.ekf.r_model)?;
+        pos("R_square", self.ekf.r_square)?;
+        pos("R_sat", self.ekf.r_sat)?;
+        nonneg("k_scale", self.ekf.k_scale)?;
+        for (i, f) in self.ekf.f.iter().enumerate() {
+            if !(f.is_finite() && *f > 0.0 && *f <= 1.0) {
+                return Err(ConfigError(format!(
+                    "F[{}] must be in (0, 1] (F invertible and not expanding), got {f}",
+                    i + 1
+                )));
+            }
+        }
+        pos("dls_lambda", self.dls_lambda)?;
+        pos("dls_lambda_max", self.dls_lambda_max)?;
+        pos("dls_sigma_eps", self.dls_sigma_eps)?;
+        nonneg("gradient_gain", self.gradient_gain)?;
+        Ok(())
+    }
+}
+
+/// One allocation method. Built once; `allocate` allocates nothing.
+pub trait Allocator: Send {
+    fn method(&self) -> Method;
+
+    /// The number of joints n.
+    fn n(&self) -> usize;
+
+    /// Δq (into `dq`, n entries) for the measured configuration `q` and the wanted increment
+    /// `w`. `w` is used as given; the caller saturates it to w_sat (see [`saturate_w`]). The
+    /// result always satisfies |Δq_i| ≤ q̇_sat Ts and is finite for finite inputs.
+    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]);
+
+    /// Back to the state right after `build`.
+    fn reset(&mut self);
+
+    /// The length of the internal state, for FMU state save/restore; 0 for stateless methods.
+    fn state_len(&self) -> usize {
+        0
+    }
+
+    /// Writes the internal state into `out` (exactly [`Allocator::state_len`] entries).
+    fn save_state(&self, out: &mut [f64]) {
+        debug_assert!(out.is_empty());
+    }
+
+    /// Restores a state written by [`Allocator::save_state`] of an allocator of the same method
+    /// and n; a wrong length or a non-finite entry is refused and changes nothing.
+    fn load_state(&mut self, state: &[f64]) -> Result<(), ConfigError> {
+        if state.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError(format!(
+                "{} keeps no state, got {} values",
+                self.method().name(),
+                state.len()
+            )))
+        }
+    }
+}
+
+/// Builds the allocator `method` for `arm` with `config`.
+pub fn build(
+    method: Method,
+    arm: &PlanarArm,
+    config: &AllocConfig,
+) -> Result<Box<dyn Allocator>, ConfigError> {
+    config.validate()?;
+    Ok(match method {
+        Method::Ekf2 => Box::new(Ekf::new(arm.clone(), *config, EkfOrder::Second)),
+        Method::Ekf1 => Box::new(Ekf::new(arm.clone(), *config, EkfOrder::First)),
+        Method::PseudoInverse => Box::new(PseudoInverse::new(arm.clone(), *config)),
+        Method::JacobianTranspose => Box::new(JacobianTranspose::new(arm.clone(), *config)),
+        Method::DlsFixed => Box::new(DampedLeastSquares::new(arm.clone(), *config, false)),
+        Method::DlsAdaptive => Box::new(DampedLeastSquares::new(arm.clone(), *config, true)),
+        Method::NullSpaceGradient => Box::new(NullSpaceGradient::new(arm.clone(), *config)),
+    })
+}
+
+/// w saturated to norm ≤ w_sat, keeping its direction (the "Saturation" block of Fig. 3).
+pub fn saturate_w(e: Vector2<f64>, w_sat: f64) -> Vector2<f64> {
+    let n = e.norm();
+    if n > w_sat { e * (w_sat / n) } else { e }
+}
+
+/// Scales `dq` uniformly so that every |Δq_i| ≤ `max_step`, keeping its direction; replaces a
+/// non-finite result by zero (a non-finite command must never leave an allocator).
+/// Returns the factor applied (1 when nothing was clipped, 0 for a non-finite input).
+pub fn clamp_step(dq: &mut [f64], max_step: f64) -> f64 {
+    if dq.iter().any(|x| !x.is_finite()) {
+        dq.fill(0.0);
+        return 0.0;
+    }
+    let peak = dq.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if peak > max_step {
+        let s = max_step / peak;
+        dq.iter_mut().for_each(|x| *x *= s);
+        s
+    } else {
+        1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_codes_round_trip() {
+        for m in Method::ALL {
+            assert_eq!(Method::from_i32(m as i32), Some(m));
+            assert_eq!(Method::from_name(m.name()), Some(m));
+        }
+        assert_eq!(Method::from_i32(7), None);
+        assert_eq!(Method::from_i32(-1), None);
+    }
+
+    #[test]
+    fn clamp_keeps_direction_and_bound() {
+        let mut d = [0.02, -0.005, 0.01];
+        let s = clamp_step(&mut d, 0.01);
+        assert_eq!(s, 0.5);
+        assert_eq!(d, [0.01, -0.0025, 0.005]);
+        let mut d = [0.001, f64::NAN, 0.0];
+        assert_eq!(clamp_step(&mut d, 0.01), 0.0);
+        assert_eq!(d, [0.0; 3]);
+        let mut d = [0.001, 0.002];
+        assert_eq!(clamp_step(&mut d, 0.01), 1.0);
+        assert_eq!(d, [0.001, 0.002]);
+    }
+
+    #[test]
+    fn w_saturation() {
+        let w = saturate_w(Vector2::new(3.0, 4.0), 0.015);
+        assert!((w.norm() - 0.015).abs() < 1e-15);
+        assert!((w.x / w.y - 0.75).abs() < 1e-12);
+        let small = Vector2::new(1e-3, 0.0);
+        assert_eq!(saturate_w(small, 0.015), small);
+    }
+
+    #[test]
+    fn config_validation_names_the_field() {
+        let mut c = AllocConfig::default();
+        assert!(c.validate().is_ok());
+        c.ts = 0.0;
+        assert!(c.validate().unwrap_err().0.contains("Ts"));
+        let mut c = AllocConfig::default();
+        c.ekf.r_sat = f64::NAN;
+        assert!(c.validate().unwrap_err().0.contains("R_sat"));
+        let mut c = AllocConfig::default();
+        c.ekf.f[1] = 1.5;
+        assert!(c.validate().unwrap_err().0.contains("F[2]"));
+    }
+}

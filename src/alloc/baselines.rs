@@ -1,0 +1,214 @@
+//! The classical allocators the paper compares itself with (§I), behind the same trait.
+//!
+//! Each works on J(q) alone (2 × n here, so J Jᵀ is 2 × 2 and is handled in closed form by
+//! [`super::linalg2`]); each result is clamped to |Δq_i| ≤ q̇_sat Ts like the EKF's.
+
+use super::linalg2::{gram2, mul2, mul2_t, pinv_gram2, project_null, sym2_eigen};
+use super::{AllocConfig, Allocator, Method, clamp_step};
+use crate::kinematics::{KinematicsWorkspace, PlanarArm};
+use nalgebra::{DMatrix, Matrix2, Vector2};
+
+/// The arm and the workspace for J(q), shared by every baseline.
+struct JacobianAt {
+    arm: PlanarArm,
+    kin: KinematicsWorkspace,
+    j: DMatrix<f64>,
+}
+
+impl JacobianAt {
+    fn new(arm: PlanarArm) -> Self {
+        let n = arm.n();
+        Self {
+            arm,
+            kin: KinematicsWorkspace::new(n),
+            j: DMatrix::zeros(2, n),
+        }
+    }
+
+    fn at(&mut self, q: &[f64]) -> &DMatrix<f64> {
+        self.arm.update(q, &mut self.kin);
+        PlanarArm::jacobian(&self.kin, &mut self.j);
+        &self.j
+    }
+}
+
+/// Δq = Jᵀ (J Jᵀ)⁺ w, eq. (5), with the Moore–Penrose pseudo-inverse: directions whose singular
+/// value is below [`super::linalg2::SINGULAR_RTOL`] σ_max are dropped rather than inverted.
+pub struct PseudoInverse {
+    jac: JacobianAt,
+    cfg: AllocConfig,
+}
+
+impl PseudoInverse {
+    pub fn new(arm: PlanarArm, cfg: AllocConfig) -> Self {
+        Self {
+            jac: JacobianAt::new(arm),
+            cfg,
+        }
+    }
+}
+
+impl Allocator for PseudoInverse {
+    fn method(&self) -> Method {
+        Method::PseudoInverse
+    }
+    fn n(&self) -> usize {
+        self.jac.arm.n()
+    }
+    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
+        let j = self.jac.at(q);
+        let (gp, _) = pinv_gram2(&gram2(j));
+        mul2_t(j, &(gp * w), dq);
+        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
+    }
+    fn reset(&mut self) {}
+}
+
+/// Δq = α Jᵀ w with Buss's step α = ⟨w, J Jᵀ w⟩ / |J Jᵀ w|², the one that minimises
+/// |w − α J Jᵀ w| (Sciavicco & Siciliano's transpose method, [4]).
+pub struct JacobianTranspose {
+    jac: JacobianAt,
+    cfg: AllocConfig,
+}
+
+impl JacobianTranspose {
+    pub fn new(arm: PlanarArm, cfg: AllocConfig) -> Self {
+        Self {
+            jac: JacobianAt::new(arm),
+            cfg,
+        }
+    }
+}
+
+impl Allocator for JacobianTranspose {
+    fn method(&self) -> Method {
+        Method::JacobianTranspose
+    }
+    fn n(&self) -> usize {
+        self.jac.arm.n()
+    }
+    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
+        let j = self.jac.at(q);
+        mul2_t(j, w, dq);
+        let jjtw = mul2(j, dq);
+        let den = jjtw.norm_squared();
+        let alpha = if den > 0.0 { w.dot(&jjtw) / den } else { 0.0 };
+        dq.iter_mut().for_each(|x| *x *= alpha);
+        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
+    }
+    fn reset(&mut self) {}
+}
+
+/// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ w, eq. (6) with W = λ² I. Fixed: λ = `dls_lambda`. Adaptive
+/// (Maciejewski & Klein's rule on the smallest singular value σ_min of J):
+/// λ² = (1 − (σ_min/ε)²) λ_max² when σ_min < ε, else 0.
+pub struct DampedLeastSquares {
+    jac: JacobianAt,
+    cfg: AllocConfig,
+    adaptive: bool,
+}
+
+impl DampedLeastSquares {
+    pub fn new(arm: PlanarArm, cfg: AllocConfig, adaptive: bool) -> Self {
+        Self {
+            jac: JacobianAt::new(arm),
+            cfg,
+            adaptive,
+        }
+    }
+
+    /// The damping λ² used at a configuration whose J has Gram matrix `g`.
+    pub fn damping(&self, g: &Matrix2<f64>) -> f64 {
+        if !self.adaptive {
+            return self.cfg.dls_lambda * self.cfg.dls_lambda;
+        }
+        let (_, l_min, _) = sym2_eigen(g);
+        let sigma_min = l_min.max(0.0).sqrt();
+        let eps = self.cfg.dls_sigma_eps;
+        if sigma_min < eps {
+            (1.0 - (sigma_min / eps).powi(2)) * self.cfg.dls_lambda_max.powi(2)
+        } else {
+            0.0
+        }
+    }
+}
+
+impl Allocator for DampedLeastSquares {
+    fn method(&self) -> Method {
+        if self.adaptive {
+            Method::DlsAdaptive
+        } else {
+            Method::DlsFixed
+        }
+    }
+    fn n(&self) -> usize {
+        self.jac.arm.n()
+    }
+    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
+        let g = gram2(self.jac.at(q));
+        let lambda2 = self.damping(&g);
+        let (gi, _) = pinv_gram2(&(g + Matrix2::identity() * lambda2));
+        mul2_t(&self.jac.j, &(gi * w), dq);
+        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
+    }
+    fn reset(&mut self) {}
+}
+
+/// Δq = J⁺ w + (I − J⁺ J) x_v, eq. (7), with x_v = g ∇_q det(J Jᵀ): the gradient method driving
+/// the self-motion towards larger manipulability (Yoshikawa's measure squared, which stays
+/// differentiable at singularities). The gradient is by central differences (2n kinematic
+/// evaluations, no allocation).
+pub struct NullSpaceGradient {
+    jac: JacobianAt,
+    cfg: AllocConfig,
+    qs: Vec<f64>,
+    xv: Vec<f64>,
+}
+
+impl NullSpaceGradient {
+    pub fn new(arm: PlanarArm, cfg: AllocConfig) -> Self {
+        let n = arm.n();
+        Self {
+            jac: JacobianAt::new(arm),
+            cfg,
+            qs: vec![0.0; n],
+            xv: vec![0.0; n],
+        }
+    }
+}
+
+/// det(J Jᵀ) at `q` (the square of Yoshikawa's manipulability).
+fn manipulability2(jac: &mut JacobianAt, q: &[f64]) -> f64 {
+    let g = gram2(jac.at(q));
+    g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(1, 0)]
+}
+
+impl Allocator for NullSpaceGradient {
+    fn method(&self) -> Method {
+        Method::NullSpaceGradient
+    }
+    fn n(&self) -> usize {
+        self.jac.arm.n()
+    }
+    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
+        let eps = 1e-6;
+        self.qs.copy_from_slice(q);
+        for i in 0..q.len() {
+            self.qs[i] = q[i] + eps;
+            let up = manipulability2(&mut self.jac, &self.qs);
+            self.qs[i] = q[i] - eps;
+            let down = manipulability2(&mut self.jac, &self.qs);
+            self.qs[i] = q[i];
+            self.xv[i] = self.cfg.gradient_gain * (up - down) / (2.0 * eps);
+        }
+        let j = self.jac.at(q);
+        let (gp, _) = pinv_gram2(&gram2(j));
+        mul2_t(j, &(gp * w), dq);
+        project_null(&self.jac.j, &mut self.xv);
+        for (d, x) in dq.iter_mut().zip(&self.xv) {
+            *d += x;
+        }
+        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
+    }
+    fn reset(&mut self) {}
+}

@@ -1,0 +1,119 @@
+//! The allocation loop of the paper's Fig. 3, as one reusable block: from the measured q, q̇ and
+//! the reference y_c, w = sat(y_c − h(q)), Δq from an allocator, and the joint torques
+//! u = K_w (Δq/Ts − q̇_m) of §IV-B. The native closed loop, the FMU and the C API all call this,
+//! so they compute the same numbers.
+
+use crate::alloc::{self, AllocConfig, Allocator, ConfigError, Method};
+use crate::kinematics::PlanarArm;
+use nalgebra::Vector2;
+
+/// The allocation loop's parameters besides the allocator's own.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    pub method: Method,
+    pub lengths: Vec<f64>,
+    /// Velocity-loop gain K_w (N·m·s/rad), the same for every joint.
+    pub kw: f64,
+    pub alloc: AllocConfig,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Ekf2,
+            lengths: vec![0.4; 3],
+            kw: 3.0,
+            alloc: AllocConfig::default(),
+        }
+    }
+}
+
+/// What one control sample produced, besides the torques.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SampleInfo {
+    /// The end effector h(q) at the measured q.
+    pub y: Vector2<f64>,
+    /// The saturated reference increment w.
+    pub w: Vector2<f64>,
+}
+
+pub struct Controller {
+    cfg: ControllerConfig,
+    arm: PlanarArm,
+    allocator: Box<dyn Allocator>,
+    dq: Vec<f64>,
+}
+
+impl Controller {
+    pub fn new(cfg: ControllerConfig) -> Result<Self, ConfigError> {
+        let arm = PlanarArm::new(&cfg.lengths).ok_or_else(|| {
+            ConfigError(format!(
+                "link lengths must be finite and > 0, got {:?}",
+                cfg.lengths
+            ))
+        })?;
+        if !(cfg.kw.is_finite() && cfg.kw > 0.0) {
+            return Err(ConfigError(format!(
+                "Kw must be finite and > 0, got {}",
+                cfg.kw
+            )));
+        }
+        let allocator = alloc::build(cfg.method, &arm, &cfg.alloc)?;
+        let n = arm.n();
+        Ok(Self {
+            cfg,
+            arm,
+            allocator,
+            dq: vec![0.0; n],
+        })
+    }
+
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    pub fn n(&self) -> usize {
+        self.arm.n()
+    }
+
+    pub fn arm(&self) -> &PlanarArm {
+        &self.arm
+    }
+
+    pub fn allocator(&self) -> &dyn Allocator {
+        self.allocator.as_ref()
+    }
+
+    pub fn allocator_mut(&mut self) -> &mut dyn Allocator {
+        self.allocator.as_mut()
+    }
+
+    /// The Δq of the last sample.
+    pub fn last_dq(&self) -> &[f64] {
+        &self.dq
+    }
+
+    /// One sample: torques into `tau` for the measured `q`, `qd` and the reference `y_ref`.
+    /// Inputs must be finite (the FMU and C layers check); allocates nothing.
+    pub fn sample(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+        y_ref: &Vector2<f64>,
+        tau: &mut [f64],
+    ) -> SampleInfo {
+        let y = self.arm.forward(q);
+        let w = alloc::saturate_w(y_ref - y, self.cfg.alloc.w_sat);
+        self.allocator.allocate(q, &w, &mut self.dq);
+        let ts = self.cfg.alloc.ts;
+        for i in 0..self.dq.len() {
+            tau[i] = self.cfg.kw * (self.dq[i] / ts - qd[i]);
+        }
+        SampleInfo { y, w }
+    }
+
+    pub fn reset(&mut self) {
+        self.allocator.reset();
+        self.dq.fill(0.0);
+    }
+}
