@@ -63,20 +63,21 @@ fn real_main() -> Result<(), String> {
         "{:<20} {:>12} {:>12} {:>12} {:>12} {:>10} {:>8}",
         "method", "err@31s (m)", "err@62s (m)", "max|vr| (m)", "max cmd rate", "wall (s)", "RTF"
     );
+    let several = methods.len() > 1;
     for m in methods {
         scen.controller.method = m;
-        let mut out = match (&csv, m) {
-            (Some(p), _) => {
-                let path = if methods_len_gt1(&scen, &csv) {
-                    p.clone()
+        let mut out = match &csv {
+            Some(p) => {
+                // With several methods, one file each: PATH becomes PATH-<method>.csv.
+                let path = if several {
+                    format!("{}-{}.csv", p.trim_end_matches(".csv"), m.name())
                 } else {
                     p.clone()
                 };
-                Some(std::io::BufWriter::new(
-                    std::fs::File::create(&path).map_err(|e| format!("{path}: {e}"))?,
-                ))
+                let f = std::fs::File::create(&path).map_err(|e| format!("{path}: {e}"))?;
+                Some(std::io::BufWriter::new(f))
             }
-            _ => None,
+            None => None,
         };
         if let Some(w) = out.as_mut() {
             writeln!(
