@@ -5,8 +5,8 @@
 //! `--null-space literal|project-j|zero`, `--r-sat X`, `--r-model X`, `--r-square X`, `--q X`,
 //! `--p0 X`.
 
-use ekf_allocator::alloc::{Method, NullSpaceMode};
-use ekf_allocator::scenario::{self, Scenario};
+use ekf_allocator::alloc::{Method, NullSpaceMode, WSaturation};
+use ekf_allocator::scenario::{self, Plant, Scenario};
 use std::io::Write;
 use std::time::Instant;
 
@@ -47,10 +47,15 @@ fn real_main() -> Result<(), String> {
                     other => return Err(format!("unknown null-space mode {other:?}")),
                 }
             }
+            "--kinematic" => scen.plant = Plant::Kinematic,
+            "--w-sat-norm" => scen.controller.alloc.w_saturation = WSaturation::Norm,
             "--r-sat" => t.r_sat = num(args.next(), &a)?,
             "--r-model" => t.r_model = num(args.next(), &a)?,
             "--r-square" => t.r_square = num(args.next(), &a)?,
-            "--q" => t.q = num(args.next(), &a)?,
+            "--q" => t.q = [num(args.next(), &a)?; 3],
+            "--q1" => t.q[0] = num(args.next(), &a)?,
+            "--q2" => t.q[1] = num(args.next(), &a)?,
+            "--q3" => t.q[2] = num(args.next(), &a)?,
             "--p0" => t.p0 = num(args.next(), &a)?,
             "--help" | "-h" => {
                 println!("see the header of examples/paper_loop.rs");

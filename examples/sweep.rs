@@ -1,70 +1,93 @@
-//! Explores EKF formulations on the paper's scenario (research tool; see docs/paper-notes.md).
-use ekf_allocator::alloc::{Method, NullSpaceMode};
-use ekf_allocator::scenario::{self, Scenario};
+//! Research tool behind docs/paper-notes.md: runs the paper's scenario for each line of stdin,
+//! `key=value` pairs (ns=literal|project-j|zero, r_sat, r_model, r_square, q1, q2, q3, p0,
+//! k_scale, wsat=norm|comp, plant=dyn|kin, method), on both cores, and prints one result line
+//! per case in input order.
+use ekf_allocator::alloc::{Method, NullSpaceMode, WSaturation};
+use ekf_allocator::scenario::{self, Plant, Scenario};
+use std::io::BufRead;
 
-fn main() {
-    let mut cases = Vec::new();
-    for ns in [NullSpaceMode::LiteralM, NullSpaceMode::ProjectJ] {
-        for r_sat in [1.23e-5, 1e-4, 1e-3] {
-            for k_scale in [1.0, 0.3, 0.1] {
-                for q in [4e-6, 4e-7, 4e-8] {
-                    for r_model in [1e-5, 1e-6] {
-                        for clamp in [false, true] {
-                            let mut s = Scenario::paper(Method::Ekf2);
-                            let t = &mut s.controller.alloc.ekf;
-                            t.null_space = ns;
-                            t.r_sat = r_sat;
-                            t.k_scale = k_scale;
-                            t.q = q;
-                            t.r_model = r_model;
-                            t.clamp_state = clamp;
-                            cases.push(s);
-                        }
-                    }
+fn parse(line: &str) -> Result<Scenario, String> {
+    let mut s = Scenario::paper(Method::Ekf2);
+    for kv in line.split_whitespace() {
+        let (k, v) = kv.split_once('=').ok_or(format!("not key=value: {kv}"))?;
+        let t = &mut s.controller.alloc.ekf;
+        let x = || v.parse::<f64>().map_err(|e| format!("{k}: {e}"));
+        match k {
+            "ns" => {
+                t.null_space = match v {
+                    "literal" => NullSpaceMode::LiteralM,
+                    "project-j" => NullSpaceMode::ProjectJ,
+                    "zero" => NullSpaceMode::Zero,
+                    _ => return Err(format!("ns={v}")),
                 }
             }
+            "r_sat" => t.r_sat = x()?,
+            "r_model" => t.r_model = x()?,
+            "r_square" => t.r_square = x()?,
+            "q" => t.q = [x()?; 3],
+            "q1" => t.q[0] = x()?,
+            "q2" => t.q[1] = x()?,
+            "q3" => t.q[2] = x()?,
+            "p0" => t.p0 = x()?,
+            "k_scale" => t.k_scale = x()?,
+            "w_sat" => s.controller.alloc.w_sat = x()?,
+            "wsat" => {
+                s.controller.alloc.w_saturation = if v == "norm" {
+                    WSaturation::Norm
+                } else {
+                    WSaturation::Componentwise
+                }
+            }
+            "plant" => {
+                s.plant = if v == "kin" {
+                    Plant::Kinematic
+                } else {
+                    Plant::Dynamic
+                }
+            }
+            "method" => s.controller.method = Method::from_name(v).ok_or(format!("method={v}"))?,
+            _ => return Err(format!("unknown key {k}")),
         }
     }
-    let chunks: Vec<Vec<Scenario>> = {
-        let mut a = Vec::new();
-        let mut b = Vec::new();
-        for (i, c) in cases.into_iter().enumerate() {
-            if i % 2 == 0 { a.push(c) } else { b.push(c) }
-        }
-        vec![a, b]
-    };
-    let handles: Vec<_> = chunks
-        .into_iter()
-        .map(|ch| {
+    Ok(s)
+}
+
+fn main() {
+    let lines: Vec<String> = std::io::stdin()
+        .lock()
+        .lines()
+        .map_while(Result::ok)
+        .collect();
+    let lines = std::sync::Arc::new(lines);
+    let next = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let workers: Vec<_> = (0..2)
+        .map(|_| {
+            let (lines, next) = (lines.clone(), next.clone());
             std::thread::spawn(move || {
-                ch.into_iter()
-                    .map(|s| {
-                        let r = scenario::run(&s, |_| {});
-                        (s, r)
-                    })
-                    .collect::<Vec<_>>()
+                let mut out = Vec::new();
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(line) = lines.get(i) else { break };
+                    let r = parse(line).and_then(|s| scenario::run(&s, |_| {}));
+                    let text = match r {
+                        Ok(m) => format!(
+                            "e31={:.3e} e62={:.3e} vr={:.5} rate={:.2}",
+                            m.final_errors[0], m.final_errors[1], m.max_vr, m.max_commanded_rate
+                        ),
+                        Err(e) => format!("error: {e}"),
+                    };
+                    out.push((i, format!("{line} | {text}")));
+                }
+                out
             })
         })
         .collect();
-    for h in handles {
-        for (s, r) in h.join().unwrap() {
-            let t = s.controller.alloc.ekf;
-            match r {
-                Ok(m) => println!(
-                    "{:?} r_sat={:.2e} k={:.1} q={:.0e} r_model={:.0e} clamp={} | e31={:.2e} e62={:.2e} vr={:.4} rate={:.2}",
-                    t.null_space,
-                    t.r_sat,
-                    t.k_scale,
-                    t.q,
-                    t.r_model,
-                    t.clamp_state,
-                    m.final_errors[0],
-                    m.final_errors[1],
-                    m.max_vr,
-                    m.max_commanded_rate
-                ),
-                Err(e) => println!("{e}"),
-            }
-        }
+    let mut all: Vec<(usize, String)> = workers
+        .into_iter()
+        .flat_map(|w| w.join().unwrap())
+        .collect();
+    all.sort();
+    for (_, l) in all {
+        println!("{l}");
     }
 }

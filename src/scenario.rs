@@ -17,6 +17,16 @@ pub struct Scenario {
     pub qd0: Vec<f64>,
     /// (end time, target): the target holds for t < end time; the run ends at the last one.
     pub targets: Vec<(f64, Vector2<f64>)>,
+    /// The plant: the arm's rigid-body dynamics (the paper), or an ideal velocity loop that
+    /// applies every Δq exactly (q ← q + Δq, q̇ = Δq/Ts), which isolates the allocator's own
+    /// behaviour from the arm's lag.
+    pub plant: Plant,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Plant {
+    Dynamic,
+    Kinematic,
 }
 
 impl Scenario {
@@ -37,6 +47,7 @@ impl Scenario {
                 (31.0, Vector2::new(-reach, 0.0)),
                 (62.0, Vector2::new(0.0, 0.0)),
             ],
+            plant: Plant::Dynamic,
         }
     }
 
@@ -149,7 +160,15 @@ pub fn run(scenario: &Scenario, mut observe: impl FnMut(&Sample)) -> Result<Summ
             y: info.y,
             target,
         });
-        dynamics.integrate(&mut q, &mut qd, &tau, ts);
+        match scenario.plant {
+            Plant::Dynamic => dynamics.integrate(&mut q, &mut qd, &tau, ts),
+            Plant::Kinematic => {
+                for i in 0..n {
+                    q[i] += ctl.last_dq()[i];
+                    qd[i] = ctl.last_dq()[i] / ts;
+                }
+            }
+        }
         if q.iter().chain(&qd).any(|x| !x.is_finite()) {
             return Err(format!("the state became non-finite at t = {t}"));
         }

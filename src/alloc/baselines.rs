@@ -212,3 +212,118 @@ impl Allocator for NullSpaceGradient {
     }
     fn reset(&mut self) {}
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm() -> PlanarArm {
+        PlanarArm::new(&[0.4, 0.4, 0.4]).unwrap()
+    }
+
+    fn j_at(q: &[f64]) -> DMatrix<f64> {
+        let mut j = JacobianAt::new(arm());
+        j.at(q).clone()
+    }
+
+    const REGULAR: [f64; 3] = [0.3, 1.1, -0.7];
+    const W: Vector2<f64> = Vector2::new(0.002, -0.003);
+
+    #[test]
+    fn pseudo_inverse_solves_the_task_with_least_norm() {
+        let mut a = PseudoInverse::new(arm(), AllocConfig::default());
+        let mut dq = [0.0; 3];
+        a.allocate(&REGULAR, &W, &mut dq);
+        let j = j_at(&REGULAR);
+        assert!((mul2(&j, &dq) - W).norm() < 1e-15);
+        // Least norm: Δq has no component in the null space of J.
+        let mut null = dq;
+        project_null(&j, &mut null);
+        assert!(null.iter().all(|x| x.abs() < 1e-15), "{null:?}");
+    }
+
+    #[test]
+    fn pseudo_inverse_gives_nothing_at_the_folded_singularity() {
+        let mut a = PseudoInverse::new(arm(), AllocConfig::default());
+        let mut dq = [1.0; 3];
+        let pi = std::f64::consts::PI;
+        a.allocate(&[0.0, pi, pi], &Vector2::new(-0.0075, 0.0), &mut dq);
+        assert!(dq.iter().all(|x| x.abs() < 1e-12), "{dq:?}");
+    }
+
+    #[test]
+    fn dls_tends_to_pinv_and_is_shorter() {
+        let mut cfg = AllocConfig::default();
+        let mut p = PseudoInverse::new(arm(), cfg);
+        let mut pinv = [0.0; 3];
+        p.allocate(&REGULAR, &W, &mut pinv);
+        let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for lambda in [0.3, 0.05, 1e-4] {
+            cfg.dls_lambda = lambda;
+            let mut d = DampedLeastSquares::new(arm(), cfg, false);
+            let mut dq = [0.0; 3];
+            d.allocate(&REGULAR, &W, &mut dq);
+            assert!(norm(&dq) <= norm(&pinv) * (1.0 + 1e-12));
+            if lambda == 1e-4 {
+                for (a, b) in dq.iter().zip(&pinv) {
+                    assert!((a - b).abs() < 1e-6 * norm(&pinv), "{dq:?} vs {pinv:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn adaptive_damping_only_near_singularity() {
+        let d = DampedLeastSquares::new(arm(), AllocConfig::default(), true);
+        let g = gram2(&j_at(&REGULAR));
+        assert_eq!(d.damping(&g), 0.0);
+        let pi = std::f64::consts::PI;
+        let g = gram2(&j_at(&[0.0, pi, pi]));
+        let lm = AllocConfig::default().dls_lambda_max;
+        assert!((d.damping(&g) - lm * lm).abs() < 1e-12);
+    }
+
+    #[test]
+    fn transpose_step_is_the_best_along_j_jt_w() {
+        let mut t = JacobianTranspose::new(arm(), AllocConfig::default());
+        let mut dq = [0.0; 3];
+        t.allocate(&REGULAR, &W, &mut dq);
+        let j = j_at(&REGULAR);
+        let best = (W - mul2(&j, &dq)).norm();
+        for s in [0.9, 1.1] {
+            let scaled: Vec<f64> = dq.iter().map(|x| x * s).collect();
+            assert!((W - mul2(&j, &scaled)).norm() > best);
+        }
+        // And it moves towards w.
+        assert!(mul2(&j, &dq).dot(&W) > 0.0);
+    }
+
+    #[test]
+    fn gradient_term_lives_in_the_null_space_and_raises_manipulability() {
+        let cfg = AllocConfig::default();
+        let mut g = NullSpaceGradient::new(arm(), cfg);
+        let mut p = PseudoInverse::new(arm(), cfg);
+        let (mut dq, mut pinv) = ([0.0; 3], [0.0; 3]);
+        let q = [0.2, 2.6, 0.4]; // a poorly conditioned but regular configuration
+        let w = W * 0.1;
+        g.allocate(&q, &w, &mut dq);
+        p.allocate(&q, &w, &mut pinv);
+        let extra: Vec<f64> = dq.iter().zip(&pinv).map(|(a, b)| a - b).collect();
+        let j = j_at(&q);
+        let size = extra.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(size > 1e-9, "no gradient motion: {extra:?}");
+        assert!(
+            dq.iter().all(|x| x.abs() < cfg.qd_sat * cfg.ts),
+            "clipped: {dq:?}"
+        );
+        assert!(
+            mul2(&j, &extra).norm() < 1e-12 * size,
+            "{:e}",
+            mul2(&j, &extra).norm()
+        );
+        let mut jac = JacobianAt::new(arm());
+        let m0 = manipulability2(&mut jac, &q);
+        let moved: Vec<f64> = q.iter().zip(&extra).map(|(a, b)| a + b).collect();
+        assert!(manipulability2(&mut jac, &moved) > m0);
+    }
+}

@@ -84,8 +84,9 @@ pub enum NullSpaceMode {
 /// The EKF tuning, one value per block (the paper's §IV-A values are the defaults).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EkfTuning {
-    /// Process noise, Q = q I.
-    pub q: f64,
+    /// Process noise Q, diagonal, one value per state block (Δq, Δ²q, Δy); the paper uses
+    /// 4·10⁻⁶ for all three.
+    pub q: [f64; 3],
     /// Initial covariance, P0 = p0 I.
     pub p0: f64,
     /// Measurement noise of the kinematic model, m1 of eq. (21).
@@ -107,13 +108,13 @@ pub struct EkfTuning {
 impl Default for EkfTuning {
     fn default() -> Self {
         Self {
-            q: 4.0e-6,
+            q: [4.0e-6; 3],
             p0: 5.0e-5,
             r_model: 1.0e-5,
             r_square: 1.0e-5,
-            r_sat: 1.23e-5,
+            r_sat: 3.0e-4,
             f: [2.0 / 3.0, 4.0 / 9.0, 0.5],
-            null_space: NullSpaceMode::LiteralM,
+            null_space: NullSpaceMode::ProjectJ,
             k_scale: 1.0,
             clamp_state: false,
         }
@@ -127,8 +128,10 @@ pub struct AllocConfig {
     pub ts: f64,
     /// Largest joint rate q̇_sat (rad/s): every |Δq_i| is kept ≤ q̇_sat Ts.
     pub qd_sat: f64,
-    /// Largest norm of w (m), w_max of eq. (23).
+    /// The bound on w (m), w_max of eq. (23).
     pub w_sat: f64,
+    /// How w is bounded.
+    pub w_saturation: WSaturation,
     pub ekf: EkfTuning,
     /// Damping λ of the fixed DLS (m).
     pub dls_lambda: f64,
@@ -144,7 +147,8 @@ impl Default for AllocConfig {
         Self {
             ts: 1.0e-3,
             qd_sat: 10.0,
-            w_sat: 0.015,
+            w_sat: 0.0075,
+            w_saturation: WSaturation::Componentwise,
             ekf: EkfTuning::default(),
             dls_lambda: 0.05,
             dls_lambda_max: 0.1,
@@ -190,7 +194,9 @@ impl AllocConfig {
         pos("Ts", self.ts)?;
         pos("qd_sat", self.qd_sat)?;
         pos("w_sat", self.w_sat)?;
-        nonneg("Q", self.ekf.q)?;
+        for (i, q) in self.ekf.q.iter().enumerate() {
+            nonneg(&format!("Q[{}]", i + 1), *q)?;
+        }
         pos("P0", self.ekf.p0)?;
         pos("R_model", self.ekf.r_model)?;
         pos("R_square", self.ekf.r_square)?;
@@ -270,10 +276,25 @@ pub fn build(
     })
 }
 
-/// w saturated to norm ≤ w_sat, keeping its direction (the "Saturation" block of Fig. 3).
-pub fn saturate_w(e: Vector2<f64>, w_sat: f64) -> Vector2<f64> {
-    let n = e.norm();
-    if n > w_sat { e * (w_sat / n) } else { e }
+/// How the "Saturation" block of Fig. 3 bounds w = y_c − y_m.
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WSaturation {
+    /// Each component clamped to [−w_sat, w_sat] (a Simulink Saturation block on a vector).
+    Componentwise = 0,
+    /// The norm bounded by w_sat, the direction kept.
+    Norm = 1,
+}
+
+/// w = sat(e) by `mode` with the bound `w_sat`.
+pub fn saturate_w(e: Vector2<f64>, w_sat: f64, mode: WSaturation) -> Vector2<f64> {
+    match mode {
+        WSaturation::Norm => {
+            let n = e.norm();
+            if n > w_sat { e * (w_sat / n) } else { e }
+        }
+        WSaturation::Componentwise => e.map(|x| x.clamp(-w_sat, w_sat)),
+    }
 }
 
 /// Scales `dq` uniformly so that every |Δq_i| ≤ `max_step`, keeping its direction; replaces a
@@ -324,11 +345,15 @@ mod tests {
 
     #[test]
     fn w_saturation() {
-        let w = saturate_w(Vector2::new(3.0, 4.0), 0.015);
+        let w = saturate_w(Vector2::new(3.0, 4.0), 0.015, WSaturation::Norm);
         assert!((w.norm() - 0.015).abs() < 1e-15);
         assert!((w.x / w.y - 0.75).abs() < 1e-12);
+        let w = saturate_w(Vector2::new(3.0, -0.01), 0.015, WSaturation::Componentwise);
+        assert_eq!(w, Vector2::new(0.015, -0.01));
         let small = Vector2::new(1e-3, 0.0);
-        assert_eq!(saturate_w(small, 0.015), small);
+        for m in [WSaturation::Norm, WSaturation::Componentwise] {
+            assert_eq!(saturate_w(small, 0.015, m), small);
+        }
     }
 
     #[test]

@@ -1,0 +1,90 @@
+//! Once built, a step allocates nothing: every allocator, the controller and the arm dynamics,
+//! counted by a global allocator of this test binary alone.
+
+use ekf_allocator::alloc::{self, AllocConfig, Method};
+use ekf_allocator::control::{Controller, ControllerConfig};
+use ekf_allocator::dynamics::ArmDynamics;
+use ekf_allocator::kinematics::PlanarArm;
+use nalgebra::Vector2;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static COUNT: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        COUNT.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        COUNT.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f` on this thread.
+fn allocations(f: impl FnOnce()) -> usize {
+    let before = COUNT.with(|c| c.get());
+    f();
+    COUNT.with(|c| c.get()) - before
+}
+
+#[test]
+fn counter_sees_allocations() {
+    assert!(allocations(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+}
+
+#[test]
+fn allocator_steps_allocate_nothing() {
+    for n in [3, 7] {
+        let arm = PlanarArm::new(&vec![0.4; n]).unwrap();
+        for method in Method::ALL {
+            let mut a = alloc::build(method, &arm, &AllocConfig::default()).unwrap();
+            let mut dq = vec![0.0; n];
+            let mut q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64).collect();
+            let count = allocations(|| {
+                for k in 0..200 {
+                    let w = Vector2::new(0.005 * (k as f64).cos(), 0.004);
+                    a.allocate(&q, &w, &mut dq);
+                    for (qi, d) in q.iter_mut().zip(&dq) {
+                        *qi += d;
+                    }
+                }
+                a.reset();
+            });
+            assert_eq!(
+                count,
+                0,
+                "{} at n = {n} allocated {count} times",
+                method.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn controller_and_dynamics_steps_allocate_nothing() {
+    let mut ctl = Controller::new(ControllerConfig::default()).unwrap();
+    let mut dynamics = ArmDynamics::new(&[0.4; 3], 3.39).unwrap();
+    let mut q = vec![0.0, std::f64::consts::PI, std::f64::consts::PI];
+    let mut qd = vec![0.0; 3];
+    let mut tau = vec![0.0; 3];
+    let target = Vector2::new(-1.2, 0.0);
+    let count = allocations(|| {
+        for _ in 0..2000 {
+            ctl.sample(&q, &qd, &target, &mut tau);
+            dynamics.integrate(&mut q, &mut qd, &tau, 1e-3);
+        }
+    });
+    assert_eq!(count, 0);
+}
