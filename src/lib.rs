@@ -6,6 +6,8 @@
 //! * [`kinematics`], [`dynamics`]: the planar serial arm.
 //! * [`alloc`]: allocators (the paper's EKF, first- and second-order, and the baselines).
 //! * [`scenario`]: the paper's closed loop (§IV-B), native.
+//! * [`fmi`]: the generic FMI 2.0 Co-Simulation layer (knows no model); [`models`]: the models
+//!   shipped as FMUs and the registry the shared library exports.
 
 // Index loops mirror the equations of the paper; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
@@ -13,5 +15,9 @@
 pub mod alloc;
 pub mod control;
 pub mod dynamics;
+/// cbindgen:ignore
+pub mod fmi;
 pub mod kinematics;
+/// cbindgen:ignore
+pub mod models;
 pub mod scenario;

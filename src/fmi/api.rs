@@ -1,0 +1,1226 @@
+//! The implementation of every FMI 2.0 CS function, generic over the registered models. The
+//! `fmi2*` symbols themselves are defined by [`crate::export_fmi2!`], each forwarding here.
+//!
+//! # Safety
+//! Every function takes the pointers of the C API. Beyond NULL, which is checked, they must be
+//! what the FMI 2.0 standard says: an `fmi2Component` returned by [`instantiate`] and not freed,
+//! arrays of at least `nvr` elements, strings NUL-terminated, an `fmi2FMUstate` returned by this
+//! library for the same instance and not freed. (A handle is also checked against a magic number,
+//! which catches some, not all, foreign pointers.)
+#![allow(clippy::missing_safety_doc)]
+
+use super::LOG_CATEGORIES;
+use super::model::{
+    BaseType, Causality, Initial, Kind, ModelEntry, Variability, Variable, Warnings,
+};
+use super::state::{SNAPSHOT_MAGIC, SavedPhase, Snapshot};
+use super::types::*;
+use super::xml::fnv1a_128;
+use std::ffi::{CStr, CString, c_char};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+// ------------------------------------------------------------------------------------------------
+// States and the masks of allowed states per function.
+
+/// The states of the CS state machine that this (synchronous) implementation can be in.
+/// stepInProgress, stepFailed and stepCanceled never occur: fmi2DoStep never returns fmi2Pending
+/// or fmi2Discard.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    Instantiated = 1 << 0,
+    InitializationMode = 1 << 1,
+    StepComplete = 1 << 2,
+    StepInProgress = 1 << 3,
+    Terminated = 1 << 4,
+    Error = 1 << 5,
+    Fatal = 1 << 6,
+}
+
+impl Phase {
+    fn name(self) -> &'static str {
+        match self {
+            Phase::Instantiated => "instantiated",
+            Phase::InitializationMode => "initializationMode",
+            Phase::StepComplete => "stepComplete",
+            Phase::StepInProgress => "stepInProgress",
+            Phase::Terminated => "terminated",
+            Phase::Error => "error",
+            Phase::Fatal => "fatal",
+        }
+    }
+}
+
+const INST: u32 = Phase::Instantiated as u32;
+const INIT: u32 = Phase::InitializationMode as u32;
+const STEP: u32 = Phase::StepComplete as u32;
+const PROG: u32 = Phase::StepInProgress as u32;
+const TERM: u32 = Phase::Terminated as u32;
+const ERR: u32 = Phase::Error as u32;
+
+/// Allowed states per function (the Reference FMUs' masks for CS, restricted in the error state:
+/// there only fmi2Reset, fmi2SetFMUstate, fmi2FreeFMUstate and fmi2FreeInstance succeed).
+pub mod mask {
+    use super::*;
+    pub const SET_DEBUG_LOGGING: u32 = INST | INIT | STEP | TERM;
+    pub const SETUP_EXPERIMENT: u32 = INST;
+    pub const ENTER_INITIALIZATION_MODE: u32 = INST;
+    pub const EXIT_INITIALIZATION_MODE: u32 = INIT;
+    pub const TERMINATE: u32 = STEP;
+    pub const RESET: u32 = INST | INIT | STEP | TERM | ERR;
+    pub const GET: u32 = INIT | STEP | TERM;
+    pub const SET: u32 = INST | INIT | STEP;
+    pub const GET_FMU_STATE: u32 = INST | INIT | STEP | TERM;
+    pub const SET_FMU_STATE: u32 = INST | INIT | STEP | TERM | ERR;
+    pub const FREE_FMU_STATE: u32 = INST | INIT | STEP | TERM | ERR;
+    pub const SERIALIZE: u32 = INST | INIT | STEP | TERM;
+    pub const DIRECTIONAL_DERIVATIVE: u32 = INIT | STEP | TERM;
+    pub const SET_REAL_INPUT_DERIVATIVES: u32 = INST | INIT | STEP;
+    pub const GET_REAL_OUTPUT_DERIVATIVES: u32 = STEP | TERM;
+    pub const DO_STEP: u32 = STEP;
+    pub const CANCEL_STEP: u32 = PROG;
+    pub const GET_STATUS: u32 = STEP | PROG | TERM;
+}
+
+fn phases_of(mask: u32) -> String {
+    [
+        Phase::Instantiated,
+        Phase::InitializationMode,
+        Phase::StepComplete,
+        Phase::StepInProgress,
+        Phase::Terminated,
+        Phase::Error,
+    ]
+    .iter()
+    .filter(|p| mask & (**p as u32) != 0)
+    .map(|p| p.name())
+    .collect::<Vec<_>>()
+    .join(", ")
+}
+
+// ------------------------------------------------------------------------------------------------
+// Instances and logging.
+
+const INSTANCE_MAGIC: u64 = 0x454B_4146_4D49_3249; // "EKAFMI2I"
+const CAT_WARNING: usize = 0;
+const CAT_DISCARD: usize = 1;
+const CAT_ERROR: usize = 2;
+const CAT_FATAL: usize = 3;
+const CAT_CALLS: usize = 4;
+
+/// A communication point matches the FMU's time when within this relative tolerance (scaled by
+/// max(1, |t|)): masters compute `t` as `start + n h` or by accumulation, both within it.
+pub const TIME_TOLERANCE: f64 = 1e-9;
+
+fn time_tol(t: f64) -> f64 {
+    TIME_TOLERANCE * t.abs().max(1.0)
+}
+
+/// What an `fmi2Component` points to.
+pub struct Instance {
+    magic: u64,
+    entry: &'static ModelEntry,
+    guid_hash: u128,
+    name: CString,
+    logger: Option<fmi2CallbackLogger>,
+    env: fmi2ComponentEnvironment,
+    log_enabled: [bool; LOG_CATEGORIES.len()],
+    phase: Phase,
+    time: f64,
+    start_time: f64,
+    stop_time: Option<f64>,
+    last_successful_time: f64,
+    model: Box<dyn super::Model>,
+}
+
+fn c_string_lossy(s: &str) -> CString {
+    CString::new(s.replace('\0', "\\0")).unwrap_or_default()
+}
+
+/// Call the host's logger, the text as the argument of a `"%s"` format.
+fn emit(
+    logger: Option<fmi2CallbackLogger>,
+    env: fmi2ComponentEnvironment,
+    name: &CStr,
+    status: fmi2Status,
+    category: usize,
+    message: &str,
+) {
+    if let Some(log) = logger {
+        let cat = c_string_lossy(LOG_CATEGORIES[category].name);
+        let msg = c_string_lossy(message);
+        // SAFETY: the host's logger, called with valid NUL-terminated strings and a format that
+        // consumes exactly the one string argument given.
+        unsafe {
+            log(
+                env,
+                name.as_ptr(),
+                status,
+                cat.as_ptr(),
+                c"%s".as_ptr(),
+                msg.as_ptr(),
+            )
+        };
+    }
+}
+
+fn category_of(status: fmi2Status) -> usize {
+    match status {
+        fmi2Status::fmi2OK | fmi2Status::fmi2Pending => CAT_CALLS,
+        fmi2Status::fmi2Warning => CAT_WARNING,
+        fmi2Status::fmi2Discard => CAT_DISCARD,
+        fmi2Status::fmi2Error => CAT_ERROR,
+        fmi2Status::fmi2Fatal => CAT_FATAL,
+    }
+}
+
+impl Instance {
+    fn log(&self, status: fmi2Status, message: &str) {
+        let cat = category_of(status);
+        if self.log_enabled[cat] {
+            emit(self.logger, self.env, &self.name, status, cat, message);
+        }
+    }
+
+    /// Record an error: log it and enter the error state (fatal stays fatal).
+    fn fail(&mut self, func: &str, message: &str) -> fmi2Status {
+        self.log(fmi2Status::fmi2Error, &format!("{func}: {message}"));
+        if self.phase != Phase::Fatal {
+            self.phase = Phase::Error;
+        }
+        fmi2Status::fmi2Error
+    }
+
+    fn fatal(&mut self, func: &str, message: &str) -> fmi2Status {
+        self.log(fmi2Status::fmi2Fatal, &format!("{func}: {message}"));
+        self.phase = Phase::Fatal;
+        fmi2Status::fmi2Fatal
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    fn saved_phase(&self) -> Option<SavedPhase> {
+        match self.phase {
+            Phase::Instantiated => Some(SavedPhase::Instantiated),
+            Phase::InitializationMode => Some(SavedPhase::InitializationMode),
+            Phase::StepComplete => Some(SavedPhase::StepComplete),
+            Phase::Terminated => Some(SavedPhase::Terminated),
+            _ => None,
+        }
+    }
+
+    fn restore(&mut self, s: &Snapshot) {
+        self.phase = match s.phase {
+            SavedPhase::Instantiated => Phase::Instantiated,
+            SavedPhase::InitializationMode => Phase::InitializationMode,
+            SavedPhase::StepComplete => Phase::StepComplete,
+            SavedPhase::Terminated => Phase::Terminated,
+        };
+        self.time = s.time;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.last_successful_time = s.last_successful_time;
+        self.model = s.model.clone_box();
+    }
+}
+
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(non-string panic payload)".to_string()
+    }
+}
+
+unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
+    if c.is_null() {
+        return None;
+    }
+    // SAFETY: per the module's contract c came from `instantiate`.
+    let inst = unsafe { &mut *(c as *mut Instance) };
+    (inst.magic == INSTANCE_MAGIC).then_some(inst)
+}
+
+/// The frame of every instance function: handle check, state mask, panic catching, logging and
+/// the error state. `body` returns the status to return, or the text of an fmi2Error.
+unsafe fn call(
+    c: fmi2Component,
+    func: &'static str,
+    mask: u32,
+    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
+) -> fmi2Status {
+    let Some(inst) = (unsafe { instance(c) }) else {
+        return fmi2Status::fmi2Error;
+    };
+    if inst.phase as u32 & mask == 0 {
+        let msg = if inst.phase == Phase::Fatal {
+            "the instance is in the fatal state: only fmi2FreeInstance is possible".to_string()
+        } else if inst.phase == Phase::Error {
+            "illegal call sequence: the instance is in the error state after an fmi2Error; \
+             only fmi2Reset, fmi2SetFMUstate and fmi2FreeInstance are possible"
+                .to_string()
+        } else {
+            format!(
+                "illegal call sequence: called in state {}, allowed in: {}",
+                inst.phase.name(),
+                phases_of(mask)
+            )
+        };
+        return inst.fail(func, &msg);
+    }
+    match catch_unwind(AssertUnwindSafe(|| body(&mut *inst))) {
+        Ok(Ok(status)) => {
+            if status == fmi2Status::fmi2OK {
+                inst.log(status, &format!("{func}: fmi2OK"));
+            }
+            status
+        }
+        Ok(Err(msg)) => inst.fail(func, &msg),
+        Err(payload) => {
+            let text = panic_text(&*payload);
+            inst.fail(func, &format!("internal error (panic caught): {text}"))
+        }
+    }
+}
+
+/// Log warnings of a model call and turn them into a status.
+fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi2Status {
+    if w.0.is_empty() {
+        return fmi2Status::fmi2OK;
+    }
+    for m in &w.0 {
+        inst.log(fmi2Status::fmi2Warning, &format!("{func}: {m}"));
+    }
+    fmi2Status::fmi2Warning
+}
+
+unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
+    if p.is_null() {
+        None
+    } else {
+        // SAFETY: NUL-terminated per the contract.
+        unsafe { CStr::from_ptr(p) }.to_str().ok()
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Inquire platform and version; instantiation.
+
+pub fn get_types_platform() -> *const c_char {
+    TYPES_PLATFORM.as_ptr()
+}
+
+pub fn get_version() -> *const c_char {
+    VERSION.as_ptr()
+}
+
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn instantiate(
+    registry: &'static [&'static ModelEntry],
+    instance_name: fmi2String,
+    fmu_type: fmi2Type,
+    fmu_guid: fmi2String,
+    _resource_location: fmi2String,
+    functions: *const fmi2CallbackFunctions,
+    _visible: fmi2Boolean,
+    logging_on: fmi2Boolean,
+) -> fmi2Component {
+    if functions.is_null() {
+        return std::ptr::null_mut(); // nobody to tell
+    }
+    // SAFETY: non-NULL, a struct of the C layout per the contract; copied, not kept.
+    let f = unsafe { *functions };
+    let raw_name = unsafe { c_str(instance_name) };
+    let name = c_string_lossy(raw_name.unwrap_or(""));
+    let error = |msg: &str| {
+        emit(
+            f.logger,
+            f.componentEnvironment,
+            &name,
+            fmi2Status::fmi2Error,
+            CAT_ERROR,
+            &format!("fmi2Instantiate: {msg}"),
+        );
+        std::ptr::null_mut()
+    };
+    let result = catch_unwind(AssertUnwindSafe(|| -> Result<fmi2Component, String> {
+        match raw_name {
+            Some(n) if !n.is_empty() => {}
+            Some(_) => return Err("instanceName is empty".into()),
+            None if instance_name.is_null() => return Err("instanceName is NULL".into()),
+            None => return Err("instanceName is not valid UTF-8".into()),
+        }
+        if fmu_type != fmi2CoSimulation {
+            return Err(format!(
+                "fmuType {fmu_type} is not supported: this FMU implements Co-Simulation \
+                 (fmi2CoSimulation = 1) only"
+            ));
+        }
+        let Some(guid) = (unsafe { c_str(fmu_guid) }) else {
+            return Err("fmuGUID is NULL or not valid UTF-8".into());
+        };
+        let Some(entry) = registry.iter().copied().find(|e| e.guid() == guid) else {
+            let known: Vec<String> = registry
+                .iter()
+                .map(|e| format!("{} {}", e.info.model_identifier, e.guid()))
+                .collect();
+            return Err(format!(
+                "fmuGUID \"{guid}\" matches no model of this binary (its models: {}); \
+                 the modelDescription.xml and the binary do not belong together",
+                known.join(", ")
+            ));
+        };
+        if let Err(problems) = super::validate_info(entry.info) {
+            return Err(format!(
+                "the variable table of {} is invalid: {}",
+                entry.info.model_identifier,
+                problems.join("; ")
+            ));
+        }
+        let on = logging_on != fmi2False;
+        let mut log_enabled = [on; LOG_CATEGORIES.len()];
+        log_enabled[CAT_ERROR] = true;
+        log_enabled[CAT_FATAL] = true;
+        let inst = Box::new(Instance {
+            magic: INSTANCE_MAGIC,
+            entry,
+            guid_hash: fnv1a_128(entry.guid().as_bytes()),
+            name: name.clone(),
+            logger: f.logger,
+            env: f.componentEnvironment,
+            log_enabled,
+            phase: Phase::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            last_successful_time: 0.0,
+            model: (entry.create)(),
+        });
+        inst.log(
+            fmi2Status::fmi2OK,
+            &format!(
+                "fmi2Instantiate: {} instantiated",
+                entry.info.model_identifier
+            ),
+        );
+        Ok(Box::into_raw(inst) as fmi2Component)
+    }));
+    match result {
+        Ok(Ok(c)) => c,
+        Ok(Err(msg)) => error(&msg),
+        Err(payload) => error(&format!(
+            "internal error (panic caught): {}",
+            panic_text(&*payload)
+        )),
+    }
+}
+
+pub unsafe fn free_instance(c: fmi2Component) {
+    let Some(inst) = (unsafe { instance(c) }) else {
+        return;
+    };
+    inst.magic = 0;
+    // SAFETY: c came from Box::into_raw in `instantiate` and is freed once (per the contract).
+    let boxed = unsafe { Box::from_raw(c as *mut Instance) };
+    // A model whose Drop panics must not unwind into the host.
+    let _ = catch_unwind(AssertUnwindSafe(move || drop(boxed)));
+}
+
+pub unsafe fn set_debug_logging(
+    c: fmi2Component,
+    logging_on: fmi2Boolean,
+    n_categories: usize,
+    categories: *const fmi2String,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
+            let on = logging_on != fmi2False;
+            if n_categories == 0 {
+                inst.log_enabled = [on; LOG_CATEGORIES.len()];
+                return Ok(fmi2Status::fmi2OK);
+            }
+            if categories.is_null() {
+                return Err(format!(
+                    "categories is NULL but nCategories = {n_categories}"
+                ));
+            }
+            let cats = std::slice::from_raw_parts(categories, n_categories);
+            let mut which = Vec::with_capacity(n_categories);
+            for (i, &p) in cats.iter().enumerate() {
+                let Some(name) = c_str(p) else {
+                    return Err(format!("categories[{i}] is NULL or not UTF-8"));
+                };
+                let Some(k) = LOG_CATEGORIES.iter().position(|c| c.name == name) else {
+                    let all: Vec<_> = LOG_CATEGORIES.iter().map(|c| c.name).collect();
+                    return Err(format!(
+                        "categories[{i}] = \"{name}\" is not a log category of this FMU ({})",
+                        all.join(", ")
+                    ));
+                };
+                which.push(k);
+            }
+            for k in which {
+                inst.log_enabled[k] = on;
+            }
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Initialization, termination, reset.
+
+pub unsafe fn setup_experiment(
+    c: fmi2Component,
+    _tolerance_defined: fmi2Boolean,
+    _tolerance: fmi2Real,
+    start_time: fmi2Real,
+    stop_time_defined: fmi2Boolean,
+    stop_time: fmi2Real,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2SetupExperiment", mask::SETUP_EXPERIMENT, |inst| {
+            if !start_time.is_finite() {
+                return Err(format!("startTime = {start_time} is not finite"));
+            }
+            let stop = if stop_time_defined != fmi2False {
+                if !stop_time.is_finite() || stop_time < start_time {
+                    return Err(format!(
+                        "stopTime = {stop_time} must be finite and >= startTime = {start_time}"
+                    ));
+                }
+                Some(stop_time)
+            } else {
+                None
+            };
+            inst.start_time = start_time;
+            inst.time = start_time;
+            inst.last_successful_time = start_time;
+            inst.stop_time = stop;
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn enter_initialization_mode(c: fmi2Component) -> fmi2Status {
+    unsafe {
+        call(
+            c,
+            "fmi2EnterInitializationMode",
+            mask::ENTER_INITIALIZATION_MODE,
+            |inst| {
+                inst.model.enter_initialization()?;
+                inst.phase = Phase::InitializationMode;
+                Ok(fmi2Status::fmi2OK)
+            },
+        )
+    }
+}
+
+pub unsafe fn exit_initialization_mode(c: fmi2Component) -> fmi2Status {
+    unsafe {
+        call(
+            c,
+            "fmi2ExitInitializationMode",
+            mask::EXIT_INITIALIZATION_MODE,
+            |inst| {
+                let mut w = Warnings::default();
+                inst.model.exit_initialization(inst.start_time, &mut w)?;
+                inst.phase = Phase::StepComplete;
+                inst.time = inst.start_time;
+                inst.last_successful_time = inst.start_time;
+                Ok(warnings_status(inst, "fmi2ExitInitializationMode", w))
+            },
+        )
+    }
+}
+
+pub unsafe fn terminate(c: fmi2Component) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2Terminate", mask::TERMINATE, |inst| {
+            inst.phase = Phase::Terminated;
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn reset(c: fmi2Component) -> fmi2Status {
+    let Some(inst) = (unsafe { instance(c) }) else {
+        return fmi2Status::fmi2Error;
+    };
+    if inst.phase as u32 & mask::RESET == 0 {
+        return inst.fail(
+            "fmi2Reset",
+            "the instance is in the fatal state: only fmi2FreeInstance is possible",
+        );
+    }
+    match catch_unwind(AssertUnwindSafe(|| (inst.entry.create)())) {
+        Ok(model) => {
+            inst.model = model;
+            inst.phase = Phase::Instantiated;
+            inst.time = 0.0;
+            inst.start_time = 0.0;
+            inst.stop_time = None;
+            inst.last_successful_time = 0.0;
+            inst.log(fmi2Status::fmi2OK, "fmi2Reset: fmi2OK");
+            fmi2Status::fmi2OK
+        }
+        Err(p) => inst.fatal(
+            "fmi2Reset",
+            &format!("internal error (panic caught): {}", panic_text(&*p)),
+        ),
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Getting and setting variable values.
+
+fn lookup(
+    inst: &Instance,
+    vr: u32,
+    index: usize,
+    want: BaseType,
+) -> Result<&'static Variable, String> {
+    let info = inst.entry.info;
+    match info.variable(vr) {
+        None => Err(format!(
+            "vr[{index}] = {vr} is not a value reference of {}",
+            info.model_identifier
+        )),
+        Some(v) if v.base_type() != want => Err(format!(
+            "vr[{index}] = {vr} (\"{}\") is a {} variable, not {}",
+            v.name,
+            v.base_type().name(),
+            want.name()
+        )),
+        Some(v) => Ok(v),
+    }
+}
+
+/// Whether `v` may be set in `phase` (FMI 2.0 §2.2.7, the table of fmi2SetXXX per state, for CS).
+fn check_settable(v: &Variable, phase: Phase) -> Result<(), String> {
+    let ok = match phase {
+        Phase::Instantiated => {
+            v.variability != Variability::Constant
+                && (matches!(v.initial, Some(Initial::Exact | Initial::Approx))
+                    || v.causality == Causality::Input)
+        }
+        Phase::InitializationMode => {
+            v.variability != Variability::Constant
+                && (v.initial == Some(Initial::Exact) || v.causality == Causality::Input)
+        }
+        Phase::StepComplete => {
+            v.causality == Causality::Input
+                || (v.causality == Causality::Parameter && v.variability == Variability::Tunable)
+        }
+        _ => false,
+    };
+    if ok {
+        return Ok(());
+    }
+    let rule = match phase {
+        Phase::Instantiated => "variables with initial exact/approx and inputs",
+        Phase::InitializationMode => "variables with initial exact and inputs",
+        _ => "inputs and tunable parameters",
+    };
+    Err(format!(
+        "\"{}\" (vr {}, causality {:?}, variability {:?}) cannot be set in state {}: only {rule} can",
+        v.name,
+        v.value_reference,
+        v.causality,
+        v.variability,
+        phase.name()
+    ))
+}
+
+/// The `vr` array of a get/set call, after the NULL checks (nvr = 0 needs neither array).
+unsafe fn arrays<'a, T>(
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const T,
+) -> Result<&'a [u32], String> {
+    if nvr == 0 {
+        return Ok(&[]);
+    }
+    if vr.is_null() {
+        return Err(format!("vr is NULL but nvr = {nvr}"));
+    }
+    if value.is_null() {
+        return Err(format!("value is NULL but nvr = {nvr}"));
+    }
+    // SAFETY: non-NULL, nvr elements per the contract.
+    Ok(unsafe { std::slice::from_raw_parts(vr, nvr) })
+}
+
+macro_rules! getter {
+    ($fname:ident, $cname:literal, $ty:ty, $base:expr, |$m:ident, $vr:ident| $get:expr) => {
+        pub unsafe fn $fname(
+            c: fmi2Component,
+            vr: *const fmi2ValueReference,
+            nvr: usize,
+            value: *mut $ty,
+        ) -> fmi2Status {
+            unsafe {
+                call(c, $cname, mask::GET, |inst| {
+                    let vrs = arrays(vr, nvr, value as *const $ty)?;
+                    for (i, &r) in vrs.iter().enumerate() {
+                        lookup(inst, r, i, $base)?;
+                    }
+                    let $m = &inst.model;
+                    for (i, &$vr) in vrs.iter().enumerate() {
+                        *value.add(i) = $get;
+                    }
+                    Ok(fmi2Status::fmi2OK)
+                })
+            }
+        }
+    };
+}
+
+getter!(get_real, "fmi2GetReal", fmi2Real, BaseType::Real, |m, r| m
+    .get_real(r));
+getter!(
+    get_integer,
+    "fmi2GetInteger",
+    fmi2Integer,
+    BaseType::Integer,
+    |m, r| m.get_integer(r)
+);
+getter!(
+    get_boolean,
+    "fmi2GetBoolean",
+    fmi2Boolean,
+    BaseType::Boolean,
+    |m, r| if m.get_boolean(r) {
+        fmi2True
+    } else {
+        fmi2False
+    }
+);
+getter!(
+    get_string,
+    "fmi2GetString",
+    fmi2String,
+    BaseType::String,
+    |_m, _r| std::ptr::null() // never reached: no model has String variables
+);
+
+/// Checks every element before setting any: a rejected call changes nothing.
+#[allow(clippy::too_many_arguments)]
+unsafe fn set_values<T: Copy>(
+    c: fmi2Component,
+    func: &'static str,
+    base: BaseType,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const T,
+    check: impl Fn(&Variable, T) -> Result<(), String>,
+    set: impl Fn(&mut dyn super::Model, u32, T) -> Result<(), String>,
+) -> fmi2Status {
+    unsafe {
+        call(c, func, mask::SET, |inst| {
+            let vrs = arrays(vr, nvr, value)?;
+            for (i, &r) in vrs.iter().enumerate() {
+                let v = lookup(inst, r, i, base)?;
+                check_settable(v, inst.phase)?;
+                check(v, *value.add(i))
+                    .map_err(|e| format!("vr[{i}] = {r} (\"{}\"): {e}", v.name))?;
+            }
+            for (i, &r) in vrs.iter().enumerate() {
+                set(&mut *inst.model, r, *value.add(i))
+                    .map_err(|e| format!("vr[{i}] = {r}: {e}"))?;
+            }
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn set_real(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2Real,
+) -> fmi2Status {
+    unsafe {
+        set_values(
+            c,
+            "fmi2SetReal",
+            BaseType::Real,
+            vr,
+            nvr,
+            value,
+            |v, x: f64| {
+                if !x.is_finite() {
+                    return Err(format!("value {x} is not finite"));
+                }
+                if let Kind::Real { min, max, .. } = v.kind
+                    && (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi))
+                {
+                    return Err(format!(
+                        "value {x} is outside [{}, {}]",
+                        min.map_or("-inf".into(), |m| m.to_string()),
+                        max.map_or("inf".into(), |m| m.to_string())
+                    ));
+                }
+                Ok(())
+            },
+            |m, r, x| m.set_real(r, x),
+        )
+    }
+}
+
+pub unsafe fn set_integer(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2Integer,
+) -> fmi2Status {
+    unsafe {
+        set_values(
+            c,
+            "fmi2SetInteger",
+            BaseType::Integer,
+            vr,
+            nvr,
+            value,
+            |v, x: i32| {
+                if let Kind::Integer { min, max, .. } = v.kind
+                    && (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi))
+                {
+                    return Err(format!(
+                        "value {x} is outside [{}, {}]",
+                        min.map_or("-inf".into(), |m| m.to_string()),
+                        max.map_or("inf".into(), |m| m.to_string())
+                    ));
+                }
+                Ok(())
+            },
+            |m, r, x| m.set_integer(r, x),
+        )
+    }
+}
+
+pub unsafe fn set_boolean(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2Boolean,
+) -> fmi2Status {
+    unsafe {
+        set_values(
+            c,
+            "fmi2SetBoolean",
+            BaseType::Boolean,
+            vr,
+            nvr,
+            value,
+            |_, x: fmi2Boolean| {
+                if x == fmi2True || x == fmi2False {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "value {x} is neither fmi2True (1) nor fmi2False (0)"
+                    ))
+                }
+            },
+            |m, r, x| m.set_boolean(r, x == fmi2True),
+        )
+    }
+}
+
+pub unsafe fn set_string(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2String,
+) -> fmi2Status {
+    unsafe {
+        set_values(
+            c,
+            "fmi2SetString",
+            BaseType::String,
+            vr,
+            nvr,
+            value,
+            |_, _| Ok(()),
+            |_, _, _| unreachable!("no String variables"),
+        )
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// FMU states.
+
+unsafe fn snapshot<'a>(inst: &Instance, s: fmi2FMUstate) -> Result<&'a mut Snapshot, String> {
+    if s.is_null() {
+        return Err("FMUstate is NULL".into());
+    }
+    // SAFETY: per the contract, returned by this library and not freed; magic checked below.
+    let snap = unsafe { &mut *(s as *mut Snapshot) };
+    if snap.magic != SNAPSHOT_MAGIC {
+        return Err("FMUstate is not an FMU state of this library (or was freed)".into());
+    }
+    if snap.guid_hash != inst.guid_hash {
+        return Err(format!(
+            "FMUstate belongs to another model, not {}",
+            inst.entry.info.model_identifier
+        ));
+    }
+    Ok(snap)
+}
+
+pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2GetFMUstate", mask::GET_FMU_STATE, |inst| {
+            if state.is_null() {
+                return Err("FMUstate (the pointer to the result) is NULL".into());
+            }
+            let phase = inst.saved_phase().expect("mask excludes error states");
+            let snap = Snapshot {
+                magic: SNAPSHOT_MAGIC,
+                guid_hash: inst.guid_hash,
+                phase,
+                time: inst.time,
+                start_time: inst.start_time,
+                stop_time: inst.stop_time,
+                last_successful_time: inst.last_successful_time,
+                model: inst.model.clone_box(),
+            };
+            if (*state).is_null() {
+                *state = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
+            } else {
+                // The spec: a non-NULL *FMUstate is a previous state of this instance, to reuse.
+                *snapshot(inst, *state)? = snap;
+            }
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
+    let Some(inst) = (unsafe { instance(c) }) else {
+        return fmi2Status::fmi2Error;
+    };
+    const F: &str = "fmi2SetFMUstate";
+    if inst.phase as u32 & mask::SET_FMU_STATE == 0 {
+        return inst.fail(
+            F,
+            "the instance is in the fatal state: only fmi2FreeInstance is possible",
+        );
+    }
+    let snap = match unsafe { snapshot(inst, state) } {
+        Ok(s) => s,
+        Err(e) => return inst.fail(F, &e),
+    };
+    match catch_unwind(AssertUnwindSafe(|| inst.restore(snap))) {
+        Ok(()) => {
+            inst.log(fmi2Status::fmi2OK, "fmi2SetFMUstate: fmi2OK");
+            fmi2Status::fmi2OK
+        }
+        Err(p) => inst.fatal(
+            F,
+            &format!("internal error (panic caught): {}", panic_text(&*p)),
+        ),
+    }
+}
+
+pub unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2FreeFMUstate", mask::FREE_FMU_STATE, |inst| {
+            if state.is_null() || (*state).is_null() {
+                return Ok(fmi2Status::fmi2OK); // nothing to free
+            }
+            let snap = snapshot(inst, *state)?;
+            snap.magic = 0;
+            drop(Box::from_raw(snap as *mut Snapshot));
+            *state = std::ptr::null_mut();
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn serialized_fmu_state_size(
+    c: fmi2Component,
+    state: fmi2FMUstate,
+    size: *mut usize,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2SerializedFMUstateSize", mask::SERIALIZE, |inst| {
+            if size.is_null() {
+                return Err("size is NULL".into());
+            }
+            *size = snapshot(inst, state)?.serialize().len();
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn serialize_fmu_state(
+    c: fmi2Component,
+    state: fmi2FMUstate,
+    bytes: *mut fmi2Byte,
+    size: usize,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2SerializeFMUstate", mask::SERIALIZE, |inst| {
+            let data = snapshot(inst, state)?.serialize();
+            if bytes.is_null() {
+                return Err("serializedState is NULL".into());
+            }
+            if size != data.len() {
+                return Err(format!(
+                    "size = {size} but this FMU state serializes to {} bytes \
+                     (see fmi2SerializedFMUstateSize)",
+                    data.len()
+                ));
+            }
+            std::ptr::copy_nonoverlapping(data.as_ptr(), bytes as *mut u8, data.len());
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+pub unsafe fn de_serialize_fmu_state(
+    c: fmi2Component,
+    bytes: *const fmi2Byte,
+    size: usize,
+    state: *mut fmi2FMUstate,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2DeSerializeFMUstate", mask::SERIALIZE, |inst| {
+            if state.is_null() {
+                return Err("FMUstate (the pointer to the result) is NULL".into());
+            }
+            if bytes.is_null() {
+                return Err("serializedState is NULL".into());
+            }
+            let data = std::slice::from_raw_parts(bytes as *const u8, size);
+            let snap = Snapshot::deserialize(data, inst.guid_hash, (inst.entry.create)())?;
+            if (*state).is_null() {
+                *state = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
+            } else {
+                *snapshot(inst, *state)? = snap;
+            }
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Unsupported optional functions.
+
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn get_directional_derivative(
+    c: fmi2Component,
+    _unknown: *const fmi2ValueReference,
+    _n_unknown: usize,
+    _known: *const fmi2ValueReference,
+    _n_known: usize,
+    _dv_known: *const fmi2Real,
+    _dv_unknown: *mut fmi2Real,
+) -> fmi2Status {
+    unsafe {
+        call(
+            c,
+            "fmi2GetDirectionalDerivative",
+            mask::DIRECTIONAL_DERIVATIVE,
+            |_| Err("not supported by this FMU (providesDirectionalDerivative=\"false\")".into()),
+        )
+    }
+}
+
+pub unsafe fn set_real_input_derivatives(
+    c: fmi2Component,
+    _vr: *const fmi2ValueReference,
+    _nvr: usize,
+    _order: *const fmi2Integer,
+    _value: *const fmi2Real,
+) -> fmi2Status {
+    unsafe {
+        call(
+            c,
+            "fmi2SetRealInputDerivatives",
+            mask::SET_REAL_INPUT_DERIVATIVES,
+            |_| Err("not supported by this FMU (canInterpolateInputs=\"false\")".into()),
+        )
+    }
+}
+
+pub unsafe fn get_real_output_derivatives(
+    c: fmi2Component,
+    _vr: *const fmi2ValueReference,
+    _nvr: usize,
+    _order: *const fmi2Integer,
+    _value: *mut fmi2Real,
+) -> fmi2Status {
+    unsafe {
+        call(
+            c,
+            "fmi2GetRealOutputDerivatives",
+            mask::GET_REAL_OUTPUT_DERIVATIVES,
+            |_| Err("not supported by this FMU (maxOutputDerivativeOrder=\"0\")".into()),
+        )
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Stepping and status.
+
+pub unsafe fn do_step(
+    c: fmi2Component,
+    t: fmi2Real,
+    h: fmi2Real,
+    _no_set_fmu_state_prior: fmi2Boolean,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2DoStep", mask::DO_STEP, |inst| {
+            if !t.is_finite() {
+                return Err(format!("currentCommunicationPoint = {t} is not finite"));
+            }
+            if !h.is_finite() || h <= 0.0 {
+                return Err(format!(
+                    "communicationStepSize = {h} must be finite and > 0"
+                ));
+            }
+            if (t - inst.time).abs() > time_tol(inst.time) {
+                return Err(format!(
+                    "currentCommunicationPoint = {t:?} is not the current time of the FMU, \
+                     {:?} (the end of the last step)",
+                    inst.time
+                ));
+            }
+            let end = t + h;
+            if let Some(stop) = inst.stop_time
+                && end > stop + time_tol(stop)
+            {
+                return Err(format!(
+                    "the step [{t:?}, {end:?}] goes past the stop time {stop:?} of fmi2SetupExperiment"
+                ));
+            }
+            let mut w = Warnings::default();
+            inst.model.do_step(t, h, &mut w)?;
+            inst.time = end;
+            inst.last_successful_time = end;
+            Ok(warnings_status(inst, "fmi2DoStep", w))
+        })
+    }
+}
+
+pub unsafe fn cancel_step(c: fmi2Component) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2CancelStep", mask::CANCEL_STEP, |_| {
+            Err("no step in progress (fmi2DoStep is synchronous)".into())
+        })
+    }
+}
+
+fn check_kind(kind: fmi2StatusKind) -> Result<(), String> {
+    if (fmi2DoStepStatus..=fmi2Terminated).contains(&kind) {
+        Ok(())
+    } else {
+        Err(format!("{kind} is not an fmi2StatusKind"))
+    }
+}
+
+fn not_provided(inst: &Instance, func: &str, kind: fmi2StatusKind) -> fmi2Status {
+    inst.log(
+        fmi2Status::fmi2Discard,
+        &format!("{func}: status kind {kind} is not provided by this function of this FMU"),
+    );
+    fmi2Status::fmi2Discard
+}
+
+pub unsafe fn get_status(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Status,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2GetStatus", mask::GET_STATUS, |inst| {
+            check_kind(kind)?;
+            if value.is_null() {
+                return Err("value is NULL".into());
+            }
+            // fmi2DoStepStatus is only defined after fmi2Pending, which this FMU never returns.
+            Ok(not_provided(inst, "fmi2GetStatus", kind))
+        })
+    }
+}
+
+pub unsafe fn get_real_status(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Real,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2GetRealStatus", mask::GET_STATUS, |inst| {
+            check_kind(kind)?;
+            if value.is_null() {
+                return Err("value is NULL".into());
+            }
+            if kind == fmi2LastSuccessfulTime {
+                *value = inst.last_successful_time;
+                Ok(fmi2Status::fmi2OK)
+            } else {
+                Ok(not_provided(inst, "fmi2GetRealStatus", kind))
+            }
+        })
+    }
+}
+
+pub unsafe fn get_integer_status(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2GetIntegerStatus", mask::GET_STATUS, |inst| {
+            check_kind(kind)?;
+            if value.is_null() {
+                return Err("value is NULL".into());
+            }
+            Ok(not_provided(inst, "fmi2GetIntegerStatus", kind))
+        })
+    }
+}
+
+pub unsafe fn get_boolean_status(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Boolean,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2GetBooleanStatus", mask::GET_STATUS, |inst| {
+            check_kind(kind)?;
+            if value.is_null() {
+                return Err("value is NULL".into());
+            }
+            if kind == fmi2Terminated {
+                *value = fmi2False; // this FMU never asks to end the simulation
+                Ok(fmi2Status::fmi2OK)
+            } else {
+                Ok(not_provided(inst, "fmi2GetBooleanStatus", kind))
+            }
+        })
+    }
+}
+
+pub unsafe fn get_string_status(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2String,
+) -> fmi2Status {
+    unsafe {
+        call(c, "fmi2GetStringStatus", mask::GET_STATUS, |inst| {
+            check_kind(kind)?;
+            if value.is_null() {
+                return Err("value is NULL".into());
+            }
+            // fmi2PendingStatus is only defined after fmi2Pending, which this FMU never returns.
+            Ok(not_provided(inst, "fmi2GetStringStatus", kind))
+        })
+    }
+}

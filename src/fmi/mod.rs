@@ -1,0 +1,76 @@
+//! The generic FMI 2.0 Co-Simulation layer: written once, knowing nothing of any model.
+//!
+//! * A model file declares a static [`ModelInfo`] (its variables, units, default experiment) and
+//!   implements [`Model`] (values and equations only). [`ModelEntry::new`] pairs the two.
+//! * A registry, `&'static [ModelEntry]`, is handed to [`export_fmi2!`], which defines every
+//!   `fmi2*` function of the FMI 2.0 CS API with its exact C name and signature. One shared
+//!   library thus serves every registered model; `fmi2Instantiate` picks the model whose GUID is
+//!   the `fmuGUID` argument.
+//! * modelDescription.xml and the GUID are generated from the same table ([`xml`]).
+//!
+//! The implementation ([`api`]) checks, in every function and in this order: the instance handle
+//! (NULL → fmi2Error, nothing to log to), the state machine (a per-function mask of allowed
+//! states, as in the Reference FMUs' fmi2Functions.c), the pointers, then the arguments (value
+//! references, types, settability by causality/variability/initial and state, finite values,
+//! min/max, step size, communication point, stop time). Every fmi2Error is logged under
+//! `logStatusError` with the function's name and the problem, and puts the instance into the
+//! *error* state, from which only fmi2Reset, fmi2SetFMUstate (and fmi2FreeFMUstate,
+//! fmi2FreeInstance) succeed. A panic anywhere below an entry point is caught and reported as an
+//! fmi2Error (a panic while recovering — in fmi2Reset or fmi2SetFMUstate — as fmi2Fatal).
+//!
+//! Instances are independent `Box`es behind `fmi2Component`; there is no mutable global state,
+//! so any number of instances may live in any threads (one thread at a time per instance, as the
+//! standard requires).
+
+pub mod api;
+pub mod example;
+mod export;
+pub mod model;
+pub mod state;
+pub mod types;
+pub mod xml;
+
+#[cfg(test)]
+mod tests;
+
+pub use model::{
+    BaseType, Causality, CloneModel, DefaultExperiment, Initial, Kind, Model, ModelEntry,
+    ModelInfo, Unit, Variability, Variable, Warnings, validate_info,
+};
+
+// Catching panics at the FFI boundary is the layer's last line of defence: it needs unwinding.
+#[cfg(panic = "abort")]
+compile_error!(
+    "the FMI layer requires panic = \"unwind\" (it catches panics at every entry point)"
+);
+
+/// A log category of the `<LogCategories>` element, selectable with fmi2SetDebugLogging.
+#[derive(Clone, Copy, Debug)]
+pub struct LogCategory {
+    pub name: &'static str,
+    pub description: &'static str,
+}
+
+/// The categories every FMU of this layer declares, in this order (indices used by [`api`]).
+pub const LOG_CATEGORIES: [LogCategory; 5] = [
+    LogCategory {
+        name: "logStatusWarning",
+        description: "Messages of calls that return fmi2Warning",
+    },
+    LogCategory {
+        name: "logStatusDiscard",
+        description: "Messages of calls that return fmi2Discard",
+    },
+    LogCategory {
+        name: "logStatusError",
+        description: "Messages of calls that return fmi2Error (on by default)",
+    },
+    LogCategory {
+        name: "logStatusFatal",
+        description: "Messages of calls that return fmi2Fatal (on by default)",
+    },
+    LogCategory {
+        name: "logCalls",
+        description: "A trace of every successful FMI call",
+    },
+];

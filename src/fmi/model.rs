@@ -1,0 +1,511 @@
+//! What a model file provides: a static table of variables ([`ModelInfo`]) and an implementation
+//! of [`Model`] holding only its values and equations. Everything FMI (state machine, argument
+//! checks, logging, time, FMU states) is done by the layer, once, for every model.
+
+use std::sync::OnceLock;
+
+/// `causality` of a ScalarVariable (FMI 2.0 §2.2.7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    CalculatedParameter,
+    Input,
+    Output,
+    Local,
+    Independent,
+}
+
+/// `variability` of a ScalarVariable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variability {
+    Constant,
+    Fixed,
+    Tunable,
+    Discrete,
+    Continuous,
+}
+
+/// `initial` of a ScalarVariable. `None` in [`Variable::initial`] means "no attribute", which is
+/// required for inputs and the independent variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Initial {
+    Exact,
+    Approx,
+    Calculated,
+}
+
+/// The type and type-specific attributes of a ScalarVariable. `start` must be `Some` exactly when
+/// the spec asks for one (initial exact/approx, or causality input) and `None` otherwise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Kind {
+    Real {
+        start: Option<f64>,
+        unit: Option<&'static str>,
+        min: Option<f64>,
+        max: Option<f64>,
+    },
+    Integer {
+        start: Option<i32>,
+        min: Option<i32>,
+        max: Option<i32>,
+    },
+    Boolean {
+        start: Option<bool>,
+    },
+}
+
+/// The base type of a variable, as the fmi2Get/Set function families see it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BaseType {
+    Real,
+    Integer,
+    Boolean,
+    String,
+}
+
+impl BaseType {
+    pub fn name(self) -> &'static str {
+        match self {
+            BaseType::Real => "Real",
+            BaseType::Integer => "Integer",
+            BaseType::Boolean => "Boolean",
+            BaseType::String => "String",
+        }
+    }
+}
+
+/// One ScalarVariable. Value references must be unique over the whole table (FMI 2.0 only asks
+/// for uniqueness per base type; the layer asks for more so that a wrong-typed call is reported as
+/// such rather than silently reaching another variable).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Variable {
+    pub name: &'static str,
+    pub value_reference: u32,
+    pub description: &'static str,
+    pub causality: Causality,
+    pub variability: Variability,
+    pub initial: Option<Initial>,
+    pub kind: Kind,
+}
+
+impl Variable {
+    /// A Real parameter (`initial="exact"`) with its start value.
+    pub const fn real_parameter(
+        name: &'static str,
+        value_reference: u32,
+        description: &'static str,
+        variability: Variability,
+        start: f64,
+        unit: Option<&'static str>,
+    ) -> Self {
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Parameter,
+            variability,
+            initial: Some(Initial::Exact),
+            kind: Kind::Real {
+                start: Some(start),
+                unit,
+                min: None,
+                max: None,
+            },
+        }
+    }
+
+    /// A continuous Real input with its start value.
+    pub const fn real_input(
+        name: &'static str,
+        value_reference: u32,
+        description: &'static str,
+        start: f64,
+        unit: Option<&'static str>,
+    ) -> Self {
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Input,
+            variability: Variability::Continuous,
+            initial: None,
+            kind: Kind::Real {
+                start: Some(start),
+                unit,
+                min: None,
+                max: None,
+            },
+        }
+    }
+
+    /// A continuous Real output computed by the model (`initial="calculated"`, no start).
+    pub const fn real_output(
+        name: &'static str,
+        value_reference: u32,
+        description: &'static str,
+        unit: Option<&'static str>,
+    ) -> Self {
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Output,
+            variability: Variability::Continuous,
+            initial: Some(Initial::Calculated),
+            kind: Kind::Real {
+                start: None,
+                unit,
+                min: None,
+                max: None,
+            },
+        }
+    }
+
+    /// An Integer parameter (`initial="exact"`) with its start value and an inclusive range.
+    pub const fn integer_parameter(
+        name: &'static str,
+        value_reference: u32,
+        description: &'static str,
+        variability: Variability,
+        start: i32,
+        min: Option<i32>,
+        max: Option<i32>,
+    ) -> Self {
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Parameter,
+            variability,
+            initial: Some(Initial::Exact),
+            kind: Kind::Integer {
+                start: Some(start),
+                min,
+                max,
+            },
+        }
+    }
+
+    /// The same variable with a Real range `[min, max]` (checked by fmi2SetReal). For non-Real
+    /// variables this is a no-op that [`validate_info`] reports.
+    pub const fn with_real_range(mut self, min: Option<f64>, max: Option<f64>) -> Self {
+        if let Kind::Real { start, unit, .. } = self.kind {
+            self.kind = Kind::Real {
+                start,
+                unit,
+                min,
+                max,
+            };
+        }
+        self
+    }
+
+    pub fn base_type(&self) -> BaseType {
+        match self.kind {
+            Kind::Real { .. } => BaseType::Real,
+            Kind::Integer { .. } => BaseType::Integer,
+            Kind::Boolean { .. } => BaseType::Boolean,
+        }
+    }
+
+    fn has_start(&self) -> bool {
+        match self.kind {
+            Kind::Real { start, .. } => start.is_some(),
+            Kind::Integer { start, .. } => start.is_some(),
+            Kind::Boolean { start } => start.is_some(),
+        }
+    }
+}
+
+/// A `<Unit>` of UnitDefinitions with its SI base-unit exponents (`kg m s A K mol cd rad`),
+/// `factor` and `offset`. Every unit a variable names must be declared.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Unit {
+    pub name: &'static str,
+    /// Exponents of kg, m, s, A, K, mol, cd, rad.
+    pub exponents: [i32; 8],
+    pub factor: f64,
+    pub offset: f64,
+}
+
+impl Unit {
+    /// A unit `factor * kg^e0 m^e1 s^e2 A^e3 K^e4 mol^e5 cd^e6 rad^e7`.
+    pub const fn new(name: &'static str, exponents: [i32; 8]) -> Self {
+        Unit {
+            name,
+            exponents,
+            factor: 1.0,
+            offset: 0.0,
+        }
+    }
+}
+
+/// `<DefaultExperiment>`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DefaultExperiment {
+    pub start_time: f64,
+    pub stop_time: f64,
+    pub step_size: f64,
+}
+
+/// The static description of one model: everything modelDescription.xml says, and everything the
+/// layer checks calls against. Variables appear in the XML in table order, so a variable's
+/// ModelStructure index is its position in `variables` plus one.
+#[derive(Debug)]
+pub struct ModelInfo {
+    /// `modelIdentifier`: the FMU's file name and the shared library's name inside it.
+    pub model_identifier: &'static str,
+    pub model_name: &'static str,
+    pub description: &'static str,
+    pub units: &'static [Unit],
+    pub default_experiment: DefaultExperiment,
+    pub variables: &'static [Variable],
+}
+
+impl ModelInfo {
+    /// The variable with this value reference, if any.
+    pub fn variable(&self, vr: u32) -> Option<&'static Variable> {
+        self.variables.iter().find(|v| v.value_reference == vr)
+    }
+}
+
+/// Warnings a model reports from a step or from initialization: the call then returns
+/// fmi2Warning and each text is logged under `logStatusWarning`.
+#[derive(Debug, Default)]
+pub struct Warnings(pub Vec<String>);
+
+impl Warnings {
+    pub fn warn(&mut self, message: impl Into<String>) {
+        self.0.push(message.into());
+    }
+}
+
+/// Cloning into a box, implemented for every `Model + Clone`: a model only derives `Clone`.
+pub trait CloneModel {
+    fn clone_box(&self) -> Box<dyn Model>;
+}
+
+impl<T: Model + Clone> CloneModel for T {
+    fn clone_box(&self) -> Box<dyn Model> {
+        Box::new(self.clone())
+    }
+}
+
+/// A model's values and equations. The layer calls these only with value references of the
+/// model's table, of the right base type, in a state where the call is legal, with finite values
+/// inside the table's min/max: a model checks only what the table cannot say (e.g. relations
+/// between parameters, in `exit_initialization`).
+///
+/// An `Err(text)` makes the FMI function return fmi2Error with the text logged; a panic is caught
+/// and reported the same way, but is a bug.
+///
+/// The values a model holds right after construction are the start values of the table
+/// (fmi2Reset replaces the model by a freshly constructed one).
+pub trait Model: CloneModel + Send + 'static {
+    fn get_real(&self, vr: u32) -> f64;
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String>;
+    fn get_integer(&self, vr: u32) -> i32 {
+        panic!("model has no Integer variable {vr} (get_integer not implemented)")
+    }
+    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
+        let _ = value;
+        panic!("model has no Integer variable {vr} (set_integer not implemented)")
+    }
+    fn get_boolean(&self, vr: u32) -> bool {
+        panic!("model has no Boolean variable {vr} (get_boolean not implemented)")
+    }
+    fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), String> {
+        let _ = value;
+        panic!("model has no Boolean variable {vr} (set_boolean not implemented)")
+    }
+
+    /// fmi2EnterInitializationMode, after the layer's own checks.
+    fn enter_initialization(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+    /// fmi2ExitInitializationMode: validate the parameters together and build the internals.
+    /// `start_time` is the one of fmi2SetupExperiment (0 if it was not called).
+    fn exit_initialization(
+        &mut self,
+        start_time: f64,
+        warnings: &mut Warnings,
+    ) -> Result<(), String>;
+    /// fmi2DoStep: advance from `t` to `t + h` (`h > 0`, finite, `t` the current communication
+    /// point, checked by the layer), using the inputs set before the call.
+    fn do_step(&mut self, t: f64, h: f64, warnings: &mut Warnings) -> Result<(), String>;
+
+    /// Append everything needed to rebuild this model (parameters, inputs, outputs, internal
+    /// state) to `out`. The layer wraps it in a versioned, checksummed envelope; see
+    /// [`crate::fmi::state::ByteWriter`] for helpers.
+    fn save_state(&self, out: &mut Vec<u8>);
+    /// Rebuild from bytes written by `save_state` of the same model (the envelope was checked).
+    /// Must reject anything inconsistent with `Err`, leaving `self` unchanged or valid.
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
+}
+
+/// A model as the registry holds it: its table and its constructor.
+pub struct ModelEntry {
+    pub info: &'static ModelInfo,
+    pub create: fn() -> Box<dyn Model>,
+    guid: OnceLock<String>,
+}
+
+impl ModelEntry {
+    pub const fn new(info: &'static ModelInfo, create: fn() -> Box<dyn Model>) -> Self {
+        ModelEntry {
+            info,
+            create,
+            guid: OnceLock::new(),
+        }
+    }
+
+    /// The GUID, derived from the table (see [`crate::fmi::xml::guid`]); computed once.
+    pub fn guid(&self) -> &str {
+        self.guid.get_or_init(|| crate::fmi::xml::guid(self.info))
+    }
+}
+
+/// Every rule of the spec on a table that the XML generator and the layer rely on: unique names
+/// and value references, legal causality/variability/initial combinations, start values present
+/// exactly when required, finite numbers, ranges containing the start, declared units.
+pub fn validate_info(info: &ModelInfo) -> Result<(), Vec<String>> {
+    use Causality as C;
+    use Initial as I;
+    use Variability as V;
+    let mut problems = Vec::new();
+    let ident_ok = !info.model_identifier.is_empty()
+        && info
+            .model_identifier
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && !info
+            .model_identifier
+            .starts_with(|c: char| c.is_ascii_digit());
+    if !ident_ok {
+        problems.push(format!(
+            "modelIdentifier \"{}\" is not a C identifier",
+            info.model_identifier
+        ));
+    }
+    for (i, v) in info.variables.iter().enumerate() {
+        let at = format!("variable \"{}\" (vr {})", v.name, v.value_reference);
+        if v.name.is_empty() || v.name.chars().any(|c| c.is_control()) {
+            problems.push(format!("{at}: empty name or control character"));
+        }
+        for w in &info.variables[..i] {
+            if w.name == v.name {
+                problems.push(format!("{at}: name not unique"));
+            }
+            if w.value_reference == v.value_reference {
+                problems.push(format!("{at}: value reference also used by \"{}\"", w.name));
+            }
+        }
+        let legal = matches!(
+            (v.causality, v.variability, v.initial),
+            (C::Parameter, V::Fixed | V::Tunable, Some(I::Exact))
+                | (
+                    C::CalculatedParameter,
+                    V::Fixed | V::Tunable,
+                    Some(I::Calculated | I::Approx)
+                )
+                | (C::Input, V::Discrete | V::Continuous, None)
+                | (C::Output, V::Constant, Some(I::Exact))
+                | (C::Output, V::Discrete | V::Continuous, Some(_))
+                | (C::Local, V::Constant, Some(I::Exact))
+                | (
+                    C::Local,
+                    V::Fixed | V::Tunable,
+                    Some(I::Calculated | I::Approx)
+                )
+                | (C::Local, V::Discrete | V::Continuous, Some(_))
+                | (C::Independent, V::Continuous, None)
+        );
+        if !legal {
+            problems.push(format!(
+                "{at}: causality {:?}, variability {:?}, initial {:?} is not a legal combination",
+                v.causality, v.variability, v.initial
+            ));
+        }
+        let needs_start =
+            matches!(v.initial, Some(I::Exact | I::Approx)) || v.causality == C::Input;
+        if needs_start != v.has_start() {
+            problems.push(format!(
+                "{at}: start value {} (initial {:?}, causality {:?})",
+                if needs_start {
+                    "required"
+                } else {
+                    "not allowed"
+                },
+                v.initial,
+                v.causality
+            ));
+        }
+        if v.variability == V::Continuous && v.base_type() != BaseType::Real {
+            problems.push(format!("{at}: only Real variables may be continuous"));
+        }
+        match v.kind {
+            Kind::Real {
+                start,
+                unit,
+                min,
+                max,
+            } => {
+                for (what, x) in [("start", start), ("min", min), ("max", max)] {
+                    if x.is_some_and(|x| !x.is_finite()) {
+                        problems.push(format!("{at}: {what} is not finite"));
+                    }
+                }
+                if let (Some(lo), Some(hi)) = (min, max)
+                    && lo > hi
+                {
+                    problems.push(format!("{at}: min > max"));
+                }
+                if let Some(s) = start
+                    && (min.is_some_and(|lo| s < lo) || max.is_some_and(|hi| s > hi))
+                {
+                    problems.push(format!("{at}: start outside [min, max]"));
+                }
+                if let Some(u) = unit
+                    && !info.units.iter().any(|d| d.name == u)
+                {
+                    problems.push(format!("{at}: unit \"{u}\" not in the model's units"));
+                }
+            }
+            Kind::Integer { start, min, max } => {
+                if let (Some(lo), Some(hi)) = (min, max)
+                    && lo > hi
+                {
+                    problems.push(format!("{at}: min > max"));
+                }
+                if let Some(s) = start
+                    && (min.is_some_and(|lo| s < lo) || max.is_some_and(|hi| s > hi))
+                {
+                    problems.push(format!("{at}: start outside [min, max]"));
+                }
+            }
+            Kind::Boolean { .. } => {}
+        }
+    }
+    for (i, u) in info.units.iter().enumerate() {
+        if info.units[..i].iter().any(|w| w.name == u.name) {
+            problems.push(format!("unit \"{}\" declared twice", u.name));
+        }
+        if !u.factor.is_finite() || u.factor == 0.0 || !u.offset.is_finite() {
+            problems.push(format!("unit \"{}\": bad factor or offset", u.name));
+        }
+    }
+    let e = info.default_experiment;
+    if !(e.start_time.is_finite()
+        && e.stop_time.is_finite()
+        && e.step_size.is_finite()
+        && e.step_size > 0.0
+        && e.stop_time > e.start_time)
+    {
+        problems.push("DefaultExperiment: needs finite start < stop and step > 0".into());
+    }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(problems)
+    }
+}

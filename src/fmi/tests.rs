@@ -1,0 +1,1199 @@
+//! In-process tests of the FMI layer through its C-ABI functions, with a logger that records.
+
+use super::api::{self, Phase};
+use super::example::{self, *};
+use super::model::*;
+use super::state::ByteWriter;
+use super::types::*;
+use std::ffi::{CStr, CString, c_char, c_void};
+use std::ptr::{null, null_mut};
+use std::sync::Mutex;
+
+use fmi2Status::*;
+
+// ------------------------------------------------------------------------------------------------
+// A second model, to test panics, model errors and foreign FMU states.
+
+#[derive(Clone, Default)]
+struct Faulty {
+    x: f64,
+}
+
+const FAULTY_VARS: [Variable; 2] = [
+    Variable::real_input("x", 0, "13 panics in do_step, 7 fails it", 0.0, None),
+    Variable::real_output("y", 1, "x", None),
+];
+
+static FAULTY_INFO: ModelInfo = ModelInfo {
+    model_identifier: "Faulty",
+    model_name: "Faulty",
+    description: "Fails on demand",
+    units: &[],
+    default_experiment: DefaultExperiment {
+        start_time: 0.0,
+        stop_time: 1.0,
+        step_size: 0.1,
+    },
+    variables: &FAULTY_VARS,
+};
+
+static FAULTY: ModelEntry = ModelEntry::new(&FAULTY_INFO, || Box::new(Faulty::default()));
+
+impl Model for Faulty {
+    fn get_real(&self, _vr: u32) -> f64 {
+        self.x
+    }
+    fn set_real(&mut self, _vr: u32, value: f64) -> Result<(), String> {
+        self.x = value;
+        Ok(())
+    }
+    fn exit_initialization(&mut self, _: f64, _: &mut Warnings) -> Result<(), String> {
+        Ok(())
+    }
+    fn do_step(&mut self, _t: f64, _h: f64, _: &mut Warnings) -> Result<(), String> {
+        if self.x == 13.0 {
+            panic!("thirteen");
+        }
+        if self.x == 7.0 {
+            return Err("seven is not allowed".into());
+        }
+        Ok(())
+    }
+    fn save_state(&self, out: &mut Vec<u8>) {
+        ByteWriter(out).f64(self.x);
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = super::state::ByteReader::new(bytes);
+        self.x = r.f64()?;
+        r.finish()
+    }
+}
+
+static REGISTRY: [&ModelEntry; 2] = [&example::ENTRY, &FAULTY];
+
+// ------------------------------------------------------------------------------------------------
+// A recording logger.
+
+#[derive(Default)]
+struct Log(Mutex<Vec<(fmi2Status, String, String)>>);
+
+impl Log {
+    fn take(&self) -> Vec<(fmi2Status, String, String)> {
+        std::mem::take(&mut *self.0.lock().unwrap())
+    }
+    fn errors(&self) -> Vec<String> {
+        self.take()
+            .into_iter()
+            .filter(|(s, ..)| *s == fmi2Error || *s == fmi2Fatal)
+            .map(|(_, _, m)| m)
+            .collect()
+    }
+}
+
+/// Receives the variadic call with the fixed "%s" format: on x86_64 and aarch64 Linux a variadic
+/// call passes its first integer/pointer arguments as a non-variadic one does, so the message is
+/// the sixth argument. (Rust cannot define a C-variadic function on stable; the C driver tests
+/// a real variadic logger.)
+unsafe extern "C" fn record(
+    env: *mut c_void,
+    _name: *const c_char,
+    status: fmi2Status,
+    category: *const c_char,
+    format: *const c_char,
+    message: *const c_char,
+) {
+    unsafe {
+        assert_eq!(CStr::from_ptr(format), c"%s");
+        let log = &*(env as *const Log);
+        log.0.lock().unwrap().push((
+            status,
+            CStr::from_ptr(category).to_string_lossy().into_owned(),
+            CStr::from_ptr(message).to_string_lossy().into_owned(),
+        ));
+    }
+}
+
+fn callbacks(log: &Log) -> fmi2CallbackFunctions {
+    type Fixed = unsafe extern "C" fn(
+        *mut c_void,
+        *const c_char,
+        fmi2Status,
+        *const c_char,
+        *const c_char,
+        *const c_char,
+    );
+    // SAFETY: see `record`.
+    let logger = unsafe { std::mem::transmute::<Fixed, fmi2CallbackLogger>(record) };
+    fmi2CallbackFunctions {
+        logger: Some(logger),
+        allocateMemory: None,
+        freeMemory: None,
+        stepFinished: None,
+        componentEnvironment: log as *const Log as *mut c_void,
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// A thin wrapper over the C functions.
+
+struct Fmu {
+    c: fmi2Component,
+    log: Box<Log>,
+}
+
+// Test-only: each instance is used by one thread at a time.
+unsafe impl Send for Fmu {}
+unsafe impl Sync for Fmu {}
+
+fn instantiate_raw(
+    log: &Log,
+    name: Option<&CStr>,
+    ty: fmi2Type,
+    guid: Option<&str>,
+    logging_on: bool,
+) -> fmi2Component {
+    let guid = guid.map(|g| CString::new(g).unwrap());
+    let f = callbacks(log);
+    unsafe {
+        api::instantiate(
+            &REGISTRY,
+            name.map_or(null(), |n| n.as_ptr()),
+            ty,
+            guid.as_ref().map_or(null(), |g| g.as_ptr()),
+            null(),
+            &f,
+            fmi2False,
+            logging_on as fmi2Boolean,
+        )
+    }
+}
+
+impl Fmu {
+    fn new(entry: &ModelEntry) -> Fmu {
+        let log = Box::new(Log::default());
+        let c = instantiate_raw(
+            &log,
+            Some(c"inst"),
+            fmi2CoSimulation,
+            Some(entry.guid()),
+            false,
+        );
+        assert!(!c.is_null(), "{:?}", log.take());
+        Fmu { c, log }
+    }
+    fn example() -> Fmu {
+        Fmu::new(&example::ENTRY)
+    }
+    fn phase(&self) -> Phase {
+        unsafe { (*(self.c as *const api::Instance)).phase() }
+    }
+    fn setup(&self, stop: Option<f64>) -> fmi2Status {
+        unsafe {
+            api::setup_experiment(
+                self.c,
+                fmi2False,
+                0.0,
+                0.0,
+                stop.is_some() as i32,
+                stop.unwrap_or(0.0),
+            )
+        }
+    }
+    fn enter(&self) -> fmi2Status {
+        unsafe { api::enter_initialization_mode(self.c) }
+    }
+    fn exit(&self) -> fmi2Status {
+        unsafe { api::exit_initialization_mode(self.c) }
+    }
+    /// Instantiated → stepComplete with the start values.
+    fn init(&self) {
+        assert_eq!(self.setup(None), fmi2OK);
+        assert_eq!(self.enter(), fmi2OK);
+        assert_eq!(self.exit(), fmi2OK);
+    }
+    fn step(&self, t: f64, h: f64) -> fmi2Status {
+        unsafe { api::do_step(self.c, t, h, fmi2False) }
+    }
+    fn set_real(&self, vr: &[u32], v: &[f64]) -> fmi2Status {
+        assert_eq!(vr.len(), v.len());
+        unsafe { api::set_real(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
+    }
+    fn set_integer(&self, vr: &[u32], v: &[i32]) -> fmi2Status {
+        unsafe { api::set_integer(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
+    }
+    fn set_boolean(&self, vr: &[u32], v: &[i32]) -> fmi2Status {
+        unsafe { api::set_boolean(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
+    }
+    fn get_real(&self, vr: u32) -> (fmi2Status, f64) {
+        let mut x = f64::NAN;
+        let s = unsafe { api::get_real(self.c, &vr, 1, &mut x) };
+        (s, x)
+    }
+    fn y(&self) -> f64 {
+        let (s, y) = self.get_real(VR_Y);
+        assert_eq!(s, fmi2OK);
+        y
+    }
+    fn get_state(&self) -> fmi2FMUstate {
+        let mut s: fmi2FMUstate = null_mut();
+        assert_eq!(unsafe { api::get_fmu_state(self.c, &mut s) }, fmi2OK);
+        assert!(!s.is_null());
+        s
+    }
+    fn set_state(&self, s: fmi2FMUstate) -> fmi2Status {
+        unsafe { api::set_fmu_state(self.c, s) }
+    }
+    fn free_state(&self, mut s: fmi2FMUstate) {
+        assert_eq!(unsafe { api::free_fmu_state(self.c, &mut s) }, fmi2OK);
+        assert!(s.is_null());
+    }
+    fn serialize(&self, s: fmi2FMUstate) -> Vec<u8> {
+        let mut n = 0usize;
+        assert_eq!(
+            unsafe { api::serialized_fmu_state_size(self.c, s, &mut n) },
+            fmi2OK
+        );
+        let mut buf = vec![0u8; n];
+        assert_eq!(
+            unsafe { api::serialize_fmu_state(self.c, s, buf.as_mut_ptr() as *mut c_char, n) },
+            fmi2OK
+        );
+        buf
+    }
+    fn deserialize(&self, bytes: &[u8]) -> (fmi2Status, fmi2FMUstate) {
+        let mut s: fmi2FMUstate = null_mut();
+        let st = unsafe {
+            api::de_serialize_fmu_state(
+                self.c,
+                bytes.as_ptr() as *const c_char,
+                bytes.len(),
+                &mut s,
+            )
+        };
+        (st, s)
+    }
+    fn reset(&self) -> fmi2Status {
+        unsafe { api::reset(self.c) }
+    }
+    /// The last error message, asserting there is one naming `func`.
+    fn expect_error(&self, func: &str) -> String {
+        let errors = self.log.errors();
+        let last = errors.last().cloned().unwrap_or_default();
+        assert!(
+            last.starts_with(&format!("{func}: ")),
+            "expected an error message of {func}, got {errors:?}"
+        );
+        last
+    }
+}
+
+impl Drop for Fmu {
+    fn drop(&mut self) {
+        unsafe { api::free_instance(self.c) };
+    }
+}
+
+fn lag(y0: f64, k: f64, u: f64, t_const: f64, t: f64) -> f64 {
+    k * u + (y0 - k * u) * (-t / t_const).exp()
+}
+
+// ------------------------------------------------------------------------------------------------
+// Tables and XML.
+
+#[test]
+fn example_table_is_valid_and_guid_is_stable() {
+    validate_info(&example::INFO).unwrap();
+    validate_info(&FAULTY_INFO).unwrap();
+    let g = example::ENTRY.guid();
+    assert_eq!(g.len(), 38);
+    assert_eq!(g, super::xml::guid(&example::INFO));
+    assert_ne!(g, FAULTY.guid());
+    let xml = super::xml::model_description(&example::INFO);
+    assert!(xml.contains(&format!("guid=\"{g}\"")));
+    assert!(xml.contains("modelIdentifier=\"Example\""));
+    assert!(xml.contains("<Unknown index=\"7\"/>")); // y
+    assert!(xml.contains("<Unknown index=\"8\"/>")); // steps
+}
+
+#[test]
+fn guid_changes_with_the_table() {
+    static VARS2: [Variable; 8] = {
+        let mut v = example::VARIABLES;
+        v[1] = Variable::real_parameter("K", VR_K, "Gain", Variability::Tunable, 2.0, None);
+        v
+    };
+    static INFO2: ModelInfo = ModelInfo {
+        variables: &VARS2,
+        ..example::INFO_TABLE
+    };
+    assert_ne!(super::xml::guid(&INFO2), example::ENTRY.guid());
+}
+
+#[test]
+fn validate_info_rejects_illegal_tables() {
+    static BAD: [Variable; 4] = [
+        // input with initial
+        Variable {
+            initial: Some(Initial::Exact),
+            ..Variable::real_input("a", 0, "", 0.0, None)
+        },
+        // output with a start but calculated
+        Variable {
+            kind: Kind::Real {
+                start: Some(1.0),
+                unit: Some("parsec"),
+                min: None,
+                max: None,
+            },
+            ..Variable::real_output("b", 1, "", None)
+        },
+        // duplicate vr and name
+        Variable::real_output("b", 1, "", None),
+        // fixed parameter start outside range
+        Variable::real_parameter("c", 3, "", Variability::Fixed, -1.0, None)
+            .with_real_range(Some(0.0), None),
+    ];
+    static INFO: ModelInfo = ModelInfo {
+        model_identifier: "9bad",
+        variables: &BAD,
+        ..example::INFO_TABLE
+    };
+    let p = validate_info(&INFO).unwrap_err();
+    let all = p.join("\n");
+    for needle in [
+        "not a C identifier",
+        "\"a\" (vr 0): causality Input",
+        "start value not allowed",
+        "unit \"parsec\"",
+        "name not unique",
+        "value reference also used",
+        "start outside [min, max]",
+    ] {
+        assert!(all.contains(needle), "{needle} not in\n{all}");
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Instantiation.
+
+#[test]
+fn normal_run_matches_the_closed_form() {
+    let f = Fmu::example();
+    assert_eq!(f.setup(Some(1.0)), fmi2OK);
+    assert_eq!(f.set_real(&[VR_T, VR_Y_START], &[0.5, 0.25]), fmi2OK);
+    assert_eq!(f.enter(), fmi2OK);
+    assert_eq!(f.set_real(&[VR_K, VR_U], &[2.0, 1.5]), fmi2OK);
+    assert_eq!(f.set_integer(&[VR_N_SUB], &[4]), fmi2OK);
+    assert_eq!(f.y(), 0.25);
+    assert_eq!(f.exit(), fmi2OK);
+    let h = 0.1;
+    for n in 0..10 {
+        assert_eq!(f.step(n as f64 * h, h), fmi2OK, "{:?}", f.log.take());
+    }
+    assert!((f.y() - lag(0.25, 2.0, 1.5, 0.5, 1.0)).abs() < 1e-12);
+    let mut steps = 0;
+    assert_eq!(
+        unsafe { api::get_integer(f.c, &VR_STEPS, 1, &mut steps) },
+        fmi2OK
+    );
+    assert_eq!(steps, 10);
+    assert_eq!(unsafe { api::terminate(f.c) }, fmi2OK);
+    assert_eq!(f.phase(), Phase::Terminated);
+    assert!(f.log.errors().is_empty());
+}
+
+#[test]
+fn instantiate_rejects_bad_arguments_with_a_message() {
+    let log = Log::default();
+    let g = example::ENTRY.guid();
+    let cases: [(Option<&CStr>, fmi2Type, Option<&str>, &str); 5] = [
+        (
+            Some(c"i"),
+            fmi2CoSimulation,
+            Some("{nope}"),
+            "matches no model",
+        ),
+        (Some(c"i"), fmi2CoSimulation, None, "fmuGUID is NULL"),
+        (Some(c"i"), fmi2ModelExchange, Some(g), "Co-Simulation"),
+        (None, fmi2CoSimulation, Some(g), "instanceName is NULL"),
+        (
+            Some(c""),
+            fmi2CoSimulation,
+            Some(g),
+            "instanceName is empty",
+        ),
+    ];
+    for (name, ty, guid, needle) in cases {
+        let c = instantiate_raw(&log, name, ty, guid, false);
+        assert!(c.is_null());
+        let e = log.errors();
+        assert_eq!(e.len(), 1);
+        assert!(
+            e[0].starts_with("fmi2Instantiate: ") && e[0].contains(needle),
+            "{e:?}"
+        );
+    }
+    // NULL callbacks: NULL, and nobody to tell.
+    let c = unsafe {
+        api::instantiate(
+            &REGISTRY,
+            c"i".as_ptr(),
+            fmi2CoSimulation,
+            null(),
+            null(),
+            null(),
+            0,
+            0,
+        )
+    };
+    assert!(c.is_null());
+}
+
+#[test]
+fn a_null_logger_is_fine() {
+    let f = fmi2CallbackFunctions {
+        logger: None,
+        allocateMemory: None,
+        freeMemory: None,
+        stepFinished: None,
+        componentEnvironment: null_mut(),
+    };
+    let guid = CString::new(example::ENTRY.guid()).unwrap();
+    let bad = unsafe {
+        api::instantiate(
+            &REGISTRY,
+            c"i".as_ptr(),
+            fmi2CoSimulation,
+            c"x".as_ptr(),
+            null(),
+            &f,
+            0,
+            1,
+        )
+    };
+    assert!(bad.is_null());
+    let c = unsafe {
+        api::instantiate(
+            &REGISTRY,
+            c"i".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &f,
+            0,
+            1,
+        )
+    };
+    assert!(!c.is_null());
+    unsafe {
+        assert_eq!(api::do_step(c, 0.0, 1.0, 0), fmi2Error);
+        assert_eq!(api::reset(c), fmi2OK);
+        assert_eq!(api::setup_experiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2OK);
+        api::free_instance(c);
+    }
+}
+
+#[test]
+fn null_handles_are_harmless() {
+    unsafe {
+        api::free_instance(null_mut());
+        assert_eq!(api::do_step(null_mut(), 0.0, 1.0, 0), fmi2Error);
+        assert_eq!(api::reset(null_mut()), fmi2Error);
+        assert_eq!(api::set_fmu_state(null_mut(), null_mut()), fmi2Error);
+        let mut x = 0.0;
+        assert_eq!(api::get_real(null_mut(), &0, 1, &mut x), fmi2Error);
+    }
+    let f = Fmu::example();
+    unsafe {
+        assert_eq!(api::free_fmu_state(f.c, null_mut()), fmi2OK);
+        let mut s: fmi2FMUstate = null_mut();
+        assert_eq!(api::free_fmu_state(f.c, &mut s), fmi2OK);
+    }
+    assert_eq!(f.phase(), Phase::Instantiated);
+}
+
+// ------------------------------------------------------------------------------------------------
+// The state machine: every function in every state.
+
+type Call = fn(&Fmu) -> fmi2Status;
+
+/// Each function with arguments valid in the states that allow it, and its mask.
+fn all_calls() -> Vec<(&'static str, u32, Call)> {
+    use api::mask;
+    const ALL_BUT_FATAL: u32 = 0b011_1111;
+    vec![
+        ("fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |f| unsafe {
+            api::set_debug_logging(f.c, 0, 0, null())
+        }),
+        ("fmi2SetupExperiment", mask::SETUP_EXPERIMENT, |f| {
+            f.setup(None)
+        }),
+        (
+            "fmi2EnterInitializationMode",
+            mask::ENTER_INITIALIZATION_MODE,
+            |f| f.enter(),
+        ),
+        (
+            "fmi2ExitInitializationMode",
+            mask::EXIT_INITIALIZATION_MODE,
+            |f| f.exit(),
+        ),
+        ("fmi2Terminate", mask::TERMINATE, |f| unsafe {
+            api::terminate(f.c)
+        }),
+        ("fmi2Reset", mask::RESET, |f| f.reset()),
+        ("fmi2GetReal", mask::GET, |f| f.get_real(VR_K).0),
+        ("fmi2GetInteger", mask::GET, |f| unsafe {
+            let mut x = 0;
+            api::get_integer(f.c, &VR_N_SUB, 1, &mut x)
+        }),
+        ("fmi2GetBoolean", mask::GET, |f| unsafe {
+            let mut x = 0;
+            api::get_boolean(f.c, &VR_CLAMP, 1, &mut x)
+        }),
+        ("fmi2GetString", mask::GET, |f| unsafe {
+            api::get_string(f.c, null(), 0, null_mut())
+        }),
+        ("fmi2SetReal", mask::SET, |f| f.set_real(&[VR_U], &[0.5])),
+        ("fmi2SetInteger", mask::SET, |f| unsafe {
+            api::set_integer(f.c, null(), 0, null())
+        }),
+        ("fmi2SetBoolean", mask::SET, |f| {
+            f.set_boolean(&[VR_CLAMP], &[0])
+        }),
+        ("fmi2SetString", mask::SET, |f| unsafe {
+            api::set_string(f.c, null(), 0, null())
+        }),
+        ("fmi2GetFMUstate", mask::GET_FMU_STATE, |f| unsafe {
+            let mut s: fmi2FMUstate = null_mut();
+            let st = api::get_fmu_state(f.c, &mut s);
+            if !s.is_null() {
+                drop(Box::from_raw(s as *mut super::state::Snapshot));
+            }
+            st
+        }),
+        ("fmi2SerializedFMUstateSize", mask::SERIALIZE, |f| unsafe {
+            let mut n = 0;
+            api::serialized_fmu_state_size(f.c, null_mut(), &mut n) // NULL: Error anyway
+        }),
+        ("fmi2GetDirectionalDerivative", 0, |f| unsafe {
+            api::get_directional_derivative(f.c, null(), 0, null(), 0, null(), null_mut())
+        }),
+        ("fmi2SetRealInputDerivatives", 0, |f| unsafe {
+            api::set_real_input_derivatives(f.c, null(), 0, null(), null())
+        }),
+        ("fmi2GetRealOutputDerivatives", 0, |f| unsafe {
+            api::get_real_output_derivatives(f.c, null(), 0, null(), null_mut())
+        }),
+        ("fmi2DoStep", mask::DO_STEP, |f| f.step(0.0, 0.01)),
+        ("fmi2CancelStep", mask::CANCEL_STEP, |f| unsafe {
+            api::cancel_step(f.c)
+        }),
+        ("fmi2GetStatus", mask::GET_STATUS, |f| unsafe {
+            let mut s = fmi2OK;
+            match api::get_status(f.c, fmi2DoStepStatus, &mut s) {
+                fmi2Discard => fmi2OK,
+                other => other,
+            }
+        }),
+        ("fmi2GetRealStatus", mask::GET_STATUS, |f| unsafe {
+            let mut x = 0.0;
+            api::get_real_status(f.c, fmi2LastSuccessfulTime, &mut x)
+        }),
+        ("fmi2GetIntegerStatus", mask::GET_STATUS, |f| unsafe {
+            let mut x = 0;
+            match api::get_integer_status(f.c, fmi2DoStepStatus, &mut x) {
+                fmi2Discard => fmi2OK,
+                other => other,
+            }
+        }),
+        ("fmi2GetBooleanStatus", mask::GET_STATUS, |f| unsafe {
+            let mut x = 7;
+            let s = api::get_boolean_status(f.c, fmi2Terminated, &mut x);
+            assert!(s != fmi2OK || x == fmi2False);
+            s
+        }),
+        ("fmi2GetStringStatus", mask::GET_STATUS, |f| unsafe {
+            let mut x = null();
+            match api::get_string_status(f.c, fmi2PendingStatus, &mut x) {
+                fmi2Discard => fmi2OK,
+                other => other,
+            }
+        }),
+        (
+            "fmi2FreeFMUstate",
+            ALL_BUT_FATAL & api::mask::FREE_FMU_STATE,
+            |f| unsafe { api::free_fmu_state(f.c, null_mut()) },
+        ),
+    ]
+}
+
+/// A fresh instance driven into `phase`.
+fn in_phase(phase: Phase) -> Fmu {
+    let f = Fmu::example();
+    match phase {
+        Phase::Instantiated => {}
+        Phase::InitializationMode => {
+            assert_eq!(f.enter(), fmi2OK);
+        }
+        Phase::StepComplete => f.init(),
+        Phase::Terminated => {
+            f.init();
+            assert_eq!(unsafe { api::terminate(f.c) }, fmi2OK);
+        }
+        Phase::Error => {
+            assert_eq!(f.step(0.0, 1.0), fmi2Error);
+        }
+        _ => unreachable!(),
+    }
+    assert_eq!(f.phase(), phase);
+    f.log.take();
+    f
+}
+
+#[test]
+fn every_function_in_every_state() {
+    let phases = [
+        Phase::Instantiated,
+        Phase::InitializationMode,
+        Phase::StepComplete,
+        Phase::Terminated,
+        Phase::Error,
+    ];
+    let mut cases = 0;
+    for (name, mask, call) in all_calls() {
+        for phase in phases {
+            let f = in_phase(phase);
+            let allowed = mask & phase as u32 != 0;
+            let status = call(&f);
+            cases += 1;
+            let needs_valid_state = name == "fmi2SerializedFMUstateSize";
+            if allowed && !needs_valid_state {
+                assert!(
+                    status == fmi2OK || status == fmi2Warning,
+                    "{name} in {phase:?}: {status:?} {:?}",
+                    f.log.take()
+                );
+            } else {
+                assert_eq!(status, fmi2Error, "{name} in {phase:?}");
+                let msg = f.expect_error(name);
+                if !allowed {
+                    assert!(
+                        msg.contains("illegal call sequence") || msg.contains("not supported"),
+                        "{msg}"
+                    );
+                }
+                assert_eq!(f.phase(), Phase::Error, "{name} in {phase:?}");
+                // After fmi2Error, only Reset (or SetFMUstate, FreeInstance) get out.
+                assert_eq!(f.step(0.0, 0.01), fmi2Error);
+                assert_eq!(f.reset(), fmi2OK);
+                assert_eq!(f.phase(), Phase::Instantiated);
+            }
+        }
+    }
+    assert!(cases >= 27 * 5);
+}
+
+#[test]
+fn after_an_error_a_saved_state_restores_the_run() {
+    let f = Fmu::example();
+    f.init();
+    assert_eq!(f.set_real(&[VR_U], &[1.0]), fmi2OK);
+    assert_eq!(f.step(0.0, 0.5), fmi2OK);
+    let s = f.get_state();
+    let y = f.y();
+    assert_eq!(f.step(0.7, 0.5), fmi2Error); // wrong communication point
+    f.expect_error("fmi2DoStep");
+    assert_eq!(f.get_real(VR_Y).0, fmi2Error);
+    assert_eq!(f.set_state(s), fmi2OK);
+    assert_eq!(f.phase(), Phase::StepComplete);
+    assert_eq!(f.y(), y);
+    assert_eq!(f.step(0.5, 0.5), fmi2OK);
+    f.free_state(s);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Variables.
+
+#[test]
+fn bad_value_references_and_arrays() {
+    let f = in_phase(Phase::StepComplete);
+    type Case<'a> = (Box<dyn Fn() -> fmi2Status + 'a>, &'static str, &'static str);
+    let cases: Vec<Case> = vec![
+        (
+            Box::new(|| unsafe {
+                api::get_real(f.c, [VR_K, 99].as_ptr(), 2, [0.0; 2].as_mut_ptr())
+            }),
+            "fmi2GetReal",
+            "vr[1] = 99 is not a value reference",
+        ),
+        (
+            Box::new(|| unsafe { api::get_real(f.c, &VR_N_SUB, 1, [0.0].as_mut_ptr()) }),
+            "fmi2GetReal",
+            "is a Integer variable, not Real",
+        ),
+        (
+            Box::new(|| unsafe { api::get_real(f.c, null(), 1, [0.0].as_mut_ptr()) }),
+            "fmi2GetReal",
+            "vr is NULL",
+        ),
+        (
+            Box::new(|| unsafe { api::get_real(f.c, &VR_K, 1, null_mut()) }),
+            "fmi2GetReal",
+            "value is NULL",
+        ),
+        (
+            Box::new(|| unsafe { api::set_real(f.c, &u32::MAX, 1, [1.0].as_ptr()) }),
+            "fmi2SetReal",
+            "4294967295 is not a value reference",
+        ),
+        (
+            Box::new(|| unsafe {
+                let mut s = null();
+                api::get_string(f.c, &VR_K, 1, &mut s)
+            }),
+            "fmi2GetString",
+            "not String",
+        ),
+    ];
+    for (call, func, needle) in cases {
+        assert_eq!(call(), fmi2Error, "{func} {needle}");
+        let m = f.expect_error(func);
+        assert!(m.contains(needle), "{m}");
+        assert_eq!(f.reset(), fmi2OK);
+        f.init();
+    }
+    // nvr = 0 with NULL arrays is a no-op.
+    unsafe {
+        assert_eq!(api::get_real(f.c, null(), 0, null_mut()), fmi2OK);
+        assert_eq!(api::set_real(f.c, null(), 0, null()), fmi2OK);
+        assert_eq!(api::get_boolean(f.c, null(), 0, null_mut()), fmi2OK);
+    }
+}
+
+#[test]
+fn settability_follows_causality_variability_and_state() {
+    // (phase, vr, allowed)
+    let cases = [
+        (Phase::Instantiated, VR_T, true),
+        (Phase::Instantiated, VR_U, true),
+        (Phase::Instantiated, VR_Y, false),
+        (Phase::InitializationMode, VR_T, true),
+        (Phase::InitializationMode, VR_Y, false),
+        (Phase::StepComplete, VR_T, false), // fixed parameter
+        (Phase::StepComplete, VR_Y_START, false),
+        (Phase::StepComplete, VR_K, true), // tunable parameter
+        (Phase::StepComplete, VR_U, true),
+        (Phase::StepComplete, VR_Y, false),
+    ];
+    for (phase, vr, allowed) in cases {
+        let f = in_phase(phase);
+        let s = f.set_real(&[vr], &[0.5]);
+        if allowed {
+            assert_eq!(s, fmi2OK, "{phase:?} {vr}");
+            if phase != Phase::Instantiated {
+                assert_eq!(f.get_real(vr).1, 0.5); // no fmi2GetXXX before initialization
+            }
+        } else {
+            assert_eq!(s, fmi2Error, "{phase:?} {vr}");
+            assert!(
+                f.expect_error("fmi2SetReal")
+                    .contains("cannot be set in state")
+            );
+        }
+    }
+    let f = in_phase(Phase::StepComplete);
+    assert_eq!(f.set_integer(&[VR_N_SUB], &[3]), fmi2Error);
+    assert!(f.expect_error("fmi2SetInteger").contains("cannot be set"));
+    let f = in_phase(Phase::StepComplete);
+    assert_eq!(f.set_integer(&[VR_STEPS], &[3]), fmi2Error);
+    let f = in_phase(Phase::StepComplete);
+    assert_eq!(f.set_boolean(&[VR_CLAMP], &[1]), fmi2OK);
+}
+
+#[test]
+fn values_are_checked_and_a_rejected_set_changes_nothing() {
+    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+    for x in bad {
+        let f = in_phase(Phase::StepComplete);
+        assert_eq!(f.set_real(&[VR_K, VR_U], &[3.0, x]), fmi2Error);
+        assert!(f.expect_error("fmi2SetReal").contains("not finite"));
+        assert_eq!(f.set_state(null_mut()), fmi2Error); // still in error
+        assert_eq!(f.reset(), fmi2OK);
+        f.init();
+        assert_eq!(f.get_real(VR_K).1, 1.0);
+    }
+    let f = in_phase(Phase::Instantiated);
+    assert_eq!(f.set_real(&[VR_T], &[0.0]), fmi2Error);
+    assert!(
+        f.expect_error("fmi2SetReal")
+            .contains("outside [0.000001, inf]")
+    );
+    let f = in_phase(Phase::Instantiated);
+    assert_eq!(f.set_integer(&[VR_N_SUB], &[0]), fmi2Error);
+    assert!(
+        f.expect_error("fmi2SetInteger")
+            .contains("outside [1, 1000]")
+    );
+    let f = in_phase(Phase::Instantiated);
+    assert_eq!(f.set_boolean(&[VR_CLAMP], &[2]), fmi2Error);
+    assert!(
+        f.expect_error("fmi2SetBoolean")
+            .contains("neither fmi2True")
+    );
+    // A model-level check at exit: clamp with |y_start| > 1.
+    let f = in_phase(Phase::Instantiated);
+    assert_eq!(f.set_real(&[VR_Y_START], &[2.0]), fmi2OK);
+    assert_eq!(f.set_boolean(&[VR_CLAMP], &[1]), fmi2OK);
+    assert_eq!(f.enter(), fmi2OK);
+    assert_eq!(f.exit(), fmi2Error);
+    assert!(
+        f.expect_error("fmi2ExitInitializationMode")
+            .contains("y_start = 2")
+    );
+}
+
+#[test]
+fn model_warnings_give_fmi2_warning() {
+    let f = Fmu::example();
+    unsafe { api::set_debug_logging(f.c, 1, 0, null()) };
+    assert_eq!(f.set_real(&[VR_K], &[0.0]), fmi2OK);
+    assert_eq!(f.enter(), fmi2OK);
+    assert_eq!(f.exit(), fmi2Warning);
+    assert_eq!(f.phase(), Phase::StepComplete);
+    let log = f.log.take();
+    assert!(log.iter().any(|(s, c, m)| *s == fmi2Warning
+        && c == "logStatusWarning"
+        && m.starts_with("fmi2ExitInitializationMode: K = 0")));
+}
+
+// ------------------------------------------------------------------------------------------------
+// Steps.
+
+#[test]
+fn step_arguments_are_checked() {
+    let cases: [(f64, f64, &str); 6] = [
+        (0.0, 0.0, "must be finite and > 0"),
+        (0.0, -0.1, "must be finite and > 0"),
+        (0.0, f64::NAN, "must be finite and > 0"),
+        (f64::NAN, 0.1, "not finite"),
+        (0.5, 0.1, "is not the current time"),
+        (0.0, 1.5, "past the stop time"),
+    ];
+    for (t, h, needle) in cases {
+        let f = Fmu::example();
+        assert_eq!(f.setup(Some(1.0)), fmi2OK);
+        assert_eq!(f.enter(), fmi2OK);
+        assert_eq!(f.exit(), fmi2OK);
+        assert_eq!(f.step(t, h), fmi2Error, "{t} {h}");
+        let m = f.expect_error("fmi2DoStep");
+        assert!(m.contains(needle), "{m}");
+        let mut last = -1.0;
+        assert_eq!(f.reset(), fmi2OK);
+        f.init();
+        unsafe { api::get_real_status(f.c, fmi2LastSuccessfulTime, &mut last) };
+        assert_eq!(last, 0.0);
+    }
+    // Accumulated rounding in t is tolerated; reaching the stop time exactly is fine; an
+    // enormous step without stop time is the model's business.
+    let f = Fmu::example();
+    assert_eq!(f.setup(Some(1.0)), fmi2OK);
+    assert_eq!(f.enter(), fmi2OK);
+    assert_eq!(f.exit(), fmi2OK);
+    let mut t = 0.0;
+    for _ in 0..10 {
+        assert_eq!(f.step(t, 0.1), fmi2OK);
+        t += 0.1;
+    }
+    assert_ne!(t, 1.0);
+    let mut last = 0.0;
+    assert_eq!(
+        unsafe { api::get_real_status(f.c, fmi2LastSuccessfulTime, &mut last) },
+        fmi2OK
+    );
+    assert!((last - 1.0).abs() < 1e-12);
+    let f = Fmu::example();
+    f.init();
+    assert_eq!(f.set_real(&[VR_U], &[1.0]), fmi2OK);
+    assert_eq!(f.step(0.0, 1e6), fmi2OK);
+    assert_eq!(f.y(), 1.0);
+}
+
+#[test]
+fn model_errors_and_panics_become_fmi2_error() {
+    let f = Fmu::new(&FAULTY);
+    f.init();
+    assert_eq!(f.set_real(&[0], &[7.0]), fmi2OK);
+    assert_eq!(f.step(0.0, 0.1), fmi2Error);
+    assert!(
+        f.expect_error("fmi2DoStep")
+            .contains("seven is not allowed")
+    );
+    assert_eq!(f.reset(), fmi2OK);
+    f.init();
+    assert_eq!(f.set_real(&[0], &[13.0]), fmi2OK);
+    assert_eq!(f.step(0.0, 0.1), fmi2Error);
+    let m = f.expect_error("fmi2DoStep");
+    assert!(m.contains("panic caught") && m.contains("thirteen"), "{m}");
+    assert_eq!(f.phase(), Phase::Error);
+    assert_eq!(f.reset(), fmi2OK);
+    f.init();
+    assert_eq!(f.step(0.0, 0.1), fmi2OK);
+}
+
+// ------------------------------------------------------------------------------------------------
+// FMU states.
+
+fn run(f: &Fmu, t0: f64, n: usize) -> Vec<u64> {
+    let mut out = Vec::new();
+    for i in 0..n {
+        let t = t0 + i as f64 * 0.01;
+        assert_eq!(f.set_real(&[VR_U], &[(3.0 * t).sin()]), fmi2OK);
+        assert_eq!(f.step(t, 0.01), fmi2OK);
+        out.push(f.y().to_bits());
+    }
+    out
+}
+
+#[test]
+fn get_set_state_round_trip_is_bit_exact() {
+    let f = Fmu::example();
+    f.init();
+    run(&f, 0.0, 10);
+    let s = f.get_state();
+    let a = run(&f, 0.1, 20);
+    assert_eq!(f.set_state(s), fmi2OK);
+    let b = run(&f, 0.1, 20);
+    assert_eq!(a, b);
+    // Reusing *FMUstate overwrites it in place.
+    let mut s2 = s;
+    assert_eq!(unsafe { api::get_fmu_state(f.c, &mut s2) }, fmi2OK);
+    assert_eq!(s2, s);
+    assert_eq!(f.set_state(s), fmi2OK);
+    assert_eq!(run(&f, 0.3, 1).len(), 1);
+    f.free_state(s);
+}
+
+#[test]
+fn serialized_state_restores_in_a_fresh_instance() {
+    let f = Fmu::example();
+    assert_eq!(f.set_real(&[VR_T], &[0.3]), fmi2OK);
+    f.init();
+    run(&f, 0.0, 10);
+    let s = f.get_state();
+    let bytes = f.serialize(s);
+    let a = run(&f, 0.1, 20);
+    let g = Fmu::example();
+    let (st, s2) = g.deserialize(&bytes);
+    assert_eq!(st, fmi2OK, "{:?}", g.log.take());
+    assert_eq!(g.set_state(s2), fmi2OK);
+    assert_eq!(g.phase(), Phase::StepComplete);
+    assert_eq!(run(&g, 0.1, 20), a);
+    // The serialization of a deserialized state is the same bytes.
+    assert_eq!(g.serialize(s2), bytes);
+    f.free_state(s);
+    g.free_state(s2);
+}
+
+#[test]
+fn garbage_truncated_corrupted_and_foreign_states_are_rejected() {
+    let f = Fmu::example();
+    f.init();
+    run(&f, 0.0, 3);
+    let s = f.get_state();
+    let good = f.serialize(s);
+    f.free_state(s);
+    let other = Fmu::new(&FAULTY);
+    other.init();
+    let os = other.get_state();
+    let foreign = other.serialize(os);
+
+    let mut cases: Vec<(Vec<u8>, &str)> = vec![
+        (vec![], "too short"),
+        (vec![0xAB; 200], "bad magic"),
+        (good[..good.len() - 1].to_vec(), "truncated"),
+        (good[..40].to_vec(), "truncated"),
+        (foreign.clone(), "another model"),
+    ];
+    let mut version = good.clone();
+    version[8] = 9;
+    cases.push((version, "format version 9"));
+    for i in [36, 50, good.len() - 2] {
+        let mut c = good.clone();
+        c[i] ^= 0x10;
+        cases.push((c, "checksum"));
+    }
+    for (bytes, needle) in cases {
+        let g = Fmu::example();
+        let (st, s) = g.deserialize(&bytes);
+        assert_eq!(st, fmi2Error, "{needle}");
+        assert!(s.is_null());
+        let m = g.expect_error("fmi2DeSerializeFMUstate");
+        assert!(m.contains(needle), "{needle}: {m}");
+    }
+    // Size mismatch when serializing; a state of another model given to SetFMUstate.
+    let g = Fmu::example();
+    let s = g.get_state();
+    let mut buf = vec![0u8; 4];
+    assert_eq!(
+        unsafe { api::serialize_fmu_state(g.c, s, buf.as_mut_ptr() as *mut c_char, 4) },
+        fmi2Error
+    );
+    assert!(g.expect_error("fmi2SerializeFMUstate").contains("size = 4"));
+    assert_eq!(g.reset(), fmi2OK);
+    assert_eq!(g.set_state(os), fmi2Error);
+    assert!(g.expect_error("fmi2SetFMUstate").contains("another model"));
+    g.free_state(s);
+    other.free_state(os);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Reset, logging, threads.
+
+#[test]
+fn reset_returns_to_start_values() {
+    let f = Fmu::example();
+    assert_eq!(f.set_real(&[VR_T, VR_Y_START], &[2.0, 0.5]), fmi2OK);
+    assert_eq!(f.setup(Some(3.0)), fmi2OK);
+    f.init();
+    run(&f, 0.0, 5);
+    assert_eq!(f.reset(), fmi2OK);
+    assert_eq!(f.phase(), Phase::Instantiated);
+    assert_eq!(f.enter(), fmi2OK);
+    assert_eq!(f.get_real(VR_T).1, 1.0);
+    assert_eq!(f.get_real(VR_Y_START).1, 0.0);
+    assert_eq!(f.exit(), fmi2OK);
+    // The stop time was reset too: a long step is fine.
+    assert_eq!(f.step(0.0, 10.0), fmi2OK);
+}
+
+#[test]
+fn debug_logging_categories_are_honoured() {
+    let f = Fmu::example(); // loggingOn = false: errors only
+    assert_eq!(f.setup(None), fmi2OK);
+    assert!(f.log.take().is_empty());
+    let on = |cats: &[&CStr], v| {
+        let ptrs: Vec<_> = cats.iter().map(|c| c.as_ptr()).collect();
+        unsafe { api::set_debug_logging(f.c, v, ptrs.len(), ptrs.as_ptr()) }
+    };
+    assert_eq!(on(&[c"logCalls"], 1), fmi2OK);
+    assert_eq!(f.enter(), fmi2OK);
+    let l = f.log.take();
+    assert!(l.iter().any(|(s, c, m)| *s == fmi2OK
+        && c == "logCalls"
+        && m == "fmi2EnterInitializationMode: fmi2OK"));
+    // Errors can be silenced explicitly.
+    assert_eq!(on(&[c"logStatusError", c"logCalls"], 0), fmi2OK);
+    assert_eq!(f.step(0.0, 1.0), fmi2Error);
+    assert!(f.log.take().is_empty());
+    assert_eq!(f.reset(), fmi2OK);
+    // All on with nCategories = 0; unknown category is an error that names it.
+    unsafe { api::set_debug_logging(f.c, 1, 0, null()) };
+    assert_eq!(on(&[c"logCalls", c"logEverything"], 1), fmi2Error);
+    let m = f.expect_error("fmi2SetDebugLogging");
+    assert!(m.contains("\"logEverything\" is not a log category"));
+    assert_eq!(f.reset(), fmi2OK);
+    let p = [null()];
+    assert_eq!(
+        unsafe { api::set_debug_logging(f.c, 1, 1, p.as_ptr()) },
+        fmi2Error
+    );
+    assert_eq!(f.reset(), fmi2OK);
+    assert_eq!(
+        unsafe { api::set_debug_logging(f.c, 1, 2, null()) },
+        fmi2Error
+    );
+    // A message with printf directives is passed as data.
+    let g = Fmu::example();
+    let mut x = 0.0;
+    assert_eq!(unsafe { api::get_real(g.c, &VR_K, 1, &mut x) }, fmi2Error);
+    assert!(!g.expect_error("fmi2GetReal").is_empty());
+}
+
+#[test]
+fn status_queries() {
+    let f = in_phase(Phase::StepComplete);
+    assert_eq!(f.step(0.0, 0.25), fmi2OK);
+    let mut t = 0.0;
+    assert_eq!(
+        unsafe { api::get_real_status(f.c, fmi2LastSuccessfulTime, &mut t) },
+        fmi2OK
+    );
+    assert_eq!(t, 0.25);
+    let mut b = 1;
+    assert_eq!(
+        unsafe { api::get_boolean_status(f.c, fmi2Terminated, &mut b) },
+        fmi2OK
+    );
+    assert_eq!(b, fmi2False);
+    let mut s = fmi2OK;
+    assert_eq!(
+        unsafe { api::get_status(f.c, fmi2DoStepStatus, &mut s) },
+        fmi2Discard
+    );
+    assert_eq!(f.phase(), Phase::StepComplete);
+    assert_eq!(unsafe { api::get_real_status(f.c, 42, &mut t) }, fmi2Error);
+    assert!(
+        f.expect_error("fmi2GetRealStatus")
+            .contains("42 is not an fmi2StatusKind")
+    );
+    let f = in_phase(Phase::StepComplete);
+    assert_eq!(
+        unsafe { api::get_real_status(f.c, fmi2LastSuccessfulTime, null_mut()) },
+        fmi2Error
+    );
+    assert!(
+        f.expect_error("fmi2GetRealStatus")
+            .contains("value is NULL")
+    );
+}
+
+#[test]
+fn many_instances_in_threads_match_one_alone() {
+    let alone = {
+        let f = Fmu::example();
+        f.init();
+        run(&f, 0.0, 200)
+    };
+    let fmus: Vec<Fmu> = (0..16).map(|_| Fmu::example()).collect();
+    let results = std::thread::scope(|s| {
+        let handles: Vec<_> = fmus
+            .chunks(2)
+            .map(|pair| {
+                s.spawn(move || {
+                    for f in pair {
+                        f.init();
+                    }
+                    // Interleave the two instances of this thread.
+                    let mut r = vec![Vec::new(); pair.len()];
+                    for i in 0..200 {
+                        for (k, f) in pair.iter().enumerate() {
+                            r[k].extend(run_one(f, i));
+                        }
+                    }
+                    r
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect::<Vec<_>>()
+    });
+    assert_eq!(results.len(), 16);
+    for r in results {
+        assert_eq!(r, alone);
+    }
+}
+
+fn run_one(f: &Fmu, i: usize) -> Vec<u64> {
+    let t = i as f64 * 0.01;
+    assert_eq!(f.set_real(&[VR_U], &[(3.0 * t).sin()]), fmi2OK);
+    assert_eq!(f.step(t, 0.01), fmi2OK);
+    vec![f.y().to_bits()]
+}
+
+#[test]
+fn crc32_matches_the_standard_check_value() {
+    assert_eq!(super::state::crc32(b"123456789"), 0xCBF4_3926);
+}

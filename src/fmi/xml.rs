@@ -1,0 +1,243 @@
+//! modelDescription.xml from a [`ModelInfo`], and the GUID derived from it: one source of truth.
+//!
+//! The GUID is a 128-bit FNV-1a hash of the XML generated with an empty GUID, formatted as a
+//! UUID. Any change to the table (a variable, a start value, a unit, a description) changes the
+//! GUID, so an FMU whose modelDescription.xml and binary disagree fails at fmi2Instantiate.
+
+use super::model::{Causality, Initial, Kind, ModelInfo, Variability, Variable};
+use super::{LOG_CATEGORIES, LogCategory};
+use std::fmt::Write;
+
+/// FNV-1a, 128 bits.
+pub fn fnv1a_128(bytes: &[u8]) -> u128 {
+    const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
+    const PRIME: u128 = 0x0000000001000000000000000000013B;
+    bytes
+        .iter()
+        .fold(OFFSET, |h, &b| (h ^ b as u128).wrapping_mul(PRIME))
+}
+
+/// The GUID of a model: `{xxxxxxxx-xxxx-xxxx-xxxx-xxxxxxxxxxxx}` from the hash of its XML.
+pub fn guid(info: &ModelInfo) -> String {
+    let h = fnv1a_128(model_description_with_guid(info, "").as_bytes());
+    let x = format!("{h:032x}");
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        &x[0..8],
+        &x[8..12],
+        &x[12..16],
+        &x[16..20],
+        &x[20..32]
+    )
+}
+
+/// The complete modelDescription.xml of a model.
+pub fn model_description(info: &ModelInfo) -> String {
+    model_description_with_guid(info, &guid(info))
+}
+
+fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A finite f64 as xs:double, shortest form that reads back to the same bits.
+fn real(x: f64) -> String {
+    format!("{x:?}")
+}
+
+fn causality(c: Causality) -> &'static str {
+    match c {
+        Causality::Parameter => "parameter",
+        Causality::CalculatedParameter => "calculatedParameter",
+        Causality::Input => "input",
+        Causality::Output => "output",
+        Causality::Local => "local",
+        Causality::Independent => "independent",
+    }
+}
+
+fn variability(v: Variability) -> &'static str {
+    match v {
+        Variability::Constant => "constant",
+        Variability::Fixed => "fixed",
+        Variability::Tunable => "tunable",
+        Variability::Discrete => "discrete",
+        Variability::Continuous => "continuous",
+    }
+}
+
+fn initial(i: Initial) -> &'static str {
+    match i {
+        Initial::Exact => "exact",
+        Initial::Approx => "approx",
+        Initial::Calculated => "calculated",
+    }
+}
+
+fn scalar_variable(out: &mut String, v: &Variable) {
+    let _ = write!(
+        out,
+        "    <ScalarVariable name=\"{}\" valueReference=\"{}\"",
+        esc(v.name),
+        v.value_reference
+    );
+    if !v.description.is_empty() {
+        let _ = write!(out, " description=\"{}\"", esc(v.description));
+    }
+    let _ = write!(
+        out,
+        " causality=\"{}\" variability=\"{}\"",
+        causality(v.causality),
+        variability(v.variability)
+    );
+    if let Some(i) = v.initial {
+        let _ = write!(out, " initial=\"{}\"", initial(i));
+    }
+    out.push_str(">\n      ");
+    match v.kind {
+        Kind::Real {
+            start,
+            unit,
+            min,
+            max,
+        } => {
+            out.push_str("<Real");
+            if let Some(s) = start {
+                let _ = write!(out, " start=\"{}\"", real(s));
+            }
+            if let Some(u) = unit {
+                let _ = write!(out, " unit=\"{}\"", esc(u));
+            }
+            if let Some(m) = min {
+                let _ = write!(out, " min=\"{}\"", real(m));
+            }
+            if let Some(m) = max {
+                let _ = write!(out, " max=\"{}\"", real(m));
+            }
+        }
+        Kind::Integer { start, min, max } => {
+            out.push_str("<Integer");
+            if let Some(s) = start {
+                let _ = write!(out, " start=\"{s}\"");
+            }
+            if let Some(m) = min {
+                let _ = write!(out, " min=\"{m}\"");
+            }
+            if let Some(m) = max {
+                let _ = write!(out, " max=\"{m}\"");
+            }
+        }
+        Kind::Boolean { start } => {
+            out.push_str("<Boolean");
+            if let Some(s) = start {
+                let _ = write!(out, " start=\"{s}\"");
+            }
+        }
+    }
+    out.push_str("/>\n    </ScalarVariable>\n");
+}
+
+fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
+    let mut o = String::new();
+    o.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let _ = writeln!(
+        o,
+        "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"{}\" guid=\"{}\" description=\"{}\" \
+         generationTool=\"ekf_allocator FMI layer\" variableNamingConvention=\"structured\" \
+         numberOfEventIndicators=\"0\">",
+        esc(info.model_name),
+        esc(guid),
+        esc(info.description)
+    );
+    let _ = writeln!(
+        o,
+        "  <CoSimulation modelIdentifier=\"{}\" needsExecutionTool=\"false\" \
+         canHandleVariableCommunicationStepSize=\"true\" canInterpolateInputs=\"false\" \
+         maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\" \
+         canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"true\" \
+         canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" \
+         providesDirectionalDerivative=\"false\"/>",
+        esc(info.model_identifier)
+    );
+    if !info.units.is_empty() {
+        o.push_str("  <UnitDefinitions>\n");
+        const BASE: [&str; 8] = ["kg", "m", "s", "A", "K", "mol", "cd", "rad"];
+        for u in info.units {
+            let _ = write!(o, "    <Unit name=\"{}\">\n      <BaseUnit", esc(u.name));
+            for (name, e) in BASE.iter().zip(u.exponents) {
+                if e != 0 {
+                    let _ = write!(o, " {name}=\"{e}\"");
+                }
+            }
+            if u.factor != 1.0 {
+                let _ = write!(o, " factor=\"{}\"", real(u.factor));
+            }
+            if u.offset != 0.0 {
+                let _ = write!(o, " offset=\"{}\"", real(u.offset));
+            }
+            o.push_str("/>\n    </Unit>\n");
+        }
+        o.push_str("  </UnitDefinitions>\n");
+    }
+    o.push_str("  <LogCategories>\n");
+    for LogCategory { name, description } in LOG_CATEGORIES {
+        let _ = writeln!(
+            o,
+            "    <Category name=\"{}\" description=\"{}\"/>",
+            esc(name),
+            esc(description)
+        );
+    }
+    o.push_str("  </LogCategories>\n");
+    let e = info.default_experiment;
+    let _ = writeln!(
+        o,
+        "  <DefaultExperiment startTime=\"{}\" stopTime=\"{}\" stepSize=\"{}\"/>",
+        real(e.start_time),
+        real(e.stop_time),
+        real(e.step_size)
+    );
+    o.push_str("  <ModelVariables>\n");
+    for (i, v) in info.variables.iter().enumerate() {
+        let _ = writeln!(o, "    <!-- index {} -->", i + 1);
+        scalar_variable(&mut o, v);
+    }
+    o.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    // Dependencies are omitted: "depends on all knowns", the conservative statement.
+    let indices = |pred: &dyn Fn(&Variable) -> bool| -> Vec<usize> {
+        (info.variables.iter().enumerate())
+            .filter(|(_, v)| pred(v))
+            .map(|(i, _)| i + 1)
+            .collect()
+    };
+    let outputs = indices(&|v| v.causality == Causality::Output);
+    // FMI 2.0 §2.2.8: outputs with initial approx/calculated, and calculated parameters (this
+    // layer declares no continuous states or derivatives).
+    let initial_unknowns = indices(&|v| {
+        (v.causality == Causality::Output
+            && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
+            || v.causality == Causality::CalculatedParameter
+    });
+    for (tag, list) in [("Outputs", outputs), ("InitialUnknowns", initial_unknowns)] {
+        if !list.is_empty() {
+            let _ = writeln!(o, "    <{tag}>");
+            for i in list {
+                let _ = writeln!(o, "      <Unknown index=\"{i}\"/>");
+            }
+            let _ = writeln!(o, "    </{tag}>");
+        }
+    }
+    o.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
+    o
+}
