@@ -1,0 +1,61 @@
+# Top-level build entry points. Fragments in mk/*.mk (e.g. the Python side) are included at the
+# end and may use the targets defined here.
+#
+#   make fmus               build the cdylib (release) and package every registered model into
+#                           target/fmu/<id>/ and target/fmu/<id>.fmu
+#   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror) and run it against
+#                           every packaged FMU (C_MODELS to choose)
+#   make validate           fmpy's validate_fmu on every packaged FMU (needs python3 with fmpy)
+#   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
+#   make model-description  regenerate the top-level modelDescription.xml
+#   make check              fmt, clippy, cargo test (which checks header and modelDescription drift)
+#   make test               check + test-c (+ the fragments' test targets)
+
+CARGO    ?= cargo
+ifeq ($(origin CC),default)
+CC       := gcc
+endif
+CFLAGS   ?= -std=c99 -O1 -g
+FMU_DIR  := target/fmu
+LIB      := target/release/libekf_allocator.so
+MODELS    = $(shell $(CARGO) run --quiet --release --bin fmu-package -- --list | cut -d' ' -f1)
+C_MODELS ?= $(MODELS)
+DRIVER   := target/c/fmu_driver
+
+.PHONY: fmus lib test-c validate header model-description check test
+
+lib:
+	$(CARGO) build --release --lib
+
+fmus: lib
+	$(CARGO) run --quiet --release --bin fmu-package -- --lib $(LIB) --out $(FMU_DIR)
+
+$(DRIVER): tests/c/fmu_driver.c $(wildcard tests/c/*.h)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -o $@ $< -ldl
+
+test-c: fmus $(DRIVER)
+	@set -e; for m in $(C_MODELS); do $(DRIVER) $(FMU_DIR)/$$m $$m; done
+
+validate: fmus
+	python3 -c 'import sys, fmpy.validation as v; \
+	bad = {f: v.validate_fmu(f) for f in sys.argv[1:]}; \
+	[print(f, "problem:", p) for f, ps in bad.items() for p in ps]; \
+	print(len(bad), "FMUs validated,", sum(map(len, bad.values())), "problems"); \
+	sys.exit(any(bad.values()))' $(addprefix $(FMU_DIR)/,$(addsuffix .fmu,$(MODELS)))
+
+header:
+	$(CARGO) build --lib
+	cp "$$(ls -t target/debug/build/ekf_allocator-*/out/ekf_allocator.h | head -1)" include/ekf_allocator.h
+
+model-description:
+	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
+
+check:
+	$(CARGO) fmt --check
+	$(CARGO) clippy --all-targets -- -D warnings
+	$(CARGO) test
+
+test: check test-c
+
+-include $(wildcard mk/*.mk)

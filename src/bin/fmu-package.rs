@@ -1,0 +1,168 @@
+//! Packages every registered model as an FMI 2.0 CS FMU, and keeps the top-level
+//! modelDescription.xml current.
+//!
+//! ```text
+//! fmu-package [--lib target/release/libekf_allocator.so] [--out target/fmu] [ID...]
+//! fmu-package --write-top-level     # regenerate ./modelDescription.xml
+//! fmu-package --check-top-level     # exit 1 if it differs from the generated one
+//! fmu-package --list                # modelIdentifier and GUID of each registered model
+//! ```
+//!
+//! For each model: `<out>/<id>/modelDescription.xml`, `<out>/<id>/binaries/linux64/<id>.so` (the
+//! one cdylib, copied under the model's identifier, no `lib` prefix) and `<out>/<id>.fmu`, a zip
+//! of that directory with modelDescription.xml at its root. The zip is written here (method
+//! "stored", fixed timestamps) rather than by an external tool: no dependency on a `zip` binary
+//! or crate, and byte-identical FMUs for identical inputs.
+
+use ekf_allocator::fmi::state::crc32;
+use ekf_allocator::fmi::{validate_info, xml};
+use ekf_allocator::models::{REGISTRY, TOP_LEVEL_MODEL, find};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match run(std::env::args().skip(1).collect()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fmu-package: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn top_level_xml() -> Result<String, String> {
+    let e = find(TOP_LEVEL_MODEL)
+        .ok_or_else(|| format!("TOP_LEVEL_MODEL {TOP_LEVEL_MODEL} is not registered"))?;
+    Ok(xml::model_description(e.info))
+}
+
+fn run(args: Vec<String>) -> Result<(), String> {
+    let mut lib = PathBuf::from("target/release/libekf_allocator.so");
+    let mut out = PathBuf::from("target/fmu");
+    let mut ids = Vec::new();
+    let mut it = args.into_iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--lib" => lib = it.next().ok_or("--lib needs a path")?.into(),
+            "--out" => out = it.next().ok_or("--out needs a path")?.into(),
+            "--write-top-level" => {
+                std::fs::write("modelDescription.xml", top_level_xml()?)
+                    .map_err(|e| format!("writing modelDescription.xml: {e}"))?;
+                return Ok(());
+            }
+            "--check-top-level" => {
+                let committed = std::fs::read_to_string("modelDescription.xml")
+                    .map_err(|e| format!("reading modelDescription.xml: {e}"))?;
+                return if committed == top_level_xml()? {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "modelDescription.xml differs from the generated one of {TOP_LEVEL_MODEL}; \
+                         run `make model-description`"
+                    ))
+                };
+            }
+            "--list" => {
+                for e in REGISTRY {
+                    println!("{} {}", e.info.model_identifier, e.guid());
+                }
+                return Ok(());
+            }
+            s if s.starts_with('-') => return Err(format!("unknown option {s}")),
+            _ => ids.push(a),
+        }
+    }
+    let so = std::fs::read(&lib).map_err(|e| format!("reading {}: {e}", lib.display()))?;
+    for entry in REGISTRY {
+        let id = entry.info.model_identifier;
+        if !ids.is_empty() && !ids.iter().any(|i| i == id) {
+            continue;
+        }
+        validate_info(entry.info).map_err(|p| format!("{id}: {}", p.join("; ")))?;
+        let md = xml::model_description(entry.info);
+        let dir = out.join(id);
+        let bin = dir.join("binaries/linux64");
+        std::fs::create_dir_all(&bin).map_err(|e| format!("{}: {e}", bin.display()))?;
+        write(&dir.join("modelDescription.xml"), md.as_bytes())?;
+        let so_name = format!("{id}.so");
+        write(&bin.join(&so_name), &so)?;
+        let zip = zip_stored(&[
+            ("modelDescription.xml", md.as_bytes()),
+            (&format!("binaries/linux64/{so_name}"), &so),
+        ])?;
+        let fmu = out.join(format!("{id}.fmu"));
+        write(&fmu, &zip)?;
+        println!(
+            "{} ({} bytes, GUID {})",
+            fmu.display(),
+            zip.len(),
+            entry.guid()
+        );
+    }
+    if let Some(missing) = ids.iter().find(|i| find(i).is_none()) {
+        return Err(format!("no registered model {missing}"));
+    }
+    Ok(())
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    std::fs::write(path, bytes).map_err(|e| format!("writing {}: {e}", path.display()))
+}
+
+/// A zip archive (PKWARE APPNOTE 6.3, no ZIP64) of the given files, method 0 ("stored"), dated
+/// 1980-01-01 00:00. FMI 2.0 allows "stored" and "deflate".
+fn zip_stored(files: &[(&str, &[u8])]) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    let mut central = Vec::new();
+    const DOS_TIME: u16 = 0;
+    const DOS_DATE: u16 = (1 << 5) | 1; // 1980-01-01
+    for (name, data) in files {
+        let size = u32::try_from(data.len()).map_err(|_| format!("{name}: too large for a zip"))?;
+        let offset = u32::try_from(out.len()).map_err(|_| "archive too large".to_string())?;
+        let crc = crc32(data);
+        let n = name.len() as u16;
+        // Local file header.
+        out.extend_from_slice(&0x0403_4b50u32.to_le_bytes());
+        for v in [20u16, 0, 0, DOS_TIME, DOS_DATE] {
+            out.extend_from_slice(&v.to_le_bytes()); // version, flags, method, time, date
+        }
+        for v in [crc, size, size] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&n.to_le_bytes());
+        out.extend_from_slice(&0u16.to_le_bytes());
+        out.extend_from_slice(name.as_bytes());
+        out.extend_from_slice(data);
+        // Central directory entry.
+        central.extend_from_slice(&0x0201_4b50u32.to_le_bytes());
+        for v in [0x031Eu16, 20, 0, 0, DOS_TIME, DOS_DATE] {
+            central.extend_from_slice(&v.to_le_bytes()); // made by (unix, 3.0), needed, ...
+        }
+        for v in [crc, size, size] {
+            central.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [n, 0, 0, 0, 0] {
+            central.extend_from_slice(&v.to_le_bytes()); // name, extra, comment, disk, int attr
+        }
+        let mode: u32 = if name.ends_with(".so") {
+            0o100755
+        } else {
+            0o100644
+        };
+        central.extend_from_slice(&(mode << 16).to_le_bytes()); // external attributes
+        central.extend_from_slice(&offset.to_le_bytes());
+        central.extend_from_slice(name.as_bytes());
+    }
+    let cd_offset = u32::try_from(out.len()).map_err(|_| "archive too large".to_string())?;
+    let cd_size = central.len() as u32;
+    out.extend_from_slice(&central);
+    out.extend_from_slice(&0x0605_4b50u32.to_le_bytes());
+    let count = files.len() as u16;
+    for v in [0u16, 0, count, count] {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out.extend_from_slice(&cd_size.to_le_bytes());
+    out.extend_from_slice(&cd_offset.to_le_bytes());
+    out.extend_from_slice(&0u16.to_le_bytes());
+    Ok(out)
+}
