@@ -5,6 +5,7 @@
 #                           target/fmu/<id>/ and target/fmu/<id>.fmu
 #   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror) and run it against
 #                           every packaged FMU (C_MODELS to choose)
+#   make memcheck-c         the same under valgrind (zero leaks, zero invalid accesses)
 #   make validate           fmpy's validate_fmu on every packaged FMU (needs python3 with fmpy)
 #   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
 #   make model-description  regenerate the top-level modelDescription.xml
@@ -22,7 +23,7 @@ MODELS    = $(shell $(CARGO) run --quiet --release --bin fmu-package -- --list |
 C_MODELS ?= $(MODELS)
 DRIVER   := target/c/fmu_driver
 
-.PHONY: fmus lib test-c validate header model-description check test
+.PHONY: fmus lib test-c memcheck-c validate header model-description check test
 
 lib:
 	$(CARGO) build --release --lib
@@ -36,6 +37,12 @@ $(DRIVER): tests/c/fmu_driver.c $(wildcard tests/c/*.h)
 
 test-c: fmus $(DRIVER)
 	@set -e; for m in $(C_MODELS); do $(DRIVER) $(FMU_DIR)/$$m $$m; done
+
+# The C driver under valgrind: no invalid access, no byte definitely or indirectly lost.
+memcheck-c: fmus $(DRIVER)
+	@set -e; for m in $(C_MODELS); do \
+	  valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9 \
+	    $(DRIVER) $(FMU_DIR)/$$m $$m; done
 
 validate: fmus
 	python3 -c 'import sys, fmpy.validation as v; \
