@@ -116,4 +116,43 @@ impl Controller {
         self.allocator.reset();
         self.dq.fill(0.0);
     }
+
+    /// The allocator's internal state followed by the last Δq, for save/restore.
+    pub fn state(&self) -> Vec<f64> {
+        let k = self.allocator.state_len();
+        let mut s = vec![0.0; k + self.dq.len()];
+        self.allocator.save_state(&mut s[..k]);
+        s[k..].copy_from_slice(&self.dq);
+        s
+    }
+
+    /// Restores a [`Controller::state`] of a controller with the same configuration; a wrong
+    /// length or a non-finite value is refused and changes nothing.
+    pub fn set_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
+        let k = self.allocator.state_len();
+        if s.len() != k + self.dq.len() {
+            return Err(ConfigError(format!(
+                "controller state has {} values, got {}",
+                k + self.dq.len(),
+                s.len()
+            )));
+        }
+        if s[k..].iter().any(|x| !x.is_finite()) {
+            return Err(ConfigError("controller state holds a non-finite Δq".into()));
+        }
+        self.allocator.load_state(&s[..k])?;
+        self.dq.copy_from_slice(&s[k..]);
+        Ok(())
+    }
+}
+
+impl Clone for Controller {
+    /// A controller of the same configuration in the same state (allocates; not for a hot path).
+    fn clone(&self) -> Self {
+        let mut c = Controller::new(self.cfg.clone())
+            .expect("a configuration that built once builds again");
+        c.set_state(&self.state())
+            .expect("a state taken from a controller of the same configuration loads");
+        c
+    }
 }

@@ -5,17 +5,25 @@
 //! `static ENTRY: ModelEntry = ModelEntry::new(&INFO, || Box::new(MyModel::default()))`; then
 //! list `&<name>::ENTRY` in [`REGISTRY`]. `make fmus` packages every registered model.
 
+pub mod ekf_allocator;
+pub mod planar_arm;
+mod units;
+
 use crate::fmi::ModelEntry;
 
 /// Every model this library serves; `fmi2Instantiate` picks one by GUID.
 ///
 /// `Example` is the FMI layer's reference model, kept so that the layer's C-level tests have a
 /// model whatever else is registered.
-pub static REGISTRY: [&ModelEntry; 1] = [&crate::fmi::example::ENTRY];
+pub static REGISTRY: [&ModelEntry; 3] = [
+    &ekf_allocator::ENTRY,
+    &planar_arm::ENTRY,
+    &crate::fmi::example::ENTRY,
+];
 
 /// The model whose modelDescription.xml is the repository's top-level one (a test checks it is
 /// current; `fmu-package --write-top-level` regenerates it).
-pub const TOP_LEVEL_MODEL: &str = "Example";
+pub const TOP_LEVEL_MODEL: &str = "EkfAllocator";
 
 crate::export_fmi2!(&REGISTRY);
 
