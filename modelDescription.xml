@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="EkfAllocator" guid="{095dd0f3-258a-6616-22ca-11ee2afb7531}" description="Control allocator of Evain et al. (ACC 2016): an EKF inverting the second-order kinematics of a planar 3-joint arm" generationTool="ekf_allocator FMI layer" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="EkfAllocator" guid="{6df23964-488b-7463-775a-fd9ac6a4b929}" description="Control allocator of Evain et al. (ACC 2016): an EKF inverting the second-order kinematics of a planar 3-joint arm" generationTool="ekf_allocator FMI layer" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="EkfAllocator" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -207,14 +207,14 @@
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="35"/>
-      <Unknown index="36"/>
-      <Unknown index="37"/>
-      <Unknown index="38"/>
-      <Unknown index="39"/>
-      <Unknown index="40"/>
-      <Unknown index="41"/>
-      <Unknown index="42"/>
+      <Unknown index="35" dependencies=""/>
+      <Unknown index="36" dependencies=""/>
+      <Unknown index="37" dependencies=""/>
+      <Unknown index="38" dependencies=""/>
+      <Unknown index="39" dependencies=""/>
+      <Unknown index="40" dependencies=""/>
+      <Unknown index="41" dependencies=""/>
+      <Unknown index="42" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="35"/>

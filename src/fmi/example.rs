@@ -87,6 +87,7 @@ pub const INFO_TABLE: ModelInfo = ModelInfo {
         step_size: 0.01,
     },
     variables: &VARIABLES,
+    direct_feedthrough: false,
 };
 
 pub static INFO: ModelInfo = INFO_TABLE;

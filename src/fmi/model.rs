@@ -260,6 +260,10 @@ pub struct ModelInfo {
     pub units: &'static [Unit],
     pub default_experiment: DefaultExperiment,
     pub variables: &'static [Variable],
+    /// Whether an output can change when an input is set without a step (direct feedthrough).
+    /// `false` for a slave that computes its outputs in fmi2DoStep only: the XML then declares
+    /// `dependencies=""` on every output, so masters see no algebraic loop through it.
+    pub direct_feedthrough: bool,
 }
 
 impl ModelInfo {

@@ -35,6 +35,7 @@ static FAULTY_INFO: ModelInfo = ModelInfo {
         step_size: 0.1,
     },
     variables: &FAULTY_VARS,
+    direct_feedthrough: true,
 };
 
 static FAULTY: ModelEntry = ModelEntry::new(&FAULTY_INFO, || Box::new(Faulty::default()));

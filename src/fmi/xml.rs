@@ -214,7 +214,9 @@ fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
         scalar_variable(&mut o, v);
     }
     o.push_str("  </ModelVariables>\n  <ModelStructure>\n");
-    // Dependencies are omitted: "depends on all knowns", the conservative statement.
+    // Outputs: `dependencies=""` (no input reaches an output without a step) when the model says
+    // so, else omitted ("depends on all knowns", the conservative statement). InitialUnknowns:
+    // always omitted.
     let indices = |pred: &dyn Fn(&Variable) -> bool| -> Vec<usize> {
         (info.variables.iter().enumerate())
             .filter(|(_, v)| pred(v))
@@ -232,8 +234,13 @@ fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
     for (tag, list) in [("Outputs", outputs), ("InitialUnknowns", initial_unknowns)] {
         if !list.is_empty() {
             let _ = writeln!(o, "    <{tag}>");
+            let deps = if tag == "Outputs" && !info.direct_feedthrough {
+                " dependencies=\"\""
+            } else {
+                ""
+            };
             for i in list {
-                let _ = writeln!(o, "      <Unknown index=\"{i}\"/>");
+                let _ = writeln!(o, "      <Unknown index=\"{i}\"{deps}/>");
             }
             let _ = writeln!(o, "    </{tag}>");
         }

@@ -318,6 +318,7 @@ pub static INFO: ModelInfo = ModelInfo {
         step_size: 1.0e-3,
     },
     variables: &VARIABLES,
+    direct_feedthrough: false,
 };
 
 pub static ENTRY: ModelEntry = ModelEntry::new(&INFO, || Box::new(EkfAllocator::default()));

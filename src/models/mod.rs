@@ -51,6 +51,23 @@ mod tests {
         }
     }
 
+    /// Both shipped models compute their outputs in fmi2DoStep only, and say so: a master that
+    /// connects them in a loop (arm q → allocator → tau → arm) sees no algebraic loop.
+    #[test]
+    fn shipped_models_declare_no_direct_feedthrough() {
+        for id in ["EkfAllocator", "PlanarArm"] {
+            let info = find(id).unwrap().info;
+            let xml = crate::fmi::xml::model_description(info);
+            let outputs = info
+                .variables
+                .iter()
+                .filter(|v| v.causality == crate::fmi::Causality::Output)
+                .count();
+            assert!(outputs > 0);
+            assert_eq!(xml.matches("dependencies=\"\"").count(), outputs, "{id}");
+        }
+    }
+
     #[test]
     fn top_level_model_description_is_current() {
         let entry = find(TOP_LEVEL_MODEL).expect("TOP_LEVEL_MODEL is registered");
