@@ -1,4 +1,7 @@
 //! The paper's closed loop (§IV-B), native: `cargo run --release --example paper_loop`.
+//! Prints, per method: the end-effector error at 31 s and 62 s, the largest |y₂| (the v_r
+//! excursion), the largest commanded (|Δq_i|/Ts) and measured (|q̇_i|) joint rates (rad/s), the
+//! wall time and the real-time factor.
 //!
 //! Options: `--method NAME` (ekf2, ekf1, pinv, transpose, dls, dls-adaptive, nullspace-gradient,
 //! or `all`), `--csv PATH` (every sample: t, q, q̇, τ, y, target, Δq), and EKF tuning overrides
@@ -65,8 +68,15 @@ fn real_main() -> Result<(), String> {
         }
     }
     println!(
-        "{:<20} {:>12} {:>12} {:>12} {:>12} {:>10} {:>8}",
-        "method", "err@31s (m)", "err@62s (m)", "max|vr| (m)", "max cmd rate", "wall (s)", "RTF"
+        "{:<20} {:>12} {:>12} {:>12} {:>12} {:>12} {:>10} {:>8}",
+        "method",
+        "err@31s (m)",
+        "err@62s (m)",
+        "max|vr| (m)",
+        "cmd rate",
+        "joint rate",
+        "wall (s)",
+        "RTF"
     );
     let several = methods.len() > 1;
     for m in methods {
@@ -111,12 +121,13 @@ fn real_main() -> Result<(), String> {
         let wall = start.elapsed().as_secs_f64();
         let sim = s.steps as f64 * scen.controller.alloc.ts;
         println!(
-            "{:<20} {:>12.3e} {:>12.3e} {:>12.3e} {:>12.3} {:>10.3} {:>8.0}",
+            "{:<20} {:>12.3e} {:>12.3e} {:>12.3e} {:>12.3} {:>12.3} {:>10.3} {:>8.0}",
             m.name(),
             s.final_errors.first().copied().unwrap_or(f64::NAN),
             s.final_errors.get(1).copied().unwrap_or(f64::NAN),
             s.max_vr,
             s.max_commanded_rate,
+            s.max_rate,
             wall,
             sim / wall
         );
