@@ -1,0 +1,426 @@
+"""Gauss–Seidel co-simulation master for the paper's experiment (Evain et al., ACC 2016, §IV-B).
+
+Loads `EkfAllocator.fmu` and `PlanarArm.fmu` with `fmpy.fmi2.FMU2Slave` and steps them at the
+allocator's sample time: per step, the allocator samples the arm's `q`, `qd` and the scripted
+`y_ref` at t, `doStep(t, h)` yields `tau` for [t, t+h], then the arm integrates over [t, t+h]
+with that fresh `tau` (Gauss–Seidel). This is the core's native closed loop, so the two agree to
+rounding.
+
+Every value reference is looked up by name in the model descriptions; the names are the
+interface contract of the FMI issue (`q[1]`, `tau[3]`, …). The hot loop uses the raw ctypes
+entry points with value-reference arrays and numpy-backed buffers prepared once, so a step
+costs six FMI calls and one row copy into a preallocated result array.
+
+Usable as a module (`run(...)`) and as a CLI::
+
+    python tests/python/cosim.py --method 0 --csv out/results.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import os
+import shutil
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+ALLOCATOR = "EkfAllocator"
+ARM = "PlanarArm"
+
+# The paper's scenario (§IV-B): folded singular start, then two singular targets.
+Q0 = (0.0, math.pi, math.pi)
+# (end time in s, target (y1, y2) in m) – each target holds from the previous end time.
+SEGMENTS = ((31.0, (-1.2, 0.0)), (62.0, (0.0, 0.0)))
+# Paper's accuracy claim: "an error of less than 0.0003 m".
+PAPER_TOL = 3e-4
+
+N_JOINTS = 3
+# Layout of one recorded row (also the CSV header). Columns 1..8 are, in this order, exactly
+# the allocator's inputs, and 11..16 its outputs, so the buffers below are contiguous slices.
+COLUMNS = (
+    ["t"]
+    + [f"q{i}" for i in range(1, 4)]
+    + [f"qd{i}" for i in range(1, 4)]
+    + ["yref1", "yref2"]
+    + ["y1", "y2"]
+    + [f"tau{i}" for i in range(1, 4)]
+    + [f"dq{i}" for i in range(1, 4)]
+)
+COL = {name: i for i, name in enumerate(COLUMNS)}
+
+
+def fmu_dir() -> Path:
+    """Where `make fmus` puts the FMUs (override with $FMU_DIR)."""
+    return Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu"))
+
+
+def fmu_path(name: str, directory: Path | str | None = None) -> Path:
+    return Path(directory or fmu_dir()) / f"{name}.fmu"
+
+
+def arr(prefix: str, n: int) -> list[str]:
+    """Contract names of an array variable: arr('q', 3) -> ['q[1]', 'q[2]', 'q[3]']."""
+    return [f"{prefix}[{i}]" for i in range(1, n + 1)]
+
+
+class FmiError(RuntimeError):
+    pass
+
+
+class Unit:
+    """One FMU: model description, variables by name, and (once started) an FMU2Slave."""
+
+    def __init__(self, path: Path | str, instance_name: str | None = None):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"{self.path} not found: build it with `make fmus`")
+        self.md = read_model_description(str(self.path))
+        if self.md.coSimulation is None:
+            raise FmiError(f"{self.path.name} has no Co-Simulation interface")
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.instance_name = instance_name or self.md.coSimulation.modelIdentifier
+        self.unzipdir: str | None = None
+        self.slave: FMU2Slave | None = None
+
+    # --- look-ups ---------------------------------------------------------------------------
+    def var(self, name: str):
+        try:
+            return self.vars[name]
+        except KeyError:
+            raise KeyError(
+                f"{self.path.name} has no variable {name!r}; it has: {', '.join(self.vars)}"
+            ) from None
+
+    def vrs(self, names) -> list[int]:
+        return [self.var(n).valueReference for n in names]
+
+    def start(self, name: str):
+        v = self.var(name)
+        if v.start is None:
+            return None
+        if v.type == "Real":
+            return float(v.start)
+        if v.type in ("Integer", "Enumeration"):
+            return int(v.start)
+        if v.type == "Boolean":
+            return str(v.start).lower() in ("true", "1")
+        return v.start
+
+    # --- life cycle -------------------------------------------------------------------------
+    def instantiate(self, start_time: float, stop_time: float | None):
+        self.unzipdir = extract(str(self.path))
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzipdir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=self.instance_name,
+        )
+        self.slave.instantiate(loggingOn=False)
+        self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
+
+    def set(self, values: dict):
+        """Set variables by name, dispatching on their declared type."""
+        for name, value in values.items():
+            v = self.var(name)
+            if v.type == "Real":
+                self.slave.setReal([v.valueReference], [float(value)])
+            elif v.type in ("Integer", "Enumeration"):
+                self.slave.setInteger([v.valueReference], [int(value)])
+            elif v.type == "Boolean":
+                self.slave.setBoolean([v.valueReference], [bool(value)])
+            else:
+                self.slave.setString([v.valueReference], [str(value)])
+
+    def get_real(self, names) -> list[float]:
+        return self.slave.getReal(self.vrs(names))
+
+    def close(self):
+        if self.slave is not None:
+            try:
+                self.slave.terminate()
+            finally:
+                self.slave.freeInstance()
+                self.slave = None
+        if self.unzipdir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            self.unzipdir = None
+
+    # --- fast path --------------------------------------------------------------------------
+    def raw(self, fname: str):
+        """The bare ctypes entry point (argtypes set by fmpy), status checked by the caller."""
+        return self.slave._functions[fname]
+
+
+class _RealPort:
+    """A prepared fmi2GetReal/fmi2SetReal call: VR array once, values in a numpy view."""
+
+    def __init__(self, unit: Unit, names, view: np.ndarray, setter: bool):
+        assert view.flags.c_contiguous and view.dtype == np.float64 and view.size == len(names)
+        self.fn = unit.raw("fmi2SetReal" if setter else "fmi2GetReal")
+        self.c = unit.slave.component
+        vr = unit.vrs(names)
+        self.vr = (ctypes.c_uint * len(vr))(*vr)
+        self.n = len(vr)
+        self.buf = view.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self.what = f"{'fmi2SetReal' if setter else 'fmi2GetReal'}({unit.instance_name}, {names})"
+
+    def __call__(self):
+        status = self.fn(self.c, self.vr, self.n, self.buf)
+        if status > 1:  # fmi2Warning is acceptable, Discard/Error/Fatal are not
+            raise FmiError(f"{self.what} returned status {status}")
+
+
+@dataclass
+class Result:
+    """One closed-loop run. `data[k]` is the row at t_k = k h (see COLUMNS): the state sampled
+    at t_k, the target in force, and the allocator outputs for [t_k, t_k + h]. The last row is
+    the final state; its tau and dq are NaN (no step follows)."""
+
+    data: np.ndarray
+    h: float
+    method: int | None
+    method_label: str
+    wall_time: float
+    params: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, COL[name]]
+
+    @property
+    def t(self):
+        return self["t"]
+
+    @property
+    def q(self):
+        return self.data[:, COL["q1"] : COL["q3"] + 1]
+
+    @property
+    def qd(self):
+        return self.data[:, COL["qd1"] : COL["qd3"] + 1]
+
+    @property
+    def y(self):
+        return self.data[:, COL["y1"] : COL["y2"] + 1]
+
+    @property
+    def target(self):
+        return self.data[:, COL["yref1"] : COL["yref2"] + 1]
+
+    @property
+    def tau(self):
+        return self.data[:, COL["tau1"] : COL["tau3"] + 1]
+
+    @property
+    def dq(self):
+        return self.data[:, COL["dq1"] : COL["dq3"] + 1]
+
+    def index(self, t: float) -> int:
+        return int(round(t / self.h))
+
+    def error(self) -> np.ndarray:
+        """|y − target in force| at every sample."""
+        return np.hypot(*(self.y - self.target).T)
+
+    def error_at(self, t: float, target) -> float:
+        """End-effector distance to `target` at sample time t."""
+        k = self.index(t)
+        return float(np.hypot(*(self.y[k] - np.asarray(target))))
+
+    @property
+    def stop_time(self) -> float:
+        return float(self.t[-1])
+
+    def summary(self) -> dict:
+        out = {"method": self.method_label}
+        for t_end, target in SEGMENTS:
+            if t_end <= self.stop_time + 0.5 * self.h:
+                out[f"err@{t_end:g}s"] = self.error_at(t_end, target)
+        out["max|y2|"] = float(np.nanmax(np.abs(self["y2"])))
+        out["max|qd|"] = float(np.nanmax(np.abs(self.qd)))
+        out["wall_s"] = self.wall_time
+        out["rtf"] = self.stop_time / self.wall_time if self.wall_time > 0 else float("inf")
+        return out
+
+    def write_csv(self, path: Path | str):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(path, self.data, delimiter=",", header=",".join(COLUMNS), comments="",
+                   fmt="%.17g")
+
+
+def allocator_methods(alloc: Unit) -> list[tuple[int, str]]:
+    """Every value of the allocator's `method` selector with a label, from its description:
+    enumeration items if `method` is an Enumeration, else the Integer's min..max, labels taken
+    from the description when it lists them as `0: name, 1: name, …` or `0=name; …`."""
+    import re
+
+    v = alloc.var("method")
+    if v.type == "Enumeration" and v.declaredType is not None:
+        return [(int(it.value), it.name) for it in v.declaredType.items]
+    lo = int(v.min) if v.min is not None else None
+    hi = int(v.max) if v.max is not None else None
+    labels = {}
+    for m in re.finditer(r"(\d+)\s*[:=]\s*([A-Za-z][\w\-+ ./()]*?)\s*(?=[,;)]|\s\d+\s*[:=]|$)",
+                         v.description or ""):
+        labels[int(m.group(1))] = m.group(2).strip()
+    if lo is None or hi is None:
+        if not labels:
+            raise FmiError("`method` has neither min/max nor labelled values in its description")
+        lo, hi = min(labels), max(labels)
+    return [(k, labels.get(k, f"method {k}")) for k in range(lo, hi + 1)]
+
+
+def method_label(alloc: Unit, method: int | None) -> str:
+    m = alloc.start("method") if method is None else method
+    for k, label in allocator_methods(alloc):
+        if k == m:
+            return label
+    return f"method {m}"
+
+
+def run(
+    fmu_directory: Path | str | None = None,
+    method: int | None = None,
+    stop_time: float = SEGMENTS[-1][0],
+    segments=SEGMENTS,
+    q0=Q0,
+    allocator_params: dict | None = None,
+    arm_params: dict | None = None,
+    progress: bool = True,
+    progress_every: float = 5.0,
+) -> Result:
+    """Run the paper's closed loop through both FMUs (Gauss–Seidel at h = the allocator's Ts)."""
+    alloc = Unit(fmu_path(ALLOCATOR, fmu_directory))
+    arm = Unit(fmu_path(ARM, fmu_directory))
+    allocator_params = dict(allocator_params or {})
+    if method is not None:
+        allocator_params["method"] = method
+    h = float(allocator_params.get("Ts", alloc.start("Ts")))
+    n_steps = int(round(stop_time / h))
+    if abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
+        raise ValueError(f"stop time {stop_time} is not a multiple of Ts = {h}")
+    # sample index at which each target takes over
+    schedule = []
+    k_start = 0
+    for t_end, target in segments:
+        schedule.append((k_start, target))
+        k_start = int(round(t_end / h))
+    arm_params = {**{n: v for n, v in zip(arr("q0", N_JOINTS), q0)}, **(arm_params or {})}
+
+    data = np.full((n_steps + 1, len(COLUMNS)), np.nan)
+    row = np.full(len(COLUMNS), np.nan)
+    c = COL
+    try:
+        arm.instantiate(0.0, stop_time)
+        alloc.instantiate(0.0, stop_time)
+        arm.set(arm_params)
+        alloc.set(allocator_params)
+        arm.slave.enterInitializationMode()
+        arm.slave.exitInitializationMode()
+        # initial sample of the arm feeds the allocator's initialization
+        row[c["q1"] : c["qd3"] + 1] = arm.get_real(arr("q", 3) + arr("qd", 3))
+        row[c["y1"] : c["y2"] + 1] = arm.get_real(arr("y", 2))
+        row[c["yref1"] : c["yref2"] + 1] = schedule[0][1]
+        alloc.slave.enterInitializationMode()
+        alloc.set({n: row[c["q1"] + i] for i, n in enumerate(arr("q", 3) + arr("qd", 3))})
+        alloc.set({n: row[c["yref1"] + i] for i, n in enumerate(arr("y_ref", 2))})
+        alloc.slave.exitInitializationMode()
+
+        alloc_in = _RealPort(alloc, arr("q", 3) + arr("qd", 3) + arr("y_ref", 2),
+                             row[c["q1"] : c["yref2"] + 1], setter=True)
+        alloc_out = _RealPort(alloc, arr("tau", 3) + arr("dq", 3),
+                              row[c["tau1"] : c["dq3"] + 1], setter=False)
+        arm_in = _RealPort(arm, arr("tau", 3), row[c["tau1"] : c["tau3"] + 1], setter=True)
+        arm_state = _RealPort(arm, arr("q", 3) + arr("qd", 3), row[c["q1"] : c["qd3"] + 1],
+                              setter=False)
+        arm_y = _RealPort(arm, arr("y", 2), row[c["y1"] : c["y2"] + 1], setter=False)
+        alloc_step, alloc_c = alloc.raw("fmi2DoStep"), alloc.slave.component
+        arm_step, arm_c = arm.raw("fmi2DoStep"), arm.slave.component
+
+        switches = {k: tgt for k, tgt in schedule}
+        report_every = max(1, int(round(progress_every / h)))
+        label = method_label(alloc, allocator_params.get("method"))
+        wall0 = _time.perf_counter()
+        for k in range(n_steps):
+            t = k * h
+            row[0] = t
+            tgt = switches.get(k)
+            if tgt is not None:
+                row[c["yref1"]], row[c["yref2"]] = tgt
+            alloc_in()
+            st = alloc_step(alloc_c, t, h, 1)
+            if st > 1:
+                raise FmiError(f"{ALLOCATOR} fmi2DoStep(t={t}) returned status {st}")
+            alloc_out()
+            arm_in()
+            st = arm_step(arm_c, t, h, 1)
+            if st > 1:
+                raise FmiError(f"{ARM} fmi2DoStep(t={t}) returned status {st}")
+            data[k] = row
+            arm_state()
+            arm_y()
+            if progress and k % report_every == 0 and k:
+                print(f"  [{label}] t = {t:5.1f} / {stop_time:g} s, wall {_time.perf_counter() - wall0:5.2f} s",
+                      file=sys.stderr, flush=True)
+        wall = _time.perf_counter() - wall0
+        row[0] = n_steps * h
+        row[c["tau1"] :] = np.nan
+        data[n_steps] = row
+    finally:
+        alloc.close()
+        arm.close()
+    if progress:
+        print(f"  [{label}] done: {stop_time:g} s simulated in {wall:.2f} s "
+              f"(real-time factor {stop_time / wall:.0f})", file=sys.stderr, flush=True)
+    return Result(data=data, h=h, method=allocator_params.get("method"), method_label=label,
+                  wall_time=wall, params={"allocator": allocator_params, "arm": arm_params})
+
+
+def format_table(rows: list[dict]) -> str:
+    """A plain-text table of Result.summary() dicts."""
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.0f}"
+        return str(v)
+    cells = [[fmt(r.get(k, "")) for k in keys] for r in rows]
+    widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
+    line = lambda items: "  ".join(s.rjust(w) if i else s.ljust(w)
+                                   for i, (s, w) in enumerate(zip(items, widths)))
+    return "\n".join([line(keys), line(["-" * w for w in widths])] + [line(c) for c in cells])
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--fmu-dir", default=None, help="directory holding the two FMUs "
+                   "(default: $FMU_DIR or target/fmu)")
+    p.add_argument("--method", type=int, default=None,
+                   help="allocator variant (the allocator's `method` parameter; default: its start value)")
+    p.add_argument("--list-methods", action="store_true", help="list the allocator variants and exit")
+    p.add_argument("--stop-time", type=float, default=SEGMENTS[-1][0])
+    p.add_argument("--csv", default=None, help="write the per-step results here")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    a = p.parse_args(argv)
+    if a.list_methods:
+        for k, label in allocator_methods(Unit(fmu_path(ALLOCATOR, a.fmu_dir))):
+            print(k, label)
+        return 0
+    res = run(a.fmu_dir, method=a.method, stop_time=a.stop_time, progress=not a.quiet)
+    if a.csv:
+        res.write_csv(a.csv)
+    print(format_table([res.summary()]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
