@@ -1,0 +1,37 @@
+"""Shared fixtures: the packaged FMUs (built by `make fmus`) and one paper run per session."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parents[1] / "packaging"))
+
+import cosim  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def fmu_paths():
+    paths = {name: cosim.fmu_path(name) for name in (cosim.ALLOCATOR, cosim.ARM)}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    if missing:
+        pytest.fail(f"FMUs missing: {missing}; run `make fmus` (or `make pytest`)", pytrace=False)
+    return paths
+
+
+@pytest.fixture(scope="session")
+def alloc_unit(fmu_paths):
+    return cosim.Unit(fmu_paths[cosim.ALLOCATOR])
+
+
+@pytest.fixture(scope="session")
+def arm_unit(fmu_paths):
+    return cosim.Unit(fmu_paths[cosim.ARM])
+
+
+@pytest.fixture(scope="session")
+def paper_run(fmu_paths):
+    """The paper's 62 s scenario, default allocator, Gauss–Seidel through fmpy."""
+    return cosim.run(fmu_paths[cosim.ALLOCATOR].parent, progress=False)
