@@ -25,5 +25,8 @@ ssp: fmus $(VENV_STAMP)
 pytest: fmus ssp $(VENV_STAMP)
 	$(PYTHON) -m pytest tests/python -q $(PYTEST_ARGS)
 
+# `make test` runs pytest too (the top-level Makefile's own test prerequisites stay as they are).
+test: pytest
+
 demo: fmus $(VENV_STAMP)
 	$(PYTHON) tests/python/figures.py --fmu-dir target/fmu --out out
