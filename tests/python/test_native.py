@@ -36,30 +36,64 @@ def read_native_csv(path):
     return body[:, tcol], body[:, [qcols[1], qcols[2], qcols[3]]]
 
 
+def _norm(name):
+    return re.sub(r"[^a-z0-9]", "", name.lower())
+
+
 @pytest.fixture(scope="module")
-def native_csv(tmp_path_factory):
+def native_dir(tmp_path_factory):
+    """Runs every native method once: `--method all --csv DIR/run.csv` gives DIR/run-<name>.csv."""
     if not EXAMPLE.is_file():
         pytest.skip(f"native closed loop not available yet: {EXAMPLE.relative_to(cosim.REPO_ROOT)} "
                     "does not exist (the core's `paper_loop` example)")
-    path = tmp_path_factory.mktemp("native") / "paper_loop.csv"
+    d = tmp_path_factory.mktemp("native")
     proc = subprocess.run(
-        ["cargo", "run", "--release", "--quiet", "--example", "paper_loop", "--", "--csv", str(path)],
+        ["cargo", "run", "--release", "--quiet", "--example", "paper_loop", "--",
+         "--method", "all", "--csv", str(d / "run.csv")],
         cwd=cosim.REPO_ROOT, capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, f"paper_loop failed:\n{proc.stderr[-4000:]}"
-    return read_native_csv(path)
+    runs = {_norm(p.stem[len("run-"):]): p for p in d.glob("run-*.csv")}
+    assert runs, f"paper_loop wrote no CSV into {d}: {proc.stdout[-2000:]}"
+    return runs
 
 
-def test_fmpy_loop_matches_native_rust_loop(native_csv, paper_run):
-    t_nat, q_nat = native_csv
-    h = paper_run.h
+def _compare(res, path):
+    t_nat, q_nat = read_native_csv(path)
+    h = res.h
     k = np.rint(t_nat / h).astype(int)
     assert np.allclose(k * h, t_nat, atol=1e-9), "native samples are not on the Ts grid"
-    inside = (k >= 0) & (k < len(paper_run.t))
+    inside = (k >= 0) & (k < len(res.t))
     k, q_nat = k[inside], q_nat[inside]
     # the native run must cover the whole scenario, sample by sample
-    assert len(np.unique(k)) >= len(paper_run.t) - 1, (
-        f"native CSV covers {len(np.unique(k))} samples, the fmpy run {len(paper_run.t)}")
-    diff = np.abs(paper_run.q[k] - q_nat)
+    assert len(np.unique(k)) >= len(res.t) - 1, (
+        f"native CSV covers {len(np.unique(k))} samples, the fmpy run {len(res.t)}")
+    diff = np.abs(res.q[k] - q_nat)
     worst = int(np.argmax(diff.max(axis=1)))
-    assert diff.max() <= TOL_RAD, (
-        f"max |q_fmpy − q_native| = {diff.max():.3g} rad at t = {k[worst] * h:g} s")
+    return float(diff.max()), float(k[worst] * h)
+
+
+def test_fmpy_loop_matches_native_rust_loop(native_dir, paper_run):
+    """The default allocator (the paper's second-order EKF) against the native default."""
+    label = _norm(paper_run.method_label)
+    path = native_dir.get(label) or native_dir.get("ekf2")
+    assert path is not None, f"no native run for {paper_run.method_label!r}: {sorted(native_dir)}"
+    worst, at = _compare(paper_run, path)
+    print(f"\n  fmpy vs native ({paper_run.method_label}): max |dq| = {worst:.3g} rad")
+    assert worst <= TOL_RAD, f"max |q_fmpy - q_native| = {worst:.3g} rad at t = {at:g} s"
+
+
+def test_every_method_matches_native(native_dir, alloc_unit, fmu_paths):
+    """Every allocator variant the FMU offers whose label names a native method."""
+    pairs = [(m, lab, native_dir[_norm(lab)]) for m, lab in cosim.allocator_methods(alloc_unit)
+             if _norm(lab) in native_dir]
+    if len(pairs) < 2:
+        pytest.skip(f"FMU method labels {cosim.allocator_methods(alloc_unit)} do not name the "
+                    f"native methods {sorted(native_dir)}")
+    bad = []
+    for m, lab, path in pairs:
+        res = cosim.run(fmu_paths[cosim.ALLOCATOR].parent, method=m, progress=False)
+        worst, at = _compare(res, path)
+        print(f"  {lab}: max |dq| = {worst:.3g} rad")
+        if not worst <= TOL_RAD:
+            bad.append(f"{lab}: {worst:.3g} rad at t = {at:g} s")
+    assert not bad, "fmpy and native loops differ: " + "; ".join(bad)
