@@ -57,6 +57,12 @@ COLUMNS = (
     + [f"dq{i}" for i in range(1, 4)]
 )
 COL = {name: i for i, name in enumerate(COLUMNS)}
+# CSV column order: the brief's (time, q, q̇, τ, y, target, Δq), the same as the native paper_loop.
+CSV_COLUMNS = (
+    ["t"] + [f"q{i}" for i in range(1, 4)] + [f"qd{i}" for i in range(1, 4)]
+    + [f"tau{i}" for i in range(1, 4)] + ["y1", "y2", "yref1", "yref2"]
+    + [f"dq{i}" for i in range(1, 4)]
+)
 
 
 def fmu_dir() -> Path:
@@ -254,8 +260,9 @@ class Result:
     def write_csv(self, path: Path | str):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savetxt(path, self.data, delimiter=",", header=",".join(COLUMNS), comments="",
-                   fmt="%.17g")
+        cols = [COL[c] for c in CSV_COLUMNS]
+        np.savetxt(path, self.data[:, cols], delimiter=",", header=",".join(CSV_COLUMNS),
+                   comments="", fmt="%.17g")
 
 
 def allocator_methods(alloc: Unit) -> list[tuple[int, str]]:

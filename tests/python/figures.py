@@ -3,7 +3,7 @@
     python tests/python/figures.py --out out
 
 writes into out/:
-  results.csv            one row per 1 ms step of the paper's run (see cosim.COLUMNS)
+  results.csv            one row per 1 ms step of the paper's run (see cosim.CSV_COLUMNS)
   fig4_first_move.png    arm snapshots 0–31 s (initial solid green, final solid black,
                          intermediate dashed; red/blue/green for links 1/2/3)
   fig5_second_move.png   the same for 31–62 s
