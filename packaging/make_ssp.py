@@ -84,9 +84,9 @@ def design(alloc: cosim.Unit, arm: cosim.Unit, stop_time: float):
             vals[k] = val
         return vals
 
-    first_target = cosim.SEGMENTS[0][1]
-    alloc_params = params(alloc, dict(zip(cosim.arr("y_ref", 2), first_target)))
     arm_params = params(arm, dict(zip(cosim.arr("q0", 3), cosim.Q0)))
+    first_target = cosim.paper_segments([arm_params[n] for n in cosim.arr("l", 3)])[0][1]
+    alloc_params = params(alloc, dict(zip(cosim.arr("y_ref", 2), first_target)))
     extra_out = lambda u, names: [n for n in outputs(u) if n not in names]
     components = [
         # order = fmpy's stepping order; the arm first so that its initial outputs exist
@@ -155,7 +155,7 @@ def ssd_xml(components, connections, step: float, stop_time: float) -> str:
     return "\n".join(L) + "\n"
 
 
-def build(fmu_dir=None, out=None, stop_time: float = cosim.SEGMENTS[0][0]) -> Path:
+def build(fmu_dir=None, out=None, stop_time: float = cosim.SEGMENT_ENDS[0]) -> Path:
     alloc = cosim.Unit(cosim.fmu_path(cosim.ALLOCATOR, fmu_dir))
     arm = cosim.Unit(cosim.fmu_path(cosim.ARM, fmu_dir))
     out = Path(out) if out else cosim.fmu_path("PaperSystem", fmu_dir).with_suffix(".ssp")
@@ -175,7 +175,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--fmu-dir", default=None)
     p.add_argument("--out", default=None)
-    p.add_argument("--stop-time", type=float, default=cosim.SEGMENTS[0][0],
+    p.add_argument("--stop-time", type=float, default=cosim.SEGMENT_ENDS[0],
                    help="DefaultExperiment stop time (default: end of the first movement)")
     a = p.parse_args(argv)
     path = build(a.fmu_dir, a.out, a.stop_time)

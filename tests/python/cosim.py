@@ -39,8 +39,18 @@ ARM = "PlanarArm"
 
 # The paper's scenario (§IV-B): folded singular start, then two singular targets.
 Q0 = (0.0, math.pi, math.pi)
-# (end time in s, target (y1, y2) in m) – each target holds from the previous end time.
-SEGMENTS = ((31.0, (-1.2, 0.0)), (62.0, (0.0, 0.0)))
+# End times (s) of the two movements; each target holds from the previous end time.
+SEGMENT_ENDS = (31.0, 62.0)
+STOP_TIME = SEGMENT_ENDS[-1]
+
+
+def paper_segments(lengths) -> tuple:
+    """((end time, target), ...): first (−(l1 + l2 + l3), 0) – the reach, as the paper writes it
+    and as the core computes it (a sum of floats: 1.2000000000000002 for 3 × 0.4; typing −1.2
+    instead changes the target by 2e-16 m, enough for the chaotic Jacobian-transpose run to
+    drift 0.7 rad from the native loop) – then the base (0, 0)."""
+    reach = sum(float(v) for v in lengths)
+    return ((SEGMENT_ENDS[0], (-reach, 0.0)), (SEGMENT_ENDS[1], (0.0, 0.0)))
 # Paper's accuracy claim: "an error of less than 0.0003 m".
 PAPER_TOL = 3e-4
 
@@ -197,6 +207,7 @@ class Result:
     method: int | None
     method_label: str
     wall_time: float
+    segments: tuple = ()
     params: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -248,7 +259,7 @@ class Result:
 
     def summary(self) -> dict:
         out = {"method": self.method_label}
-        for t_end, target in SEGMENTS:
+        for t_end, target in self.segments:
             if t_end <= self.stop_time + 0.5 * self.h:
                 out[f"err@{t_end:g}s"] = self.error_at(t_end, target)
         out["max|y2|"] = float(np.nanmax(np.abs(self["y2"])))
@@ -268,7 +279,7 @@ class Result:
 def allocator_methods(alloc: Unit) -> list[tuple[int, str]]:
     """Every value of the allocator's `method` selector with a label, from its description:
     enumeration items if `method` is an Enumeration, else the Integer's min..max, labels taken
-    from the description when it lists them as `0: name, 1: name, …` or `0=name; …`."""
+    from the description when it lists them as `0 name, 1 name, …` (or `0: name; …`)."""
     import re
 
     v = alloc.var("method")
@@ -277,9 +288,12 @@ def allocator_methods(alloc: Unit) -> list[tuple[int, str]]:
     lo = int(v.min) if v.min is not None else None
     hi = int(v.max) if v.max is not None else None
     labels = {}
-    for m in re.finditer(r"(\d+)\s*[:=]\s*([A-Za-z][\w\-+ ./()]*?)\s*(?=[,;)]|\s\d+\s*[:=]|$)",
-                         v.description or ""):
-        labels[int(m.group(1))] = m.group(2).strip()
+    # "Allocator: 0 EKF 2nd order (paper), 1 EKF 1st order, 2 pseudo-inverse, ..."
+    text = (v.description or "").split(":", 1)[-1]
+    for part in re.split(r"[,;]\s*(?=\d)", text):
+        m = re.match(r"\s*(\d+)\s*[:=]?\s*(.+?)\s*$", part)
+        if m:
+            labels[int(m.group(1))] = m.group(2)
     if lo is None or hi is None:
         if not labels:
             raise FmiError("`method` has neither min/max nor labelled values in its description")
@@ -298,8 +312,8 @@ def method_label(alloc: Unit, method: int | None) -> str:
 def run(
     fmu_directory: Path | str | None = None,
     method: int | None = None,
-    stop_time: float = SEGMENTS[-1][0],
-    segments=SEGMENTS,
+    stop_time: float = STOP_TIME,
+    segments=None,
     q0=Q0,
     allocator_params: dict | None = None,
     arm_params: dict | None = None,
@@ -313,6 +327,9 @@ def run(
     if method is not None:
         allocator_params["method"] = method
     h = float(allocator_params.get("Ts", alloc.start("Ts")))
+    arm_params = {**{n: v for n, v in zip(arr("q0", N_JOINTS), q0)}, **(arm_params or {})}
+    if segments is None:
+        segments = paper_segments([arm_params.get(n, arm.start(n)) for n in arr("l", N_JOINTS)])
     n_steps = int(round(stop_time / h))
     if abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
         raise ValueError(f"stop time {stop_time} is not a multiple of Ts = {h}")
@@ -322,7 +339,6 @@ def run(
     for t_end, target in segments:
         schedule.append((k_start, target))
         k_start = int(round(t_end / h))
-    arm_params = {**{n: v for n, v in zip(arr("q0", N_JOINTS), q0)}, **(arm_params or {})}
 
     data = np.full((n_steps + 1, len(COLUMNS)), np.nan)
     row = np.full(len(COLUMNS), np.nan)
@@ -390,7 +406,7 @@ def run(
         print(f"  [{label}] done: {stop_time:g} s simulated in {wall:.2f} s "
               f"(real-time factor {stop_time / wall:.0f})", file=sys.stderr, flush=True)
     return Result(data=data, h=h, method=allocator_params.get("method"), method_label=label,
-                  wall_time=wall, params={"allocator": allocator_params, "arm": arm_params})
+                  wall_time=wall, segments=tuple(segments), params={"allocator": allocator_params, "arm": arm_params})
 
 
 def format_table(rows: list[dict]) -> str:
@@ -414,7 +430,7 @@ def main(argv=None):
     p.add_argument("--method", type=int, default=None,
                    help="allocator variant (the allocator's `method` parameter; default: its start value)")
     p.add_argument("--list-methods", action="store_true", help="list the allocator variants and exit")
-    p.add_argument("--stop-time", type=float, default=SEGMENTS[-1][0])
+    p.add_argument("--stop-time", type=float, default=STOP_TIME)
     p.add_argument("--csv", default=None, help="write the per-step results here")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     a = p.parse_args(argv)

@@ -107,7 +107,7 @@ def fig_methods(results: list[cosim.Result], path: Path):
         err = res.error()[:-1]
         ax.semilogy(res.t[:-1], np.maximum(err, 1e-12), lw=1, label=res.method_label)
     ax.axhline(cosim.PAPER_TOL, color="k", ls=":", lw=1, label="paper's 3e-4 m")
-    for t_end, _ in cosim.SEGMENTS[:-1]:
+    for t_end, _ in results[0].segments[:-1]:
         ax.axvline(t_end, color="0.6", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(r"$\|y - y_{ref}\|$ (m)")
@@ -143,7 +143,7 @@ def main(argv=None):
     lengths = [arm.start(n) for n in cosim.arr("l", cosim.N_JOINTS)]
     default_method = alloc.start("method") if a.method is None else a.method
     methods = [] if a.no_compare else cosim.allocator_methods(alloc)
-    stop = cosim.SEGMENTS[-1][0]
+    stop = cosim.STOP_TIME
 
     print(f"Running the paper's scenario ({stop:g} s at Ts = {alloc.start('Ts'):g} s) "
           f"with {len(methods) or 1} allocator(s) ...", file=sys.stderr)
@@ -158,7 +158,7 @@ def main(argv=None):
     results_sorted = sorted(results, key=lambda r: (r.method is None, r.method if r.method is not None else 0))
 
     main_run.write_csv(out / "results.csv")
-    first_end = cosim.SEGMENTS[0][0]
+    first_end = cosim.SEGMENT_ENDS[0]
     snapshots(main_run, 0.0, first_end, lengths, out / "fig4_first_move.png",
               f"Fig. 4: first movement (0–{first_end:g} s), {main_run.method_label}")
     snapshots(main_run, first_end, stop, lengths, out / "fig5_second_move.png",

@@ -29,11 +29,13 @@ def test_allocator_interface_contract(alloc_unit):
     assert u.md.coSimulation.modelIdentifier == cosim.ALLOCATOR
     _causality(u, arr("y_ref", 2) + arr("q", 3) + arr("qd", 3), "input")
     _causality(u, arr("tau", 3) + arr("dq", 3), "output")
-    paper = {"Ts": 0.001, "Kw": 3.0, "qd_sat": 10.0, "w_sat": 0.015,
-             **{n: 0.4 for n in arr("l", 3)}}
+    paper = {"Ts": 0.001, "Kw": 3.0, "qd_sat": 10.0, **{n: 0.4 for n in arr("l", 3)}}
     for n, value in paper.items():
         assert u.var(n).causality == "parameter", n
         assert u.start(n) == pytest.approx(value, rel=1e-12), n
+    # w_sat: the paper's 0.015 m (by norm) is replaced by the core's working default (per
+    # component, see docs/paper-notes.md); only its kind is part of the contract here.
+    assert u.var("w_sat").causality == "parameter" and u.start("w_sat") > 0
     assert u.var("method").causality == "parameter"
 
 

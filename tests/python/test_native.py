@@ -36,10 +36,6 @@ def read_native_csv(path):
     return body[:, tcol], body[:, [qcols[1], qcols[2], qcols[3]]]
 
 
-def _norm(name):
-    return re.sub(r"[^a-z0-9]", "", name.lower())
-
-
 @pytest.fixture(scope="module")
 def native_dir(tmp_path_factory):
     """Runs every native method once: `--method all --csv DIR/run.csv` gives DIR/run-<name>.csv."""
@@ -52,8 +48,11 @@ def native_dir(tmp_path_factory):
          "--method", "all", "--csv", str(d / "run.csv")],
         cwd=cosim.REPO_ROOT, capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, f"paper_loop failed:\n{proc.stderr[-4000:]}"
-    runs = {_norm(p.stem[len("run-"):]): p for p in d.glob("run-*.csv")}
-    assert runs, f"paper_loop wrote no CSV into {d}: {proc.stdout[-2000:]}"
+    # stdout: a header line, then one line per method in the core's order (Method::ALL)
+    order = [line.split()[0] for line in proc.stdout.splitlines()[1:] if line.strip()]
+    runs = [(name, d / f"run-{name}.csv") for name in order]
+    missing = [str(p) for _, p in runs if not p.is_file()]
+    assert runs and not missing, f"paper_loop did not write {missing or 'any CSV'}:\n{proc.stdout}"
     return runs
 
 
@@ -72,28 +71,28 @@ def _compare(res, path):
     return float(diff.max()), float(k[worst] * h)
 
 
-def test_fmpy_loop_matches_native_rust_loop(native_dir, paper_run):
-    """The default allocator (the paper's second-order EKF) against the native default."""
-    label = _norm(paper_run.method_label)
-    path = native_dir.get(label) or native_dir.get("ekf2")
-    assert path is not None, f"no native run for {paper_run.method_label!r}: {sorted(native_dir)}"
+def test_fmpy_loop_matches_native_rust_loop(native_dir, paper_run, alloc_unit):
+    """The default allocator (the paper's second-order EKF) against the native one."""
+    name, path = native_dir[alloc_unit.start("method")]
+    assert name == "ekf2", f"FMU default method maps to native {name!r}, expected the paper's ekf2"
     worst, at = _compare(paper_run, path)
     print(f"\n  fmpy vs native ({paper_run.method_label}): max |dq| = {worst:.3g} rad")
     assert worst <= TOL_RAD, f"max |q_fmpy - q_native| = {worst:.3g} rad at t = {at:g} s"
 
 
 def test_every_method_matches_native(native_dir, alloc_unit, fmu_paths):
-    """Every allocator variant the FMU offers whose label names a native method."""
-    pairs = [(m, lab, native_dir[_norm(lab)]) for m, lab in cosim.allocator_methods(alloc_unit)
-             if _norm(lab) in native_dir]
-    if len(pairs) < 2:
-        pytest.skip(f"FMU method labels {cosim.allocator_methods(alloc_unit)} do not name the "
-                    f"native methods {sorted(native_dir)}")
+    """Every allocator variant: FMU `method` k is the k-th of the core's Method::ALL (the order
+    paper_loop --method all runs them in). A reordering on either side shows up as a mismatch."""
+    methods = cosim.allocator_methods(alloc_unit)
+    assert len(methods) == len(native_dir), (
+        f"FMU offers {len(methods)} methods {methods}, the core {len(native_dir)}: "
+        f"{[n for n, _ in native_dir]}")
     bad = []
-    for m, lab, path in pairs:
+    for m, lab in methods:
+        name, path = native_dir[m]
         res = cosim.run(fmu_paths[cosim.ALLOCATOR].parent, method=m, progress=False)
         worst, at = _compare(res, path)
-        print(f"  {lab}: max |dq| = {worst:.3g} rad")
+        print(f"  method {m} {lab!r} vs native {name}: max |dq| = {worst:.3g} rad")
         if not worst <= TOL_RAD:
-            bad.append(f"{lab}: {worst:.3g} rad at t = {at:g} s")
+            bad.append(f"{m} {lab!r} vs {name}: {worst:.3g} rad at t = {at:g} s")
     assert not bad, "fmpy and native loops differ: " + "; ".join(bad)

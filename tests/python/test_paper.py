@@ -8,14 +8,14 @@ import cosim
 
 def test_run_is_complete_and_finite(paper_run):
     assert paper_run.h == pytest.approx(1e-3)
-    assert len(paper_run.t) == round(cosim.SEGMENTS[-1][0] / paper_run.h) + 1
+    assert len(paper_run.t) == round(cosim.STOP_TIME / paper_run.h) + 1
     assert np.isfinite(paper_run.data[:-1]).all(), "NaN/inf in the recorded closed loop"
     assert np.allclose(paper_run.q[0], cosim.Q0, atol=0, rtol=0), "arm did not start folded"
 
 
-@pytest.mark.parametrize("segment", range(len(cosim.SEGMENTS)))
+@pytest.mark.parametrize("segment", range(len(cosim.SEGMENT_ENDS)))
 def test_reaches_each_target_within_paper_tolerance(paper_run, segment):
-    t_end, target = cosim.SEGMENTS[segment]
+    t_end, target = paper_run.segments[segment]
     err = paper_run.error_at(t_end, target)
     assert err < cosim.PAPER_TOL, f"|y({t_end:g} s) - {target}| = {err:.3g} m ≥ 3e-4 m"
 

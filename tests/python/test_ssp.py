@@ -47,7 +47,8 @@ def ssp_run_args(path):
                 step_size=float(step.get("stepSize")), parameter_set=params)
 
 
-def test_ssp_layout_and_names_come_from_the_fmus(ssp_path, alloc_unit, arm_unit, fmu_paths):
+def test_ssp_layout_and_names_come_from_the_fmus(ssp_path, alloc_unit, arm_unit, fmu_paths,
+                                                 paper_run):
     with zipfile.ZipFile(ssp_path) as z:
         names = set(z.namelist())
         assert {"SystemStructure.ssd", "resources/EkfAllocator.fmu", "resources/PlanarArm.fmu"} <= names
@@ -68,8 +69,9 @@ def test_ssp_layout_and_names_come_from_the_fmus(ssp_path, alloc_unit, arm_unit,
     assert links == expected
     args = ssp_run_args(ssp_path)
     bound = {p.name: p.value for p in args["parameter_set"].parameters}
-    assert float(bound["EkfAllocator.y_ref[1]"]) == cosim.SEGMENTS[0][1][0]
-    assert float(bound["EkfAllocator.y_ref[2]"]) == cosim.SEGMENTS[0][1][1]
+    # y_ref is bound to the first target, bit for bit the one the Gauss–Seidel master uses
+    assert float(bound["EkfAllocator.y_ref[1]"]) == paper_run.segments[0][1][0]
+    assert float(bound["EkfAllocator.y_ref[2]"]) == paper_run.segments[0][1][1]
     assert [float(bound[f"PlanarArm.q0[{i}]"]) for i in (1, 2, 3)] == list(cosim.Q0)
     assert args["step_size"] == float(bound["EkfAllocator.Ts"]) == alloc_unit.start("Ts")
 
@@ -83,7 +85,7 @@ def ssp_result(ssp_path):
 def test_ssp_jacobi_vs_gauss_seidel(ssp_result, paper_run, alloc_unit, arm_unit, capsys):
     res, args = ssp_result
     h, t_end = args["step_size"], args["stop_time"]
-    target = cosim.SEGMENTS[0][1]
+    target = paper_run.segments[0][1]
     # row i of simulate_ssp holds the outputs after the step from res['time'][i], i.e. at t + h
     t = res["time"] + h
     q = np.column_stack([res[f"{cosim.ARM}.q[{i}]"] for i in (1, 2, 3)])
