@@ -103,14 +103,16 @@ def fig6(res: cosim.Result, path: Path):
 
 def fig_methods(results: list[cosim.Result], path: Path):
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    for res in results:
+    styles = ("-", "--", "-.", ":")
+    for i, res in enumerate(results):
         err = res.error()[:-1]
-        ax.semilogy(res.t[:-1], np.maximum(err, 1e-12), lw=1, label=res.method_label)
+        ax.semilogy(res.t[:-1], np.maximum(err, 1e-12), lw=1.2 if i else 1.8, ls=styles[i % 4],
+                    label=res.method_label)
     ax.axhline(cosim.PAPER_TOL, color="k", ls=":", lw=1, label="paper's 3e-4 m")
     for t_end, _ in results[0].segments[:-1]:
         ax.axvline(t_end, color="0.6", lw=0.8)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(r"$\|y - y_{ref}\|$ (m)")
+    ax.set_ylabel(r"$\|y - y_{ref}\|$ (m), floored at $10^{-12}$")
     ax.set_title("Every allocator from the folded start (0, π, π)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
