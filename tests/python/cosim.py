@@ -9,7 +9,7 @@ rounding.
 Every value reference is looked up by name in the model descriptions; the names are the
 interface contract of the FMI issue (`q[1]`, `tau[3]`, …). The hot loop uses the raw ctypes
 entry points with value-reference arrays and numpy-backed buffers prepared once, so a step
-costs six FMI calls and one row copy into a preallocated result array.
+costs seven FMI calls and one row copy into a preallocated result array.
 
 Usable as a module (`run(...)`) and as a CLI::
 
