@@ -6,6 +6,7 @@
 //! fmu-package --write-top-level     # regenerate ./modelDescription.xml
 //! fmu-package --check-top-level     # exit 1 if it differs from the generated one
 //! fmu-package --list                # modelIdentifier and GUID of each registered model
+//! fmu-package --markdown ID         # the variables of model ID as a Markdown table
 //! ```
 //!
 //! For each model: `<out>/<id>/modelDescription.xml`, `<out>/<id>/binaries/linux64/<id>.so` (the
@@ -61,6 +62,12 @@ fn run(args: Vec<String>) -> Result<(), String> {
                          run `make model-description`"
                     ))
                 };
+            }
+            "--markdown" => {
+                let id = it.next().ok_or("--markdown needs a model identifier")?;
+                let e = find(&id).ok_or_else(|| format!("no registered model {id}"))?;
+                print!("{}", xml::markdown_variables(e.info));
+                return Ok(());
             }
             "--list" => {
                 for e in REGISTRY {

@@ -248,3 +248,39 @@ fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
     o.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
     o
 }
+
+/// The variables of a model as a Markdown table (name, causality, variability, type, start,
+/// unit, value reference, description), generated from the same table as the XML, so that
+/// documentation cannot drift from the FMU.
+pub fn markdown_variables(info: &ModelInfo) -> String {
+    let mut o = String::from(
+        "| name | causality | variability | type | start | unit | VR | description |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    for v in info.variables {
+        let (ty, start, unit) = match v.kind {
+            Kind::Real { start, unit, .. } => {
+                ("Real", start.map(real).unwrap_or_default(), unit.unwrap_or(""))
+            }
+            Kind::Integer { start, .. } => {
+                ("Integer", start.map(|s| s.to_string()).unwrap_or_default(), "")
+            }
+            Kind::Boolean { start } => {
+                ("Boolean", start.map(|s| s.to_string()).unwrap_or_default(), "")
+            }
+        };
+        let _ = writeln!(
+            o,
+            "| `{}` | {} | {} | {} | {} | {} | {} | {} |",
+            v.name,
+            causality(v.causality),
+            variability(v.variability),
+            ty,
+            start,
+            unit,
+            v.value_reference,
+            v.description.replace('|', "\\|")
+        );
+    }
+    o
+}
