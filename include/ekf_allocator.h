@@ -9,6 +9,323 @@
 #include <stdint.h>
 #include <stdlib.h>
 
+/**
+ * The largest number of joints an `EkaConfig` can describe (the length of `EkaConfig.lengths`).
+ */
+#define EKA_MAX_JOINTS 64
 
+/**
+ * `EkaConfig.method`: the paper's allocator, an EKF over (dq, dq², dy) with the second-order
+ * Taylor model (the default).
+ */
+#define EKA_METHOD_EKF2 0
+
+/**
+ * `EkaConfig.method`: the first-order EKF, state (dq, dy), model dy = J dq.
+ */
+#define EKA_METHOD_EKF1 1
+
+/**
+ * `EkaConfig.method`: Moore–Penrose pseudo-inverse of J.
+ */
+#define EKA_METHOD_PSEUDO_INVERSE 2
+
+/**
+ * `EkaConfig.method`: Jacobian transpose with Buss's optimal step length.
+ */
+#define EKA_METHOD_JACOBIAN_TRANSPOSE 3
+
+/**
+ * `EkaConfig.method`: damped least squares with the fixed damping `dls_lambda`.
+ */
+#define EKA_METHOD_DLS_FIXED 4
+
+/**
+ * `EkaConfig.method`: damped least squares, damping adapted to the smallest singular value.
+ */
+#define EKA_METHOD_DLS_ADAPTIVE 5
+
+/**
+ * `EkaConfig.method`: pseudo-inverse plus a manipulability gradient on the null space of J.
+ */
+#define EKA_METHOD_NULL_SPACE_GRADIENT 6
+
+/**
+ * `EkaConfig.w_saturation`: each component of w clamped to [-w_sat, w_sat] (the default).
+ */
+#define EKA_W_SATURATION_COMPONENTWISE 0
+
+/**
+ * `EkaConfig.w_saturation`: the norm of w bounded by w_sat, its direction kept.
+ */
+#define EKA_W_SATURATION_NORM 1
+
+/**
+ * `EkaConfig.null_space`: the paper read literally, k = k1 [I 0] (I - M⁺M) (1..1, 0..0)ᵀ.
+ */
+#define EKA_NULL_SPACE_LITERAL_M 0
+
+/**
+ * `EkaConfig.null_space`: projected on the null space of J, k = k1 (I - J⁺J) 1 (the default).
+ */
+#define EKA_NULL_SPACE_PROJECT_J 1
+
+/**
+ * `EkaConfig.null_space`: no null-space term, k = 0.
+ */
+#define EKA_NULL_SPACE_ZERO 2
+
+/**
+ * What an `eka_*` function returned. On anything but `EKA_OK`, `eka_last_error` explains it.
+ *
+ * Functions taking a status (`eka_status_name`) take it as an `int`, so that any value a C
+ * program may hold is safe to pass.
+ */
+typedef enum EkaStatus {
+  /**
+   * Success.
+   */
+  EKA_OK = 0,
+  /**
+   * A required pointer argument was NULL.
+   */
+  EKA_NULL_POINTER = 1,
+  /**
+   * `eka_allocator_new`: a field of the `EkaConfig` is out of range; the message names it.
+   */
+  EKA_INVALID_CONFIG = 2,
+  /**
+   * `eka_allocator_step`: `n` is not the allocator's number of joints, or an input is NaN or
+   * infinite; the message names it. Nothing was changed.
+   */
+  EKA_INVALID_INPUT = 3,
+  /**
+   * A bug inside the library (a Rust panic) was caught. A handle whose step panicked refuses
+   * further steps (also with `EKA_PANIC`) until `eka_allocator_reset` succeeds.
+   */
+  EKA_PANIC = 4,
+} EkaStatus;
+
+/**
+ * An allocator: the allocation loop of one arm, with its state (the EKF's estimate and
+ * covariance). Opaque; made by `eka_allocator_new`, freed by `eka_allocator_free`.
+ *
+ * Thread safety: a handle may move between threads but must be used by one thread at a time;
+ * distinct handles are independent (the library has no mutable global state besides the
+ * per-thread error message).
+ */
+typedef struct EkaAllocator EkaAllocator;
+
+/**
+ * Everything that defines an allocator: the arm, the allocation method and its tuning, and the
+ * velocity-loop gain. Lengths in m, times in s, angles in rad.
+ *
+ * Fill it with `eka_config_default` and change what you need: the crate's defaults are the
+ * paper's arm (3 links of 0.4 m) and tuning. Plain data: copy it freely, it owns nothing.
+ */
+typedef struct EkaConfig {
+  /**
+   * The allocation method, one of the `EKA_METHOD_*` codes.
+   */
+  int32_t method;
+  /**
+   * The number of joints n, 1 to `EKA_MAX_JOINTS`.
+   */
+  uint32_t n_joints;
+  /**
+   * Link lengths (m), finite and > 0; only the first `n_joints` are read.
+   */
+  double lengths[EKA_MAX_JOINTS];
+  /**
+   * Sampling period Ts (s), > 0: the period at which `eka_allocator_step` is called.
+   */
+  double ts;
+  /**
+   * Velocity-loop gain Kw (N·m·s/rad), > 0: tau = Kw (dq/Ts - qd).
+   */
+  double kw;
+  /**
+   * Largest joint rate (rad/s), > 0: every |dq_i| <= qd_sat Ts.
+   */
+  double qd_sat;
+  /**
+   * Bound on the end-effector increment w = sat(y_ref - y) per sample (m), > 0.
+   */
+  double w_sat;
+  /**
+   * How w is bounded, one of the `EKA_W_SATURATION_*` codes.
+   */
+  int32_t w_saturation;
+  /**
+   * EKF process noise, one value per state block (dq, dq², dy), >= 0. Error messages call
+   * these Q[1], Q[2], Q[3].
+   */
+  double q[3];
+  /**
+   * EKF initial covariance P0 = p0 I, > 0.
+   */
+  double p0;
+  /**
+   * EKF measurement noise of the kinematic model (R_model), > 0.
+   */
+  double r_model;
+  /**
+   * EKF measurement noise of the constraint dq² = dq·dq (R_square), > 0.
+   */
+  double r_square;
+  /**
+   * EKF measurement noise of the saturation / null-space measurement (R_sat), > 0.
+   */
+  double r_sat;
+  /**
+   * Diagonal of the EKF reference model F per state block, each in (0, 1]. Error messages
+   * call these F[1], F[2], F[3].
+   */
+  double f[3];
+  /**
+   * How the EKF's null-space measurement is formed, one of the `EKA_NULL_SPACE_*` codes.
+   */
+  int32_t null_space;
+  /**
+   * A factor on the null-space measurement's gain, >= 0 (1 in the paper).
+   */
+  double k_scale;
+  /**
+   * Write the rate-saturated dq back into the EKF estimate.
+   */
+  bool clamp_state;
+  /**
+   * Damping of the fixed damped least squares (m), > 0.
+   */
+  double dls_lambda;
+  /**
+   * Adaptive damped least squares: the largest damping (m), > 0, approached as the smallest
+   * singular value of J goes to 0.
+   */
+  double dls_lambda_max;
+  /**
+   * Adaptive damped least squares: the smallest singular value of J (m), > 0, below which
+   * damping starts.
+   */
+  double dls_sigma_eps;
+  /**
+   * Gain of the manipulability gradient of `EKA_METHOD_NULL_SPACE_GRADIENT`, >= 0.
+   */
+  double gradient_gain;
+} EkaConfig;
+
+
+
+#ifdef __cplusplus
+extern "C" {
+#endif // __cplusplus
+
+/**
+ * Copies the message of the last failed `eka_*` call on this thread into `buf`, NUL-terminated
+ * and truncated to `len` bytes including the NUL (at a UTF-8 character boundary), and returns
+ * the full message's length in bytes, without the NUL: a return value >= `len` means it was
+ * truncated. Call with `buf = NULL, len = 0` to learn the size, then allocate it + 1.
+ *
+ * The message names the function and the problem, e.g. "eka_allocator_step: q[2] is NaN
+ * (inputs must be finite)". Successful calls leave it unchanged; it is "" (length 0) on a thread
+ * where nothing has failed. It is per thread: read it on the thread of the failed call.
+ *
+ * # Safety
+ * `buf` is NULL or points to at least `len` writable bytes.
+ */
+size_t eka_last_error(char *buf, size_t len);
+
+/**
+ * The name of a status, e.g. "EKA_INVALID_INPUT": a static NUL-terminated string, never to be
+ * freed. NULL for a value that is not an `EkaStatus`.
+ */
+const char *eka_status_name(int status);
+
+/**
+ * The short stable name of a method code, e.g. "ekf2" for `EKA_METHOD_EKF2` (the names the
+ * crate's tools use): a static NUL-terminated string, never to be freed. NULL for an unknown
+ * code.
+ */
+const char *eka_method_name(int32_t method);
+
+/**
+ * Fills `*out` with the crate's defaults: the paper's arm (3 links of 0.4 m), method
+ * `EKA_METHOD_EKF2` and the paper's tuning. Lengths past `n_joints` are 0.
+ *
+ * # Safety
+ * `out` is NULL (refused with `EKA_NULL_POINTER`) or points to a writable `EkaConfig`.
+ */
+enum EkaStatus eka_config_default(struct EkaConfig *out);
+
+/**
+ * Builds an allocator from `*cfg` (read, not kept) into `*out`, which the caller owns and frees
+ * with `eka_allocator_free`. The allocator starts in the state of a fresh reset.
+ *
+ * Returns `EKA_NULL_POINTER` if `cfg` or `out` is NULL, `EKA_INVALID_CONFIG` (the message names
+ * the field) if a field is out of range. On failure `*out` is set to NULL (when `out` is not).
+ *
+ * # Safety
+ * `cfg` is NULL or points to an initialised `EkaConfig`; `out` is NULL or writable.
+ */
+enum EkaStatus eka_allocator_new(const struct EkaConfig *cfg, struct EkaAllocator **out);
+
+/**
+ * Frees an allocator made by `eka_allocator_new`. NULL is harmless. `a` must not be used
+ * afterwards.
+ *
+ * # Safety
+ * `a` is NULL or a handle from `eka_allocator_new` not yet freed.
+ */
+void eka_allocator_free(struct EkaAllocator *a);
+
+/**
+ * One control sample, to be called every Ts seconds: from the measured joint angles `q` (rad)
+ * and rates `qd` (rad/s), `n` entries each, and the end-effector reference (`y_ref_x`,
+ * `y_ref_y`) (m, in the arm's base frame), writes the joint torques (N·m) into `tau_out` and,
+ * unless `dq_out` is NULL, the commanded joint increments dq (rad, |dq_i| <= qd_sat Ts) into
+ * `dq_out`, `n` entries each. The outputs are written last, so they may alias the inputs.
+ *
+ * Returns `EKA_NULL_POINTER` if `a`, `q`, `qd` or `tau_out` is NULL; `EKA_INVALID_INPUT` if `n`
+ * is not `eka_allocator_n_joints(a)` or an input is NaN or infinite. A refused step changes
+ * nothing: neither the allocator's state nor the output buffers. A successful step allocates no
+ * memory.
+ *
+ * # Safety
+ * `a` is NULL or a live handle, used by no other thread during the call; `q`, `qd` are NULL or
+ * point to `n` readable doubles; `tau_out` and `dq_out` are NULL or point to `n` writable
+ * doubles.
+ */
+enum EkaStatus eka_allocator_step(struct EkaAllocator *a,
+                                  const double *q,
+                                  const double *qd,
+                                  size_t n,
+                                  double y_ref_x,
+                                  double y_ref_y,
+                                  double *tau_out,
+                                  double *dq_out);
+
+/**
+ * Brings the allocator back to the state right after `eka_allocator_new` (the EKF's estimate
+ * and covariance, the last dq), e.g. when the arm is re-homed. Also clears the refusal that
+ * follows a panic.
+ *
+ * # Safety
+ * `a` is NULL (refused with `EKA_NULL_POINTER`) or a live handle, used by no other thread
+ * during the call.
+ */
+enum EkaStatus eka_allocator_reset(struct EkaAllocator *a);
+
+/**
+ * The number of joints n of the allocator (`EkaConfig.n_joints`), the `n` that
+ * `eka_allocator_step` expects; 0 for NULL.
+ *
+ * # Safety
+ * `a` is NULL or a live handle.
+ */
+size_t eka_allocator_n_joints(const struct EkaAllocator *a);
+
+#ifdef __cplusplus
+}  // extern "C"
+#endif  // __cplusplus
 
 #endif  /* EKF_ALLOCATOR_H */

@@ -13,6 +13,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod alloc;
+pub mod capi;
 pub mod control;
 pub mod dynamics;
 /// cbindgen:ignore

@@ -1,0 +1,571 @@
+//! The native C API (`eka_*`), for C and C++ hosts that want the allocation loop without FMI.
+//! cbindgen turns this module into include/ekf_allocator.h, so the `///` docs are written for
+//! the C reader.
+//!
+//! Conventions, in the style of rustls-ffi:
+//! * Every export catches panics (reported as `EKA_PANIC`), checks its pointers before anything
+//!   else (`EKA_NULL_POINTER`), and checks every input before changing anything, so a refused
+//!   call changes nothing, neither the allocator nor the output buffers.
+//! * A failure's explanation goes to a thread-local string read by `eka_last_error`; success
+//!   never allocates on the step path (only the error path formats a message).
+//! * The allocation loop itself is [`Controller`], shared with the native closed loop and the
+//!   FMUs, so the three compute the same numbers.
+
+use crate::alloc::{AllocConfig, EkfTuning, Method, NullSpaceMode, WSaturation};
+use crate::control::{Controller, ControllerConfig};
+use nalgebra::Vector2;
+use std::cell::RefCell;
+use std::ffi::{CString, c_char, c_int};
+use std::fmt::Display;
+use std::panic::{self, AssertUnwindSafe};
+use std::sync::OnceLock;
+
+/// The largest number of joints an `EkaConfig` can describe (the length of `EkaConfig.lengths`).
+pub const EKA_MAX_JOINTS: usize = 64;
+
+/// `EkaConfig.method`: the paper's allocator, an EKF over (dq, dq², dy) with the second-order
+/// Taylor model (the default).
+pub const EKA_METHOD_EKF2: i32 = 0;
+/// `EkaConfig.method`: the first-order EKF, state (dq, dy), model dy = J dq.
+pub const EKA_METHOD_EKF1: i32 = 1;
+/// `EkaConfig.method`: Moore–Penrose pseudo-inverse of J.
+pub const EKA_METHOD_PSEUDO_INVERSE: i32 = 2;
+/// `EkaConfig.method`: Jacobian transpose with Buss's optimal step length.
+pub const EKA_METHOD_JACOBIAN_TRANSPOSE: i32 = 3;
+/// `EkaConfig.method`: damped least squares with the fixed damping `dls_lambda`.
+pub const EKA_METHOD_DLS_FIXED: i32 = 4;
+/// `EkaConfig.method`: damped least squares, damping adapted to the smallest singular value.
+pub const EKA_METHOD_DLS_ADAPTIVE: i32 = 5;
+/// `EkaConfig.method`: pseudo-inverse plus a manipulability gradient on the null space of J.
+pub const EKA_METHOD_NULL_SPACE_GRADIENT: i32 = 6;
+
+/// `EkaConfig.w_saturation`: each component of w clamped to [-w_sat, w_sat] (the default).
+pub const EKA_W_SATURATION_COMPONENTWISE: i32 = 0;
+/// `EkaConfig.w_saturation`: the norm of w bounded by w_sat, its direction kept.
+pub const EKA_W_SATURATION_NORM: i32 = 1;
+
+/// `EkaConfig.null_space`: the paper read literally, k = k1 [I 0] (I - M⁺M) (1..1, 0..0)ᵀ.
+pub const EKA_NULL_SPACE_LITERAL_M: i32 = 0;
+/// `EkaConfig.null_space`: projected on the null space of J, k = k1 (I - J⁺J) 1 (the default).
+pub const EKA_NULL_SPACE_PROJECT_J: i32 = 1;
+/// `EkaConfig.null_space`: no null-space term, k = 0.
+pub const EKA_NULL_SPACE_ZERO: i32 = 2;
+
+/// What an `eka_*` function returned. On anything but `EKA_OK`, `eka_last_error` explains it.
+///
+/// Functions taking a status (`eka_status_name`) take it as an `int`, so that any value a C
+/// program may hold is safe to pass.
+#[repr(C)]
+#[allow(non_camel_case_types)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EkaStatus {
+    /// Success.
+    EKA_OK = 0,
+    /// A required pointer argument was NULL.
+    EKA_NULL_POINTER = 1,
+    /// `eka_allocator_new`: a field of the `EkaConfig` is out of range; the message names it.
+    EKA_INVALID_CONFIG = 2,
+    /// `eka_allocator_step`: `n` is not the allocator's number of joints, or an input is NaN or
+    /// infinite; the message names it. Nothing was changed.
+    EKA_INVALID_INPUT = 3,
+    /// A bug inside the library (a Rust panic) was caught. A handle whose step panicked refuses
+    /// further steps (also with `EKA_PANIC`) until `eka_allocator_reset` succeeds.
+    EKA_PANIC = 4,
+}
+
+/// Everything that defines an allocator: the arm, the allocation method and its tuning, and the
+/// velocity-loop gain. Lengths in m, times in s, angles in rad.
+///
+/// Fill it with `eka_config_default` and change what you need: the crate's defaults are the
+/// paper's arm (3 links of 0.4 m) and tuning. Plain data: copy it freely, it owns nothing.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EkaConfig {
+    /// The allocation method, one of the `EKA_METHOD_*` codes.
+    pub method: i32,
+    /// The number of joints n, 1 to `EKA_MAX_JOINTS`.
+    pub n_joints: u32,
+    /// Link lengths (m), finite and > 0; only the first `n_joints` are read.
+    pub lengths: [f64; EKA_MAX_JOINTS],
+    /// Sampling period Ts (s), > 0: the period at which `eka_allocator_step` is called.
+    pub ts: f64,
+    /// Velocity-loop gain Kw (N·m·s/rad), > 0: tau = Kw (dq/Ts - qd).
+    pub kw: f64,
+    /// Largest joint rate (rad/s), > 0: every |dq_i| <= qd_sat Ts.
+    pub qd_sat: f64,
+    /// Bound on the end-effector increment w = sat(y_ref - y) per sample (m), > 0.
+    pub w_sat: f64,
+    /// How w is bounded, one of the `EKA_W_SATURATION_*` codes.
+    pub w_saturation: i32,
+    /// EKF process noise, one value per state block (dq, dq², dy), >= 0. Error messages call
+    /// these Q[1], Q[2], Q[3].
+    pub q: [f64; 3],
+    /// EKF initial covariance P0 = p0 I, > 0.
+    pub p0: f64,
+    /// EKF measurement noise of the kinematic model (R_model), > 0.
+    pub r_model: f64,
+    /// EKF measurement noise of the constraint dq² = dq·dq (R_square), > 0.
+    pub r_square: f64,
+    /// EKF measurement noise of the saturation / null-space measurement (R_sat), > 0.
+    pub r_sat: f64,
+    /// Diagonal of the EKF reference model F per state block, each in (0, 1]. Error messages
+    /// call these F[1], F[2], F[3].
+    pub f: [f64; 3],
+    /// How the EKF's null-space measurement is formed, one of the `EKA_NULL_SPACE_*` codes.
+    pub null_space: i32,
+    /// A factor on the null-space measurement's gain, >= 0 (1 in the paper).
+    pub k_scale: f64,
+    /// Write the rate-saturated dq back into the EKF estimate.
+    pub clamp_state: bool,
+    /// Damping of the fixed damped least squares (m), > 0.
+    pub dls_lambda: f64,
+    /// Adaptive damped least squares: the largest damping (m), > 0, approached as the smallest
+    /// singular value of J goes to 0.
+    pub dls_lambda_max: f64,
+    /// Adaptive damped least squares: the smallest singular value of J (m), > 0, below which
+    /// damping starts.
+    pub dls_sigma_eps: f64,
+    /// Gain of the manipulability gradient of `EKA_METHOD_NULL_SPACE_GRADIENT`, >= 0.
+    pub gradient_gain: f64,
+}
+
+impl EkaConfig {
+    /// The C mirror of `c`; `None` when it has more than [`EKA_MAX_JOINTS`] joints.
+    pub fn from_controller_config(c: &ControllerConfig) -> Option<Self> {
+        let n = c.lengths.len();
+        if n > EKA_MAX_JOINTS {
+            return None;
+        }
+        let mut lengths = [0.0; EKA_MAX_JOINTS];
+        lengths[..n].copy_from_slice(&c.lengths);
+        let a = &c.alloc;
+        Some(Self {
+            method: c.method as i32,
+            n_joints: n as u32,
+            lengths,
+            ts: a.ts,
+            kw: c.kw,
+            qd_sat: a.qd_sat,
+            w_sat: a.w_sat,
+            w_saturation: a.w_saturation as i32,
+            q: a.ekf.q,
+            p0: a.ekf.p0,
+            r_model: a.ekf.r_model,
+            r_square: a.ekf.r_square,
+            r_sat: a.ekf.r_sat,
+            f: a.ekf.f,
+            null_space: a.ekf.null_space as i32,
+            k_scale: a.ekf.k_scale,
+            clamp_state: a.ekf.clamp_state,
+            dls_lambda: a.dls_lambda,
+            dls_lambda_max: a.dls_lambda_max,
+            dls_sigma_eps: a.dls_sigma_eps,
+            gradient_gain: a.gradient_gain,
+        })
+    }
+
+    /// The [`ControllerConfig`] this describes. Checks the codes and `n_joints` only; the values
+    /// are checked by [`Controller::new`].
+    pub fn to_controller_config(&self) -> Result<ControllerConfig, String> {
+        let method = Method::from_i32(self.method).ok_or_else(|| {
+            format!(
+                "method = {} is not an EKA_METHOD_* code (0 to {})",
+                self.method,
+                Method::ALL.len() - 1
+            )
+        })?;
+        let n = self.n_joints as usize;
+        if !(1..=EKA_MAX_JOINTS).contains(&n) {
+            return Err(format!(
+                "n_joints = {n} is outside 1 to EKA_MAX_JOINTS = {EKA_MAX_JOINTS}"
+            ));
+        }
+        let w_saturation = match self.w_saturation {
+            EKA_W_SATURATION_COMPONENTWISE => WSaturation::Componentwise,
+            EKA_W_SATURATION_NORM => WSaturation::Norm,
+            v => {
+                return Err(format!(
+                    "w_saturation = {v} is not an EKA_W_SATURATION_* code"
+                ));
+            }
+        };
+        let null_space = match self.null_space {
+            EKA_NULL_SPACE_LITERAL_M => NullSpaceMode::LiteralM,
+            EKA_NULL_SPACE_PROJECT_J => NullSpaceMode::ProjectJ,
+            EKA_NULL_SPACE_ZERO => NullSpaceMode::Zero,
+            v => return Err(format!("null_space = {v} is not an EKA_NULL_SPACE_* code")),
+        };
+        Ok(ControllerConfig {
+            method,
+            lengths: self.lengths[..n].to_vec(),
+            kw: self.kw,
+            alloc: AllocConfig {
+                ts: self.ts,
+                qd_sat: self.qd_sat,
+                w_sat: self.w_sat,
+                w_saturation,
+                ekf: EkfTuning {
+                    q: self.q,
+                    p0: self.p0,
+                    r_model: self.r_model,
+                    r_square: self.r_square,
+                    r_sat: self.r_sat,
+                    f: self.f,
+                    null_space,
+                    k_scale: self.k_scale,
+                    clamp_state: self.clamp_state,
+                },
+                dls_lambda: self.dls_lambda,
+                dls_lambda_max: self.dls_lambda_max,
+                dls_sigma_eps: self.dls_sigma_eps,
+                gradient_gain: self.gradient_gain,
+            },
+        })
+    }
+}
+
+/// An allocator: the allocation loop of one arm, with its state (the EKF's estimate and
+/// covariance). Opaque; made by `eka_allocator_new`, freed by `eka_allocator_free`.
+///
+/// Thread safety: a handle may move between threads but must be used by one thread at a time;
+/// distinct handles are independent (the library has no mutable global state besides the
+/// per-thread error message).
+pub struct EkaAllocator {
+    ctl: Controller,
+    /// The torques of the sample being computed, copied out once complete.
+    tau: Vec<f64>,
+    /// Set while `sample` runs: still set afterwards means it panicked, and the state is suspect.
+    poisoned: bool,
+}
+
+/// The compile-time codes above are the crate's stable discriminants.
+const _: () = {
+    assert!(EKA_METHOD_EKF2 == Method::Ekf2 as i32);
+    assert!(EKA_METHOD_EKF1 == Method::Ekf1 as i32);
+    assert!(EKA_METHOD_PSEUDO_INVERSE == Method::PseudoInverse as i32);
+    assert!(EKA_METHOD_JACOBIAN_TRANSPOSE == Method::JacobianTranspose as i32);
+    assert!(EKA_METHOD_DLS_FIXED == Method::DlsFixed as i32);
+    assert!(EKA_METHOD_DLS_ADAPTIVE == Method::DlsAdaptive as i32);
+    assert!(EKA_METHOD_NULL_SPACE_GRADIENT == Method::NullSpaceGradient as i32);
+    assert!(Method::ALL.len() == 7);
+    assert!(EKA_W_SATURATION_COMPONENTWISE == WSaturation::Componentwise as i32);
+    assert!(EKA_W_SATURATION_NORM == WSaturation::Norm as i32);
+    assert!(EKA_NULL_SPACE_LITERAL_M == NullSpaceMode::LiteralM as i32);
+    assert!(EKA_NULL_SPACE_PROJECT_J == NullSpaceMode::ProjectJ as i32);
+    assert!(EKA_NULL_SPACE_ZERO == NullSpaceMode::Zero as i32);
+};
+
+// ------------------------------------------------------------------------------------------------
+// Errors.
+
+thread_local! {
+    static LAST_ERROR: RefCell<String> = const { RefCell::new(String::new()) };
+}
+
+/// A refused call: its status and the explanation (without the function's name).
+struct Fail(EkaStatus, String);
+
+fn null(arg: &str) -> Fail {
+    Fail(EkaStatus::EKA_NULL_POINTER, format!("{arg} is NULL"))
+}
+
+fn invalid_input(msg: impl Display) -> Fail {
+    Fail(EkaStatus::EKA_INVALID_INPUT, msg.to_string())
+}
+
+fn set_last_error(msg: String) {
+    // During thread teardown the slot may be gone; the status still tells the caller.
+    let _ = LAST_ERROR.try_with(|e| *e.borrow_mut() = msg);
+}
+
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> &str {
+    payload
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| payload.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("(no message)")
+}
+
+/// Runs the body of export `func`: a refusal or a panic becomes its status and the thread's last
+/// error, "func: problem".
+fn guard(func: &str, body: impl FnOnce() -> Result<(), Fail>) -> EkaStatus {
+    match panic::catch_unwind(AssertUnwindSafe(body)) {
+        Ok(Ok(())) => EkaStatus::EKA_OK,
+        Ok(Err(Fail(status, msg))) => {
+            set_last_error(format!("{func}: {msg}"));
+            status
+        }
+        Err(payload) => {
+            set_last_error(format!(
+                "{func}: internal error (panic): {}",
+                panic_text(payload.as_ref())
+            ));
+            EkaStatus::EKA_PANIC
+        }
+    }
+}
+
+/// Refuses a non-finite entry of `x`, naming it (`name[i]`).
+fn check_finite(name: &str, x: &[f64]) -> Result<(), Fail> {
+    match x.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(invalid_input(format_args!(
+            "{name}[{i}] is {} (inputs must be finite)",
+            x[i]
+        ))),
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Exports.
+
+/// Copies the message of the last failed `eka_*` call on this thread into `buf`, NUL-terminated
+/// and truncated to `len` bytes including the NUL (at a UTF-8 character boundary), and returns
+/// the full message's length in bytes, without the NUL: a return value >= `len` means it was
+/// truncated. Call with `buf = NULL, len = 0` to learn the size, then allocate it + 1.
+///
+/// The message names the function and the problem, e.g. "eka_allocator_step: q[2] is NaN
+/// (inputs must be finite)". Successful calls leave it unchanged; it is "" (length 0) on a thread
+/// where nothing has failed. It is per thread: read it on the thread of the failed call.
+///
+/// # Safety
+/// `buf` is NULL or points to at least `len` writable bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_last_error(buf: *mut c_char, len: usize) -> usize {
+    panic::catch_unwind(AssertUnwindSafe(|| {
+        LAST_ERROR
+            .try_with(|e| {
+                let msg = e.borrow();
+                if !buf.is_null() && len > 0 {
+                    let mut take = msg.len().min(len - 1);
+                    while !msg.is_char_boundary(take) {
+                        take -= 1;
+                    }
+                    // SAFETY: the caller provides `len` bytes at `buf`; take + 1 <= len.
+                    unsafe {
+                        std::ptr::copy_nonoverlapping(msg.as_ptr().cast::<c_char>(), buf, take);
+                        *buf.add(take) = 0;
+                    }
+                }
+                msg.len()
+            })
+            .unwrap_or(0)
+    }))
+    .unwrap_or(0)
+}
+
+/// The name of a status, e.g. "EKA_INVALID_INPUT": a static NUL-terminated string, never to be
+/// freed. NULL for a value that is not an `EkaStatus`.
+#[unsafe(no_mangle)]
+pub extern "C" fn eka_status_name(status: c_int) -> *const c_char {
+    let name = match status {
+        0 => c"EKA_OK",
+        1 => c"EKA_NULL_POINTER",
+        2 => c"EKA_INVALID_CONFIG",
+        3 => c"EKA_INVALID_INPUT",
+        4 => c"EKA_PANIC",
+        _ => return std::ptr::null(),
+    };
+    name.as_ptr()
+}
+
+/// The short stable name of a method code, e.g. "ekf2" for `EKA_METHOD_EKF2` (the names the
+/// crate's tools use): a static NUL-terminated string, never to be freed. NULL for an unknown
+/// code.
+#[unsafe(no_mangle)]
+pub extern "C" fn eka_method_name(method: i32) -> *const c_char {
+    static NAMES: OnceLock<Vec<(i32, CString)>> = OnceLock::new();
+    panic::catch_unwind(|| {
+        let names = NAMES.get_or_init(|| {
+            Method::ALL
+                .iter()
+                .map(|m| (*m as i32, CString::new(m.name()).expect("no NUL in a name")))
+                .collect()
+        });
+        names
+            .iter()
+            .find(|(code, _)| *code == method)
+            .map_or(std::ptr::null(), |(_, name)| name.as_ptr())
+    })
+    .unwrap_or(std::ptr::null())
+}
+
+/// Fills `*out` with the crate's defaults: the paper's arm (3 links of 0.4 m), method
+/// `EKA_METHOD_EKF2` and the paper's tuning. Lengths past `n_joints` are 0.
+///
+/// # Safety
+/// `out` is NULL (refused with `EKA_NULL_POINTER`) or points to a writable `EkaConfig`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_config_default(out: *mut EkaConfig) -> EkaStatus {
+    guard("eka_config_default", || {
+        if out.is_null() {
+            return Err(null("out"));
+        }
+        let c = EkaConfig::from_controller_config(&ControllerConfig::default())
+            .expect("the default arm fits in EKA_MAX_JOINTS");
+        // SAFETY: non-NULL, and the caller provides a writable EkaConfig.
+        unsafe { out.write(c) };
+        Ok(())
+    })
+}
+
+/// Builds an allocator from `*cfg` (read, not kept) into `*out`, which the caller owns and frees
+/// with `eka_allocator_free`. The allocator starts in the state of a fresh reset.
+///
+/// Returns `EKA_NULL_POINTER` if `cfg` or `out` is NULL, `EKA_INVALID_CONFIG` (the message names
+/// the field) if a field is out of range. On failure `*out` is set to NULL (when `out` is not).
+///
+/// # Safety
+/// `cfg` is NULL or points to an initialised `EkaConfig`; `out` is NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_allocator_new(
+    cfg: *const EkaConfig,
+    out: *mut *mut EkaAllocator,
+) -> EkaStatus {
+    guard("eka_allocator_new", || {
+        if out.is_null() {
+            return Err(null("out"));
+        }
+        // SAFETY: non-NULL and writable.
+        unsafe { out.write(std::ptr::null_mut()) };
+        // SAFETY: NULL or an initialised EkaConfig.
+        let cfg = unsafe { cfg.as_ref() }.ok_or_else(|| null("cfg"))?;
+        let invalid = |e: &dyn Display| Fail(EkaStatus::EKA_INVALID_CONFIG, format!("cfg: {e}"));
+        let cc = cfg.to_controller_config().map_err(|e| invalid(&e))?;
+        let ctl = Controller::new(cc).map_err(|e| invalid(&e))?;
+        let n = ctl.n();
+        let a = Box::new(EkaAllocator {
+            ctl,
+            tau: vec![0.0; n],
+            poisoned: false,
+        });
+        // SAFETY: as above.
+        unsafe { out.write(Box::into_raw(a)) };
+        Ok(())
+    })
+}
+
+/// Frees an allocator made by `eka_allocator_new`. NULL is harmless. `a` must not be used
+/// afterwards.
+///
+/// # Safety
+/// `a` is NULL or a handle from `eka_allocator_new` not yet freed.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_allocator_free(a: *mut EkaAllocator) {
+    guard("eka_allocator_free", || {
+        if !a.is_null() {
+            // SAFETY: a live handle from Box::into_raw, freed once.
+            drop(unsafe { Box::from_raw(a) });
+        }
+        Ok(())
+    });
+}
+
+/// One control sample, to be called every Ts seconds: from the measured joint angles `q` (rad)
+/// and rates `qd` (rad/s), `n` entries each, and the end-effector reference (`y_ref_x`,
+/// `y_ref_y`) (m, in the arm's base frame), writes the joint torques (N·m) into `tau_out` and,
+/// unless `dq_out` is NULL, the commanded joint increments dq (rad, |dq_i| <= qd_sat Ts) into
+/// `dq_out`, `n` entries each. The outputs are written last, so they may alias the inputs.
+///
+/// Returns `EKA_NULL_POINTER` if `a`, `q`, `qd` or `tau_out` is NULL; `EKA_INVALID_INPUT` if `n`
+/// is not `eka_allocator_n_joints(a)` or an input is NaN or infinite. A refused step changes
+/// nothing: neither the allocator's state nor the output buffers. A successful step allocates no
+/// memory.
+///
+/// # Safety
+/// `a` is NULL or a live handle, used by no other thread during the call; `q`, `qd` are NULL or
+/// point to `n` readable doubles; `tau_out` and `dq_out` are NULL or point to `n` writable
+/// doubles.
+#[unsafe(no_mangle)]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn eka_allocator_step(
+    a: *mut EkaAllocator,
+    q: *const f64,
+    qd: *const f64,
+    n: usize,
+    y_ref_x: f64,
+    y_ref_y: f64,
+    tau_out: *mut f64,
+    dq_out: *mut f64,
+) -> EkaStatus {
+    guard("eka_allocator_step", || {
+        // SAFETY: NULL or a live handle used by this thread only.
+        let a = unsafe { a.as_mut() }.ok_or_else(|| null("a"))?;
+        for (p, name) in [(q, "q"), (qd, "qd"), (tau_out.cast_const(), "tau_out")] {
+            if p.is_null() {
+                return Err(null(name));
+            }
+        }
+        if a.poisoned {
+            return Err(Fail(
+                EkaStatus::EKA_PANIC,
+                "a previous step panicked; call eka_allocator_reset first".into(),
+            ));
+        }
+        let joints = a.ctl.n();
+        if n != joints {
+            return Err(invalid_input(format_args!(
+                "n = {n}, but the allocator has {joints} joints"
+            )));
+        }
+        // SAFETY: non-NULL, and the caller provides n readable doubles at each.
+        let (q, qd) = unsafe {
+            (
+                std::slice::from_raw_parts(q, n),
+                std::slice::from_raw_parts(qd, n),
+            )
+        };
+        check_finite("q", q)?;
+        check_finite("qd", qd)?;
+        for (v, name) in [(y_ref_x, "y_ref_x"), (y_ref_y, "y_ref_y")] {
+            if !v.is_finite() {
+                return Err(invalid_input(format_args!(
+                    "{name} is {v} (inputs must be finite)"
+                )));
+            }
+        }
+        a.poisoned = true;
+        a.ctl
+            .sample(q, qd, &Vector2::new(y_ref_x, y_ref_y), &mut a.tau);
+        a.poisoned = false;
+        // SAFETY: the caller provides n writable doubles at tau_out (and at dq_out unless
+        // NULL); `ptr::copy` allows them to overlap the inputs, whose borrows have ended.
+        unsafe {
+            std::ptr::copy(a.tau.as_ptr(), tau_out, n);
+            if !dq_out.is_null() {
+                std::ptr::copy(a.ctl.last_dq().as_ptr(), dq_out, n);
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Brings the allocator back to the state right after `eka_allocator_new` (the EKF's estimate
+/// and covariance, the last dq), e.g. when the arm is re-homed. Also clears the refusal that
+/// follows a panic.
+///
+/// # Safety
+/// `a` is NULL (refused with `EKA_NULL_POINTER`) or a live handle, used by no other thread
+/// during the call.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_allocator_reset(a: *mut EkaAllocator) -> EkaStatus {
+    guard("eka_allocator_reset", || {
+        // SAFETY: NULL or a live handle used by this thread only.
+        let a = unsafe { a.as_mut() }.ok_or_else(|| null("a"))?;
+        a.ctl.reset();
+        a.tau.fill(0.0);
+        a.poisoned = false;
+        Ok(())
+    })
+}
+
+/// The number of joints n of the allocator (`EkaConfig.n_joints`), the `n` that
+/// `eka_allocator_step` expects; 0 for NULL.
+///
+/// # Safety
+/// `a` is NULL or a live handle.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_allocator_n_joints(a: *const EkaAllocator) -> usize {
+    // SAFETY: NULL or a live handle.
+    unsafe { a.as_ref() }.map_or(0, |a| a.ctl.n())
+}
