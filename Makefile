@@ -6,24 +6,32 @@
 #   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror) and run it against
 #                           every packaged FMU (C_MODELS to choose)
 #   make memcheck-c         the same under valgrind (zero leaks, zero invalid accesses)
+#   make test-c-native      build tests/c/native_driver.c as C99 and as C++17 (-Wall -Wextra
+#                           -Werror -pedantic) against include/ekf_allocator.h, link both to the
+#                           release cdylib and run them (the eka_* API without FMI)
 #   make validate           fmpy's validate_fmu on every packaged FMU (needs python3 with fmpy)
 #   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
 #   make model-description  regenerate the top-level modelDescription.xml
 #   make check              fmt, clippy, cargo test (which checks header and modelDescription drift)
-#   make test               check + test-c (+ the fragments' test targets)
+#   make test               check + test-c + test-c-native (+ the fragments' test targets)
 
 CARGO    ?= cargo
 ifeq ($(origin CC),default)
 CC       := gcc
 endif
 CFLAGS   ?= -std=c99 -O1 -g
+CXXFLAGS ?= -std=c++17 -O1 -g
 FMU_DIR  := target/fmu
 LIB      := target/release/libekf_allocator.so
 MODELS    = $(shell $(CARGO) run --quiet --release --bin fmu-package -- --list | cut -d' ' -f1)
 C_MODELS ?= $(MODELS)
 DRIVER   := target/c/fmu_driver
+NATIVE   := target/c/native_driver
+NATIVE_CXX := target/c/native_driver_cxx
+# Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
+NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
-.PHONY: fmus lib test-c memcheck-c validate header model-description check test
+.PHONY: fmus lib test-c memcheck-c test-c-native validate header model-description check test
 
 lib:
 	$(CARGO) build --release --lib
@@ -37,6 +45,21 @@ $(DRIVER): tests/c/fmu_driver.c $(wildcard tests/c/*.h)
 
 test-c: fmus $(DRIVER)
 	@set -e; for m in $(C_MODELS); do $(DRIVER) $(FMU_DIR)/$$m $$m; done
+
+# The drivers of the native API link to the library, which `lib` (order-only) builds first; a
+# rebuilt .so needs no relink.
+$(NATIVE): tests/c/native_driver.c include/ekf_allocator.h | lib
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
+
+# The same source as C++: the header must be C++-clean.
+$(NATIVE_CXX): tests/c/native_driver.c include/ekf_allocator.h | lib
+	@mkdir -p $(dir $@)
+	$(CXX) -x c++ $(CXXFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
+
+test-c-native: $(NATIVE) $(NATIVE_CXX)
+	$(NATIVE)
+	$(NATIVE_CXX)
 
 # The C driver under valgrind: no invalid access, no byte definitely or indirectly lost.
 memcheck-c: fmus $(DRIVER)
@@ -63,6 +86,6 @@ check:
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
 
-test: check test-c
+test: check test-c test-c-native
 
 -include $(wildcard mk/*.mk)
