@@ -358,15 +358,18 @@ pub unsafe extern "C" fn eka_last_error(buf: *mut c_char, len: usize) -> usize {
 /// freed. NULL for a value that is not an `EkaStatus`.
 #[unsafe(no_mangle)]
 pub extern "C" fn eka_status_name(status: c_int) -> *const c_char {
-    let name = match status {
-        0 => c"EKA_OK",
-        1 => c"EKA_NULL_POINTER",
-        2 => c"EKA_INVALID_CONFIG",
-        3 => c"EKA_INVALID_INPUT",
-        4 => c"EKA_PANIC",
-        _ => return std::ptr::null(),
-    };
-    name.as_ptr()
+    panic::catch_unwind(|| {
+        let name = match status {
+            0 => c"EKA_OK",
+            1 => c"EKA_NULL_POINTER",
+            2 => c"EKA_INVALID_CONFIG",
+            3 => c"EKA_INVALID_INPUT",
+            4 => c"EKA_PANIC",
+            _ => return std::ptr::null(),
+        };
+        name.as_ptr()
+    })
+    .unwrap_or(std::ptr::null())
 }
 
 /// The short stable name of a method code, e.g. "ekf2" for `EKA_METHOD_EKF2` (the names the
@@ -566,6 +569,9 @@ pub unsafe extern "C" fn eka_allocator_reset(a: *mut EkaAllocator) -> EkaStatus 
 /// `a` is NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn eka_allocator_n_joints(a: *const EkaAllocator) -> usize {
-    // SAFETY: NULL or a live handle.
-    unsafe { a.as_ref() }.map_or(0, |a| a.ctl.n())
+    panic::catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: NULL or a live handle.
+        unsafe { a.as_ref() }.map_or(0, |a| a.ctl.n())
+    }))
+    .unwrap_or(0)
 }
