@@ -191,9 +191,10 @@ typedef struct EkaConfig {
    */
   double k_scale;
   /**
-   * Write the rate-saturated dq back into the EKF estimate.
+   * Write the rate-saturated dq back into the EKF estimate: 1 yes, 0 no (any other value is
+   * refused; a byte rather than a C `bool`, so that no bit pattern is undefined behaviour).
    */
-  bool clamp_state;
+  uint8_t clamp_state;
   /**
    * Damping of the fixed damped least squares (m), > 0.
    */

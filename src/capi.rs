@@ -115,8 +115,9 @@ pub struct EkaConfig {
     pub null_space: i32,
     /// A factor on the null-space measurement's gain, >= 0 (1 in the paper).
     pub k_scale: f64,
-    /// Write the rate-saturated dq back into the EKF estimate.
-    pub clamp_state: bool,
+    /// Write the rate-saturated dq back into the EKF estimate: 1 yes, 0 no (any other value is
+    /// refused; a byte rather than a C `bool`, so that no bit pattern is undefined behaviour).
+    pub clamp_state: u8,
     /// Damping of the fixed damped least squares (m), > 0.
     pub dls_lambda: f64,
     /// Adaptive damped least squares: the largest damping (m), > 0, approached as the smallest
@@ -156,7 +157,7 @@ impl EkaConfig {
             f: a.ekf.f,
             null_space: a.ekf.null_space as i32,
             k_scale: a.ekf.k_scale,
-            clamp_state: a.ekf.clamp_state,
+            clamp_state: u8::from(a.ekf.clamp_state),
             dls_lambda: a.dls_lambda,
             dls_lambda_max: a.dls_lambda_max,
             dls_sigma_eps: a.dls_sigma_eps,
@@ -195,6 +196,11 @@ impl EkaConfig {
             EKA_NULL_SPACE_ZERO => NullSpaceMode::Zero,
             v => return Err(format!("null_space = {v} is not an EKA_NULL_SPACE_* code")),
         };
+        let clamp_state = match self.clamp_state {
+            0 => false,
+            1 => true,
+            v => return Err(format!("clamp_state = {v} is not 0 or 1")),
+        };
         Ok(ControllerConfig {
             method,
             lengths: self.lengths[..n].to_vec(),
@@ -213,7 +219,7 @@ impl EkaConfig {
                     f: self.f,
                     null_space,
                     k_scale: self.k_scale,
-                    clamp_state: self.clamp_state,
+                    clamp_state,
                 },
                 dls_lambda: self.dls_lambda,
                 dls_lambda_max: self.dls_lambda_max,

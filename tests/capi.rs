@@ -249,7 +249,7 @@ fn null_pointers_are_refused_and_named() {
 #[test]
 fn invalid_config_fields_are_named() {
     type Edit = fn(&mut EkaConfig);
-    let cases: [(Edit, &str); 24] = [
+    let cases: [(Edit, &str); 25] = [
         (|c| c.method = 7, "method = 7"),
         (|c| c.method = -1, "method = -1"),
         (|c| c.n_joints = 0, "n_joints = 0"),
@@ -261,6 +261,7 @@ fn invalid_config_fields_are_named() {
         (|c| c.qd_sat = f64::INFINITY, "qd_sat"),
         (|c| c.w_sat = -1.0, "w_sat"),
         (|c| c.w_saturation = 2, "w_saturation = 2"),
+        (|c| c.clamp_state = 2, "clamp_state = 2"),
         (|c| c.q[0] = -1e-6, "Q[1]"),
         (|c| c.q[2] = f64::NAN, "Q[3]"),
         (|c| c.p0 = 0.0, "P0"),

@@ -259,15 +259,21 @@ pub fn markdown_variables(info: &ModelInfo) -> String {
     );
     for v in info.variables {
         let (ty, start, unit) = match v.kind {
-            Kind::Real { start, unit, .. } => {
-                ("Real", start.map(real).unwrap_or_default(), unit.unwrap_or(""))
-            }
-            Kind::Integer { start, .. } => {
-                ("Integer", start.map(|s| s.to_string()).unwrap_or_default(), "")
-            }
-            Kind::Boolean { start } => {
-                ("Boolean", start.map(|s| s.to_string()).unwrap_or_default(), "")
-            }
+            Kind::Real { start, unit, .. } => (
+                "Real",
+                start.map(real).unwrap_or_default(),
+                unit.unwrap_or(""),
+            ),
+            Kind::Integer { start, .. } => (
+                "Integer",
+                start.map(|s| s.to_string()).unwrap_or_default(),
+                "",
+            ),
+            Kind::Boolean { start } => (
+                "Boolean",
+                start.map(|s| s.to_string()).unwrap_or_default(),
+                "",
+            ),
         };
         let _ = writeln!(
             o,
