@@ -57,9 +57,16 @@ $(NATIVE_CXX): tests/c/native_driver.c include/ekf_allocator.h | lib
 	@mkdir -p $(dir $@)
 	$(CXX) -x c++ $(CXXFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
 
-test-c-native: $(NATIVE) $(NATIVE_CXX)
+# The README's C example, built as its comment says and run.
+QUICKSTART := target/c/quickstart
+$(QUICKSTART): examples/c/quickstart.c include/ekf_allocator.h | lib
+	@mkdir -p $(dir $@)
+	$(CC) -std=c99 -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
+
+test-c-native: $(NATIVE) $(NATIVE_CXX) $(QUICKSTART)
 	$(NATIVE)
 	$(NATIVE_CXX)
+	$(QUICKSTART)
 
 # The C driver under valgrind: no invalid access, no byte definitely or indirectly lost.
 memcheck-c: fmus $(DRIVER)

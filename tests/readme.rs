@@ -1,0 +1,36 @@
+//! The README shows generated material verbatim: the FMUs' variable tables (from the same Rust
+//! tables as the XML) and the C example that `make test-c-native` builds and runs. These tests
+//! fail when either drifts.
+
+use ekf_allocator::fmi::xml::markdown_variables;
+use ekf_allocator::models::find;
+
+fn readme() -> String {
+    std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).expect("README.md")
+}
+
+#[test]
+fn readme_variable_tables_are_generated_ones() {
+    let text = readme();
+    for id in ["EkfAllocator", "PlanarArm"] {
+        let table = markdown_variables(find(id).unwrap().info);
+        assert!(
+            text.contains(&table),
+            "README.md lacks the current variable table of {id}; regenerate it with \
+             `cargo run --bin fmu-package -- --markdown {id}`"
+        );
+    }
+}
+
+#[test]
+fn readme_c_example_is_the_tested_file() {
+    let c = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/c/quickstart.c"
+    ))
+    .unwrap();
+    assert!(
+        readme().contains(&c),
+        "README.md's C example differs from examples/c/quickstart.c"
+    );
+}
