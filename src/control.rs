@@ -103,7 +103,13 @@ impl Controller {
         tau: &mut [f64],
     ) -> SampleInfo {
         let y = self.arm.forward(q);
-        let w = alloc::saturate_w(y_ref - y, self.cfg.alloc.w_sat, self.cfg.alloc.w_saturation);
+        // An unreachable target is aimed at through its nearest reachable point (see there).
+        let target = alloc::nearest_reachable(*y_ref, y, self.arm.lengths());
+        let w = alloc::saturate_w(
+            target - y,
+            self.cfg.alloc.w_sat,
+            self.cfg.alloc.w_saturation,
+        );
         self.allocator.allocate(q, &w, &mut self.dq);
         let ts = self.cfg.alloc.ts;
         for i in 0..self.dq.len() {

@@ -297,6 +297,38 @@ pub fn saturate_w(e: Vector2<f64>, w_sat: f64, mode: WSaturation) -> Vector2<f64
     }
 }
 
+/// The point of the workspace nearest to `y_ref`: the workspace of a planar arm of `lengths` is
+/// the annulus r_in ≤ |y| ≤ r_out, r_out = Σ l_i, r_in = max(0, 2 max l_i − Σ l_i); a target
+/// outside it is moved radially onto it (towards `y` when the target is the base itself and
+/// r_in > 0). A reachable target is returned unchanged, bit for bit.
+///
+/// Why the loop needs it: w = sat(y_ref − y) with the per-component clamp (the default) is not
+/// parallel to y_ref − y once both components saturate. For an unreachable target the arm then
+/// comes to rest where the *clamped* w is radial, which is the nearest boundary point only for
+/// targets on an axis or a diagonal (target (−50, −80): rest at 45°, 0.27 m from the nearest
+/// point); and at rest w stays saturated, so k1 of eq. (23) stays at its largest and the
+/// null-space term keeps the joints chattering. Aiming at the nearest reachable point removes
+/// both: the error then vanishes at that point.
+pub fn nearest_reachable(y_ref: Vector2<f64>, y: Vector2<f64>, lengths: &[f64]) -> Vector2<f64> {
+    let r_out: f64 = lengths.iter().sum();
+    let r_in = (2.0 * lengths.iter().fold(0.0f64, |m, l| m.max(*l)) - r_out).max(0.0);
+    let n = y_ref.x.hypot(y_ref.y); // no overflow for |y_ref| up to f64::MAX
+    if n > r_out {
+        (y_ref / n) * r_out
+    } else if n < r_in {
+        let dir = if n > 0.0 {
+            y_ref / n
+        } else if y.norm() > 0.0 {
+            y / y.norm()
+        } else {
+            Vector2::new(1.0, 0.0)
+        };
+        dir * r_in
+    } else {
+        y_ref
+    }
+}
+
 /// Scales `dq` uniformly so that every |Δq_i| ≤ `max_step`, keeping its direction; replaces a
 /// non-finite result by zero (a non-finite command must never leave an allocator).
 /// Returns the factor applied (1 when nothing was clipped, 0 for a non-finite input).
@@ -354,6 +386,39 @@ mod tests {
         for m in [WSaturation::Norm, WSaturation::Componentwise] {
             assert_eq!(saturate_w(small, 0.015, m), small);
         }
+    }
+
+    #[test]
+    fn unreachable_targets_move_to_the_nearest_workspace_point() {
+        let l = [0.4; 3];
+        let y = Vector2::new(0.3, 0.1);
+        for t in [
+            Vector2::new(0.3, -0.2),
+            Vector2::new(-1.2, 0.0),
+            Vector2::zeros(),
+        ] {
+            assert_eq!(
+                nearest_reachable(t, y, &l),
+                t,
+                "reachable targets are untouched"
+            );
+        }
+        let p = nearest_reachable(Vector2::new(-50.0, -80.0), y, &l);
+        assert!((p.norm() - 1.2).abs() < 1e-15);
+        assert!((p.y / p.x - 80.0 / 50.0).abs() < 1e-12, "{p:?}");
+        let reach: f64 = l.iter().sum();
+        assert_eq!(
+            nearest_reachable(Vector2::new(3.0, 0.0), y, &l),
+            Vector2::new(reach, 0.0)
+        );
+        // A long first link leaves a hole of radius 2·1.0 − 1.5 = 0.5 around the base.
+        let l = [1.0, 0.3, 0.2];
+        let p = nearest_reachable(Vector2::new(0.1, 0.0), y, &l);
+        assert!((p - Vector2::new(0.5, 0.0)).norm() < 1e-15);
+        let p = nearest_reachable(Vector2::zeros(), Vector2::new(0.0, 2.0), &l);
+        assert!((p - Vector2::new(0.0, 0.5)).norm() < 1e-15);
+        let p = nearest_reachable(Vector2::new(1e300, 1e300), y, &l);
+        assert!(p.iter().all(|x| x.is_finite()) && (p.norm() - 1.5).abs() < 1e-12);
     }
 
     #[test]
