@@ -261,7 +261,20 @@ impl Run<'_> {
         let l = &self.f.lib;
         let x = self.x;
         let null = self.rng.chance(0.05);
-        match self.rng.below(27) {
+        // Steered towards progress half of the time, so that the deep states (stepping,
+        // terminated, restored) are exercised and not only the error state.
+        let op = if self.rng.chance(0.5) {
+            match self.o.phase {
+                Phase::Instantiated => self.rng.pick(&[0, 1, 9, 18]),
+                Phase::Init => self.rng.pick(&[2, 9, 5]),
+                Phase::Step => self.rng.pick(&[14, 14, 14, 9, 5, 18, 21, 22, 24, 3]),
+                Phase::Terminated => self.rng.pick(&[4, 5, 19, 21, 24]),
+                Phase::Error => self.rng.pick(&[4, 19]),
+            }
+        } else {
+            self.rng.below(27)
+        };
+        match op {
             0 => {
                 let start = self.rng.pick(&[0.0, 0.0, 1.5, -2.0, f64::NAN]);
                 let defined = self.rng.chance(0.5);
