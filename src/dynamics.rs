@@ -373,6 +373,25 @@ impl ArmDynamics {
     /// # Panics
     /// When `h` is negative or not finite, or a slice has the wrong length.
     pub fn integrate(&mut self, q: &mut [f64], qd: &mut [f64], u: &[f64], h: f64) {
+        // An unbounded budget cannot run out.
+        let _ = self.integrate_within(q, qd, u, h, usize::MAX);
+    }
+
+    /// [`ArmDynamics::integrate`] with at most `max_substeps` RK4 sub-steps: `Ok(sub-steps
+    /// taken)`, or `Err(max_substeps)` when the span needs more, with (q, q̇) advanced only part
+    /// of the way (the caller restores them). A host-facing model uses this so that a long step
+    /// under huge torques is refused instead of running for hours.
+    ///
+    /// # Panics
+    /// As [`ArmDynamics::integrate`].
+    pub fn integrate_within(
+        &mut self,
+        q: &mut [f64],
+        qd: &mut [f64],
+        u: &[f64],
+        h: f64,
+        max_substeps: usize,
+    ) -> Result<usize, usize> {
         assert!(
             h.is_finite() && h >= 0.0,
             "integration span {h} must be finite and ≥ 0"
@@ -381,7 +400,12 @@ impl ArmDynamics {
         assert_eq!(q.len(), n, "q has {} entries for {} joints", q.len(), n);
         assert_eq!(qd.len(), n, "q̇ has {} entries for {} joints", qd.len(), n);
         let mut remaining = h;
+        let mut taken = 0usize;
         while remaining > 0.0 {
+            if taken == max_substeps {
+                return Err(max_substeps);
+            }
+            taken += 1;
             // Stage 1, which also sets the sub-step.
             self.model.acceleration(q, qd, u, &mut self.stage_qdd);
             let rate = qd.iter().map(|x| x.abs()).sum::<f64>()
@@ -420,6 +444,7 @@ impl ArmDynamics {
                 qd[i] += dt / 6.0 * self.sum_qd[i];
             }
         }
+        Ok(taken)
     }
 }
 
@@ -821,6 +846,20 @@ mod tests {
         let (mut q, mut qd) = (vec![0.1, 0.2, 0.3], vec![1.0, -2.0, 3.0]);
         d.integrate(&mut q, &mut qd, &[5.0, 5.0, 5.0], 0.0);
         assert_eq!((q, qd), (vec![0.1, 0.2, 0.3], vec![1.0, -2.0, 3.0]));
+    }
+
+    #[test]
+    fn substep_budget_is_counted_and_enforced() {
+        let mut d = paper_arm();
+        let (q0, qd0) = (vec![0.1, 0.2, 0.3], vec![1.0, -2.0, 3.0]);
+        let (mut q, mut qd) = (q0.clone(), qd0.clone());
+        let taken = d.integrate_within(&mut q, &mut qd, &[0.0; 3], 1e-3, usize::MAX);
+        assert_eq!(taken, Ok(10), "1 ms in sub-steps of 1e-4 s");
+        let (mut q2, mut qd2) = (q0.clone(), qd0.clone());
+        assert_eq!(d.integrate_within(&mut q2, &mut qd2, &[0.0; 3], 1e-3, 10), Ok(10));
+        assert_eq!((&q2, &qd2), (&q, &qd), "a budget that suffices changes nothing");
+        let (mut q3, mut qd3) = (q0.clone(), qd0.clone());
+        assert_eq!(d.integrate_within(&mut q3, &mut qd3, &[0.0; 3], 1e-3, 9), Err(9));
     }
 
     #[test]

@@ -16,8 +16,13 @@ use std::f64::consts::PI;
 
 pub const N: usize = 3;
 
-/// The longest communication step integrated (10⁶ RK4 sub-steps, about a second of CPU).
+/// The longest communication step integrated (10⁶ RK4 sub-steps at the usual 10⁻⁴ s).
 pub const MAX_STEP: f64 = 100.0;
+
+/// The most RK4 sub-steps one communication step may take (about a second of CPU): the
+/// sub-step shrinks when the arm is fast, so a step under huge torques is refused on this budget
+/// rather than left to stall the host.
+pub const MAX_SUBSTEPS: usize = 2_000_000;
 
 pub const VR_L: u32 = 0; // l[1..3]: 0..2
 pub const VR_RHO: u32 = 3;
@@ -235,7 +240,17 @@ impl Model for PlanarArmModel {
         }
         let arm = self.arm.as_mut().ok_or("the arm is not initialised")?;
         let (mut q, mut qd) = (self.q, self.qd);
-        arm.dynamics.integrate(&mut q, &mut qd, &self.tau, h);
+        if arm
+            .dynamics
+            .integrate_within(&mut q, &mut qd, &self.tau, h, MAX_SUBSTEPS)
+            .is_err()
+        {
+            return Err(format!(
+                "the step [t, t + {h}] needs more than {MAX_SUBSTEPS} RK4 sub-steps with torques {:?} \
+                 (the arm is too fast for so long a step); the state before the step is kept",
+                self.tau
+            ));
+        }
         if q.iter().chain(&qd).any(|x| !x.is_finite()) {
             return Err(format!(
                 "the state became non-finite over [t, t + {h}] with torques {:?}; the state before the step is kept",
@@ -334,6 +349,22 @@ mod tests {
         let e = m.do_step(0.0, 1e6, &mut Warnings::default()).unwrap_err();
         assert!(e.contains("exceeds"), "{e}");
         assert_eq!(m.q, [0.0, PI, PI]);
+    }
+
+    /// A long step under huge torques spins the arm up until its sub-steps shrink: refused on
+    /// the work budget, state kept, instead of stalling the host.
+    #[test]
+    fn a_step_beyond_the_work_budget_is_refused_and_keeps_the_state() {
+        let mut m = initialised();
+        for i in 0..N {
+            m.set_real(VR_TAU + i as u32, 1e6).unwrap();
+        }
+        let e = m
+            .do_step(0.0, MAX_STEP, &mut Warnings::default())
+            .unwrap_err();
+        assert!(e.contains("sub-steps"), "{e}");
+        assert_eq!(m.q, [0.0, PI, PI]);
+        assert_eq!(m.qd, [0.0; 3]);
     }
 
     #[test]
