@@ -2,7 +2,7 @@
 //!
 //! Second order (§III–IV, the default): v = (v1, v2, v3) = (Δq, Δ²q, Δy), dimension 2n + 2.
 //! * Prediction, eq. (20): v1 ← f1 v1, v2 ← f2 v2, v3 ← f3 v3 + (1 − f3) w, with the paper's
-//!   (f1, f2, f3) = (2/3, 4/9, 1/2), so F is diagonal and P ← F P F + Q costs O(dim²).
+//!   (f1, f2, f3) = (2/3, 4/9, 1/2), so F is diagonal and P ← F P F + Q is an elementwise scale.
 //! * Measurements, eq. (21), each row processed as a scalar (R is diagonal, so the sequential
 //!   update equals the batch one with no matrix inverse):
 //!   - m1 (2 rows): ½ Σ_j Δq_j H'_j Δq = −J v1 − ½ H v2 + v3, the second-order Taylor model (17)
@@ -11,6 +11,22 @@
 //!   - m3 (n rows): k = v1, the saturation / null-space term of eqs. (22)–(23).
 //!
 //! First order (§II): v = (Δq, Δy), m1 is 0 = −J v1 + v3 and there is no m2.
+//!
+//! # Cost
+//!
+//! Each scalar update is P ← P − (P c)(P c)ᵀ / s, a symmetric rank-one update, so only the lower
+//! triangle of P is stored up to date (half the work) and the full matrix is formed only when
+//! asked for ([`Ekf::covariance`], the saved state). P c is a symmetric matrix–vector product
+//! for the two dense m1 rows and a gather of one or two columns for the 2n sparse m2 and m3
+//! rows. A step is therefore (2n + 2) rank-one updates of (2n + 2)²/2 entries, O(n³) with a small
+//! constant, and allocates nothing. For the paper's n = 3 (and the first order at n = 3) the
+//! same code is instantiated with the dimension as a constant, which lets the compiler unroll
+//! every loop.
+//!
+//! The arithmetic of every entry is that of the straightforward implementation (a dense P
+//! updated in full), except where P c reads an entry above the diagonal: it reads its mirror
+//! below, which differs from it by rounding. The tests compare with that implementation
+//! (`ekf_reference.rs`) over closed-loop runs.
 
 use super::linalg2::project_null;
 use super::{AllocConfig, Allocator, ConfigError, Method, NullSpaceMode, clamp_step};
@@ -32,9 +48,11 @@ pub struct Ekf {
     /// Offsets of the Δ²q block (second order only) and of the Δy block.
     i2: usize,
     i3: usize,
-    /// Estimate (posterior after `allocate`), prior, covariance.
+    /// Estimate (posterior after `allocate`), prior.
     v: DVector<f64>,
     v_prior: DVector<f64>,
+    /// Covariance: only the lower triangle (row ≥ column) is kept up to date; the entries above
+    /// the diagonal are stale and never read.
     p: DMatrix<f64>,
     /// The Δq allocated at the previous sample, for the feed-forward term.
     last_dq: Vec<f64>,
@@ -48,9 +66,86 @@ pub struct Ekf {
     m: DMatrix<f64>,
     kvec: Vec<f64>,
     k: Vec<f64>,
-    pc: DVector<f64>,
-    row_idx: Vec<usize>,
-    row_coef: Vec<f64>,
+    pc: Vec<f64>,
+    /// A dense m1 row of C.
+    row: Vec<f64>,
+    /// Whether the CPU has AVX (then the run-time-dimension step uses it).
+    avx: bool,
+}
+
+fn cpu_has_avx() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The index of P(a, b) in the lower triangle of a column-major `dim` × `dim` matrix.
+#[inline(always)]
+fn lower(dim: usize, a: usize, b: usize) -> usize {
+    if a >= b { b * dim + a } else { a * dim + b }
+}
+
+/// Σ x_i y_i with four partial sums (the reduction is otherwise a chain of dependent additions).
+#[inline(always)]
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let mut acc = [0.0; 4];
+    let mut xc = x.chunks_exact(4);
+    let mut yc = y.chunks_exact(4);
+    for (a, b) in (&mut xc).zip(&mut yc) {
+        for l in 0..4 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    let mut tail = 0.0;
+    for (a, b) in xc.remainder().iter().zip(yc.remainder()) {
+        tail += a * b;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// pc = P c for the symmetric P held in the lower triangle of `p` (`dim` × `dim`).
+#[inline(always)]
+fn symv_lower(dim: usize, p: &[f64], c: &[f64], pc: &mut [f64]) {
+    let (p, c, pc) = (&p[..dim * dim], &c[..dim], &mut pc[..dim]);
+    pc.fill(0.0);
+    for b in 0..dim {
+        let col = &p[b * dim + b..(b + 1) * dim];
+        let cb = c[b];
+        // Below the diagonal, column b adds P(a, b) c_b to pc_a and P(a, b) c_a to pc_b.
+        for (o, x) in pc[b + 1..].iter_mut().zip(&col[1..]) {
+            *o += x * cb;
+        }
+        pc[b] += col[0] * cb + dot(&col[1..], &c[b + 1..]);
+    }
+}
+
+/// P ← P + alpha pc pcᵀ on the lower triangle of `p`.
+#[inline(always)]
+fn rank1_lower(dim: usize, p: &mut [f64], pc: &[f64], alpha: f64) {
+    let (p, pc) = (&mut p[..dim * dim], &pc[..dim]);
+    for b in 0..dim {
+        let t = alpha * pc[b];
+        let col = &mut p[b * dim + b..(b + 1) * dim];
+        // In blocks of four, so that the short columns near the end of the triangle are still
+        // done in vector registers (a loop left to the vectoriser runs them scalar).
+        let mut xs = col.chunks_exact_mut(4);
+        let mut ys = pc[b..].chunks_exact(4);
+        for (x, y) in (&mut xs).zip(&mut ys) {
+            for l in 0..4 {
+                x[l] += t * y[l];
+            }
+        }
+        for (x, y) in xs.into_remainder().iter_mut().zip(ys.remainder()) {
+            *x += t * y;
+        }
+    }
 }
 
 impl Ekf {
@@ -91,9 +186,9 @@ impl Ekf {
             m: DMatrix::zeros(2, 2 * n),
             kvec: vec![0.0; 2 * n],
             k: vec![0.0; n],
-            pc: DVector::zeros(dim),
-            row_idx: Vec::with_capacity(dim),
-            row_coef: Vec::with_capacity(dim),
+            pc: vec![0.0; dim],
+            row: vec![0.0; dim],
+            avx: cpu_has_avx(),
         };
         e.reset();
         e
@@ -104,9 +199,21 @@ impl Ekf {
         self.v.len()
     }
 
-    /// The current estimate v and covariance P.
-    pub fn estimate(&self) -> (&DVector<f64>, &DMatrix<f64>) {
-        (&self.v, &self.p)
+    /// The current estimate v.
+    pub fn estimate(&self) -> &DVector<f64> {
+        &self.v
+    }
+
+    /// The current covariance P, in full (allocates: not for a hot path).
+    pub fn covariance(&self) -> DMatrix<f64> {
+        let d = self.dim();
+        DMatrix::from_fn(d, d, |a, b| self.p.as_slice()[lower(d, a, b)])
+    }
+
+    /// Sets the covariance from a symmetric matrix (its lower triangle is used).
+    #[cfg(test)]
+    fn set_covariance(&mut self, p: &DMatrix<f64>) {
+        self.p.copy_from(p);
     }
 
     /// The last null-space / saturation measurement k of eq. (22).
@@ -143,29 +250,142 @@ impl Ekf {
         }
     }
 
-    /// One scalar measurement m = r(v) + ε, ε ~ (0, r_var), linearised at the prior with the
-    /// row (row_idx, row_coef); `base` = m − r(v_prior).
-    fn scalar_update(&mut self, base: f64, r_var: f64) {
-        let dim = self.v.len();
-        // pc = P cᵀ, innovation against the current estimate (sequential processing).
-        let mut dz = base;
-        for (&i, &c) in self.row_idx.iter().zip(&self.row_coef) {
-            dz -= c * (self.v[i] - self.v_prior[i]);
-        }
-        for a in 0..dim {
-            let mut acc = 0.0;
-            for (&i, &c) in self.row_idx.iter().zip(&self.row_coef) {
-                acc += self.p[(a, i)] * c;
+    /// [`Ekf::step`] at a run-time dimension compiled for AVX: the loops are elementwise products
+    /// and sums (no fused multiply–add), so the result is that of the SSE2 code to the bit, in
+    /// half the vector instructions.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn step_avx(&mut self, w: &Vector2<f64>) {
+        self.step::<0>(w)
+    }
+
+    /// One step of the filter; `D` is the state dimension when known at compile time, 0 when
+    /// not (the same code either way, so both paths compute the same numbers).
+    #[inline(always)]
+    fn step<const D: usize>(&mut self, w: &Vector2<f64>) {
+        let dim = if D == 0 { self.v.len() } else { D };
+        debug_assert_eq!(dim, self.v.len());
+        let (n, i2, i3) = (self.n, self.i2, self.i3);
+        let second = self.order == EkfOrder::Second;
+        let r_model = self.cfg.ekf.r_model;
+        let r_square = self.cfg.ekf.r_square;
+        let r_sat = self.cfg.ekf.r_sat;
+
+        // Prediction (20) and P ← F P F + Q, on the lower triangle.
+        let f3 = self.cfg.ekf.f[2];
+        {
+            let f = &self.f.as_slice()[..dim];
+            let qn = &self.qn.as_slice()[..dim];
+            let v = &mut self.v.as_mut_slice()[..dim];
+            let vp = &mut self.v_prior.as_mut_slice()[..dim];
+            for i in 0..dim {
+                vp[i] = f[i] * v[i];
             }
-            self.pc[a] = acc;
+            vp[i3] += (1.0 - f3) * w.x;
+            vp[i3 + 1] += (1.0 - f3) * w.y;
+            let p = &mut self.p.as_mut_slice()[..dim * dim];
+            for c in 0..dim {
+                let fc = f[c];
+                let col = &mut p[c * dim + c..(c + 1) * dim];
+                for (x, fr) in col.iter_mut().zip(&f[c..]) {
+                    *x *= fr * fc;
+                }
+                col[0] += qn[c];
+            }
+            v.copy_from_slice(vp);
         }
-        let mut s = r_var;
-        for (&i, &c) in self.row_idx.iter().zip(&self.row_coef) {
-            s += c * self.pc[i];
+
+        // m1: the Taylor model (17), with the feed-forward of the previous allocation.
+        let ff = if second {
+            PlanarArm::feed_forward(&self.kin, &self.last_dq)
+        } else {
+            Vector2::zeros()
+        };
+        for r in 0..2 {
+            let v = &mut self.v.as_mut_slice()[..dim];
+            let vp = &self.v_prior.as_slice()[..dim];
+            let row = &mut self.row[..dim];
+            let pc = &mut self.pc[..dim];
+            let p = &mut self.p.as_mut_slice()[..dim * dim];
+            row.fill(0.0);
+            let mut model = vp[i3 + r];
+            for i in 0..n {
+                row[i] = -self.j[(r, i)];
+                model -= self.j[(r, i)] * vp[i];
+            }
+            if second {
+                for i in 0..n {
+                    row[i2 + i] = -0.5 * self.h[(r, i)];
+                    model -= 0.5 * self.h[(r, i)] * vp[i2 + i];
+                }
+            }
+            row[i3 + r] = 1.0;
+            // Innovation against the running estimate, and s = r + c P cᵀ, over the row's
+            // entries in the order of the reference (Δq, Δ²q, Δy).
+            let mut dz = ff[r] - model;
+            let hi = if second { i2 + n } else { n };
+            for i in 0..hi {
+                dz -= row[i] * (v[i] - vp[i]);
+            }
+            dz -= v[i3 + r] - vp[i3 + r];
+            symv_lower(dim, p, row, pc);
+            let mut s = r_model;
+            for i in 0..hi {
+                s += row[i] * pc[i];
+            }
+            s += pc[i3 + r];
+            let gain = dz / s;
+            for (x, y) in v.iter_mut().zip(pc.iter()) {
+                *x += gain * y;
+            }
+            rank1_lower(dim, p, pc, -1.0 / s);
         }
-        let gain = dz / s;
-        self.v.axpy(gain, &self.pc, 1.0);
-        self.p.ger(-1.0 / s, &self.pc, &self.pc, 1.0);
+
+        // m2: 0 = −v1² + v2, linearised at the prior: the row is (−2 v1⁻_i, 1) on (i, i2 + i).
+        if second {
+            for i in 0..n {
+                let v = &mut self.v.as_mut_slice()[..dim];
+                let vp = &self.v_prior.as_slice()[..dim];
+                let pc = &mut self.pc[..dim];
+                let p = &mut self.p.as_mut_slice()[..dim * dim];
+                let a = vp[i];
+                let (c0, c1) = (-2.0 * a, 1.0);
+                let j2 = i2 + i;
+                let model = -a * a + vp[j2];
+                let mut dz = -model;
+                dz -= c0 * (v[i] - vp[i]);
+                dz -= c1 * (v[j2] - vp[j2]);
+                for (b, o) in pc.iter_mut().enumerate() {
+                    *o = p[lower(dim, b, i)] * c0 + p[lower(dim, b, j2)] * c1;
+                }
+                let s = r_square + c0 * pc[i] + c1 * pc[j2];
+                let gain = dz / s;
+                for (x, y) in v.iter_mut().zip(pc.iter()) {
+                    *x += gain * y;
+                }
+                rank1_lower(dim, p, pc, -1.0 / s);
+            }
+        }
+
+        // m3: k = v1, the row e_i: P c is column i.
+        self.compute_k(w);
+        for i in 0..n {
+            let v = &mut self.v.as_mut_slice()[..dim];
+            let vp = &self.v_prior.as_slice()[..dim];
+            let pc = &mut self.pc[..dim];
+            let p = &mut self.p.as_mut_slice()[..dim * dim];
+            let dz = (self.k[i] - vp[i]) - 1.0 * (v[i] - vp[i]);
+            for (b, o) in pc[..i].iter_mut().enumerate() {
+                *o = p[b * dim + i];
+            }
+            pc[i..].copy_from_slice(&p[i * dim + i..(i + 1) * dim]);
+            let s = r_sat + 1.0 * pc[i];
+            let gain = dz / s;
+            for (x, y) in v.iter_mut().zip(pc.iter()) {
+                *x += gain * y;
+            }
+            rank1_lower(dim, p, pc, -1.0 / s);
+        }
     }
 }
 
@@ -183,79 +403,21 @@ impl Allocator for Ekf {
 
     fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
         let n = self.n;
-        let (i2, i3) = (self.i2, self.i3);
-        let second = self.order == EkfOrder::Second;
         self.arm.update(q, &mut self.kin);
         PlanarArm::jacobian(&self.kin, &mut self.j);
         PlanarArm::h_matrix(&self.kin, &mut self.h);
-
-        // Prediction (20) and P ← F P F + Q.
-        let f3 = self.cfg.ekf.f[2];
-        for i in 0..self.v.len() {
-            self.v_prior[i] = self.f[i] * self.v[i];
-        }
-        self.v_prior[i3] += (1.0 - f3) * w.x;
-        self.v_prior[i3 + 1] += (1.0 - f3) * w.y;
-        let dim = self.v.len();
-        for c in 0..dim {
-            for r in 0..dim {
-                self.p[(r, c)] *= self.f[r] * self.f[c];
+        // The paper's arm (n = 3) at a compile-time dimension; every other n through the same
+        // code with the dimension at run time.
+        match (self.order, self.v.len()) {
+            (EkfOrder::Second, 8) => self.step::<8>(w),
+            (EkfOrder::First, 5) => self.step::<5>(w),
+            #[cfg(target_arch = "x86_64")]
+            _ if self.avx => {
+                // SAFETY: the CPU has AVX (checked in `new`).
+                unsafe { self.step_avx(w) }
             }
-            self.p[(c, c)] += self.qn[c];
+            _ => self.step::<0>(w),
         }
-        self.v.copy_from(&self.v_prior);
-
-        // m1: the Taylor model (17), with the feed-forward of the previous allocation.
-        let ff = if second {
-            PlanarArm::feed_forward(&self.kin, &self.last_dq)
-        } else {
-            Vector2::zeros()
-        };
-        for r in 0..2 {
-            self.row_idx.clear();
-            self.row_coef.clear();
-            let mut model = self.v_prior[i3 + r];
-            for i in 0..n {
-                self.row_idx.push(i);
-                self.row_coef.push(-self.j[(r, i)]);
-                model -= self.j[(r, i)] * self.v_prior[i];
-            }
-            if second {
-                for i in 0..n {
-                    self.row_idx.push(i2 + i);
-                    self.row_coef.push(-0.5 * self.h[(r, i)]);
-                    model -= 0.5 * self.h[(r, i)] * self.v_prior[i2 + i];
-                }
-            }
-            self.row_idx.push(i3 + r);
-            self.row_coef.push(1.0);
-            self.scalar_update(ff[r] - model, self.cfg.ekf.r_model);
-        }
-
-        // m2: 0 = −v1² + v2, linearised at the prior.
-        if second {
-            for i in 0..n {
-                let a = self.v_prior[i];
-                self.row_idx.clear();
-                self.row_coef.clear();
-                self.row_idx.extend_from_slice(&[i, i2 + i]);
-                self.row_coef.extend_from_slice(&[-2.0 * a, 1.0]);
-                let model = -a * a + self.v_prior[i2 + i];
-                self.scalar_update(-model, self.cfg.ekf.r_square);
-            }
-        }
-
-        // m3: k = v1.
-        self.compute_k(w);
-        for i in 0..n {
-            self.row_idx.clear();
-            self.row_coef.clear();
-            self.row_idx.push(i);
-            self.row_coef.push(1.0);
-            let base = self.k[i] - self.v_prior[i];
-            self.scalar_update(base, self.cfg.ekf.r_sat);
-        }
-
         for i in 0..n {
             dq[i] = self.v[i];
         }
@@ -282,13 +444,20 @@ impl Allocator for Ekf {
         d + d * d + self.n
     }
 
+    /// v, then P in full (column-major, symmetric), then the last Δq.
     fn save_state(&self, out: &mut [f64]) {
         let d = self.v.len();
         out[..d].copy_from_slice(self.v.as_slice());
-        out[d..d + d * d].copy_from_slice(self.p.as_slice());
+        let p = self.p.as_slice();
+        for b in 0..d {
+            for a in 0..d {
+                out[d + b * d + a] = p[lower(d, a, b)];
+            }
+        }
         out[d + d * d..].copy_from_slice(&self.last_dq);
     }
 
+    /// Takes P from its lower triangle (a state saved by this type is symmetric).
     fn load_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
         if s.len() != self.state_len() {
             return Err(ConfigError(format!(
@@ -430,19 +599,21 @@ mod tests {
                     // A non-trivial estimate, covariance and last Δq (small, so no clamping).
                     let dim = e.dim();
                     let a = DMatrix::from_fn(dim, dim, |_, _| rng.uniform(-1.0, 1.0));
-                    e.p = (&a * a.transpose()) * 1e-6 + DMatrix::identity(dim, dim) * 1e-6;
+                    e.set_covariance(
+                        &((&a * a.transpose()) * 1e-6 + DMatrix::identity(dim, dim) * 1e-6),
+                    );
                     e.v = DVector::from_fn(dim, |_, _| rng.uniform(-1e-3, 1e-3));
                     for x in e.last_dq.iter_mut() {
                         *x = rng.uniform(-1e-3, 1e-3);
                     }
-                    let (v0, p0) = (e.v.clone(), e.p.clone());
+                    let (v0, p0) = (e.v.clone(), e.covariance());
                     let q: Vec<f64> = (0..n).map(|_| rng.uniform(-3.0, 3.0)).collect();
                     let w = Vector2::new(rng.uniform(-0.005, 0.005), rng.uniform(-0.005, 0.005));
                     let (v_ref, p_ref) = batch_reference(&e, &v0, &p0, &q, &w);
                     let mut dq = vec![0.0; n];
                     e.allocate(&q, &w, &mut dq);
                     let dv = (&e.v - &v_ref).abs().max();
-                    let dp = (&e.p - &p_ref).abs().max();
+                    let dp = (&e.covariance() - &p_ref).abs().max();
                     assert!(dv < 1e-12, "{order:?} {ns:?} n={n}: |Δv| = {dv:e}");
                     assert!(dp < 1e-15, "{order:?} {ns:?} n={n}: |ΔP| = {dp:e}");
                     for i in 0..n {
@@ -568,5 +739,138 @@ mod tests {
         let cos = dy.dot(&w) / (dy.norm() * w.norm());
         assert!(dy.norm() < w.norm(), "|Δy| = {} ≥ |w|", dy.norm());
         assert!(cos < 0.99 && cos > 0.5, "direction cosine {cos}");
+    }
+
+    /// The optimised filter against the straightforward implementation it replaced
+    /// (`ekf_reference.rs`), each in its own closed loop: the paper's folded start with the arm's
+    /// dynamics, and larger arms with an ideal velocity loop. Every Δq, and the final estimate
+    /// and covariance, agree to 1e-12 (they differ by rounding only).
+    #[test]
+    fn optimised_equals_reference_over_closed_loops() {
+        use crate::alloc::ekf_reference::ReferenceEkf;
+        use crate::alloc::saturate_w;
+        use crate::dynamics::ArmDynamics;
+        use std::f64::consts::PI;
+        let cases = [
+            (EkfOrder::Second, NullSpaceMode::ProjectJ, 3, true, 6000),
+            (EkfOrder::First, NullSpaceMode::ProjectJ, 3, true, 6000),
+            (EkfOrder::Second, NullSpaceMode::LiteralM, 3, true, 3000),
+            (EkfOrder::Second, NullSpaceMode::ProjectJ, 7, false, 3000),
+            (EkfOrder::First, NullSpaceMode::Zero, 7, false, 3000),
+            (EkfOrder::Second, NullSpaceMode::ProjectJ, 15, false, 1500),
+        ];
+        for (order, ns, n, dynamic, steps) in cases {
+            let lengths = vec![1.2 / n as f64; n];
+            let arm = PlanarArm::new(&lengths).unwrap();
+            let mut cfg = AllocConfig::default();
+            cfg.ekf.null_space = ns;
+            let mut fast = Ekf::new(arm.clone(), cfg, order);
+            let mut slow = ReferenceEkf::new(arm.clone(), cfg, order);
+            let q0: Vec<f64> = (0..n).map(|i| if i == 0 { 0.0 } else { PI }).collect();
+            let target = Vector2::new(-1.2 * 0.9, 0.2);
+            let mut dyn_f = ArmDynamics::new(&lengths, 3.39).unwrap();
+            let mut dyn_s = dyn_f.clone();
+            let (mut qf, mut qs) = (q0.clone(), q0.clone());
+            let (mut qdf, mut qds) = (vec![0.0; n], vec![0.0; n]);
+            let (mut dqf, mut dqs) = (vec![0.0; n], vec![0.0; n]);
+            let (mut tf, mut ts) = (vec![0.0; n], vec![0.0; n]);
+            let mut worst: f64 = 0.0;
+            let mut moved: f64 = 0.0;
+            for _ in 0..steps {
+                for (a, q, qd, dq, tau, dy) in [
+                    (
+                        &mut fast as &mut dyn Allocator,
+                        &mut qf,
+                        &mut qdf,
+                        &mut dqf,
+                        &mut tf,
+                        &mut dyn_f,
+                    ),
+                    (
+                        &mut slow as &mut dyn Allocator,
+                        &mut qs,
+                        &mut qds,
+                        &mut dqs,
+                        &mut ts,
+                        &mut dyn_s,
+                    ),
+                ] {
+                    let e = target - arm.forward(q);
+                    let w = saturate_w(e, cfg.w_sat, cfg.w_saturation);
+                    a.allocate(q, &w, dq);
+                    if dynamic {
+                        for i in 0..n {
+                            tau[i] = 3.0 * (dq[i] / cfg.ts - qd[i]);
+                        }
+                        dy.integrate(q, qd, tau, cfg.ts);
+                    } else {
+                        for i in 0..n {
+                            q[i] += dq[i];
+                        }
+                    }
+                }
+                for i in 0..n {
+                    worst = worst
+                        .max((dqf[i] - dqs[i]).abs())
+                        .max((qf[i] - qs[i]).abs());
+                    moved = moved.max(dqf[i].abs());
+                }
+            }
+            let (v_ref, p_ref) = slow.estimate();
+            let dv = (fast.estimate() - v_ref).abs().max();
+            let dp = (fast.covariance() - p_ref).abs().max();
+            let tag = format!("{order:?} {ns:?} n = {n}");
+            assert!(moved > 1e-4, "{tag}: the loop hardly moved ({moved:e})");
+            assert!(worst <= 1e-12, "{tag}: Δq or q differ by {worst:e}");
+            assert!(
+                dv <= 1e-12 && dp <= 1e-12,
+                "{tag}: |Δv| = {dv:e}, |ΔP| = {dp:e}"
+            );
+            println!("{tag}: |Δq|, |q| ≤ {worst:.1e}, |Δv| = {dv:.1e}, |ΔP| = {dp:.1e}");
+        }
+    }
+
+    /// The AVX build of the step and the baseline one compute the same bits (and the
+    /// compile-time n = 3 path the same as the run-time one).
+    #[test]
+    fn avx_and_fixed_size_paths_are_bit_identical() {
+        for (order, n) in [
+            (EkfOrder::Second, 7),
+            (EkfOrder::First, 9),
+            (EkfOrder::Second, 3),
+            (EkfOrder::First, 3),
+        ] {
+            let arm = PlanarArm::new(&vec![1.2 / n as f64; n]).unwrap();
+            let cfg = AllocConfig::default();
+            let mut a = Ekf::new(arm.clone(), cfg, order);
+            let mut b = Ekf::new(arm.clone(), cfg, order);
+            b.avx = false;
+            let mut q: Vec<f64> = (0..n).map(|i| 0.2 + 0.5 * i as f64).collect();
+            let (mut da, mut db) = (vec![0.0; n], vec![0.0; n]);
+            let target = Vector2::new(-0.9, 0.3);
+            for _ in 0..500 {
+                let w =
+                    crate::alloc::saturate_w(target - arm.forward(&q), cfg.w_sat, cfg.w_saturation);
+                a.allocate(&q, &w, &mut da);
+                if n == 3 {
+                    // `allocate` with the run-time-dimension step forced.
+                    b.arm.update(&q, &mut b.kin);
+                    PlanarArm::jacobian(&b.kin, &mut b.j);
+                    PlanarArm::h_matrix(&b.kin, &mut b.h);
+                    b.step::<0>(&w);
+                    db.copy_from_slice(&b.v.as_slice()[..n]);
+                    clamp_step(&mut db, cfg.qd_sat * cfg.ts);
+                    b.last_dq.copy_from_slice(&db);
+                } else {
+                    b.allocate(&q, &w, &mut db);
+                }
+                assert_eq!(da, db, "{order:?} n = {n}");
+                for i in 0..n {
+                    q[i] += da[i];
+                }
+            }
+            assert_eq!(a.v, b.v);
+            assert_eq!(a.p, b.p);
+        }
     }
 }
