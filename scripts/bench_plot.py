@@ -72,6 +72,7 @@ def main():
         print(f"{method:<20} {conf:<8} {cells} {k_all:>10.2f} {k_big:>10.2f}")
     try:
         import matplotlib
+        import matplotlib.ticker
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -93,6 +94,7 @@ def main():
     ax.set_ylabel("one allocate step, median (µs)")
     ax.set_title("Allocator cost against n (generic configuration)")
     ax.set_xticks([3, 7, 15, 31, 63], labels=["3", "7", "15", "31", "63"])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
