@@ -856,10 +856,20 @@ mod tests {
         let taken = d.integrate_within(&mut q, &mut qd, &[0.0; 3], 1e-3, usize::MAX);
         assert_eq!(taken, Ok(10), "1 ms in sub-steps of 1e-4 s");
         let (mut q2, mut qd2) = (q0.clone(), qd0.clone());
-        assert_eq!(d.integrate_within(&mut q2, &mut qd2, &[0.0; 3], 1e-3, 10), Ok(10));
-        assert_eq!((&q2, &qd2), (&q, &qd), "a budget that suffices changes nothing");
+        assert_eq!(
+            d.integrate_within(&mut q2, &mut qd2, &[0.0; 3], 1e-3, 10),
+            Ok(10)
+        );
+        assert_eq!(
+            (&q2, &qd2),
+            (&q, &qd),
+            "a budget that suffices changes nothing"
+        );
         let (mut q3, mut qd3) = (q0.clone(), qd0.clone());
-        assert_eq!(d.integrate_within(&mut q3, &mut qd3, &[0.0; 3], 1e-3, 9), Err(9));
+        assert_eq!(
+            d.integrate_within(&mut q3, &mut qd3, &[0.0; 3], 1e-3, 9),
+            Err(9)
+        );
     }
 
     #[test]
