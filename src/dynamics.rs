@@ -452,20 +452,7 @@ impl ArmDynamics {
 mod tests {
     use super::*;
 
-    /// A small deterministic generator, so the tests need no extra crate.
-    struct Lcg(u64);
-    impl Lcg {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-        fn vec(&mut self, n: usize, lo: f64, hi: f64) -> Vec<f64> {
-            (0..n).map(|_| self.uniform(lo, hi)).collect()
-        }
-    }
+    use crate::test_util::Lcg;
 
     /// The arm of the paper's experiment (§IV-B): three beams of 0.4 m at 3.39 kg/m.
     fn paper_arm() -> ArmDynamics {

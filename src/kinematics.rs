@@ -135,17 +135,7 @@ impl PlanarArm {
 mod tests {
     use super::*;
 
-    /// A small deterministic generator, so the tests need no extra crate.
-    pub(crate) struct Lcg(pub u64);
-    impl Lcg {
-        pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-    }
+    use crate::test_util::Lcg;
 
     fn arm(n: usize, rng: &mut Lcg) -> PlanarArm {
         let l: Vec<f64> = (0..n).map(|_| rng.uniform(0.2, 1.0)).collect();

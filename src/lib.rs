@@ -22,3 +22,6 @@ pub mod kinematics;
 /// cbindgen:ignore
 pub mod models;
 pub mod scenario;
+
+#[cfg(test)]
+mod test_util;

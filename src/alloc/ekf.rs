@@ -483,16 +483,7 @@ mod tests {
     use super::*;
     use crate::alloc::EkfTuning;
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-    }
+    use crate::test_util::Lcg;
 
     /// The batch EKF update written densely from eqs. (20)–(21): the sequential, sparse update
     /// of `Ekf::allocate` must give the same estimate and covariance.
@@ -685,21 +676,10 @@ mod tests {
         assert_eq!(e.p, fresh.p);
     }
 
-    /// At a regular configuration with a constant w, no null-space pull and a model measurement
-    /// far more trusted than the priors, the EKF becomes an exact second-order inverse: the
-    /// realised h(q + Δq) − h(q) equals w. (With Δ²q = Δq² trusted only as much as the paper
-    /// does, the filter meets the model partly through v2 alone, which no joint motion realises.)
-    #[test]
-    fn tight_model_makes_an_exact_inverse() {
+    /// The increment h(q + Δq) − h(q) the EKF realises at a regular configuration after 500
+    /// samples of the constant w it returns alongside.
+    fn settled_increment(cfg: AllocConfig) -> (Vector2<f64>, Vector2<f64>) {
         let arm = PlanarArm::new(&[0.4; 3]).unwrap();
-        let mut cfg = AllocConfig::default();
-        cfg.ekf = EkfTuning {
-            null_space: NullSpaceMode::Zero,
-            r_model: 1e-12,
-            r_square: 1e-12,
-            q: [4e-6, 4e-6, 1e-12],
-            ..cfg.ekf
-        };
         let mut e = Ekf::new(arm.clone(), cfg, EkfOrder::Second);
         let q = [0.4, 1.2, 0.9];
         let w = Vector2::new(0.002, -0.001);
@@ -711,7 +691,24 @@ mod tests {
         for i in 0..3 {
             qn[i] += dq[i];
         }
-        let dy = arm.forward(&qn) - arm.forward(&q);
+        (arm.forward(&qn) - arm.forward(&q), w)
+    }
+
+    /// At a regular configuration with a constant w, no null-space pull and a model measurement
+    /// far more trusted than the priors, the EKF becomes an exact second-order inverse: the
+    /// realised h(q + Δq) − h(q) equals w. (With Δ²q = Δq² trusted only as much as the paper
+    /// does, the filter meets the model partly through v2 alone, which no joint motion realises.)
+    #[test]
+    fn tight_model_makes_an_exact_inverse() {
+        let mut cfg = AllocConfig::default();
+        cfg.ekf = EkfTuning {
+            null_space: NullSpaceMode::Zero,
+            r_model: 1e-12,
+            r_square: 1e-12,
+            q: [4e-6, 4e-6, 1e-12],
+            ..cfg.ekf
+        };
+        let (dy, w) = settled_increment(cfg);
         let err = (dy - w).norm() / w.norm();
         assert!(err < 1e-3, "relative error {err:e}, Δy = {dy:?}");
     }
@@ -721,21 +718,9 @@ mod tests {
     /// (This is what makes the path error of the closed loop; docs/paper-notes.md.)
     #[test]
     fn paper_weights_regularise_like_damped_least_squares() {
-        let arm = PlanarArm::new(&[0.4; 3]).unwrap();
         let mut cfg = AllocConfig::default();
         cfg.ekf.null_space = NullSpaceMode::Zero;
-        let mut e = Ekf::new(arm.clone(), cfg, EkfOrder::Second);
-        let q = [0.4, 1.2, 0.9];
-        let w = Vector2::new(0.002, -0.001);
-        let mut dq = [0.0; 3];
-        for _ in 0..500 {
-            e.allocate(&q, &w, &mut dq);
-        }
-        let mut qn = q;
-        for i in 0..3 {
-            qn[i] += dq[i];
-        }
-        let dy = arm.forward(&qn) - arm.forward(&q);
+        let (dy, w) = settled_increment(cfg);
         let cos = dy.dot(&w) / (dy.norm() * w.norm());
         assert!(dy.norm() < w.norm(), "|Δy| = {} ≥ |w|", dy.norm());
         assert!(cos < 0.99 && cos > 0.5, "direction cosine {cos}");
