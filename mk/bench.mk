@@ -4,7 +4,7 @@
 #   make bench          cargo bench (allocate per method and n; fmi2DoStep; the 62 s scenario),
 #                       then the cost-against-n plot and fitted exponents into out/
 #   make bench-quality  the quality harness on both cores (QUALITY_CASES per method, default
-#                       10000), its table written into docs/benchmarks.md
+#                       10000), its table written into docs/benchmarks.md and README.md
 
 BENCH_OUT     ?= out
 QUALITY_CASES ?= 10000
@@ -23,4 +23,4 @@ bench:
 
 bench-quality:
 	$(CARGO) run --release --bin bench-quality -- --cases $(QUALITY_CASES) \
-	  --markdown docs/benchmarks.md $(QUALITY_ARGS)
+	  --markdown docs/benchmarks.md --markdown README.md $(QUALITY_ARGS)

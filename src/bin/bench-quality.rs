@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! bench-quality [--cases N] [--seed S] [--horizon T] [--threads K] [--methods a,b,..]
-//!               [--markdown PATH]
+//!               [--markdown PATH]...
 //! ```
 //!
 //! A case is a start configuration and a target: a tenth of the starts are exactly folded
@@ -173,7 +173,8 @@ struct Options {
     horizon: f64,
     threads: usize,
     methods: Vec<Method>,
-    markdown: Option<String>,
+    /// Files whose block between the bench-quality markers is replaced by the table.
+    markdown: Vec<String>,
 }
 
 fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
@@ -183,7 +184,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
         horizon: 20.0,
         threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
         methods: Method::ALL.to_vec(),
-        markdown: None,
+        markdown: Vec::new(),
     };
     let mut args = args;
     while let Some(a) = args.next() {
@@ -193,7 +194,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "--seed" => o.seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--horizon" => o.horizon = val()?.parse().map_err(|e| format!("--horizon: {e}"))?,
             "--threads" => o.threads = val()?.parse().map_err(|e| format!("--threads: {e}"))?,
-            "--markdown" => o.markdown = Some(val()?),
+            "--markdown" => o.markdown.push(val()?),
             "--methods" => {
                 o.methods = val()?
                     .split(',')
@@ -352,7 +353,7 @@ fn main() {
     );
     let md = header + &table(&o, &res, &cases);
     print!("{md}");
-    if let Some(path) = &o.markdown {
+    for path in &o.markdown {
         let (begin, end) = ("<!-- bench-quality:begin -->", "<!-- bench-quality:end -->");
         let old = std::fs::read_to_string(path).unwrap_or_default();
         let block = format!("{begin}\n{md}{end}");
