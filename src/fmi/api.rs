@@ -244,9 +244,31 @@ unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
     (inst.magic == INSTANCE_MAGIC).then_some(inst)
 }
 
+/// The panic boundary of every exported function (`export_fmi2!` wraps each in it): `f`'s result,
+/// or `on_panic` if anything in it panicked, so that nothing unwinds into, or aborts, the host.
+/// The functions below catch their own panics too, to log them; this is the last line.
+pub fn boundary<T>(on_panic: T, f: impl FnOnce() -> T) -> T {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or(on_panic)
+}
+
 /// The frame of every instance function: handle check, state mask, panic catching, logging and
 /// the error state. `body` returns the status to return, or the text of an fmi2Error.
+///
+/// The whole frame runs under [`boundary`], not only `body`: a panic in the checks or the
+/// logging (nothing there is expected to panic) still returns fmi2Error instead of aborting the
+/// host, as a panic leaving an `extern "C"` function would.
 unsafe fn call(
+    c: fmi2Component,
+    func: &'static str,
+    mask: u32,
+    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
+) -> fmi2Status {
+    boundary(fmi2Status::fmi2Error, || unsafe {
+        call_frame(c, func, mask, body)
+    })
+}
+
+unsafe fn call_frame(
     c: fmi2Component,
     func: &'static str,
     mask: u32,

@@ -40,7 +40,9 @@ macro_rules! export_fmi2 {
                 nCategories: usize,
                 categories: *const fmi2String,
             ) -> fmi2Status {
-                unsafe { api::set_debug_logging(c, loggingOn, nCategories, categories) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_debug_logging(c, loggingOn, nCategories, categories)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2Instantiate(
@@ -52,7 +54,7 @@ macro_rules! export_fmi2 {
                 visible: fmi2Boolean,
                 loggingOn: fmi2Boolean,
             ) -> fmi2Component {
-                unsafe {
+                api::boundary(::std::ptr::null_mut(), || unsafe {
                     api::instantiate(
                         super::__FMI2_REGISTRY,
                         instanceName,
@@ -63,11 +65,11 @@ macro_rules! export_fmi2 {
                         visible,
                         loggingOn,
                     )
-                }
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-                unsafe { api::free_instance(c) }
+                api::boundary((), || unsafe { api::free_instance(c) })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetupExperiment(
@@ -78,7 +80,7 @@ macro_rules! export_fmi2 {
                 stopTimeDefined: fmi2Boolean,
                 stopTime: fmi2Real,
             ) -> fmi2Status {
-                unsafe {
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
                     api::setup_experiment(
                         c,
                         toleranceDefined,
@@ -87,23 +89,27 @@ macro_rules! export_fmi2 {
                         stopTimeDefined,
                         stopTime,
                     )
-                }
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
-                unsafe { api::enter_initialization_mode(c) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::enter_initialization_mode(c)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
-                unsafe { api::exit_initialization_mode(c) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::exit_initialization_mode(c)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
-                unsafe { api::terminate(c) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe { api::terminate(c) })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
-                unsafe { api::reset(c) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe { api::reset(c) })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetReal(
@@ -112,7 +118,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *mut fmi2Real,
             ) -> fmi2Status {
-                unsafe { api::get_real(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_real(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetInteger(
@@ -121,7 +129,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *mut fmi2Integer,
             ) -> fmi2Status {
-                unsafe { api::get_integer(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_integer(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetBoolean(
@@ -130,7 +140,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *mut fmi2Boolean,
             ) -> fmi2Status {
-                unsafe { api::get_boolean(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_boolean(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetString(
@@ -139,7 +151,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *mut fmi2String,
             ) -> fmi2Status {
-                unsafe { api::get_string(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_string(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetReal(
@@ -148,7 +162,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *const fmi2Real,
             ) -> fmi2Status {
-                unsafe { api::set_real(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_real(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetInteger(
@@ -157,7 +173,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *const fmi2Integer,
             ) -> fmi2Status {
-                unsafe { api::set_integer(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_integer(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetBoolean(
@@ -166,7 +184,9 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *const fmi2Boolean,
             ) -> fmi2Status {
-                unsafe { api::set_boolean(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_boolean(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetString(
@@ -175,28 +195,36 @@ macro_rules! export_fmi2 {
                 nvr: usize,
                 value: *const fmi2String,
             ) -> fmi2Status {
-                unsafe { api::set_string(c, vr, nvr, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_string(c, vr, nvr, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetFMUstate(
                 c: fmi2Component,
                 FMUstate: *mut fmi2FMUstate,
             ) -> fmi2Status {
-                unsafe { api::get_fmu_state(c, FMUstate) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_fmu_state(c, FMUstate)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetFMUstate(
                 c: fmi2Component,
                 FMUstate: fmi2FMUstate,
             ) -> fmi2Status {
-                unsafe { api::set_fmu_state(c, FMUstate) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_fmu_state(c, FMUstate)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2FreeFMUstate(
                 c: fmi2Component,
                 FMUstate: *mut fmi2FMUstate,
             ) -> fmi2Status {
-                unsafe { api::free_fmu_state(c, FMUstate) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::free_fmu_state(c, FMUstate)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
@@ -204,7 +232,9 @@ macro_rules! export_fmi2 {
                 FMUstate: fmi2FMUstate,
                 size: *mut usize,
             ) -> fmi2Status {
-                unsafe { api::serialized_fmu_state_size(c, FMUstate, size) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::serialized_fmu_state_size(c, FMUstate, size)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SerializeFMUstate(
@@ -213,7 +243,9 @@ macro_rules! export_fmi2 {
                 serializedState: *mut fmi2Byte,
                 size: usize,
             ) -> fmi2Status {
-                unsafe { api::serialize_fmu_state(c, FMUstate, serializedState, size) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::serialize_fmu_state(c, FMUstate, serializedState, size)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
@@ -222,7 +254,9 @@ macro_rules! export_fmi2 {
                 size: usize,
                 FMUstate: *mut fmi2FMUstate,
             ) -> fmi2Status {
-                unsafe { api::de_serialize_fmu_state(c, serializedState, size, FMUstate) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::de_serialize_fmu_state(c, serializedState, size, FMUstate)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
@@ -234,7 +268,7 @@ macro_rules! export_fmi2 {
                 dvKnown: *const fmi2Real,
                 dvUnknown: *mut fmi2Real,
             ) -> fmi2Status {
-                unsafe {
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
                     api::get_directional_derivative(
                         c,
                         vUnknown_ref,
@@ -244,7 +278,7 @@ macro_rules! export_fmi2 {
                         dvKnown,
                         dvUnknown,
                     )
-                }
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
@@ -254,7 +288,9 @@ macro_rules! export_fmi2 {
                 order: *const fmi2Integer,
                 value: *const fmi2Real,
             ) -> fmi2Status {
-                unsafe { api::set_real_input_derivatives(c, vr, nvr, order, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::set_real_input_derivatives(c, vr, nvr, order, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
@@ -264,7 +300,9 @@ macro_rules! export_fmi2 {
                 order: *const fmi2Integer,
                 value: *mut fmi2Real,
             ) -> fmi2Status {
-                unsafe { api::get_real_output_derivatives(c, vr, nvr, order, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_real_output_derivatives(c, vr, nvr, order, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DoStep(
@@ -273,18 +311,18 @@ macro_rules! export_fmi2 {
                 communicationStepSize: fmi2Real,
                 noSetFMUStatePriorToCurrentPoint: fmi2Boolean,
             ) -> fmi2Status {
-                unsafe {
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
                     api::do_step(
                         c,
                         currentCommunicationPoint,
                         communicationStepSize,
                         noSetFMUStatePriorToCurrentPoint,
                     )
-                }
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
-                unsafe { api::cancel_step(c) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe { api::cancel_step(c) })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetStatus(
@@ -292,7 +330,9 @@ macro_rules! export_fmi2 {
                 s: fmi2StatusKind,
                 value: *mut fmi2Status,
             ) -> fmi2Status {
-                unsafe { api::get_status(c, s, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_status(c, s, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetRealStatus(
@@ -300,7 +340,9 @@ macro_rules! export_fmi2 {
                 s: fmi2StatusKind,
                 value: *mut fmi2Real,
             ) -> fmi2Status {
-                unsafe { api::get_real_status(c, s, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_real_status(c, s, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetIntegerStatus(
@@ -308,7 +350,9 @@ macro_rules! export_fmi2 {
                 s: fmi2StatusKind,
                 value: *mut fmi2Integer,
             ) -> fmi2Status {
-                unsafe { api::get_integer_status(c, s, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_integer_status(c, s, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetBooleanStatus(
@@ -316,7 +360,9 @@ macro_rules! export_fmi2 {
                 s: fmi2StatusKind,
                 value: *mut fmi2Boolean,
             ) -> fmi2Status {
-                unsafe { api::get_boolean_status(c, s, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_boolean_status(c, s, value)
+                })
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetStringStatus(
@@ -324,7 +370,9 @@ macro_rules! export_fmi2 {
                 s: fmi2StatusKind,
                 value: *mut fmi2String,
             ) -> fmi2Status {
-                unsafe { api::get_string_status(c, s, value) }
+                api::boundary(fmi2Status::fmi2Error, || unsafe {
+                    api::get_string_status(c, s, value)
+                })
             }
         }
     };
