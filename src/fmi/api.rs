@@ -730,6 +730,22 @@ getter!(
     |_m, _r| std::ptr::null() // never reached: no model has String variables
 );
 
+/// `x` against a variable's optional inclusive range, with the message of a rejected set.
+fn within<T: PartialOrd + std::fmt::Display>(
+    x: T,
+    min: Option<T>,
+    max: Option<T>,
+) -> Result<(), String> {
+    if min.as_ref().is_some_and(|lo| x < *lo) || max.as_ref().is_some_and(|hi| x > *hi) {
+        return Err(format!(
+            "value {x} is outside [{}, {}]",
+            min.map_or("-inf".into(), |m| m.to_string()),
+            max.map_or("inf".into(), |m| m.to_string())
+        ));
+    }
+    Ok(())
+}
+
 /// Checks every element before setting any: a rejected call changes nothing.
 #[allow(clippy::too_many_arguments)]
 unsafe fn set_values<T: Copy>(
@@ -778,16 +794,10 @@ pub unsafe fn set_real(
                 if !x.is_finite() {
                     return Err(format!("value {x} is not finite"));
                 }
-                if let Kind::Real { min, max, .. } = v.kind
-                    && (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi))
-                {
-                    return Err(format!(
-                        "value {x} is outside [{}, {}]",
-                        min.map_or("-inf".into(), |m| m.to_string()),
-                        max.map_or("inf".into(), |m| m.to_string())
-                    ));
+                match v.kind {
+                    Kind::Real { min, max, .. } => within(x, min, max),
+                    _ => Ok(()),
                 }
-                Ok(())
             },
             |m, r, x| m.set_real(r, x),
         )
@@ -808,17 +818,9 @@ pub unsafe fn set_integer(
             vr,
             nvr,
             value,
-            |v, x: i32| {
-                if let Kind::Integer { min, max, .. } = v.kind
-                    && (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi))
-                {
-                    return Err(format!(
-                        "value {x} is outside [{}, {}]",
-                        min.map_or("-inf".into(), |m| m.to_string()),
-                        max.map_or("inf".into(), |m| m.to_string())
-                    ));
-                }
-                Ok(())
+            |v, x: i32| match v.kind {
+                Kind::Integer { min, max, .. } => within(x, min, max),
+                _ => Ok(()),
             },
             |m, r, x| m.set_integer(r, x),
         )
