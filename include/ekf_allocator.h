@@ -125,6 +125,12 @@ typedef struct EkaAllocator EkaAllocator;
  */
 typedef struct EkaConfig {
   /**
+   * `sizeof(EkaConfig)` as the caller was compiled, set by `eka_config_default`: a library
+   * whose struct differs (a header from another version) refuses it with
+   * `EKA_INVALID_CONFIG` instead of reading past or short of the caller's memory.
+   */
+  uint32_t struct_size;
+  /**
    * The allocation method, one of the `EKA_METHOD_*` codes.
    */
   int32_t method;

@@ -81,6 +81,10 @@ pub enum EkaStatus {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EkaConfig {
+    /// `sizeof(EkaConfig)` as the caller was compiled, set by `eka_config_default`: a library
+    /// whose struct differs (a header from another version) refuses it with
+    /// `EKA_INVALID_CONFIG` instead of reading past or short of the caller's memory.
+    pub struct_size: u32,
     /// The allocation method, one of the `EKA_METHOD_*` codes.
     pub method: i32,
     /// The number of joints n, 1 to `EKA_MAX_JOINTS`.
@@ -141,6 +145,7 @@ impl EkaConfig {
         lengths[..n].copy_from_slice(&c.lengths);
         let a = &c.alloc;
         Some(Self {
+            struct_size: std::mem::size_of::<EkaConfig>() as u32,
             method: c.method as i32,
             n_joints: n as u32,
             lengths,
@@ -437,9 +442,23 @@ pub unsafe extern "C" fn eka_allocator_new(
         }
         // SAFETY: non-NULL and writable.
         unsafe { out.write(std::ptr::null_mut()) };
-        // SAFETY: NULL or an initialised EkaConfig.
-        let cfg = unsafe { cfg.as_ref() }.ok_or_else(|| null("cfg"))?;
+        if cfg.is_null() {
+            return Err(null("cfg"));
+        }
         let invalid = |e: &dyn Display| Fail(EkaStatus::EKA_INVALID_CONFIG, format!("cfg: {e}"));
+        // The size field first, through a raw pointer: a struct from another header version may
+        // be shorter than ours, and no reference to the whole of it may be formed before this.
+        // SAFETY: non-NULL; struct_size is the first field in every version.
+        let size = unsafe { std::ptr::addr_of!((*cfg).struct_size).read_unaligned() };
+        if size as usize != std::mem::size_of::<EkaConfig>() {
+            return Err(invalid(&format!(
+                "struct_size = {size} but this library's EkaConfig has {} bytes: build against \
+                 its header and fill the struct with eka_config_default",
+                std::mem::size_of::<EkaConfig>()
+            )));
+        }
+        // SAFETY: an initialised EkaConfig of this library's size.
+        let cfg = unsafe { &*cfg };
         let cc = cfg.to_controller_config().map_err(|e| invalid(&e))?;
         let ctl = Controller::new(cc).map_err(|e| invalid(&e))?;
         let n = ctl.n();

@@ -221,7 +221,8 @@ fn null_pointers_are_refused_and_named() {
 #[test]
 fn invalid_config_fields_are_named() {
     type Edit = fn(&mut EkaConfig);
-    let cases: [(Edit, &str); 25] = [
+    let cases: [(Edit, &str); 26] = [
+        (|c| c.struct_size -= 8, "struct_size"),
         (|c| c.method = 7, "method = 7"),
         (|c| c.method = -1, "method = -1"),
         (|c| c.n_joints = 0, "n_joints = 0"),
