@@ -16,6 +16,10 @@
 //! below 10⁻⁴ m and every |q̇_i| below 10⁻³ rad/s for 0.5 s) or stuck (every |Δq_i| below 10⁻¹²
 //! rad and |q̇_i| below 10⁻⁹ rad/s for 2 s, far from the target: no motion left to come).
 //!
+//! A missed case is classed: stuck (no motion left), slow (still approaching: the path of the
+//! last 2 s at most 3 × the decrease of the error), oscillating (moving without approaching),
+//! diverged (non-finite state); the table gives the median and largest final error of misses.
+//!
 //! Reported per method: success (error below 10⁻⁴ m at the end, reached within the horizon), the
 //! median and 95th percentile of the time to converge (the time after which the error stays
 //! below 10⁻⁴ m) over the successes, the largest measured joint rate |q̇_i|, and the largest
@@ -93,9 +97,29 @@ fn make_case(seed: u64, i: usize, arm: &PlanarArm) -> Case {
     Case { start, q0, target }
 }
 
+/// Why a case missed its target.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Miss {
+    /// Not missed.
+    #[default]
+    None,
+    /// No motion left to come (every |Δq_i| and |q̇_i| vanished for 2 s), far from the target.
+    Stuck,
+    /// Still approaching at the horizon: the path of the last 2 s is at most 3 × the decrease of
+    /// the error over them.
+    Slow,
+    /// Moving without approaching: the path of the last 2 s exceeds 3 × the decrease.
+    Oscillating,
+    /// The state became non-finite.
+    Diverged,
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Outcome {
     success: bool,
+    /// The error at the end of the run (m).
+    final_err: f64,
+    miss: Miss,
     /// Time after which the error stayed below TOL (s); NaN when it did not end below.
     t_conv: f64,
     max_rate: f64,
@@ -128,9 +152,18 @@ fn run_case(method: Method, case: &Case, horizon: f64) -> Outcome {
     let mut out = Outcome::default();
     let (mut below_since, mut settled_for, mut still_for) = (None::<usize>, 0, 0);
     let mut err = f64::INFINITY;
+    // The last 2 s of error and step length, to tell a slow approach from an oscillation.
+    let mut tail: std::collections::VecDeque<(f64, f64)> = std::collections::VecDeque::new();
+    let mut y_prev = y0;
+    let mut diverged = false;
     for k in 0..=steps {
         let y = ctl.arm().forward(&q);
         err = (y - case.target).norm();
+        tail.push_back((err, (y - y_prev).norm()));
+        if tail.len() > stuck {
+            tail.pop_front();
+        }
+        y_prev = y;
         out.excursion = out.excursion.max(segment_distance(y, y0, case.target));
         let rate = qd.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         out.max_rate = out.max_rate.max(rate);
@@ -159,10 +192,27 @@ fn run_case(method: Method, case: &Case, horizon: f64) -> Outcome {
         if q.iter().chain(&qd).any(|x| !x.is_finite()) {
             err = f64::INFINITY;
             below_since = None;
+            diverged = true;
             break;
         }
     }
     out.success = err < TOL && below_since.is_some();
+    out.final_err = err;
+    out.miss = if out.success {
+        Miss::None
+    } else if diverged {
+        Miss::Diverged
+    } else if still_for >= stuck {
+        Miss::Stuck
+    } else {
+        let decrease = tail.front().map_or(0.0, |f| f.0) - err;
+        let path: f64 = tail.iter().skip(1).map(|t| t.1).sum();
+        if path > 3.0 * decrease.max(0.0) && path > 1e-9 {
+            Miss::Oscillating
+        } else {
+            Miss::Slow
+        }
+    };
     out.t_conv = below_since.map_or(f64::NAN, |k| k as f64 * ts);
     out
 }
@@ -283,8 +333,8 @@ fn sorted(mut v: Vec<f64>) -> Vec<f64> {
 
 fn table(o: &Options, res: &[Vec<Outcome>], cases: &[Case]) -> String {
     let mut s = String::new();
-    s += "| method | success | success, singular starts | t_conv median (s) | t_conv p95 (s) | max \\|q̇\\| (rad/s) | excursion median (m) | excursion p95 (m) | excursion max (m) |\n";
-    s += "|---|---|---|---|---|---|---|---|---|\n";
+    s += "| method | success | success, singular starts | t_conv median (s) | t_conv p95 (s) | max \\|q̇\\| (rad/s) | excursion median (m) | excursion p95 (m) | excursion max (m) | missed by, median / max (m) | misses: stuck / slow / oscillating / diverged |\n";
+    s += "|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (m, r) in o.methods.iter().zip(res) {
         let ok = r.iter().filter(|x| x.success).count();
         let sing: Vec<_> = r
@@ -296,8 +346,24 @@ fn table(o: &Options, res: &[Vec<Outcome>], cases: &[Case]) -> String {
         let t = sorted(r.iter().filter(|x| x.success).map(|x| x.t_conv).collect());
         let ex = sorted(r.iter().map(|x| x.excursion).collect());
         let rate = r.iter().fold(0.0f64, |a, x| a.max(x.max_rate));
+        let missed = sorted(
+            r.iter()
+                .filter(|x| !x.success)
+                .map(|x| x.final_err)
+                .collect(),
+        );
+        let count = |k: Miss| r.iter().filter(|x| x.miss == k).count();
+        let by = if missed.is_empty() {
+            "—".to_string()
+        } else {
+            format!(
+                "{:.2e} / {:.2e}",
+                percentile(&missed, 0.5),
+                missed[missed.len() - 1]
+            )
+        };
         s += &format!(
-            "| {} | {:.1} % | {:.1} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} |\n",
+            "| {} | {:.1} % | {:.1} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {} | {} / {} / {} / {} |\n",
             m.name(),
             100.0 * ok as f64 / r.len() as f64,
             100.0 * sing_ok as f64 / sing.len().max(1) as f64,
@@ -307,6 +373,11 @@ fn table(o: &Options, res: &[Vec<Outcome>], cases: &[Case]) -> String {
             percentile(&ex, 0.5),
             percentile(&ex, 0.95),
             ex.last().copied().unwrap_or(f64::NAN),
+            by,
+            count(Miss::Stuck),
+            count(Miss::Slow),
+            count(Miss::Oscillating),
+            count(Miss::Diverged),
         );
     }
     s
@@ -419,5 +490,16 @@ mod tests {
         };
         let r = run_case(Method::PseudoInverse, &stuck, 20.0);
         assert!(!r.success && r.steps < 3000, "{r:?}");
+        assert_eq!(r.miss, Miss::Stuck, "{r:?}");
+        assert!(
+            (r.final_err - 1.6).abs() < 1e-9,
+            "missed by {}",
+            r.final_err
+        );
+        assert_eq!(run_case(Method::DlsFixed, &case, 20.0).miss, Miss::None);
+        // Cut short while still approaching: a slow miss, not an oscillation.
+        let r = run_case(Method::Ekf2, &case, 0.3);
+        assert!(!r.success, "{r:?}");
+        assert_eq!(r.miss, Miss::Slow, "{r:?}");
     }
 }
