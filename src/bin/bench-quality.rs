@@ -331,6 +331,19 @@ fn sorted(mut v: Vec<f64>) -> Vec<f64> {
     v
 }
 
+/// `k` of `n` as a percentage that never rounds a miss away: "100 %" only when nothing missed,
+/// else two decimals, floored (9999 of 10000 is "99.99 %", 19999 of 20000 "99.99 %").
+fn share(k: usize, n: usize) -> String {
+    if k == n {
+        "100 %".into()
+    } else {
+        format!(
+            "{:.2} %",
+            (10_000.0 * k as f64 / n.max(1) as f64).floor() / 100.0
+        )
+    }
+}
+
 fn table(o: &Options, res: &[Vec<Outcome>], cases: &[Case]) -> String {
     let mut s = String::new();
     s += "| method | success | success, singular starts | t_conv median (s) | t_conv p95 (s) | max \\|q̇\\| (rad/s) | excursion median (m) | excursion p95 (m) | excursion max (m) | missed by, median / max (m) | misses: stuck / slow / oscillating / diverged |\n";
@@ -363,10 +376,10 @@ fn table(o: &Options, res: &[Vec<Outcome>], cases: &[Case]) -> String {
             )
         };
         s += &format!(
-            "| {} | {:.1} % | {:.1} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {} | {} / {} / {} / {} |\n",
+            "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {} | {} / {} / {} / {} |\n",
             m.name(),
-            100.0 * ok as f64 / r.len() as f64,
-            100.0 * sing_ok as f64 / sing.len().max(1) as f64,
+            share(ok, r.len()),
+            share(sing_ok, sing.len()),
             percentile(&t, 0.5),
             percentile(&t, 0.95),
             rate,
@@ -465,6 +478,14 @@ mod tests {
         }
         let t = table(&o, &res, &cases);
         assert_eq!(t.lines().count(), 2 + Method::ALL.len());
+    }
+
+    #[test]
+    fn shares_never_round_a_miss_away() {
+        assert_eq!(share(10_000, 10_000), "100 %");
+        assert_eq!(share(9_999, 10_000), "99.99 %");
+        assert_eq!(share(19_999, 20_000), "99.99 %");
+        assert_eq!(share(1, 3), "33.33 %");
     }
 
     /// The same seed gives the same cases, and a converging case stops early.
