@@ -459,16 +459,7 @@ pub fn validate_info(info: &ModelInfo) -> Result<(), Vec<String>> {
                         problems.push(format!("{at}: {what} is not finite"));
                     }
                 }
-                if let (Some(lo), Some(hi)) = (min, max)
-                    && lo > hi
-                {
-                    problems.push(format!("{at}: min > max"));
-                }
-                if let Some(s) = start
-                    && (min.is_some_and(|lo| s < lo) || max.is_some_and(|hi| s > hi))
-                {
-                    problems.push(format!("{at}: start outside [min, max]"));
-                }
+                range_problems(&at, start, min, max, &mut problems);
                 if let Some(u) = unit
                     && !info.units.iter().any(|d| d.name == u)
                 {
@@ -476,16 +467,7 @@ pub fn validate_info(info: &ModelInfo) -> Result<(), Vec<String>> {
                 }
             }
             Kind::Integer { start, min, max } => {
-                if let (Some(lo), Some(hi)) = (min, max)
-                    && lo > hi
-                {
-                    problems.push(format!("{at}: min > max"));
-                }
-                if let Some(s) = start
-                    && (min.is_some_and(|lo| s < lo) || max.is_some_and(|hi| s > hi))
-                {
-                    problems.push(format!("{at}: start outside [min, max]"));
-                }
+                range_problems(&at, start, min, max, &mut problems)
             }
             Kind::Boolean { .. } => {}
         }
@@ -511,5 +493,25 @@ pub fn validate_info(info: &ModelInfo) -> Result<(), Vec<String>> {
         Ok(())
     } else {
         Err(problems)
+    }
+}
+
+/// The range rules shared by Real and Integer variables: min ≤ max, and start inside them.
+fn range_problems<T: PartialOrd + Copy>(
+    at: &str,
+    start: Option<T>,
+    min: Option<T>,
+    max: Option<T>,
+    problems: &mut Vec<String>,
+) {
+    if let (Some(lo), Some(hi)) = (min, max)
+        && lo > hi
+    {
+        problems.push(format!("{at}: min > max"));
+    }
+    if let Some(s) = start
+        && (min.is_some_and(|lo| s < lo) || max.is_some_and(|hi| s > hi))
+    {
+        problems.push(format!("{at}: start outside [min, max]"));
     }
 }
