@@ -8,7 +8,9 @@
 #   make memcheck-c         the same under valgrind (zero leaks, zero invalid accesses)
 #   make test-c-native      build tests/c/native_driver.c as C99 and as C++17 (-Wall -Wextra
 #                           -Werror -pedantic) against include/ekf_allocator.h, link both to the
-#                           release cdylib and run them (the eka_* API without FMI)
+#                           release cdylib and run them (the eka_* API without FMI); then a
+#                           driver built against an older header (a smaller EkaConfig), under
+#                           valgrind: refused, nothing written or read past the caller's struct
 #   make validate           fmpy's validate_fmu on every packaged FMU (needs python3 with fmpy)
 #   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
 #   make model-description  regenerate the top-level modelDescription.xml
@@ -31,7 +33,7 @@ NATIVE_CXX := target/c/native_driver_cxx
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
-.PHONY: fmus lib test-c memcheck-c test-c-native validate header model-description check test
+.PHONY: fmus lib test-c memcheck-c test-c-native valgrind-installed validate header model-description check test
 
 lib:
 	$(CARGO) build --release --lib
@@ -48,12 +50,12 @@ test-c: fmus $(DRIVER)
 
 # The drivers of the native API link to the library, which `lib` (order-only) builds first; a
 # rebuilt .so needs no relink.
-$(NATIVE): tests/c/native_driver.c include/ekf_allocator.h | lib
+$(NATIVE): tests/c/native_driver.c tests/c/check.h include/ekf_allocator.h | lib
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
 
 # The same source as C++: the header must be C++-clean.
-$(NATIVE_CXX): tests/c/native_driver.c include/ekf_allocator.h | lib
+$(NATIVE_CXX): tests/c/native_driver.c tests/c/check.h include/ekf_allocator.h | lib
 	@mkdir -p $(dir $@)
 	$(CXX) -x c++ $(CXXFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
 
@@ -63,16 +65,35 @@ $(QUICKSTART): examples/c/quickstart.c include/ekf_allocator.h | lib
 	@mkdir -p $(dir $@)
 	$(CC) -std=c99 -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
 
-test-c-native: $(NATIVE) $(NATIVE_CXX) $(QUICKSTART)
+# A program built against an older header, whose EkaConfig lacks the struct's last field: the
+# header is derived from the current one (exactly one line deleted, or the recipe fails), so the
+# test follows the struct as it changes. Run under valgrind: no access past the caller's struct.
+OLDER_HEADER := target/c/older/ekf_allocator.h
+OLDER_DRIVER := target/c/older_header_driver
+$(OLDER_HEADER): include/ekf_allocator.h
+	@mkdir -p $(dir $@)
+	sed '/^  double gradient_gain;$$/d' $< > $@
+	@test $$(( $$(wc -l < $<) - $$(wc -l < $@) )) -eq 1 || \
+	  { echo "$@: expected to delete exactly the line 'double gradient_gain;'"; rm -f $@; exit 1; }
+
+$(OLDER_DRIVER): tests/c/older_header_driver.c tests/c/check.h $(OLDER_HEADER) | lib
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(dir $(OLDER_HEADER)) -o $@ $< $(NATIVE_LDFLAGS)
+
+VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9
+
+valgrind-installed:
+	@command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind; }
+
+test-c-native: $(NATIVE) $(NATIVE_CXX) $(QUICKSTART) $(OLDER_DRIVER) valgrind-installed
 	$(NATIVE)
 	$(NATIVE_CXX)
 	$(QUICKSTART)
+	$(VALGRIND) $(OLDER_DRIVER)
 
 # The C driver under valgrind: no invalid access, no byte definitely or indirectly lost.
-memcheck-c: fmus $(DRIVER)
-	@set -e; for m in $(C_MODELS); do \
-	  valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9 \
-	    $(DRIVER) $(FMU_DIR)/$$m $$m; done
+memcheck-c: fmus $(DRIVER) valgrind-installed
+	@set -e; for m in $(C_MODELS); do $(VALGRIND) $(DRIVER) $(FMU_DIR)/$$m $$m; done
 
 validate: fmus
 	python3 -c 'import sys, fmpy.validation as v; \

@@ -125,8 +125,9 @@ typedef struct EkaAllocator EkaAllocator;
  */
 typedef struct EkaConfig {
   /**
-   * `sizeof(EkaConfig)` as the caller was compiled, set by `eka_config_default`: a library
-   * whose struct differs (a header from another version) refuses it with
+   * `sizeof(EkaConfig)` as the caller was compiled. `eka_config_default(&cfg, sizeof cfg)`
+   * sets it from its size argument; a caller filling the struct by hand sets it itself. A
+   * library whose struct has another size (a header from another version) refuses it with
    * `EKA_INVALID_CONFIG` instead of reading past or short of the caller's memory.
    */
   uint32_t struct_size;
@@ -257,12 +258,18 @@ const char *eka_method_name(int32_t method);
 
 /**
  * Fills `*out` with the crate's defaults: the paper's arm (3 links of 0.4 m), method
- * `EKA_METHOD_EKF2` and the paper's tuning. Lengths past `n_joints` are 0.
+ * `EKA_METHOD_EKF2` and the paper's tuning. Lengths past `n_joints` are 0. Call it as
+ * `eka_config_default(&cfg, sizeof cfg)`: `size` is the size of the caller's struct, never the
+ * library's, so that a program built against another version's header is refused instead of
+ * written past.
+ *
+ * Returns `EKA_NULL_POINTER` if `out` is NULL, `EKA_INVALID_CONFIG` if `size` is not this
+ * library's `sizeof(EkaConfig)` (the message gives both sizes). On failure nothing is written.
  *
  * # Safety
- * `out` is NULL (refused with `EKA_NULL_POINTER`) or points to a writable `EkaConfig`.
+ * `out` is NULL or points to at least `size` writable bytes.
  */
-enum EkaStatus eka_config_default(struct EkaConfig *out);
+enum EkaStatus eka_config_default(struct EkaConfig *out, size_t size);
 
 /**
  * Builds an allocator from `*cfg` (read, not kept) into `*out`, which the caller owns and frees

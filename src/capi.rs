@@ -81,8 +81,9 @@ pub enum EkaStatus {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EkaConfig {
-    /// `sizeof(EkaConfig)` as the caller was compiled, set by `eka_config_default`: a library
-    /// whose struct differs (a header from another version) refuses it with
+    /// `sizeof(EkaConfig)` as the caller was compiled. `eka_config_default(&cfg, sizeof cfg)`
+    /// sets it from its size argument; a caller filling the struct by hand sets it itself. A
+    /// library whose struct has another size (a header from another version) refuses it with
     /// `EKA_INVALID_CONFIG` instead of reading past or short of the caller's memory.
     pub struct_size: u32,
     /// The allocation method, one of the `EKA_METHOD_*` codes.
@@ -405,22 +406,43 @@ pub extern "C" fn eka_method_name(method: i32) -> *const c_char {
 }
 
 /// Fills `*out` with the crate's defaults: the paper's arm (3 links of 0.4 m), method
-/// `EKA_METHOD_EKF2` and the paper's tuning. Lengths past `n_joints` are 0.
+/// `EKA_METHOD_EKF2` and the paper's tuning. Lengths past `n_joints` are 0. Call it as
+/// `eka_config_default(&cfg, sizeof cfg)`: `size` is the size of the caller's struct, never the
+/// library's, so that a program built against another version's header is refused instead of
+/// written past.
+///
+/// Returns `EKA_NULL_POINTER` if `out` is NULL, `EKA_INVALID_CONFIG` if `size` is not this
+/// library's `sizeof(EkaConfig)` (the message gives both sizes). On failure nothing is written.
 ///
 /// # Safety
-/// `out` is NULL (refused with `EKA_NULL_POINTER`) or points to a writable `EkaConfig`.
+/// `out` is NULL or points to at least `size` writable bytes.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn eka_config_default(out: *mut EkaConfig) -> EkaStatus {
+pub unsafe extern "C" fn eka_config_default(out: *mut EkaConfig, size: usize) -> EkaStatus {
     guard("eka_config_default", || {
         if out.is_null() {
             return Err(null("out"));
         }
+        check_struct_size(size).map_err(|e| Fail(EkaStatus::EKA_INVALID_CONFIG, e))?;
         let c = EkaConfig::from_controller_config(&ControllerConfig::default())
             .expect("the default arm fits in EKA_MAX_JOINTS");
-        // SAFETY: non-NULL, and the caller provides a writable EkaConfig.
+        // SAFETY: non-NULL, and the caller provides `size` writable bytes, which is the size of
+        // an EkaConfig (checked above).
         unsafe { out.write(c) };
         Ok(())
     })
+}
+
+/// Refuses a caller's struct of `size` bytes unless it is this library's `EkaConfig`.
+fn check_struct_size(size: usize) -> Result<(), String> {
+    let ours = std::mem::size_of::<EkaConfig>();
+    if size == ours {
+        Ok(())
+    } else {
+        Err(format!(
+            "the caller's EkaConfig has {size} bytes but this library's has {ours}: build \
+             against this library's header, and pass sizeof(EkaConfig) as the caller sees it"
+        ))
+    }
 }
 
 /// Builds an allocator from `*cfg` (read, not kept) into `*out`, which the caller owns and frees
@@ -450,13 +472,7 @@ pub unsafe extern "C" fn eka_allocator_new(
         // be shorter than ours, and no reference to the whole of it may be formed before this.
         // SAFETY: non-NULL; struct_size is the first field in every version.
         let size = unsafe { std::ptr::addr_of!((*cfg).struct_size).read_unaligned() };
-        if size as usize != std::mem::size_of::<EkaConfig>() {
-            return Err(invalid(&format!(
-                "struct_size = {size} but this library's EkaConfig has {} bytes: build against \
-                 its header and fill the struct with eka_config_default",
-                std::mem::size_of::<EkaConfig>()
-            )));
-        }
+        check_struct_size(size as usize).map_err(|e| invalid(&format!("struct_size: {e}")))?;
         // SAFETY: an initialised EkaConfig of this library's size.
         let cfg = unsafe { &*cfg };
         let cc = cfg.to_controller_config().map_err(|e| invalid(&e))?;

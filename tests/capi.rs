@@ -19,7 +19,8 @@ use EkaStatus::*;
 
 fn default_config() -> EkaConfig {
     let mut c = std::mem::MaybeUninit::<EkaConfig>::uninit();
-    assert_eq!(unsafe { eka_config_default(c.as_mut_ptr()) }, EKA_OK);
+    let size = std::mem::size_of::<EkaConfig>();
+    assert_eq!(unsafe { eka_config_default(c.as_mut_ptr(), size) }, EKA_OK);
     unsafe { c.assume_init() }
 }
 
@@ -156,7 +157,7 @@ fn codes_and_names() {
 #[test]
 fn null_pointers_are_refused_and_named() {
     assert_eq!(
-        unsafe { eka_config_default(ptr::null_mut()) },
+        unsafe { eka_config_default(ptr::null_mut(), std::mem::size_of::<EkaConfig>()) },
         EKA_NULL_POINTER
     );
     assert_eq!(last_error(), "eka_config_default: out is NULL");
@@ -216,6 +217,54 @@ fn null_pointers_are_refused_and_named() {
         )
     };
     assert_eq!(st, EKA_OK);
+}
+
+/// A caller built against a header whose `EkaConfig` is smaller (an older version's) passes its
+/// own `sizeof`: `eka_config_default` refuses it and writes nothing, not even `struct_size`, and
+/// `eka_allocator_new` refuses such a struct however its other fields are filled. Before the
+/// size argument, the library wrote its own 696 bytes into the caller's smaller struct.
+#[test]
+fn a_smaller_callers_struct_is_refused_and_not_written() {
+    const CANARY: u8 = 0xA5;
+    let ours = std::mem::size_of::<EkaConfig>();
+    for theirs in [ours - 8, ours - 64, 4, 0, ours + 8] {
+        // The caller's struct at the start of a buffer whose tail past it is a canary. Aligned
+        // for an EkaConfig, as the caller's own struct would be.
+        let mut buf = vec![0u64; ours.div_ceil(8) + 16];
+        let bytes =
+            unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr().cast::<u8>(), buf.len() * 8) };
+        bytes.fill(CANARY);
+        let st = unsafe { eka_config_default(buf.as_mut_ptr().cast::<EkaConfig>(), theirs) };
+        assert_eq!(st, EKA_INVALID_CONFIG, "size {theirs}");
+        assert_eq!(
+            last_error(),
+            format!(
+                "eka_config_default: the caller's EkaConfig has {theirs} bytes but this library's \
+                 has {ours}: build against this library's header, and pass sizeof(EkaConfig) as \
+                 the caller sees it"
+            )
+        );
+        let bytes = unsafe { std::slice::from_raw_parts(buf.as_ptr().cast::<u8>(), buf.len() * 8) };
+        assert!(
+            bytes.iter().all(|&b| b == CANARY),
+            "a refused eka_config_default wrote into the caller's memory (size {theirs})"
+        );
+    }
+    // The struct a careful caller of an older header fills by hand: its own size first.
+    let mut c = default_config();
+    for theirs in [ours - 8, 0, u32::MAX as usize] {
+        c.struct_size = theirs as u32;
+        let mut out = ptr::NonNull::<EkaAllocator>::dangling().as_ptr();
+        assert_eq!(
+            unsafe { eka_allocator_new(&c, &mut out) },
+            EKA_INVALID_CONFIG
+        );
+        assert!(out.is_null());
+        assert!(last_error().starts_with(&format!(
+            "eka_allocator_new: cfg: struct_size: the caller's EkaConfig has {} bytes",
+            theirs as u32
+        )));
+    }
 }
 
 #[test]

@@ -8,7 +8,7 @@
 
 int main(void) {
     EkaConfig cfg;
-    eka_config_default(&cfg); /* the paper's arm: 3 links of 0.4 m, EKA_METHOD_EKF2 */
+    eka_config_default(&cfg, sizeof cfg); /* the paper's arm: 3 links of 0.4 m, EKA_METHOD_EKF2 */
     EkaAllocator *a = NULL;
     if (eka_allocator_new(&cfg, &a) != EKA_OK) {
         char msg[256];

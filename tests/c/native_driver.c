@@ -14,20 +14,8 @@
 #include <string.h>
 
 #include "ekf_allocator.h"
+#include "check.h"
 
-static int passed, failed;
-
-#define CHECK(cond, ...)                                                                         \
-    do {                                                                                         \
-        if (cond) {                                                                              \
-            passed++;                                                                            \
-        } else {                                                                                 \
-            failed++;                                                                            \
-            printf("FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond);                               \
-            printf(__VA_ARGS__);                                                                 \
-            printf("\n");                                                                        \
-        }                                                                                        \
-    } while (0)
 
 static const char *status_name(EkaStatus s) {
     const char *n = eka_status_name(s);
@@ -92,7 +80,7 @@ static EkaAllocator *make(const EkaConfig *c) {
 static void defaults_and_names(void) {
     EkaConfig c;
     int m;
-    CHECK_OK(eka_config_default(&c));
+    CHECK_OK(eka_config_default(&c, sizeof c));
     CHECK(c.method == EKA_METHOD_EKF2, "method %d", (int)c.method);
     CHECK(c.n_joints == 3, "n_joints %u", (unsigned)c.n_joints);
     CHECK(c.lengths[0] == 0.4 && c.lengths[1] == 0.4 && c.lengths[2] == 0.4 && c.lengths[3] == 0.0,
@@ -158,7 +146,7 @@ static void closed_loops(void) {
     const double target7[2] = {1.0, 1.2};
     int m;
     double e;
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     for (m = EKA_METHOD_EKF2; m <= EKA_METHOD_NULL_SPACE_GRADIENT; m++) {
         c.method = m;
         e = closed_loop(&c, q0, target, 2.0);
@@ -182,8 +170,14 @@ static void closed_loops(void) {
 static void config_refusals(void) {
     EkaConfig c;
     EkaAllocator *a = (EkaAllocator *)&c; /* any non-NULL: must come back NULL */
-    eka_config_default(&c);
-    CHECK_REFUSED(eka_config_default(NULL), EKA_NULL_POINTER, "eka_config_default: out is NULL");
+    eka_config_default(&c, sizeof c);
+    CHECK_REFUSED(eka_config_default(NULL, sizeof c), EKA_NULL_POINTER, "eka_config_default: out is NULL");
+    /* A size other than this header's sizeof is refused, and nothing is written. */
+    c.method = 5;
+    CHECK_REFUSED_NAMING(eka_config_default(&c, sizeof c - 8), EKA_INVALID_CONFIG,
+                         "the caller's EkaConfig has");
+    CHECK(c.method == 5 && c.struct_size == sizeof c, "a refused eka_config_default wrote");
+    eka_config_default(&c, sizeof c);
     CHECK_REFUSED(eka_allocator_new(NULL, &a), EKA_NULL_POINTER, "eka_allocator_new: cfg is NULL");
     CHECK(a == NULL, "*out not NULLed on failure");
     CHECK_REFUSED(eka_allocator_new(&c, NULL), EKA_NULL_POINTER, "eka_allocator_new: out is NULL");
@@ -191,19 +185,19 @@ static void config_refusals(void) {
     c.r_sat = -1.0;
     CHECK_REFUSED_NAMING(eka_allocator_new(&c, &a), EKA_INVALID_CONFIG, "R_sat");
     CHECK(a == NULL, "*out not NULL on failure");
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     c.n_joints = EKA_MAX_JOINTS + 1;
     CHECK_REFUSED_NAMING(eka_allocator_new(&c, &a), EKA_INVALID_CONFIG, "n_joints = 65");
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     c.method = 42;
     CHECK_REFUSED_NAMING(eka_allocator_new(&c, &a), EKA_INVALID_CONFIG, "method = 42");
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     c.ts = NAN;
     CHECK_REFUSED_NAMING(eka_allocator_new(&c, &a), EKA_INVALID_CONFIG, "Ts");
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     c.lengths[1] = 0.0;
     CHECK_REFUSED_NAMING(eka_allocator_new(&c, &a), EKA_INVALID_CONFIG, "lengths");
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     c.w_saturation = 9;
     CHECK_REFUSED_NAMING(eka_allocator_new(&c, &a), EKA_INVALID_CONFIG, "w_saturation");
     CHECK(strncmp(last_error(), "eka_allocator_new: ", 19) == 0, "%s", last_error());
@@ -217,7 +211,7 @@ static void step_refusals(void) {
     char small[8];
     size_t len;
     int k;
-    eka_config_default(&c);
+    eka_config_default(&c, sizeof c);
     a = make(&c);
     b = make(&c);
     if (!a || !b) return;
