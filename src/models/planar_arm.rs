@@ -146,7 +146,8 @@ pub struct PlanarArmModel {
     tau: [f64; N],
     q: [f64; N],
     qd: [f64; N],
-    /// y[1], y[2] and the kinetic energy of (q, q̇), kept current by init, step and load.
+    /// y[1], y[2] and the kinetic energy of (q, q̇), kept current by every set before
+    /// initialisation (from the parameters as they stand), init, step and load.
     derived: [f64; 3],
     arm: Option<Arm>,
 }
@@ -161,14 +162,16 @@ impl Default for PlanarArmModel {
         }
         let q = [params[4], params[5], params[6]];
         let qd = [params[7], params[8], params[9]];
-        PlanarArmModel {
+        let mut m = PlanarArmModel {
             params,
             tau: [0.0; N],
             q,
             qd,
             derived: [0.0; 3],
             arm: None,
-        }
+        };
+        m.update_derived();
+        m
     }
 }
 
@@ -186,12 +189,26 @@ impl PlanarArmModel {
         })
     }
 
-    /// Recomputes `derived` from (q, q̇).
+    /// Recomputes `derived` from (q, q̇). Before initialisation, with the arm the parameters
+    /// describe now (the initial values they imply, which FMI 2.0 asks of outputs read in
+    /// initialisation mode), or NaN while those parameters describe no arm.
     fn update_derived(&mut self) {
-        if let Some(arm) = self.arm.as_mut() {
-            let y = arm.kinematics.forward(&self.q);
-            self.derived = [y.x, y.y, arm.dynamics.kinetic_energy(&self.q, &self.qd)];
-        }
+        let mut preview;
+        let arm = match self.arm.as_mut() {
+            Some(arm) => arm,
+            None => match Self::build(&self.params) {
+                Ok(arm) => {
+                    preview = arm;
+                    &mut preview
+                }
+                Err(_) => {
+                    self.derived = [f64::NAN; 3];
+                    return;
+                }
+            },
+        };
+        let y = arm.kinematics.forward(&self.q);
+        self.derived = [y.x, y.y, arm.dynamics.kinetic_energy(&self.q, &self.qd)];
     }
 }
 
@@ -216,6 +233,9 @@ impl Model for PlanarArmModel {
                     4..=6 => self.q[(vr - 4) as usize] = value,
                     7..=9 => self.qd[(vr - 7) as usize] = value,
                     _ => {}
+                }
+                if self.arm.is_none() {
+                    self.update_derived();
                 }
             }
             100..=102 => self.tau[(vr - 100) as usize] = value,
@@ -316,6 +336,36 @@ mod tests {
         m.exit_initialization(0.0, &mut Warnings::default())
             .unwrap();
         m
+    }
+
+    /// FMI 2.0 InitialUnknowns: read in initialisation mode, y and the kinetic energy are the
+    /// initial values the parameters imply, equal to the bit to what initialisation gives.
+    #[test]
+    fn outputs_before_initialisation_follow_the_parameters() {
+        let mut m = PlanarArmModel::default();
+        assert!(
+            (m.get_real(VR_Y) - 0.4).abs() < 1e-15,
+            "the default folded arm"
+        );
+        for (vr, v) in [(4, 0.3), (5, 0.2), (6, 0.1), (7, 0.5), (0, 0.5)] {
+            m.set_real(vr, v).unwrap();
+        }
+        let before: Vec<f64> = (VR_Y..=VR_KE).map(|vr| m.get_real(vr)).collect();
+        m.exit_initialization(0.0, &mut Warnings::default())
+            .unwrap();
+        let after: Vec<f64> = (VR_Y..=VR_KE).map(|vr| m.get_real(vr)).collect();
+        assert_eq!(before, after);
+        let y1 = 0.5 * 0.3f64.cos() + 0.4 * 0.5f64.cos() + 0.4 * 0.6f64.cos();
+        assert!(
+            (before[0] - y1).abs() < 1e-15,
+            "y[1] = {}, expected {y1}",
+            before[0]
+        );
+        assert!(before[2] > 0.0, "qd0[1] = 0.5 rad/s: the arm moves");
+        // Parameters that describe no arm: NaN, not a stale value.
+        let mut m = PlanarArmModel::default();
+        m.set_real(1, -0.4).unwrap();
+        assert!((VR_Y..=VR_KE).all(|vr| m.get_real(vr).is_nan()));
     }
 
     #[test]

@@ -124,3 +124,24 @@ def test_allocator_alone_with_fixed_inputs_is_finite_and_bounded(fmu_paths, allo
     assert np.max(np.abs(dq)) <= qd_sat * ts * (1 + 1e-9), f"max |Δq| = {np.max(np.abs(dq)):.3g}"
     # with q̇m = 0 the torque is Kw Δq / Ts
     np.testing.assert_allclose(tau, kw * dq / ts, rtol=1e-12, atol=1e-12)
+
+
+def test_arm_outputs_in_initialization_mode_are_the_initial_values(fmu_paths):
+    """y and kinetic_energy are InitialUnknowns: read in initialization mode they are the values
+    the parameters imply (FMI 2.0 §2.2.7), the same as after fmi2ExitInitializationMode."""
+    u = cosim.Unit(fmu_paths[cosim.ARM], "init-outputs")
+    names = arr("y", 2) + ["kinetic_energy"]
+    try:
+        u.instantiate(0.0, None)
+        u.set({**dict(zip(arr("q0", 3), (0.3, 0.2, 0.1))), "qd0[1]": 0.5})
+        u.slave.enterInitializationMode()
+        during = u.get_real(names)
+        u.slave.exitInitializationMode()
+        after = u.get_real(names)
+    finally:
+        u.close()
+    assert during == after
+    theta = np.cumsum([0.3, 0.2, 0.1])
+    assert during[0] == pytest.approx(0.4 * np.cos(theta).sum(), abs=1e-15)
+    assert during[1] == pytest.approx(0.4 * np.sin(theta).sum(), abs=1e-15)
+    assert during[2] > 0.0
