@@ -114,6 +114,6 @@ check:
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
 
-test: check test-c test-c-native
+test: check test-c memcheck-c test-c-native
 
 -include $(wildcard mk/*.mk)

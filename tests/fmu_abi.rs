@@ -25,8 +25,8 @@ const NEEDS: &str = "drives the packaged FMUs: run `make test-robust`";
 /// A call made with valid arguments, so that only the state can make it fail.
 struct Call {
     func: &'static str,
-    /// The states it is allowed in (FMI 2.0 CS state table; in the error state only fmi2Reset,
-    /// fmi2SetFMUstate, fmi2FreeFMUstate and fmi2FreeInstance, per this project's contract).
+    /// The states it is allowed in (FMI 2.0 CS state table, §4.2.4; in the error state: the
+    /// getters, fmi2SetDebugLogging, fmi2Reset, every FMU-state function and fmi2FreeInstance).
     allowed: &'static [Phase],
     /// Its status there, and a word its message must contain when that is not fmi2OK.
     want: Status,
@@ -58,7 +58,7 @@ fn calls() -> Vec<Call> {
     vec![
         c(
             "fmi2SetDebugLogging",
-            &[I, IN, S, T],
+            &[I, IN, S, T, E],
             OK,
             "",
             |x, _| unsafe { (x.lib().set_debug_logging)(x.c, 1, 0, std::ptr::null()) },
@@ -74,21 +74,21 @@ fn calls() -> Vec<Call> {
         c("fmi2Reset", &[I, IN, S, T, E], OK, "", |x, _| unsafe {
             (x.lib().reset)(x.c)
         }),
-        c("fmi2GetReal", &[IN, S, T], OK, "", |x, _| {
+        c("fmi2GetReal", &[IN, S, T, E], OK, "", |x, _| {
             let (vr, mut v) = (first_real(x), 0.0);
             unsafe { (x.lib().get_real)(x.c, &vr, 1, &mut v) }
         }),
-        c("fmi2GetInteger", &[IN, S, T], OK, "", |x, _| {
+        c("fmi2GetInteger", &[IN, S, T, E], OK, "", |x, _| {
             let vr: Vec<u32> = x.f.md.of_type("Integer").map(|v| v.vr).collect();
             let mut v = vec![0; vr.len()];
             unsafe { (x.lib().get_integer)(x.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) }
         }),
-        c("fmi2GetBoolean", &[IN, S, T], OK, "", |x, _| {
+        c("fmi2GetBoolean", &[IN, S, T, E], OK, "", |x, _| {
             let vr: Vec<u32> = x.f.md.of_type("Boolean").map(|v| v.vr).collect();
             let mut v = vec![0; vr.len()];
             unsafe { (x.lib().get_boolean)(x.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) }
         }),
-        c("fmi2GetString", &[IN, S, T], OK, "", |x, _| unsafe {
+        c("fmi2GetString", &[IN, S, T, E], OK, "", |x, _| unsafe {
             (x.lib().get_string)(x.c, std::ptr::null(), 0, std::ptr::null_mut())
         }),
         c("fmi2SetReal", &[I, IN, S], OK, "", |x, _| {
@@ -104,7 +104,7 @@ fn calls() -> Vec<Call> {
         c("fmi2SetString", &[I, IN, S], OK, "", |x, _| unsafe {
             (x.lib().set_string)(x.c, std::ptr::null(), 0, std::ptr::null())
         }),
-        c("fmi2GetFMUstate", &[I, IN, S, T], OK, "", |x, _| {
+        c("fmi2GetFMUstate", &[I, IN, S, T, E], OK, "", |x, _| {
             let mut s: State = std::ptr::null_mut();
             let st = unsafe { (x.lib().get_fmu_state)(x.c, &mut s) };
             if !s.is_null() {
@@ -121,7 +121,7 @@ fn calls() -> Vec<Call> {
         }),
         c(
             "fmi2SerializedFMUstateSize",
-            &[I, IN, S, T],
+            &[I, IN, S, T, E],
             OK,
             "",
             |x, s| {
@@ -129,28 +129,45 @@ fn calls() -> Vec<Call> {
                 unsafe { (x.lib().serialized_size)(x.c, s, &mut n) }
             },
         ),
-        c("fmi2SerializeFMUstate", &[I, IN, S, T], OK, "", |x, s| {
-            // The size is asked of a state taken in the same phase before the instance could fail.
-            let mut b = vec![0u8; 1 << 16];
-            let mut n = 0;
-            unsafe { (x.lib().serialized_size)(x.c, s, &mut n) };
-            unsafe { (x.lib().serialize)(x.c, s, b.as_mut_ptr() as *mut c_char, n) }
-        }),
-        c("fmi2DeSerializeFMUstate", &[I, IN, S, T], OK, "", |x, s| {
-            let bytes = SERIALIZED.with(|b| b.borrow().clone());
-            let _ = s;
-            let mut out: State = std::ptr::null_mut();
-            let st = unsafe {
-                (x.lib().deserialize)(x.c, bytes.as_ptr() as *const c_char, bytes.len(), &mut out)
-            };
-            if !out.is_null() {
-                unsafe { (x.lib().free_fmu_state)(x.c, &mut out) };
-            }
-            st
-        }),
+        c(
+            "fmi2SerializeFMUstate",
+            &[I, IN, S, T, E],
+            OK,
+            "",
+            |x, s| {
+                // The size is asked of a state taken in the same phase before the instance could fail.
+                let mut b = vec![0u8; 1 << 16];
+                let mut n = 0;
+                unsafe { (x.lib().serialized_size)(x.c, s, &mut n) };
+                unsafe { (x.lib().serialize)(x.c, s, b.as_mut_ptr() as *mut c_char, n) }
+            },
+        ),
+        c(
+            "fmi2DeSerializeFMUstate",
+            &[I, IN, S, T, E],
+            OK,
+            "",
+            |x, s| {
+                let bytes = SERIALIZED.with(|b| b.borrow().clone());
+                let _ = s;
+                let mut out: State = std::ptr::null_mut();
+                let st = unsafe {
+                    (x.lib().deserialize)(
+                        x.c,
+                        bytes.as_ptr() as *const c_char,
+                        bytes.len(),
+                        &mut out,
+                    )
+                };
+                if !out.is_null() {
+                    unsafe { (x.lib().free_fmu_state)(x.c, &mut out) };
+                }
+                st
+            },
+        ),
         c(
             "fmi2GetDirectionalDerivative",
-            &[IN, S, T],
+            &[IN, S, T, E],
             ERROR,
             "not supported",
             |x, _| {
@@ -170,7 +187,7 @@ fn calls() -> Vec<Call> {
         ),
         c(
             "fmi2GetRealOutputDerivatives",
-            &[S, T],
+            &[S, T, E],
             ERROR,
             "not supported",
             |x, _| {
@@ -258,14 +275,17 @@ fn every_function_in_every_state() {
                         "illegal call sequence"
                     };
                     ck.status(&what, status, ERROR, &msgs, call.func, &[why]);
-                    // An illegal call leaves the instance in the error state: only the rescue
-                    // functions work, and fmi2Reset must.
-                    let mut v = 0.0;
-                    let vr = f.md.of_type("Real").next().unwrap().vr;
-                    let st = unsafe { (x.lib().get_real)(x.c, &vr, 1, &mut v) };
-                    ck.ok(st == ERROR, || {
-                        format!("{what}: {} did not enter the error state", call.func)
-                    });
+                    // An illegal call leaves the instance in the error state: a step is refused
+                    // as one made there, and fmi2Reset must work.
+                    let st = unsafe { (x.lib().do_step)(x.c, x.time, f.md.step, 0) };
+                    let refusal = x.log.take();
+                    ck.ok(
+                        st == ERROR
+                            && refusal
+                                .iter()
+                                .any(|m| m.text.contains("in the error state")),
+                        || format!("{what}: {} did not enter the error state", call.func),
+                    );
                     let st = unsafe { (x.lib().reset)(x.c) };
                     ck.ok(st == OK, || {
                         format!(
@@ -1157,7 +1177,8 @@ fn rollback_and_serialization_are_bit_exact() {
                 format!("{id} {what}: a state was returned")
             });
         }
-        // A live state of the other model is refused by SetFMUstate and FreeFMUstate.
+        // A live state of the other model (whose FMU is another library) is refused by
+        // SetFMUstate and FreeFMUstate, without being dereferenced.
         let y = Inst::new(x.f, "foreign", false);
         let foreign = if id == "EkfAllocator" { db } else { da };
         let s = y.set_state(foreign);
@@ -1167,7 +1188,7 @@ fn rollback_and_serialization_are_bit_exact() {
             ERROR,
             &y.log.take(),
             "fmi2SetFMUstate",
-            &["another model"],
+            &["not a live FMU state of this library"],
         );
         let y = Inst::new(x.f, "foreign", false);
         let mut fs = foreign;
@@ -1178,7 +1199,7 @@ fn rollback_and_serialization_are_bit_exact() {
             ERROR,
             &y.log.take(),
             "fmi2FreeFMUstate",
-            &["another model"],
+            &["not a live FMU state of this library"],
         );
     }
     l.alloc.free_state(sa);

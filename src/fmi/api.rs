@@ -6,16 +6,18 @@
 //! what the FMI 2.0 standard says: an `fmi2Component` returned by [`instantiate`] and not freed,
 //! arrays of at least `nvr` elements, strings NUL-terminated, an `fmi2FMUstate` returned by this
 //! library for the same instance and not freed. (A handle is also checked against a magic number,
-//! which catches some, not all, foreign pointers.)
+//! which catches some, not all, foreign pointers. An `fmi2FMUstate` is never dereferenced unless
+//! it is in the registry of live states, so a freed, foreign or forged one is always refused.)
 #![allow(clippy::missing_safety_doc)]
 
 use super::LOG_CATEGORIES;
 use super::model::{
     BaseType, Causality, Initial, Kind, ModelEntry, Variability, Variable, Warnings,
 };
-use super::state::{SNAPSHOT_MAGIC, SavedPhase, Snapshot};
+use super::state::{SavedPhase, Snapshot};
 use super::types::*;
 use super::xml::fnv1a_128;
+use std::collections::BTreeMap;
 use std::ffi::{CStr, CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
@@ -57,25 +59,27 @@ const PROG: u32 = Phase::StepInProgress as u32;
 const TERM: u32 = Phase::Terminated as u32;
 const ERR: u32 = Phase::Error as u32;
 
-/// Allowed states per function (the Reference FMUs' masks for CS, restricted in the error state:
-/// there only fmi2Reset, fmi2SetFMUstate, fmi2FreeFMUstate and fmi2FreeInstance succeed).
+/// Allowed states per function: the FMI 2.0 CS table of §4.2.4 (the Reference FMUs' masks). In
+/// the error state the getters, the FMU-state functions and fmi2SetDebugLogging stay allowed
+/// ("values retrieved are for debugging"), so that a master can inspect the instance and recover
+/// it from a state or from serialized bytes it kept.
 pub mod mask {
     use super::*;
-    pub const SET_DEBUG_LOGGING: u32 = INST | INIT | STEP | TERM;
+    pub const SET_DEBUG_LOGGING: u32 = INST | INIT | STEP | TERM | ERR;
     pub const SETUP_EXPERIMENT: u32 = INST;
     pub const ENTER_INITIALIZATION_MODE: u32 = INST;
     pub const EXIT_INITIALIZATION_MODE: u32 = INIT;
     pub const TERMINATE: u32 = STEP;
     pub const RESET: u32 = INST | INIT | STEP | TERM | ERR;
-    pub const GET: u32 = INIT | STEP | TERM;
+    pub const GET: u32 = INIT | STEP | TERM | ERR;
     pub const SET: u32 = INST | INIT | STEP;
-    pub const GET_FMU_STATE: u32 = INST | INIT | STEP | TERM;
+    pub const GET_FMU_STATE: u32 = INST | INIT | STEP | TERM | ERR;
     pub const SET_FMU_STATE: u32 = INST | INIT | STEP | TERM | ERR;
     pub const FREE_FMU_STATE: u32 = INST | INIT | STEP | TERM | ERR;
-    pub const SERIALIZE: u32 = INST | INIT | STEP | TERM;
-    pub const DIRECTIONAL_DERIVATIVE: u32 = INIT | STEP | TERM;
+    pub const SERIALIZE: u32 = INST | INIT | STEP | TERM | ERR;
+    pub const DIRECTIONAL_DERIVATIVE: u32 = INIT | STEP | TERM | ERR;
     pub const SET_REAL_INPUT_DERIVATIVES: u32 = INST | INIT | STEP;
-    pub const GET_REAL_OUTPUT_DERIVATIVES: u32 = STEP | TERM;
+    pub const GET_REAL_OUTPUT_DERIVATIVES: u32 = STEP | TERM | ERR;
     pub const DO_STEP: u32 = STEP;
     pub const CANCEL_STEP: u32 = PROG;
     pub const GET_STATUS: u32 = STEP | PROG | TERM;
@@ -111,7 +115,7 @@ const CAT_CALLS: usize = 4;
 /// max(1, |t|)): masters compute `t` as `start + n h` or by accumulation, both within it.
 pub const TIME_TOLERANCE: f64 = 1e-9;
 
-fn time_tol(t: f64) -> f64 {
+pub(crate) fn time_tol(t: f64) -> f64 {
     TIME_TOLERANCE * t.abs().max(1.0)
 }
 
@@ -206,7 +210,8 @@ impl Instance {
             Phase::InitializationMode => Some(SavedPhase::InitializationMode),
             Phase::StepComplete => Some(SavedPhase::StepComplete),
             Phase::Terminated => Some(SavedPhase::Terminated),
-            _ => None,
+            Phase::Error => Some(SavedPhase::Error),
+            Phase::StepInProgress | Phase::Fatal => None,
         }
     }
 
@@ -216,6 +221,7 @@ impl Instance {
             SavedPhase::InitializationMode => Phase::InitializationMode,
             SavedPhase::StepComplete => Phase::StepComplete,
             SavedPhase::Terminated => Phase::Terminated,
+            SavedPhase::Error => Phase::Error,
         };
         self.time = s.time;
         self.start_time = s.start_time;
@@ -282,7 +288,8 @@ unsafe fn call_frame(
             "the instance is in the fatal state: only fmi2FreeInstance is possible".to_string()
         } else if inst.phase == Phase::Error {
             "illegal call sequence: the instance is in the error state after an fmi2Error; \
-             only fmi2Reset, fmi2SetFMUstate and fmi2FreeInstance are possible"
+             only fmi2Reset, the FMU-state functions, the getters, fmi2SetDebugLogging and \
+             fmi2FreeInstance are possible"
                 .to_string()
         } else {
             format!(
@@ -445,10 +452,15 @@ pub unsafe fn free_instance(c: fmi2Component) {
         return;
     };
     inst.magic = 0;
+    // The FMU states the master did not free are this instance's too.
+    let states = live_states().drain_owned_by(c as usize);
     // SAFETY: c came from Box::into_raw in `instantiate` and is freed once (per the contract).
     let boxed = unsafe { Box::from_raw(c as *mut Instance) };
     // A model whose Drop panics must not unwind into the host.
-    let _ = catch_unwind(AssertUnwindSafe(move || drop(boxed)));
+    let _ = catch_unwind(AssertUnwindSafe(move || {
+        drop(states);
+        drop(boxed)
+    }));
 }
 
 pub unsafe fn set_debug_logging(
@@ -878,22 +890,75 @@ pub unsafe fn set_string(
 // ------------------------------------------------------------------------------------------------
 // FMU states.
 
+/// Every live FMU state of the library: its address, the instance that made it and its model's
+/// GUID hash. States are looked up here before anything dereferences them, and an instance's
+/// states are freed with it by fmi2FreeInstance. A live state of the same model is accepted from
+/// another instance too (as it always was); once its instance is freed, it is refused.
+#[derive(Default)]
+struct LiveStates(BTreeMap<usize, (usize, u128)>);
+
+impl LiveStates {
+    fn insert(&mut self, owner: &Instance, snap: Snapshot) -> fmi2FMUstate {
+        let p = Box::into_raw(Box::new(snap));
+        self.0.insert(
+            p as usize,
+            (owner as *const Instance as usize, owner.guid_hash),
+        );
+        p as fmi2FMUstate
+    }
+
+    /// Why `s` is not a live state of `inst`, if it is not.
+    fn check(&self, inst: &Instance, s: fmi2FMUstate) -> Result<(), String> {
+        if s.is_null() {
+            return Err("FMUstate is NULL".into());
+        }
+        match self.0.get(&(s as usize)) {
+            None => Err("FMUstate is not a live FMU state of this library (or was freed)".into()),
+            Some(&(_, hash)) if hash != inst.guid_hash => Err(format!(
+                "FMUstate belongs to another model, not {}",
+                inst.entry.info.model_identifier
+            )),
+            Some(_) => Ok(()),
+        }
+    }
+
+    /// Removes `s` from the registry and hands back its ownership.
+    fn remove(&mut self, inst: &Instance, s: fmi2FMUstate) -> Result<Box<Snapshot>, String> {
+        self.check(inst, s)?;
+        self.0.remove(&(s as usize));
+        // SAFETY: registered by `insert` from Box::into_raw and removed from the registry once.
+        Ok(unsafe { Box::from_raw(s as *mut Snapshot) })
+    }
+
+    /// Unregisters the states `owner` made, and hands back their ownership.
+    fn drain_owned_by(&mut self, owner: usize) -> Vec<Snapshot> {
+        let mine: Vec<usize> = (self.0.iter())
+            .filter(|(_, (o, _))| *o == owner)
+            .map(|(p, _)| *p)
+            .collect();
+        mine.into_iter()
+            .map(|p| {
+                self.0.remove(&p);
+                // SAFETY: as in `remove`.
+                *unsafe { Box::from_raw(p as *mut Snapshot) }
+            })
+            .collect()
+    }
+}
+
+fn live_states() -> std::sync::MutexGuard<'static, LiveStates> {
+    static LIVE: std::sync::OnceLock<std::sync::Mutex<LiveStates>> = std::sync::OnceLock::new();
+    let m = LIVE.get_or_init(Default::default);
+    // The registry is consistent after any panic (each change is one map operation).
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The live state `s` of `inst`. Per the standard, one instance is used by one thread at a time,
+/// and a state only through its instance, so the reference does not outlive the call's use.
 unsafe fn snapshot<'a>(inst: &Instance, s: fmi2FMUstate) -> Result<&'a mut Snapshot, String> {
-    if s.is_null() {
-        return Err("FMUstate is NULL".into());
-    }
-    // SAFETY: per the contract, returned by this library and not freed; magic checked below.
-    let snap = unsafe { &mut *(s as *mut Snapshot) };
-    if snap.magic != SNAPSHOT_MAGIC {
-        return Err("FMUstate is not an FMU state of this library (or was freed)".into());
-    }
-    if snap.guid_hash != inst.guid_hash {
-        return Err(format!(
-            "FMUstate belongs to another model, not {}",
-            inst.entry.info.model_identifier
-        ));
-    }
-    Ok(snap)
+    live_states().check(inst, s)?;
+    // SAFETY: a live registered state of this instance, used only through it.
+    Ok(unsafe { &mut *(s as *mut Snapshot) })
 }
 
 pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
@@ -902,9 +967,10 @@ pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2S
             if state.is_null() {
                 return Err("FMUstate (the pointer to the result) is NULL".into());
             }
-            let phase = inst.saved_phase().expect("mask excludes error states");
+            let phase = inst
+                .saved_phase()
+                .expect("the mask excludes stepInProgress and fatal");
             let snap = Snapshot {
-                magic: SNAPSHOT_MAGIC,
                 guid_hash: inst.guid_hash,
                 phase,
                 time: inst.time,
@@ -914,7 +980,7 @@ pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2S
                 model: inst.model.clone_box(),
             };
             if (*state).is_null() {
-                *state = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
+                *state = live_states().insert(inst, snap);
             } else {
                 // The spec: a non-NULL *FMUstate is a previous state of this instance, to reuse.
                 *snapshot(inst, *state)? = snap;
@@ -957,9 +1023,7 @@ pub unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2
             if state.is_null() || (*state).is_null() {
                 return Ok(fmi2Status::fmi2OK); // nothing to free
             }
-            let snap = snapshot(inst, *state)?;
-            snap.magic = 0;
-            drop(Box::from_raw(snap as *mut Snapshot));
+            drop(live_states().remove(inst, *state)?);
             *state = std::ptr::null_mut();
             Ok(fmi2Status::fmi2OK)
         })
@@ -1024,7 +1088,7 @@ pub unsafe fn de_serialize_fmu_state(
             let data = std::slice::from_raw_parts(bytes as *const u8, size);
             let snap = Snapshot::deserialize(data, inst.guid_hash, (inst.entry.create)())?;
             if (*state).is_null() {
-                *state = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
+                *state = live_states().insert(inst, snap);
             } else {
                 *snapshot(inst, *state)? = snap;
             }

@@ -157,19 +157,19 @@ impl<'a> ByteReader<'a> {
     }
 }
 
-/// The phase an FMU state restores (only stable, non-error phases can be captured).
+/// The phase an FMU state restores. A state taken in the error state (the standard allows it)
+/// restores the error state: from there fmi2Reset or another state recovers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum SavedPhase {
     Instantiated = 0,
     InitializationMode = 1,
     StepComplete = 2,
     Terminated = 3,
+    Error = 4,
 }
 
 /// What an `fmi2FMUstate` points to: a full copy of an instance's evolving data.
 pub(crate) struct Snapshot {
-    /// [`SNAPSHOT_MAGIC`] while alive; a best-effort check against foreign pointers.
-    pub magic: u64,
     /// Hash of the owning model's GUID: a state of one model is refused by another.
     pub guid_hash: u128,
     pub phase: SavedPhase,
@@ -179,8 +179,6 @@ pub(crate) struct Snapshot {
     pub last_successful_time: f64,
     pub model: Box<dyn Model>,
 }
-
-pub(crate) const SNAPSHOT_MAGIC: u64 = 0x454B_4153_4E41_5053; // "EKASNAPS"
 
 impl Snapshot {
     pub fn serialize(&self) -> Vec<u8> {
@@ -250,6 +248,7 @@ impl Snapshot {
             1 => SavedPhase::InitializationMode,
             2 => SavedPhase::StepComplete,
             3 => SavedPhase::Terminated,
+            4 => SavedPhase::Error,
             p => return Err(format!("serialized FMU state: unknown phase {p}")),
         };
         let time = r.f64()?;
@@ -265,11 +264,16 @@ impl Snapshot {
         {
             return Err("serialized FMU state: non-finite time".into());
         }
+        check_times(
+            time,
+            start_time,
+            stop_defined.then_some(stop),
+            last_successful_time,
+        )?;
         fresh
             .load_state(model_bytes)
             .map_err(|e| format!("serialized FMU state rejected by the model: {e}"))?;
         Ok(Snapshot {
-            magic: SNAPSHOT_MAGIC,
             guid_hash,
             phase,
             time,
@@ -279,4 +283,36 @@ impl Snapshot {
             model: fresh,
         })
     }
+}
+
+/// The times a state can hold: startTime <= lastSuccessfulTime <= time, and time <= stopTime
+/// when a stop time is defined (a CRC only proves the bytes are those written, not that they
+/// were written by this library).
+fn check_times(
+    time: f64,
+    start_time: f64,
+    stop_time: Option<f64>,
+    last_successful_time: f64,
+) -> Result<(), String> {
+    let tol = super::api::time_tol(time);
+    if last_successful_time < start_time - tol {
+        return Err(format!(
+            "serialized FMU state: last successful time {last_successful_time} is before the \
+             start time {start_time}"
+        ));
+    }
+    if last_successful_time > time + tol {
+        return Err(format!(
+            "serialized FMU state: last successful time {last_successful_time} is after the \
+             time {time}"
+        ));
+    }
+    if let Some(stop) = stop_time
+        && time > stop + tol
+    {
+        return Err(format!(
+            "serialized FMU state: time {time} is after the stop time {stop}"
+        ));
+    }
+    Ok(())
 }

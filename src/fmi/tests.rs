@@ -569,7 +569,7 @@ fn all_calls() -> Vec<(&'static str, u32, Call)> {
             let mut s: fmi2FMUstate = null_mut();
             let st = api::get_fmu_state(f.c, &mut s);
             if !s.is_null() {
-                drop(Box::from_raw(s as *mut super::state::Snapshot));
+                assert_eq!(api::free_fmu_state(f.c, &mut s), fmi2OK);
             }
             st
         }),
@@ -705,12 +705,112 @@ fn after_an_error_a_saved_state_restores_the_run() {
     let y = f.y();
     assert_eq!(f.step(0.7, 0.5), fmi2Error); // wrong communication point
     f.expect_error("fmi2DoStep");
-    assert_eq!(f.get_real(VR_Y).0, fmi2Error);
+    assert_eq!(
+        f.get_real(VR_Y),
+        (fmi2OK, y),
+        "readable in the error state, for debugging"
+    );
     assert_eq!(f.set_state(s), fmi2OK);
     assert_eq!(f.phase(), Phase::StepComplete);
     assert_eq!(f.y(), y);
     assert_eq!(f.step(0.5, 0.5), fmi2OK);
     f.free_state(s);
+}
+
+/// The FMI 2.0 CS table (§4.2.4) in the error state, written here from the standard rather than
+/// from the layer's masks: the getters, fmi2SetDebugLogging and every FMU-state function are
+/// allowed; a master that kept only serialized bytes recovers without fmi2Reset, also after a
+/// deserialization that failed; a state taken in the error state restores the error state.
+#[test]
+fn the_error_state_allows_getters_logging_and_every_state_function() {
+    let f = Fmu::example();
+    f.init();
+    assert_eq!(f.set_real(&[VR_U], &[1.0]), fmi2OK);
+    assert_eq!(f.step(0.0, 0.5), fmi2OK);
+    let good = f.get_state();
+    let bytes = f.serialize(good);
+    f.free_state(good);
+    let y = f.y();
+    assert_eq!(f.step(0.7, 0.5), fmi2Error); // wrong communication point
+    assert_eq!(f.phase(), Phase::Error);
+
+    assert_eq!(f.get_real(VR_Y), (fmi2OK, y));
+    let (mut n, mut b) = (0, 0);
+    assert_eq!(
+        unsafe { api::get_integer(f.c, &VR_N_SUB, 1, &mut n) },
+        fmi2OK
+    );
+    assert_eq!(
+        unsafe { api::get_boolean(f.c, &VR_CLAMP, 1, &mut b) },
+        fmi2OK
+    );
+    assert_eq!(unsafe { api::set_debug_logging(f.c, 1, 0, null()) }, fmi2OK);
+    // A state of the errored instance: it serializes, and restores the error state.
+    let errored = f.get_state();
+    let errored_bytes = f.serialize(errored);
+    assert_eq!(
+        f.phase(),
+        Phase::Error,
+        "the calls above leave the error state as it is"
+    );
+
+    // Bad bytes fail (the instance stays in the error state), then the good ones are accepted.
+    let (st, none) = f.deserialize(&bytes[..bytes.len() - 1]);
+    assert_eq!((st, none.is_null()), (fmi2Error, true));
+    let (st, kept) = f.deserialize(&bytes);
+    assert_eq!(st, fmi2OK, "{:?}", f.log.take());
+    assert_eq!(f.set_state(kept), fmi2OK);
+    assert_eq!(f.phase(), Phase::StepComplete);
+    assert_eq!(f.y(), y);
+    assert_eq!(
+        f.step(0.5, 0.5),
+        fmi2OK,
+        "the run goes on without fmi2Reset"
+    );
+
+    assert_eq!(f.set_state(errored), fmi2OK);
+    assert_eq!(f.phase(), Phase::Error);
+    let (st, again) = f.deserialize(&errored_bytes);
+    assert_eq!(st, fmi2OK);
+    assert_eq!(f.set_state(again), fmi2OK);
+    assert_eq!(f.phase(), Phase::Error);
+    assert_eq!(f.set_state(kept), fmi2OK);
+    assert_eq!(f.phase(), Phase::StepComplete);
+    // fmi2DoStep and the setters stay refused in the error state.
+    assert_eq!(f.step(0.7, 0.5), fmi2Error);
+    assert_eq!(f.set_real(&[VR_U], &[2.0]), fmi2Error);
+    assert_eq!(f.step(1.0, 0.5), fmi2Error);
+    for s in [errored, kept, again] {
+        f.free_state(s);
+    }
+}
+
+/// fmi2FreeInstance frees the FMU states the master still holds (no leak under valgrind); after
+/// it, another instance refuses them without dereferencing them.
+#[test]
+fn free_instance_frees_the_states_it_made() {
+    let f = Fmu::example();
+    f.init();
+    let held: Vec<fmi2FMUstate> = (0..3).map(|_| f.get_state()).collect();
+    let (st, from_bytes) = f.deserialize(&f.serialize(held[0]));
+    assert_eq!(st, fmi2OK);
+    let g = Fmu::example();
+    g.init();
+    assert_eq!(
+        g.set_state(held[1]),
+        fmi2OK,
+        "a live state of the same model"
+    );
+    drop(f); // frees all four
+    for s in held.into_iter().chain([from_bytes]) {
+        assert_eq!(g.reset(), fmi2OK);
+        assert_eq!(g.set_state(s), fmi2Error);
+        assert!(
+            g.expect_error("fmi2SetFMUstate").contains("was freed"),
+            "{:?}",
+            g.log.errors()
+        );
+    }
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -1024,6 +1124,31 @@ fn garbage_truncated_corrupted_and_foreign_states_are_rejected() {
         c[i] ^= 0x10;
         cases.push((c, "checksum"));
     }
+    // A valid checksum over inconsistent times (payload: phase u8 at 36, then the f64s time,
+    // start time, the stop-defined byte, stop time, last successful time).
+    let times = |time: f64, start: f64, stop: Option<f64>, last: f64| {
+        let mut c = good.clone();
+        c[37..45].copy_from_slice(&time.to_le_bytes());
+        c[45..53].copy_from_slice(&start.to_le_bytes());
+        c[53] = u8::from(stop.is_some());
+        c[54..62].copy_from_slice(&stop.unwrap_or(0.0).to_le_bytes());
+        c[62..70].copy_from_slice(&last.to_le_bytes());
+        let n = c.len() - 4;
+        let crc = super::state::crc32(&c[..n]);
+        c[n..].copy_from_slice(&crc.to_le_bytes());
+        c
+    };
+    let t = f64::from_le_bytes(good[37..45].try_into().unwrap());
+    assert!(t > 0.0, "the state was taken after some steps");
+    cases.push((times(t, 0.0, None, t + 0.01), "is after the time"));
+    cases.push((times(t, 0.0, Some(t / 2.0), t), "is after the stop time"));
+    cases.push((times(t, t / 2.0, None, t / 4.0), "is before the start time"));
+    // The same layout writes consistent times that are accepted, so the cases above fail only
+    // for their times.
+    let g = Fmu::example();
+    let (st, ok) = g.deserialize(&times(t, 0.0, Some(2.0 * t), t));
+    assert_eq!(st, fmi2OK, "{:?}", g.log.take());
+    g.free_state(ok);
     for (bytes, needle) in cases {
         let g = Fmu::example();
         let (st, s) = g.deserialize(&bytes);

@@ -243,9 +243,11 @@ static void test_state_machine(void) {
     double x = 0;
     fmi2ValueReference vr0 = vars[0].vr;
     CHECK_ERROR(DoStep, F.DoStep(c, 0, step_size, fmi2True));
-    /* After fmi2Error only Reset, SetFMUstate, FreeInstance. */
+    /* After fmi2Error: the getters (for debugging), Reset, the FMU-state functions,
+     * SetDebugLogging and FreeInstance; nothing that moves the instance on. */
     CHECK_ERROR(EnterInitializationMode, F.EnterInitializationMode(c));
-    CHECK_ERROR(GetReal, F.GetReal(c, &vr0, 1, &x));
+    CHECK_OK(F.GetReal(c, &vr0, 1, &x));
+    CHECK_ERROR(DoStep, F.DoStep(c, 0, step_size, fmi2True));
     CHECK(F.Reset(c) == fmi2OK);
     CHECK_ERROR(ExitInitializationMode, F.ExitInitializationMode(c));
     CHECK(F.Reset(c) == fmi2OK);
@@ -380,6 +382,21 @@ static void test_fmu_states(void) {
     free(bytes);
     F.FreeInstance(e);
     F.FreeInstance(c);
+
+    /* States the master still holds when it frees the instance are freed with it (make
+     * memcheck-c: no byte lost), one of them deserialized and one taken in the error state. */
+    fmi2Component h = instantiate("holder");
+    initialize(h, 0);
+    fmi2FMUstate held[3] = {NULL, NULL, NULL};
+    CHECK(F.GetFMUstate(h, &held[0]) == fmi2OK);
+    CHECK(F.SerializedFMUstateSize(h, held[0], &size) == fmi2OK);
+    bytes = malloc(size);
+    CHECK(F.SerializeFMUstate(h, held[0], bytes, size) == fmi2OK);
+    CHECK(F.DeSerializeFMUstate(h, bytes, size, &held[1]) == fmi2OK);
+    CHECK_ERROR(DoStep, F.DoStep(h, 0.0, -1.0, fmi2True));
+    CHECK(F.GetFMUstate(h, &held[2]) == fmi2OK && held[2] != NULL);
+    free(bytes);
+    F.FreeInstance(h);
 }
 
 static void test_many_cycles(void) {

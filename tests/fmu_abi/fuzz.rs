@@ -88,14 +88,11 @@ const ALL: &[Phase] = &[
     Phase::Terminated,
     Phase::Error,
 ];
-const GET: &[Phase] = &[Phase::Init, Phase::Step, Phase::Terminated];
+// FMI 2.0 CS, §4.2.4: in the error state the getters, fmi2SetDebugLogging and every FMU-state
+// function stay allowed.
+const GET: &[Phase] = &[Phase::Init, Phase::Step, Phase::Terminated, Phase::Error];
 const SET: &[Phase] = &[Phase::Instantiated, Phase::Init, Phase::Step];
-const STATE: &[Phase] = &[
-    Phase::Instantiated,
-    Phase::Init,
-    Phase::Step,
-    Phase::Terminated,
-];
+const STATE: &[Phase] = ALL;
 const STATUS: &[Phase] = &[Phase::Step, Phase::Terminated];
 const CATS: [&str; 5] = [
     "logStatusWarning",
@@ -625,7 +622,7 @@ impl Run<'_> {
                 };
                 let ok = !(names.contains(&"bogus") || null && n > 0);
                 let s = unsafe { (l.set_debug_logging)(x, on as i32, n, pp) };
-                let allowed = &ALL[..4];
+                let allowed = ALL;
                 if self.check(
                     "fmi2SetDebugLogging",
                     format!("{on}, {names:?}"),
