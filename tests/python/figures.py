@@ -304,7 +304,8 @@ def animate(res: cosim.Result, lengths, path: Path, step: float = 0.15, fps: int
     movements = frame_times(res, step, rest)
     fig, ax = arm_axes(res.q[[res.index(t) for times in movements for t in times]], lengths,
                        pad=0.1, extra_height=0.9)
-    ax.set_title(f"{res.method_label}, {step * fps:g}× speed", fontsize=10)
+    ax.set_title(f"{res.method_label}, {step * fps:g}× speed, the arm's rest at each target "
+                 "cut short", fontsize=9)
     links = [ax.plot([], [], color=c, lw=3.5, solid_capstyle="round")[0] for c in LINK_COLORS]
     joints = ax.plot([], [], "o", color="k", ms=5, zorder=5)[0]
     trail = ax.plot([], [], color=PATH_COLOR, lw=1.4, zorder=4)[0]
