@@ -835,15 +835,11 @@ fn value_references_values_and_steps() {
                 &["exceeds the longest step"],
             );
         } else {
-            // One sample over the long step, and the warning that h differs from Ts.
-            ck.status(
-                &format!("{id} 1e6 s"),
-                s,
-                WARNING,
-                &msgs,
-                "fmi2DoStep",
-                &["differs from Ts"],
-            );
+            // One sample over the long step, fmi2OK and nothing logged (README, Semantics).
+            ck.status(&format!("{id} 1e6 s"), s, OK, &msgs, "fmi2DoStep", &[]);
+            ck.ok(msgs.iter().all(|m| m.status == OK), || {
+                format!("{id} 1e6 s logged {msgs:?}")
+            });
             let out = x.outputs();
             ck.ok(out.iter().all(|v| v.is_finite()), || {
                 format!("{id} 1e6 s: {out:?}")

@@ -1,11 +1,16 @@
 //! `EkfAllocator`: the allocation loop of the paper's Fig. 3 ([`crate::control::Controller`]) as
 //! a co-simulation slave. Only the variables and the glue to the core live here.
 //!
-//! Semantics: `fmi2DoStep(t, h)` samples the inputs set before it (the measurement at t) and
-//! afterwards `tau` is the torque to hold over [t, t + h]. The allocator is a discrete-time
-//! controller of period `Ts`: it samples exactly once per communication step. A step h that
-//! differs from Ts is carried out the same way (one sample, Δq/Ts still a rate over Ts) and the
-//! first such step returns fmi2Warning saying so.
+//! Semantics: the allocator is a discrete-time controller on its own sample grid
+//! t0 + k Ts (t0 the start time of fmi2SetupExperiment). A communication step [t, t + h) samples
+//! the inputs set before it (the measurement at t) once when a grid instant not yet sampled lies
+//! before its end, t0 + k Ts < t + h - ε with ε = [`SAMPLE_TOLERANCE`] Ts, and then counts every
+//! grid instant before that end as sampled; otherwise it holds `tau`. After the call `tau` is the
+//! torque to hold over [t, t + h]. So h = Ts samples every step, exactly as the native loop; a
+//! master that trims its last step to the stop time (a step shorter than ε just before a grid
+//! instant) holds; h = 2 Ts samples every step and skips the grid instants in between (sampling
+//! twice on the same held inputs would count the reference increment twice); a variable step
+//! samples at the start of the step that holds each grid instant. Every step returns fmi2OK.
 
 use super::units;
 use crate::alloc::{Method, NullSpaceMode, WSaturation};
@@ -16,6 +21,10 @@ use crate::fmi::{
     Variable, Warnings,
 };
 use nalgebra::Vector2;
+
+/// ε of the sample grid, as a fraction of Ts: far above the rounding of a master's accumulated
+/// time (62,000 additions of 1 ms stay within 10⁻¹⁰ s), far below any step a master means.
+pub const SAMPLE_TOLERANCE: f64 = 1e-6;
 
 /// Joints of the arm this FMU allocates for.
 pub const N: usize = 3;
@@ -409,7 +418,10 @@ pub struct EkfAllocator {
     inputs: [f64; N_INPUTS],
     outputs: [f64; N_OUTPUTS],
     controller: Option<Controller>,
-    warned_step: bool,
+    /// Start time of the sample grid t0 + k Ts (fmi2SetupExperiment's, at initialisation).
+    t0: f64,
+    /// k of the next grid instant not yet sampled.
+    next_sample: u64,
 }
 
 impl Default for EkfAllocator {
@@ -419,7 +431,8 @@ impl Default for EkfAllocator {
             inputs: [0.0; N_INPUTS],
             outputs: [0.0; N_OUTPUTS],
             controller: None,
-            warned_step: false,
+            t0: 0.0,
+            next_sample: 0,
         }
     }
 }
@@ -477,27 +490,29 @@ impl Model for EkfAllocator {
         Ok(())
     }
 
-    fn exit_initialization(&mut self, _t0: f64, _w: &mut Warnings) -> Result<(), String> {
+    fn exit_initialization(&mut self, t0: f64, _w: &mut Warnings) -> Result<(), String> {
         let cfg = self.params.to_config()?;
         self.controller = Some(Controller::new(cfg).map_err(|e| e.to_string())?);
         self.outputs = [0.0; N_OUTPUTS];
-        self.warned_step = false;
+        self.t0 = t0;
+        self.next_sample = 0;
         Ok(())
     }
 
-    fn do_step(&mut self, _t: f64, h: f64, warnings: &mut Warnings) -> Result<(), String> {
+    fn do_step(&mut self, t: f64, h: f64, _warnings: &mut Warnings) -> Result<(), String> {
         let ctl = self
             .controller
             .as_mut()
             .ok_or("the allocator is not initialised")?;
         let ts = ctl.config().alloc.ts;
-        if !self.warned_step && (h - ts).abs() > 1e-9 * ts {
-            self.warned_step = true;
-            warnings.warn(format!(
-                "communication step {h} s differs from Ts = {ts} s: the allocator samples once per \
-                 step and its dq/Ts stays a rate over Ts (warned once)"
-            ));
+        let end = t + h - SAMPLE_TOLERANCE * ts;
+        if self.t0 + self.next_sample as f64 * ts >= end {
+            return Ok(()); // no grid instant in this step: hold tau
         }
+        // Every grid instant before the end of the step is taken by this one sample.
+        self.next_sample = ((end - self.t0) / ts)
+            .ceil()
+            .max(self.next_sample as f64 + 1.0) as u64;
         let (y_ref, rest) = self.inputs.split_at(2);
         let (q, qd) = rest.split_at(N);
         let mut tau = [0.0; N];
@@ -518,7 +533,8 @@ impl Model for EkfAllocator {
             .bool(self.params.clamp_state)
             .f64s(&self.inputs)
             .f64s(&self.outputs)
-            .bool(self.warned_step)
+            .f64(self.t0)
+            .u64(self.next_sample)
             .bool(self.controller.is_some());
         if let Some(c) = &self.controller {
             w.f64s(&c.state());
@@ -537,7 +553,8 @@ impl Model for EkfAllocator {
         inputs.copy_from_slice(&r.f64s(N_INPUTS)?);
         let mut outputs = [0.0; N_OUTPUTS];
         outputs.copy_from_slice(&r.f64s(N_OUTPUTS)?);
-        let warned_step = r.bool()?;
+        let t0 = r.f64()?;
+        let next_sample = r.u64()?;
         let controller = if r.bool()? {
             let mut c = Controller::new(params.to_config()?)
                 .map_err(|e| format!("EkfAllocator state: {e}"))?;
@@ -552,12 +569,16 @@ impl Model for EkfAllocator {
         if inputs.iter().chain(&outputs).any(|x| !x.is_finite()) {
             return Err("EkfAllocator state: non-finite input or output".into());
         }
+        if !t0.is_finite() {
+            return Err("EkfAllocator state: non-finite start time".into());
+        }
         *self = EkfAllocator {
             params,
             inputs,
             outputs,
             controller,
-            warned_step,
+            t0,
+            next_sample,
         };
         Ok(())
     }
@@ -641,18 +662,110 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_step_other_than_ts_warns_once() {
+    /// Inputs that change every call, so that a sample on them is told from a held `tau`.
+    fn set_inputs(m: &mut EkfAllocator, t: f64) -> ([f64; N], [f64; N], [f64; 2]) {
+        let q = [0.2 * t.sin(), std::f64::consts::PI - 3.0 * t, 2.0 + t];
+        let qd = [0.2 * t.cos(), -3.0, 1.0];
+        let y_ref = [-1.2, 0.1 * t];
+        for i in 0..N {
+            m.set_real(VR_Q_IN + i as u32, q[i]).unwrap();
+            m.set_real(VR_QD_IN + i as u32, qd[i]).unwrap();
+        }
+        m.set_real(VR_Y_REF, y_ref[0]).unwrap();
+        m.set_real(VR_Y_REF + 1, y_ref[1]).unwrap();
+        (q, qd, y_ref)
+    }
+
+    /// Steps of `hs` (in units of Ts = 1 ms) from t0, the time accumulated as a master does;
+    /// checks every step against the core controller sampled where `samples` says (bit for bit,
+    /// `tau` held elsewhere) and that no step warns.
+    fn check_schedule(t0: f64, hs: &[f64], samples: &[bool]) {
+        assert_eq!(hs.len(), samples.len());
+        let ts = 1e-3;
         let mut m = EkfAllocator::default();
-        m.exit_initialization(0.0, &mut Warnings::default())
-            .unwrap();
-        let mut w = Warnings::default();
-        m.do_step(0.0, 1e-2, &mut w).unwrap();
-        assert_eq!(w.0.len(), 1);
-        assert!(w.0[0].contains("differs from Ts"));
-        let mut w = Warnings::default();
-        m.do_step(1e-2, 1e-2, &mut w).unwrap();
-        assert!(w.0.is_empty());
+        m.exit_initialization(t0, &mut Warnings::default()).unwrap();
+        let mut ctl = Controller::new(defaults()).unwrap();
+        let mut tau = [0.0; N];
+        let mut t = t0;
+        for (k, (&h, &sample)) in hs.iter().zip(samples).enumerate() {
+            let (q, qd, y_ref) = set_inputs(&mut m, t);
+            let mut w = Warnings::default();
+            m.do_step(t, h * ts, &mut w).unwrap();
+            assert!(w.0.is_empty(), "step {k} warned: {:?}", w.0);
+            if sample {
+                ctl.sample(&q, &qd, &Vector2::new(y_ref[0], y_ref[1]), &mut tau);
+            }
+            for i in 0..N {
+                assert_eq!(
+                    m.get_real(VR_TAU + i as u32).to_bits(),
+                    tau[i].to_bits(),
+                    "step {k} [{t}, +{h} Ts]: sampled {sample} expected"
+                );
+            }
+            t += h * ts;
+        }
+    }
+
+    /// A master that trims its last step to the stop time (OMSimulator: 5.4e-11 s after 62,000
+    /// steps of 1 ms) holds tau over it: no second sample of the held inputs, no warning.
+    #[test]
+    fn a_trimmed_last_step_holds_and_does_not_warn() {
+        let n = 62_000;
+        let mut hs = vec![1.0; n];
+        let mut t = 0.0;
+        for _ in 0..n {
+            t += 1e-3;
+        }
+        let trim = 62.0 - t; // the accumulated time falls short of 62 s
+        assert!(trim > 0.0 && trim < 1e-9, "{trim}");
+        hs.push(trim / 1e-3);
+        let mut samples = vec![true; n];
+        samples.push(false);
+        check_schedule(0.0, &hs, &samples);
+        // The same at the end of a step not trimmed: a step of 5.4e-11 s just before t0 + k Ts.
+        check_schedule(
+            2.5,
+            &[1.0, 1.0, 1.0 - 5.4e-8, 5.4e-8, 1.0],
+            &[true, true, true, false, true],
+        );
+    }
+
+    /// h = 2 Ts samples once per step (the grid instant inside the step is skipped, not sampled
+    /// on held inputs) and returns fmi2OK.
+    #[test]
+    fn a_step_of_two_ts_samples_once_per_step() {
+        check_schedule(0.0, &[2.0; 50], &[true; 50]);
+        // and any longer step likewise, then h = Ts again on the grid
+        check_schedule(0.0, &[3.0, 1e4, 1.0, 1.0], &[true; 4]);
+    }
+
+    /// A variable step: each step that holds a grid instant samples at its start, once.
+    #[test]
+    fn a_variable_step_samples_once_per_grid_instant_it_holds() {
+        #[rustfmt::skip]
+        let hs = [0.5, 0.5, 0.7, 0.3, 0.4, 1.6, 0.25, 0.25, 0.25, 0.25, 3.0, 1.0, 0.1];
+        // grid instant held:  0   -    1    -    2    3    4     -     -     -   5,6,7  8    9
+        let samples = [
+            true, false, true, false, true, true, true, false, false, false, true, true, true,
+        ];
+        check_schedule(0.0, &hs, &samples);
+        check_schedule(-0.25, &hs, &samples); // the grid starts at the start time
+    }
+
+    /// The step of the paper's loop (h = Ts) samples every step, bit for bit as the core.
+    #[test]
+    fn steps_of_ts_sample_every_step() {
+        check_schedule(0.0, &[1.0; 1000], &[true; 1000]);
+    }
+
+    /// The XML says what do_step does: any step size is handled.
+    #[test]
+    fn model_description_declares_variable_steps() {
+        let xml = crate::fmi::xml::model_description(&INFO);
+        assert!(
+            xml.contains("canHandleVariableCommunicationStepSize=\"true\""),
+            "{xml}"
+        );
     }
 
     #[test]

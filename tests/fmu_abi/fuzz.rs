@@ -50,8 +50,6 @@ struct O {
     time: f64,
     start: f64,
     stop: Option<f64>,
-    /// EkfAllocator: the "h differs from Ts" warning was given since initialisation.
-    warned: bool,
     /// A parameter differs from its start value: initialisation may refuse the combination.
     dirty: bool,
     /// Extreme values were set: a step may fail (arm) and the state may not serialise back.
@@ -118,7 +116,6 @@ fn fresh_o(f: &Fmu) -> O {
         time: 0.0,
         start: 0.0,
         stop: None,
-        warned: false,
         dirty: false,
         wild: false,
         ts: start("Ts"),
@@ -323,7 +320,6 @@ impl Run<'_> {
                 {
                     self.o.phase = Phase::Step;
                     self.o.time = self.o.start;
-                    self.o.warned = false;
                 }
             }
             3 => {
@@ -769,11 +765,7 @@ impl Run<'_> {
         let want: Vec<Status> = if !ok {
             vec![ERROR]
         } else if self.ekf {
-            if !o.warned && (h - o.ts).abs() > 1e-9 * o.ts {
-                vec![WARNING]
-            } else {
-                vec![OK]
-            }
+            vec![OK] // any h: a sample or a hold (README, Semantics)
         } else if h > 100.0 {
             vec![ERROR]
         } else if o.wild {
@@ -791,9 +783,6 @@ impl Run<'_> {
         ) <= WARNING
         {
             self.o.time = t + h;
-            if s == WARNING {
-                self.o.warned = true;
-            }
             let md = &self.f.md;
             let outs: Vec<&Var> = md.vars.iter().filter(|v| v.causality == "output").collect();
             let vr: Vec<u32> = outs.iter().map(|v| v.vr).collect();
