@@ -15,9 +15,28 @@ named in the SSD is read from the FMUs' own modelDescription.xml:
 
 The SSD keeps to what `fmpy.ssp` (0.3.32) reads: flat system, Component with source/type,
 Connectors, Connections, ParameterBindings with inline ParameterValues/ssv:ParameterSet and a
-DefaultExperiment. SSP 1.0 has no step-size element; the master step (the allocator's Ts) is in an
-annotation and equals the bound `Ts`. fmpy's `simulate_ssp` ignores both the bindings and the
-DefaultExperiment, so callers pass them (see tests/python/test_ssp.py:ssp_run_args).
+DefaultExperiment. SSP 1.0 has no element for the master algorithm or its step, so the step (the
+allocator's Ts, equal to the bound `Ts`) is written in the annotations that the importers read,
+each checked against its sources:
+
+* OMSimulator: `ssd:System/ssd:Annotations/ssc:Annotation[@type="org.openmodelica"]/
+  oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster` with a non-empty
+  `description="oms-ma"` and `stepSize` (without it the root system has no type and the import
+  fails with "Unable to add System"); the annotation is the system's last child, as the schema
+  wants and as OMSimulator writes it. OMSimulator matches the prefixes `ssd:`, `ssc:` and `oms:`
+  literally, so they are fixed here.
+* libcosim: `ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type="com.opensimulationplatform"]/
+  osp:Algorithm/osp:FixedStepAlgorithm/@baseStepSize`.
+* ecos: it applies a parameter set only when `init` names it, and reads no system-level
+  bindings, so a plain `init()` would leave every binding out. The bindings that equal the FMUs'
+  start values need nothing; the bound inputs (`y_ref`) are repeated as an ecos scenario
+  (`ssc:Annotation[@type="com.github.ecos-platform.scenario"]/ecos:Scenario`, the one part of the
+  SSD that ecos applies unasked) at the start time, before the first step. A bound parameter
+  that differs from its start value cannot be set that way after initialisation: `start_actions`
+  refuses it.
+
+fmpy's `simulate_ssp` ignores the bindings, the DefaultExperiment and the annotations, so callers
+pass them (see tests/python/test_ssp.py:ssp_run_args).
 """
 
 from __future__ import annotations
@@ -35,9 +54,16 @@ NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    # the importers' own annotation namespaces, as they declare them
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "ecos": "http://github.com/Ecos-platform/libecos/resources/schema/ScenarioConfig",
 }
-ANNOTATION_TYPE = "org.ekf-allocator.fixed-step-master"
+OMS_ANNOTATION = "org.openmodelica"
+OSP_ANNOTATION = "com.opensimulationplatform"
+ECOS_ANNOTATION = "com.github.ecos-platform.scenario"
 SYSTEM_NAME = "PaperSystem"
+START_TIME = 0.0
 
 
 def _value_xml(var, value) -> str:
@@ -100,10 +126,41 @@ def design(alloc: cosim.Unit, arm: cosim.Unit, stop_time: float):
     return components, connections, float(alloc_params["Ts"])
 
 
+def start_actions(components) -> list:
+    """(component, variable, value) of every bound input: what the ecos scenario sets at the
+    start time. A bound parameter must equal its start value (ecos applies no binding unasked
+    and cannot set a parameter after initialisation)."""
+    actions = []
+    for comp in components:
+        u = comp["unit"]
+        for n, val in comp["params"].items():
+            var = u.var(n)
+            if var.causality == "input":
+                if var.type != "Real":
+                    raise SystemExit(f"{comp['name']}.{n}: only Real inputs are bound")
+                actions.append((comp["name"], n, float(val)))
+            elif val != u.start(n):
+                raise SystemExit(f"{comp['name']}.{n} = {val!r} differs from its start value "
+                                 f"{u.start(n)!r}: ecos would not apply the binding")
+    return actions
+
+
+def annotation_xml(indent: str, annotations) -> list:
+    """`ssd:Annotations` holding one `ssc:Annotation` per (type, inner XML lines)."""
+    L = [f"{indent}<ssd:Annotations>"]
+    for kind, inner in annotations:
+        L.append(f'{indent}  <ssc:Annotation type="{kind}">')
+        L += [f"{indent}    {line}" for line in inner]
+        L.append(f"{indent}  </ssc:Annotation>")
+    L.append(f"{indent}</ssd:Annotations>")
+    return L
+
+
 def ssd_xml(components, connections, step: float, stop_time: float) -> str:
     L = ['<?xml version="1.0" encoding="UTF-8"?>',
-         f'<ssd:SystemStructureDescription xmlns:ssd="{NS["ssd"]}" xmlns:ssc="{NS["ssc"]}" '
-         f'xmlns:ssv="{NS["ssv"]}" version="1.0" name="{SYSTEM_NAME}" '
+         f'<ssd:SystemStructureDescription xmlns:ssd="{NS["ssd"]}" '
+         + "".join(f'xmlns:{k}="{v}" ' for k, v in NS.items() if k != "ssd")
+         + f'version="1.0" name="{SYSTEM_NAME}" '
          'generationTool="packaging/make_ssp.py">',
          f'  <ssd:System name="{SYSTEM_NAME}" description="Evain et al. ACC 2016 §IV-B: EKF '
          'allocator driving the 3-link planar arm from the folded start to the first target">',
@@ -141,15 +198,25 @@ def ssd_xml(components, connections, step: float, stop_time: float) -> str:
         L.append(f"      <ssd:Connection startElement=\"{se}\" startConnector={quoteattr(sc)} "
                  f"endElement=\"{ee}\" endConnector={quoteattr(ec)}/>")
     L.append("    </ssd:Connections>")
+    L += annotation_xml("    ", [(OMS_ANNOTATION, [
+        "<oms:Annotations>",
+        "  <oms:SimulationInformation>",
+        f'    <oms:FixedStepMaster description="oms-ma" stepSize="{step!r}" '
+        'relativeTolerance="0.0001"/>',
+        "  </oms:SimulationInformation>",
+        "</oms:Annotations>"])])
     L.append("  </ssd:System>")
-    L.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time!r}">')
-    L.append("    <ssd:Annotations>")
-    L.append(f'      <ssc:Annotation type="{ANNOTATION_TYPE}">')
-    L.append(f'        <FixedStepMaster xmlns="urn:ekf-allocator:ssp" stepSize="{step!r}" '
-             'description="the allocator sample time Ts; step the arm after the allocator '
-             '(Gauss-Seidel) to reproduce the native loop"/>')
-    L.append("      </ssc:Annotation>")
-    L.append("    </ssd:Annotations>")
+    L.append(f'  <ssd:DefaultExperiment startTime="{START_TIME!r}" stopTime="{stop_time!r}">')
+    actions = [f'    <ecos:variable id={quoteattr(f"{c}::{n}")}><ecos:real value="{v!r}"/>'
+               "</ecos:variable>" for c, n, v in start_actions(components)]
+    L += annotation_xml("    ", [
+        (OSP_ANNOTATION, ["<osp:Algorithm>",
+                          f'  <osp:FixedStepAlgorithm baseStepSize="{step!r}"/>',
+                          "</osp:Algorithm>"]),
+        (ECOS_ANNOTATION, ['<ecos:Scenario name="bound inputs">',
+                           f'  <ecos:action t="{START_TIME!r}">', *actions, "  </ecos:action>",
+                           "</ecos:Scenario>"]),
+    ])
     L.append("  </ssd:DefaultExperiment>")
     L.append("</ssd:SystemStructureDescription>")
     return "\n".join(L) + "\n"

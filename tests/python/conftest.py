@@ -35,3 +35,12 @@ def arm_unit(fmu_paths):
 def paper_run(fmu_paths):
     """The paper's 62 s scenario, default allocator, Gauss–Seidel through fmpy."""
     return cosim.run(fmu_paths[cosim.ALLOCATOR].parent, progress=False)
+
+
+@pytest.fixture(scope="session")
+def ssp_path(fmu_paths, tmp_path_factory):
+    """The project's SSP, as `make ssp` writes it, around the FMUs under test."""
+    import make_ssp
+
+    return make_ssp.build(fmu_paths[cosim.ALLOCATOR].parent,
+                          tmp_path_factory.mktemp("ssp") / "PaperSystem.ssp")

@@ -23,12 +23,6 @@ import make_ssp
 SSP_TARGET_TOL = cosim.PAPER_TOL
 
 
-@pytest.fixture(scope="module")
-def ssp_path(fmu_paths, tmp_path_factory):
-    return make_ssp.build(fmu_paths[cosim.ALLOCATOR].parent,
-                          tmp_path_factory.mktemp("ssp") / "PaperSystem.ssp")
-
-
 def ssp_run_args(path):
     """What simulate_ssp needs but does not read from the SSD itself."""
     ssd = read_ssd(str(path), validate=True)
@@ -42,7 +36,9 @@ def ssp_run_args(path):
     with zipfile.ZipFile(path) as z:
         root = etree.fromstring(z.read("SystemStructure.ssd"))
     de = root.find("ssd:DefaultExperiment", make_ssp.NS)
-    step = de.find(".//{urn:ekf-allocator:ssp}FixedStepMaster")
+    # the step as OMSimulator reads it: the system's oms:FixedStepMaster
+    step = root.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/"
+                     "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", make_ssp.NS)
     return dict(start_time=float(de.get("startTime")), stop_time=float(de.get("stopTime")),
                 step_size=float(step.get("stepSize")), parameter_set=params)
 
@@ -108,3 +104,4 @@ def test_ssp_jacobi_vs_gauss_seidel(ssp_result, paper_run, alloc_unit, arm_unit,
     # is tens of ms, so the Jacobi run must still settle on the first target to the paper's
     # accuracy by the end of the first movement.
     assert err_ssp < SSP_TARGET_TOL, f"SSP run misses the first target by {err_ssp:.3g} m"
+
