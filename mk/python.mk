@@ -22,7 +22,12 @@ venv: $(VENV_STAMP)
 ssp: fmus $(VENV_STAMP)
 	$(PYTHON) packaging/make_ssp.py --fmu-dir target/fmu --out $(SSP)
 
+# ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12,
+# installed here unless present.
 pytest: fmus ssp $(VENV_STAMP)
+	@dpkg-query -W -f='$${Status}' libtbb12 2>/dev/null | grep -q 'install ok installed' || \
+	  { apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12; }
 	$(PYTHON) -m pytest tests/python -q $(PYTEST_ARGS)
 
 # `make test` runs pytest too (the top-level Makefile's own test prerequisites stay as they are).

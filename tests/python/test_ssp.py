@@ -105,3 +105,15 @@ def test_ssp_jacobi_vs_gauss_seidel(ssp_result, paper_run, alloc_unit, arm_unit,
     # accuracy by the end of the first movement.
     assert err_ssp < SSP_TARGET_TOL, f"SSP run misses the first target by {err_ssp:.3g} m"
 
+
+def test_fmpy_jacobi_master_is_simulate_ssp(ssp_result, fmu_paths):
+    """importers.jacobi, started as simulate_ssp starts (every connector at 0), is its loop to
+    the bit: the Jacobi reference of tests/python/test_importers.py is fmpy's Jacobi run."""
+    import importers
+
+    res, args = ssp_result
+    run = importers.jacobi(fmu_paths[cosim.ALLOCATOR].parent, transfer_initial_outputs=False,
+                           stop_time=args["stop_time"])
+    y = np.column_stack([res[f"{cosim.ARM}.y[{i}]"] for i in (1, 2)])
+    assert y.shape == run.y.shape
+    assert np.array_equal(y, run.y)
