@@ -33,7 +33,9 @@ each checked against its sources:
   (`ssc:Annotation[@type="com.github.ecos-platform.scenario"]/ecos:Scenario`, the one part of the
   SSD that ecos applies unasked) at the start time, before the first step. A bound parameter
   that differs from its start value cannot be set that way after initialisation: `start_actions`
-  refuses it.
+  refuses it. Every component's set has the one name `PaperSystem`, so that
+  `init(parameter_set="PaperSystem")` applies all of them (ecos merges sets by name; libcosim
+  takes each component's first set, OMSimulator the inline bindings, whatever their name).
 
 fmpy's `simulate_ssp` ignores the bindings, the DefaultExperiment and the annotations, so callers
 pass them (see tests/python/test_ssp.py:ssp_run_args).
@@ -178,7 +180,7 @@ def ssd_xml(components, connections, step: float, stop_time: float) -> str:
         L.append("        <ssd:ParameterBindings>")
         L.append('          <ssd:ParameterBinding type="application/x-ssp-parameter-set">')
         L.append("            <ssd:ParameterValues>")
-        L.append(f'              <ssv:ParameterSet version="1.0" name="{comp["name"]}">')
+        L.append(f'              <ssv:ParameterSet version="1.0" name="{SYSTEM_NAME}">')
         L.append("                <ssv:Parameters>")
         for n, val in comp["params"].items():
             var = u.var(n)

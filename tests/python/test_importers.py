@@ -101,7 +101,8 @@ def test_ssp_declares_the_step_in_each_importers_form(ssp_path, alloc_unit):
 
 def test_ssp_bindings_reach_ecos_on_a_plain_init(ssp_path, segments, tmp_path):
     """ecos applies a parameter set only when init names it; the SSP repeats the bound inputs
-    as an ecos scenario at the start time. Without that annotation y_ref stays 0."""
+    as an ecos scenario at the start time. Without that annotation a plain init() leaves y_ref
+    at 0."""
     from ecospy import EcosSimulation
 
     stripped = tmp_path / "no-ecos-scenario.ssp"
@@ -114,11 +115,15 @@ def test_ssp_bindings_reach_ecos_on_a_plain_init(ssp_path, segments, tmp_path):
             data = etree.tostring(root) if item == "SystemStructure.ssd" else src.read(item)
             dst.writestr(item, data)
     seen = {}
-    for name, path in (("as made", ssp_path), ("stripped", stripped)):
+    for name, path, pset in (("as made", ssp_path, None), ("stripped", stripped, None),
+                             ("stripped, set named", stripped, make_ssp.SYSTEM_NAME)):
         with EcosSimulation(ssp_path=str(path), step_size=importers.STEP) as sim:
-            assert sim.init()
+            assert sim.init(parameter_set=pset)
             sim.step()
             seen[name] = [sim.get_real(f"{cosim.ALLOCATOR}::{n}") for n in importers.Y_REF]
             sim.terminate()
     assert seen["as made"] == list(segments[0][1])
     assert seen["stripped"] == [0.0, 0.0]
+    # every component's set has the one name, which ecos merges: naming it applies them all
+    assert seen["stripped, set named"] == list(segments[0][1])
+
