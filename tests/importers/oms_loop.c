@@ -90,7 +90,7 @@ int main(int argc, char **argv) {
         return 1;
 
     /* model and root system names: the SSP's own, or ours */
-    char model[256] = "PaperHand", sys[512];
+    char model[256] = "PaperHand", sys[512] = "";
     if (hand) {
         snprintf(sys, sizeof sys, "%s.root", model);
         if (!ok(oms_newModel(model), "oms_newModel") ||
@@ -133,6 +133,10 @@ int main(int argc, char **argv) {
                 snprintf(sys, sizeof sys, "%s.%.*s", model, (int)(e - p), p);
             }
             oms_freeMemory(listing);
+        }
+        if (!sys[0]) {
+            fprintf(stderr, "oms_loop: no system in the imported model %s\n", model);
+            return 1;
         }
         printf("imported model %s, system %s\n", model, sys);
     }
