@@ -13,8 +13,12 @@ Runs, each compared with an fmpy run of the same master:
   the allocator's tau must come out as in that run. Both together are the closed loop.
 * OMSimulator, by hand and from the SSP (`oms_loop`): its fixed-step master oms-ma steps every
   FMU from the same communication point and exchanges afterwards (Jacobi), so it is compared with
-  `jacobi_run` below, fmpy's FMU2Slave stepped the way oms-ma steps (fmpy's own Jacobi master,
-  fmpy.ssp.simulate_ssp, reads no target change, so it cannot run the second movement).
+  `jacobi_run` below, fmpy's FMU2Slave stepped the way oms-ma steps. fmpy's own Jacobi master,
+  fmpy.ssp.simulate_ssp, reads no target change and so cannot run the second movement;
+  `simulate_ssp_matches` shows that jacobi_run, stepped as simulate_ssp steps, is simulate_ssp
+  to the bit over the first one. OMSimulator trims its last step to the stop time: that step
+  may be refused after an fmi2Warning (OMSimulator takes a warning as a failure) or succeed, and
+  then it must change nothing.
 
 Every run must reach both targets within 3e-4 m. The figures are printed as one table; any
 failed check makes the exit status 1.
@@ -38,7 +42,6 @@ import cosim  # noqa: E402
 TOL_TARGET = cosim.PAPER_TOL     # the paper's accuracy claim, 3e-4 m
 TOL_MATCH = 1e-9                 # agreement with the fmpy run of the same master (m, rad)
 STATE = cosim.arr("q", 3) + cosim.arr("qd", 3)
-STATE_COLS = ["q1", "q2", "q3", "qd1", "qd2", "qd3", "y1", "y2"]
 
 
 class Scenario:
@@ -146,7 +149,8 @@ class Report:
                               dy=dy, dq=dq, rows=len(state), note=note))
         self.check(len(state) >= sc.n + 1, f"{name}: {len(state)} rows, expected {sc.n + 1}")
         for t_end, e in zip((sc.t_switch, sc.t_stop), (e31, e62)):
-            self.check(e < TOL_TARGET, f"{name}: error at {t_end:g} s is {e:.3g} m (> {TOL_TARGET:g})")
+            self.check(e < TOL_TARGET,
+                       f"{name}: error at {t_end:g} s is {e:.3g} m (> {TOL_TARGET:g})")
         self.check(dy <= TOL_MATCH and dq <= TOL_MATCH,
                    f"{name}: differs from {ref_name} by {dy:.3g} m in y, {dq:.3g} rad in q "
                    f"(> {TOL_MATCH:g})")
@@ -169,6 +173,17 @@ def run(cmd, log: Path) -> subprocess.CompletedProcess:
     return p
 
 
+def succeeded(rep: Report, p: subprocess.CompletedProcess, what: str) -> bool:
+    tail = (p.stdout + p.stderr).strip()[-300:]
+    return rep.check(p.returncode == 0, f"{what} exited {p.returncode}: {tail}")
+
+
+def oms_complaints(stdout: str) -> str:
+    """The warnings and errors that OMSimulator logged (oms_loop prints them as `message ...`)."""
+    return " | ".join(l[8:] for l in stdout.splitlines()
+                      if l.startswith("message ") and ("error" in l or "warning" in l))
+
+
 def fmusim_loop(sc: Scenario, rep: Report, binary: Path, work: Path):
     vr = sc.alloc.vrs(STATE + cosim.arr("y_ref", 2) + cosim.arr("tau", 3)) + \
         sc.arm.vrs(cosim.arr("q0", 3) + cosim.arr("tau", 3) + STATE + cosim.arr("y", 2))
@@ -177,7 +192,7 @@ def fmusim_loop(sc: Scenario, rep: Report, binary: Path, work: Path):
              sc.arm.md.guid, ",".join(map(str, vr)), repr(sc.h), sc.k_switch, sc.n,
              *map(repr, cosim.Q0), *map(repr, sc.target_a), *map(repr, sc.target_b), out],
             work / "fmusim_loop.log")
-    if not rep.check(p.returncode == 0, f"fmusim_loop exited {p.returncode}: {p.stderr.strip()[-300:]}"):
+    if not succeeded(rep, p, "fmusim_loop"):
         return
     t, state = read_rows(out)
     rep.run_result(sc, "fmusim layer, by hand", "Gauss-Seidel", t, state, sc.gs_state,
@@ -198,13 +213,14 @@ def fmusim_cli(sc: Scenario, rep: Report, binary: Path, work: Path):
     common = ["--interface-type", "cs", "--stop-time", repr(sc.t_stop),
               "--output-interval", repr(h)]
     # the arm: tau held over [t_k, t_k + h], from the allocator's step at t_k
-    _write_csv(work / "arm_in.csv", t_in, {n_: gs.tau[:n, i] for i, n_ in enumerate(cosim.arr("tau", 3))})
-    starts = [a for i, v in zip(cosim.arr("q0", 3), cosim.Q0) for a in ("--start-value", i, repr(v))]
+    _write_csv(work / "arm_in.csv", t_in,
+               {v: gs.tau[:n, i] for i, v in enumerate(cosim.arr("tau", 3))})
+    starts = [a for v, x in zip(cosim.arr("q0", 3), cosim.Q0) for a in ("--start-value", v, repr(x))]
     outs = [a for v in STATE + cosim.arr("y", 2) for a in ("--output-variable", v)]
     p = run([binary, *common, *starts, *outs, "--input-file", work / "arm_in.csv",
              "--output-file", work / "arm_out.csv", cosim.fmu_path(cosim.ARM, sc.fmu_dir)],
             work / "fmusim_arm.log")
-    if rep.check(p.returncode == 0, f"fmusim PlanarArm exited {p.returncode}: {(p.stdout + p.stderr).strip()[-300:]}"):
+    if succeeded(rep, p, "fmusim PlanarArm"):
         d = np.loadtxt(work / "arm_out.csv", delimiter=",", skiprows=1, ndmin=2)
         rep.run_result(sc, "fmusim CLI, PlanarArm", "open loop", d[:, 0], d[:, 1:9],
                        sc.gs_state, "Gauss-Seidel", "input: tau of the fmpy run")
@@ -216,7 +232,7 @@ def fmusim_cli(sc: Scenario, rep: Report, binary: Path, work: Path):
     p = run([binary, *common, *outs, "--input-file", work / "alloc_in.csv",
              "--output-file", work / "alloc_out.csv", cosim.fmu_path(cosim.ALLOCATOR, sc.fmu_dir)],
             work / "fmusim_alloc.log")
-    if not rep.check(p.returncode == 0, f"fmusim EkfAllocator exited {p.returncode}: {(p.stdout + p.stderr).strip()[-300:]}"):
+    if not succeeded(rep, p, "fmusim EkfAllocator"):
         return
     d = np.loadtxt(work / "alloc_out.csv", delimiter=",", skiprows=1, ndmin=2)
     # row k + 1 of fmusim's output is after the step from t_k: the tau for [t_k, t_k + h]
@@ -257,7 +273,8 @@ def simulate_ssp_matches(sc: Scenario, rep: Report, ssp: Path):
 
 
 def oms(sc: Scenario, rep: Report, binary: Path, work: Path, ssps: list[Path], jacobi):
-    runs = [("hand", "by hand", [cosim.fmu_path(cosim.ALLOCATOR, sc.fmu_dir), cosim.fmu_path(cosim.ARM, sc.fmu_dir)],
+    fmus = [cosim.fmu_path(n, sc.fmu_dir) for n in (cosim.ALLOCATOR, cosim.ARM)]
+    runs = [("hand", "by hand", fmus,
              [repr(sc.h), repr(sc.t_switch), repr(sc.t_stop), *map(repr, cosim.Q0),
               *map(repr, sc.target_a), *map(repr, sc.target_b)])]
     for i, ssp in enumerate(ssps):
@@ -270,32 +287,33 @@ def oms(sc: Scenario, rep: Report, binary: Path, work: Path, ssps: list[Path], j
         out.unlink(missing_ok=True)
         p = run([binary, mode, *files, *args, tmp, out], work / f"oms_{i}_{mode}.log")
         name = f"OMSimulator, {label}"
-        said = [l for l in p.stdout.splitlines() if l.startswith("message ")]
+        said = oms_complaints(p.stdout)
         if not rep.check(p.returncode == 0 and out.exists(),
-                         f"{name}: oms_loop exited {p.returncode}; OMSimulator said: "
-                         + " | ".join(s[8:] for s in said if "error" in s or "warning" in s)[-600:]):
+                         f"{name}: oms_loop exited {p.returncode}; OMSimulator said: {said[-600:]}"):
             continue
         final = re.search(r"final_step status=(\d+) time=(\S+)", p.stdout)
         t, state = read_rows(out)
         note = ""
-        if final:
+        if rep.check(final is not None, f"{name}: oms_loop reported no last step"):
             status, t_final = int(final.group(1)), float(final.group(2))
             trimmed = sc.t_stop - t[sc.n] if len(t) > sc.n else math.nan
             if status == 0:
-                # the trimmed step (a fraction of Ts) must neither fail nor move the arm by a
-                # sample's worth: nothing is sampled twice
-                drift = float(np.abs(state[-1] - state[sc.n]).max()) if len(state) > sc.n + 1 else math.nan
+                # a trimmed step (a fraction of Ts) that succeeds must change nothing: the
+                # allocator samples nothing twice, and the arm moves for 5e-11 s
+                drift = (float(np.abs(state[-1] - state[sc.n]).max())
+                         if len(state) > sc.n + 1 else math.nan)
                 note = (f"last step of {trimmed:.2g} s to {t_final:.17g}: OK, state moved by "
                         f"{drift:.2g}")
-                rep.check(drift < TOL_MATCH, f"{name}: the trimmed last step moved the state by {drift:.3g}")
+                rep.check(drift < TOL_MATCH,
+                          f"{name}: the trimmed last step moved the state by {drift:.3g}")
                 state, t = state[: sc.n + 1], t[: sc.n + 1]
             else:
                 # OMSimulator takes any status but fmi2OK as a failure; FMI 2.0 lets an FMU
                 # answer fmi2Warning, so that is the only reason accepted here
-                why = " | ".join(s[8:] for s in said if "error" in s or "warning" in s)
-                rep.check("fmi2Warning" in why, f"{name}: the last, trimmed step failed: {why[-400:]}")
+                rep.check("fmi2Warning" in said,
+                          f"{name}: the last, trimmed step failed: {said[-400:]}")
                 note = (f"last step of {trimmed:.2g} s refused (oms status {status}), clock at "
-                        f"{t_final:.17g}: {why[-400:]}")
+                        f"{t_final:.17g}: {said[-400:]}")
         rep.run_result(sc, name, "Jacobi", t, state, jacobi(), "Jacobi (fmpy)", note)
 
 
@@ -313,7 +331,8 @@ def main(argv=None) -> int:
     sc = Scenario(a.fmu_dir)
     rep = Report()
     gs_e31, gs_e62 = sc.errors(sc.gs.t, sc.gs.y)
-    print(f"fmpy Gauss-Seidel: error {gs_e31:.3g} m at {sc.t_switch:g} s, {gs_e62:.3g} m at {sc.t_stop:g} s")
+    print(f"fmpy Gauss-Seidel: error {gs_e31:.3g} m at {sc.t_switch:g} s, "
+          f"{gs_e62:.3g} m at {sc.t_stop:g} s")
     if a.fmusim_loop:
         fmusim_loop(sc, rep, a.fmusim_loop, a.work)
     if a.fmusim:
