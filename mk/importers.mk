@@ -83,6 +83,7 @@ $(OMS_LOOP): tests/importers/oms_loop.c $(OMS_LIB) | importers-src
 fmusim: $(FMUSIM_BIN) $(FMUSIM_LOOP)
 omsimulator: $(OMS_LOOP)
 
-test-importers: fmus ssp venv fmusim omsimulator
+# importers-src first: missing folders are reported before anything is built.
+test-importers: importers-src fmus ssp venv fmusim omsimulator
 	$(IMPORTERS_CHECK) --fmusim-loop $(FMUSIM_LOOP) --fmusim $(FMUSIM_BIN) \
 	  --oms-loop $(OMS_LOOP) --ssp $(SSP)
