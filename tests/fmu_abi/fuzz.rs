@@ -121,6 +121,17 @@ fn fresh_o(f: &Fmu) -> O {
 }
 
 impl Run<'_> {
+    /// Before initialisation, outputs read are the values the parameters imply (PlanarArm's y,
+    /// kinetic_energy): NaN when changed parameters describe no arm, which
+    /// fmi2ExitInitializationMode then refuses. Everything else is finite.
+    fn undefined_outputs_allowed(&self) -> bool {
+        self.o.dirty
+            && matches!(
+                self.o.phase,
+                Phase::Instantiated | Phase::Init | Phase::Error
+            )
+    }
+
     fn fail(&self, msg: String) -> ! {
         panic!(
             "fuzz: {} ({}): {msg}\ncall trace of this sequence:\n  {}",
@@ -381,6 +392,7 @@ impl Run<'_> {
                     s,
                 ) == OK
                     && out.iter().any(|v| !v.is_finite())
+                    && !self.undefined_outputs_allowed()
                 {
                     self.fail(format!("{func}({vr:?}) returned non-finite {out:?}"));
                 }
