@@ -2,16 +2,20 @@
 //! modelDescription.xml current.
 //!
 //! ```text
-//! fmu-package [--lib target/release/libekf_allocator.so] [--out target/fmu] [ID...]
+//! fmu-package [--lib [PLATFORM=]PATH]... [--out target/fmu] [ID...]
 //! fmu-package --write-top-level     # regenerate ./modelDescription.xml
 //! fmu-package --check-top-level     # exit 1 if it differs from the generated one
 //! fmu-package --list                # modelIdentifier and GUID of each registered model
 //! fmu-package --markdown ID         # the variables of model ID as a Markdown table
 //! ```
 //!
-//! For each model: `<out>/<id>/modelDescription.xml`, `<out>/<id>/binaries/linux64/<id>.so` (the
-//! one cdylib, copied under the model's identifier, no `lib` prefix) and `<out>/<id>.fmu`, a zip
-//! of that directory with modelDescription.xml at its root. The zip is written here (method
+//! For each model: `<out>/<id>/modelDescription.xml`, `<out>/<id>/binaries/<platform>/<id>.<ext>`
+//! for every `--lib PLATFORM=PATH` given (the one cdylib built for that platform, copied under the
+//! model's identifier, no `lib` prefix; PLATFORM is linux64 (.so), win64 (.dll) or darwin64
+//! (.dylib); a PATH without `PLATFORM=` is linux64's, and with no `--lib` at all linux64's is
+//! target/release/libekf_allocator.so) and `<out>/<id>.fmu`, a zip of that directory with
+//! modelDescription.xml at its root. A platform not given is removed from `<out>/<id>/binaries/`,
+//! so the directory always holds what the zip holds. The zip is written here (method
 //! "stored", fixed timestamps) rather than by an external tool: no dependency on a `zip` binary
 //! or crate, and byte-identical FMUs for identical inputs.
 
@@ -38,13 +42,17 @@ fn top_level_xml() -> Result<String, String> {
 }
 
 fn run(args: Vec<String>) -> Result<(), String> {
-    let mut lib = PathBuf::from("target/release/libekf_allocator.so");
+    let mut libs: Vec<(&'static str, PathBuf)> = Vec::new();
     let mut out = PathBuf::from("target/fmu");
     let mut ids = Vec::new();
     let mut it = args.into_iter();
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--lib" => lib = it.next().ok_or("--lib needs a path")?.into(),
+            "--lib" => {
+                let (platform, path) = parse_lib(&it.next().ok_or("--lib needs a path")?)?;
+                libs.retain(|(p, _)| *p != platform);
+                libs.push((platform, path));
+            }
             "--out" => out = it.next().ok_or("--out needs a path")?.into(),
             "--write-top-level" => {
                 std::fs::write("modelDescription.xml", top_level_xml()?)
@@ -79,7 +87,14 @@ fn run(args: Vec<String>) -> Result<(), String> {
             _ => ids.push(a),
         }
     }
-    let so = std::fs::read(&lib).map_err(|e| format!("reading {}: {e}", lib.display()))?;
+    if libs.is_empty() {
+        libs.push(("linux64", "target/release/libekf_allocator.so".into()));
+    }
+    let mut binaries = Vec::new();
+    for (platform, path) in &libs {
+        let bytes = std::fs::read(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
+        binaries.push((*platform, extension(platform), bytes));
+    }
     for entry in REGISTRY {
         let id = entry.info.model_identifier;
         if !ids.is_empty() && !ids.iter().any(|i| i == id) {
@@ -88,15 +103,28 @@ fn run(args: Vec<String>) -> Result<(), String> {
         validate_info(entry.info).map_err(|p| format!("{id}: {}", p.join("; ")))?;
         let md = xml::model_description(entry.info);
         let dir = out.join(id);
-        let bin = dir.join("binaries/linux64");
-        std::fs::create_dir_all(&bin).map_err(|e| format!("{}: {e}", bin.display()))?;
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         write(&dir.join("modelDescription.xml"), md.as_bytes())?;
-        let so_name = format!("{id}.so");
-        write(&bin.join(&so_name), &so)?;
-        let zip = zip_stored(&[
-            ("modelDescription.xml", md.as_bytes()),
-            (&format!("binaries/linux64/{so_name}"), &so),
-        ])?;
+        let mut files = vec![("modelDescription.xml".to_string(), md.as_bytes())];
+        for (platform, ext, bytes) in &binaries {
+            let bin = dir.join("binaries").join(platform);
+            std::fs::create_dir_all(&bin).map_err(|e| format!("{}: {e}", bin.display()))?;
+            write(&bin.join(format!("{id}.{ext}")), bytes)?;
+            files.push((format!("binaries/{platform}/{id}.{ext}"), bytes.as_slice()));
+        }
+        // A platform packaged by an earlier run but not by this one.
+        for (platform, _) in PLATFORMS
+            .iter()
+            .filter(|(p, _)| !libs.iter().any(|l| l.0 == *p))
+        {
+            let stale = dir.join("binaries").join(platform);
+            if stale.exists() {
+                std::fs::remove_dir_all(&stale)
+                    .map_err(|e| format!("removing {}: {e}", stale.display()))?;
+            }
+        }
+        let files: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (n.as_str(), *b)).collect();
+        let zip = zip_stored(&files)?;
         let fmu = out.join(format!("{id}.fmu"));
         write(&fmu, &zip)?;
         println!(
@@ -110,6 +138,35 @@ fn run(args: Vec<String>) -> Result<(), String> {
         return Err(format!("no registered model {missing}"));
     }
     Ok(())
+}
+
+/// The FMI 2.0 platform folders this packager knows, and the extension of a shared library there
+/// (FMI 2.0 §2.3: binaries/<platform>/<modelIdentifier>.<ext>).
+const PLATFORMS: [(&str, &str); 3] = [("linux64", "so"), ("win64", "dll"), ("darwin64", "dylib")];
+
+fn extension(platform: &str) -> &'static str {
+    PLATFORMS
+        .iter()
+        .find(|(p, _)| *p == platform)
+        .map_or("", |p| p.1)
+}
+
+/// `PLATFORM=PATH`, or a bare PATH (linux64's, as before platforms were named).
+fn parse_lib(arg: &str) -> Result<(&'static str, PathBuf), String> {
+    let Some((platform, path)) = arg.split_once('=') else {
+        return Ok(("linux64", arg.into()));
+    };
+    let (platform, _) = PLATFORMS
+        .iter()
+        .find(|(p, _)| *p == platform)
+        .ok_or_else(|| {
+            let known: Vec<&str> = PLATFORMS.iter().map(|p| p.0).collect();
+            format!(
+                "--lib {arg}: unknown platform {platform} (known: {})",
+                known.join(", ")
+            )
+        })?;
+    Ok((platform, path.into()))
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
@@ -151,7 +208,7 @@ fn zip_stored(files: &[(&str, &[u8])]) -> Result<Vec<u8>, String> {
         for v in [n, 0, 0, 0, 0] {
             central.extend_from_slice(&v.to_le_bytes()); // name, extra, comment, disk, int attr
         }
-        let mode: u32 = if name.ends_with(".so") {
+        let mode: u32 = if name.starts_with("binaries/") {
             0o100755
         } else {
             0o100644
@@ -172,4 +229,27 @@ fn zip_stored(files: &[(&str, &[u8])]) -> Result<Vec<u8>, String> {
     out.extend_from_slice(&cd_offset.to_le_bytes());
     out.extend_from_slice(&0u16.to_le_bytes());
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lib_arguments_name_their_platform() {
+        assert_eq!(
+            parse_lib("win64=a/b.dll"),
+            Ok(("win64", PathBuf::from("a/b.dll")))
+        );
+        assert_eq!(
+            parse_lib("a/lib.so"),
+            Ok(("linux64", PathBuf::from("a/lib.so")))
+        );
+        assert!(
+            parse_lib("win32=a.dll")
+                .unwrap_err()
+                .contains("unknown platform win32")
+        );
+        assert_eq!(extension("darwin64"), "dylib");
+    }
 }
