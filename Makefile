@@ -1,8 +1,9 @@
 # Top-level build entry points. Fragments in mk/*.mk (e.g. the Python side) are included at the
 # end and may use the targets defined here.
 #
-#   make fmus               build the cdylib (release) and package every registered model into
-#                           target/fmu/<id>/ and target/fmu/<id>.fmu
+#   make fmus               build the cdylib (release) for every platform of PLATFORMS (linux64
+#                           for glibc 2.17, win64; mk/platforms.mk) and package every registered
+#                           model into target/fmu/<id>/ and target/fmu/<id>.fmu
 #   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror) and run it against
 #                           every packaged FMU (C_MODELS to choose)
 #   make memcheck-c         the same under valgrind (zero leaks, zero invalid accesses)
@@ -37,7 +38,7 @@ lib:
 	$(CARGO) build --release --lib
 
 fmus: lib
-	$(CARGO) run --quiet --release --bin fmu-package -- --lib $(LIB) --out $(FMU_DIR)
+	$(CARGO) run --quiet --release --bin fmu-package -- $(PACKAGE_LIBS) --out $(FMU_DIR)
 
 $(DRIVER): tests/c/fmu_driver.c $(wildcard tests/c/*.h)
 	@mkdir -p $(dir $@)
@@ -75,8 +76,9 @@ memcheck-c: fmus $(DRIVER)
 	    $(DRIVER) $(FMU_DIR)/$$m $$m; done
 
 validate: fmus
-	python3 -c 'import sys, fmpy.validation as v; \
+	python3 -c 'import sys, fmpy, fmpy.validation as v; \
 	bad = {f: v.validate_fmu(f) for f in sys.argv[1:]}; \
+	[print(f, "platforms:", ", ".join(fmpy.supported_platforms(f))) for f in bad]; \
 	[print(f, "problem:", p) for f, ps in bad.items() for p in ps]; \
 	print(len(bad), "FMUs validated,", sum(map(len, bad.values())), "problems"); \
 	sys.exit(any(bad.values()))' $(addprefix $(FMU_DIR)/,$(addsuffix .fmu,$(MODELS)))

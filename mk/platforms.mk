@@ -1,0 +1,94 @@
+# Platforms: every FMU ships one library per platform of PLATFORMS, each built to load on the
+# oldest machines it can, and tested where it is meant to run. Included by the top-level
+# Makefile, whose `fmus` packages $(PACKAGE_LIBS) (every test of the FMUs, `make test-c`,
+# `test-robust`, `memcheck-c`, pytest, loads these shipped binaries from target/fmu).
+#
+#   make lib-linux64     the linux64 library for glibc 2.17 (manylinux2014): cargo-zigbuild and
+#                        zig, pinned in requirements-build.txt and installed into .venv
+#   make lib-win64       the win64 DLL: rustup's x86_64-pc-windows-gnu target, linked by Debian's
+#                        mingw-w64 (the recipe adds the target and the package when missing),
+#                        statically: it imports Windows system DLLs only
+#   make check-binaries  tests/platforms/test_binaries.py: the glibc symbol versions of every .so
+#                        and the imports of every .dll in every FMU, and that the check fails on
+#                        a plain `cargo build` and on a DLL linked to mingw's runtime
+#   make test-win64      tests/platforms/scenario.c, the paper's 62 s scenario through the fmi2*
+#                        exports: natively over the linux64 libraries, and built by mingw under
+#                        Debian's wine64 (installed when missing) over the win64 DLLs; the end
+#                        effector may differ by SCENARIO_TOL (1e-12 m) at most
+#   make test-platforms  both (test-win64 only when PLATFORMS has win64); part of `make test`
+#
+# PLATFORMS=linux64 builds, packages and tests without Windows: no mingw, no wine, no root.
+
+PLATFORMS    ?= linux64 win64
+ZIG_TARGET   := x86_64-unknown-linux-gnu.2.17
+WIN64_TARGET := x86_64-pc-windows-gnu
+LIB_linux64  := target/x86_64-unknown-linux-gnu/release/libekf_allocator.so
+LIB_win64    := target/$(WIN64_TARGET)/release/ekf_allocator.dll
+PACKAGE_LIBS  = $(foreach p,$(PLATFORMS),--lib $(p)=$(LIB_$(p)))
+# The project's .venv (mk/python.mk, included after this file, makes it from requirements.txt);
+# the build tools have their own requirements file and stamp in it.
+BUILD_VENV   := .venv
+BUILD_STAMP  := $(BUILD_VENV)/.build-requirements.stamp
+PY_STAMP     := $(BUILD_VENV)/.requirements.stamp
+MINGW_CC     := x86_64-w64-mingw32-gcc
+MINGW_CFLAGS := -std=c99 -O1 -Wall -Wextra -Werror -pedantic
+WINE         := /usr/lib/wine/wine64
+WINE_ENV      = WINEPREFIX=$(CURDIR)/target/wine WINEDEBUG=-all WINEDLLOVERRIDES='mscoree,mshtml='
+# The standard's FMI 2.0 headers, as fmpy ships them (not committed).
+FMI_HEADERS   = $$($(BUILD_VENV)/bin/python -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code
+SCENARIO     := target/c/scenario
+WIN64_DIR    := target/win64
+SCENARIO_EXE := $(WIN64_DIR)/scenario.exe
+SHIM_DLL     := $(WIN64_DIR)/bcryptprimitives.dll
+SCENARIO_TOL ?= 1e-12
+
+# $(call need-apt,COMMAND,PACKAGE): install PACKAGE from Debian's archive when COMMAND is missing.
+need-apt = command -v $(1) >/dev/null 2>&1 || { echo "$(1) is missing: installing $(2)"; \
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(2); } || \
+  { echo "cannot install $(2): install it, or leave Windows out with PLATFORMS=linux64" >&2; exit 1; }; }
+
+.PHONY: lib-linux64 lib-win64 mingw check-binaries test-win64 test-platforms
+
+fmus: $(addprefix lib-,$(PLATFORMS))
+
+$(BUILD_STAMP): requirements-build.txt
+	python3 -m venv $(BUILD_VENV)
+	$(BUILD_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements-build.txt
+	touch $@
+
+# cargo-zigbuild finds zig as `python3 -m ziglang`, hence the venv first on PATH.
+lib-linux64: $(BUILD_STAMP)
+	PATH="$(CURDIR)/$(BUILD_VENV)/bin:$$PATH" $(CARGO) zigbuild --release --lib --target $(ZIG_TARGET)
+
+mingw:
+	@$(call need-apt,$(MINGW_CC),gcc-mingw-w64-x86-64-win32)
+
+lib-win64: mingw
+	@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET)
+	$(CARGO) build --release --lib --target $(WIN64_TARGET)
+
+check-binaries: fmus $(PY_STAMP)
+	FMU_DIR=$(FMU_DIR) PLATFORMS="$(PLATFORMS)" $(BUILD_VENV)/bin/python -m pytest tests/platforms -q -s
+
+$(SCENARIO): tests/platforms/scenario.c $(PY_STAMP)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+
+$(SCENARIO_EXE): tests/platforms/scenario.c $(PY_STAMP) | mingw
+	@mkdir -p $(dir $@)
+	$(MINGW_CC) $(MINGW_CFLAGS) -I"$(FMI_HEADERS)" -o $@ $<
+
+# Test only, beside the driver, never in an FMU (tests/platforms/bcryptprimitives.c says why).
+$(SHIM_DLL): tests/platforms/bcryptprimitives.c | mingw
+	@mkdir -p $(dir $@)
+	$(MINGW_CC) $(MINGW_CFLAGS) -shared -o $@ $< -ladvapi32
+
+test-win64: fmus $(SCENARIO) $(SCENARIO_EXE) $(SHIM_DLL)
+	@$(call need-apt,$(WINE),wine64)
+	$(SCENARIO) run $(FMU_DIR) linux64 target/c/scenario-linux64.bin
+	$(WINE_ENV) $(WINE) $(SCENARIO_EXE) run $(FMU_DIR) win64 target/c/scenario-win64.bin
+	$(SCENARIO) compare target/c/scenario-linux64.bin target/c/scenario-win64.bin $(SCENARIO_TOL)
+
+test-platforms: check-binaries $(if $(filter win64,$(PLATFORMS)),test-win64)
+
+test: test-platforms
