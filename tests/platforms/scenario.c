@@ -147,9 +147,10 @@ static int load(Fmu *m, const char *dir, const char *platform) {
     char path[4096];
     size_t size;
     void *h;
+    const char *root;
     snprintf(path, sizeof path, "%s/%s/modelDescription.xml", dir, m->id);
-    if (!(m->xml = read_file(path, &size)) || !tag_attr(strstr(m->xml, "<fmiModelDescription"),
-                                                        "guid", m->guid, sizeof m->guid)) {
+    if (!(m->xml = read_file(path, &size)) || !(root = strstr(m->xml, "<fmiModelDescription")) ||
+        !tag_attr(root, "guid", m->guid, sizeof m->guid)) {
         fprintf(stderr, "cannot read the GUID from %s\n", path);
         return 0;
     }
