@@ -169,8 +169,15 @@ fn parse_lib(arg: &str) -> Result<(&'static str, PathBuf), String> {
     Ok((platform, path.into()))
 }
 
+/// Writes a new file and renames it over `path`: a process that has the old library mapped (a
+/// test still running while `make fmus` runs again) keeps its pages, instead of reading the
+/// truncated, half-written file through them.
 fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    std::fs::write(path, bytes).map_err(|e| format!("writing {}: {e}", path.display()))
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".new");
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| format!("writing {}: {e}", path.display()))
 }
 
 /// A zip archive (PKWARE APPNOTE 6.3, no ZIP64) of the given files, method 0 ("stored"), dated
