@@ -1,6 +1,9 @@
 # Top-level build entry points. Fragments in mk/*.mk (e.g. the Python side) are included at the
-# end and may use the targets defined here.
+# end and may use the targets defined here. `make` alone prints mk/help.txt: every target, one
+# line each, with measured times.
 #
+#   make help               the same
+#   make clean              remove what the build made: target/, out/, .venv/, __pycache__/
 #   make fmus               build the cdylib (release) and package every registered model into
 #                           target/fmu/<id>/ and target/fmu/<id>.fmu
 #   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror) and run it against
@@ -9,11 +12,13 @@
 #   make test-c-native      build tests/c/native_driver.c as C99 and as C++17 (-Wall -Wextra
 #                           -Werror -pedantic) against include/ekf_allocator.h, link both to the
 #                           release cdylib and run them (the eka_* API without FMI)
-#   make validate           fmpy's validate_fmu on every packaged FMU (needs python3 with fmpy)
+#   make validate           fmpy's validate_fmu on every packaged FMU (in the venv of mk/python.mk)
 #   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
 #   make model-description  regenerate the top-level modelDescription.xml
 #   make check              fmt, clippy, cargo test (which checks header and modelDescription drift)
 #   make test               check + test-c + test-c-native (+ the fragments' test targets)
+
+.DEFAULT_GOAL := help
 
 CARGO    ?= cargo
 ifeq ($(origin CC),default)
@@ -31,7 +36,14 @@ NATIVE_CXX := target/c/native_driver_cxx
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
-.PHONY: fmus lib test-c memcheck-c test-c-native validate header model-description check test
+.PHONY: help clean fmus lib test-c memcheck-c test-c-native validate header model-description check test
+
+help:
+	@cat mk/help.txt
+
+clean:
+	rm -rf target out .venv
+	find tests packaging scripts -name __pycache__ -type d -prune -exec rm -rf {} +
 
 lib:
 	$(CARGO) build --release --lib
@@ -75,7 +87,7 @@ memcheck-c: fmus $(DRIVER)
 	    $(DRIVER) $(FMU_DIR)/$$m $$m; done
 
 validate: fmus
-	python3 -c 'import sys, fmpy.validation as v; \
+	$(VENV_PY) -c 'import sys, fmpy.validation as v; \
 	bad = {f: v.validate_fmu(f) for f in sys.argv[1:]}; \
 	[print(f, "problem:", p) for f, ps in bad.items() for p in ps]; \
 	print(len(bad), "FMUs validated,", sum(map(len, bad.values())), "problems"); \
