@@ -1,12 +1,9 @@
-//! The paper's closed loop (§IV-B), native: `cargo run --release --example paper_loop`.
-//! Prints, per method: the end-effector error at 31 s and 62 s, the largest |y₂| (the v_r
-//! excursion), the largest commanded (|Δq_i|/Ts) and measured (|q̇_i|) joint rates (rad/s), the
-//! wall time and the real-time factor.
-//!
-//! Options: `--method NAME` (ekf2, ekf1, pinv, transpose, dls, dls-adaptive, nullspace-gradient,
-//! or `all`), `--csv PATH` (every sample: t, q, q̇, τ, y, target, Δq), and EKF tuning overrides
-//! `--null-space literal|project-j|zero`, `--r-sat X`, `--r-model X`, `--r-square X`, `--q X`,
-//! `--p0 X`.
+//! The paper's closed loop (§IV-B), native: `cargo run --release --example paper_loop`
+//! (`-- --help` for the options). Prints one row per method, with the columns of the fmpy demo's
+//! `out/summary.txt`: err@31s and err@62s (|y − target| at the end of each movement, m),
+//! max|y2| (the largest v_r excursion, m), max|qd| (the largest measured joint rate, rad/s),
+//! max|dq|/Ts (the largest commanded one), wall_s and rtf (the loop's wall time and real-time
+//! factor).
 
 use ekf_allocator::alloc::{Method, NullSpaceMode, WSaturation};
 use ekf_allocator::scenario::{self, Plant, Scenario};
@@ -19,6 +16,29 @@ fn main() {
         std::process::exit(2);
     }
 }
+
+const HELP: &str = "\
+The paper's closed loop (Evain et al., ACC 2016, §IV-B), native: folded start q = (0, π, π),
+target (−1.2, 0) m until 31 s, then (0, 0) until 62 s, Ts = 1 ms, the arm's dynamics.
+
+usage: cargo run --release --example paper_loop -- [OPTIONS]
+
+  --method NAME        the allocator: ekf2 (the paper's, default), ekf1, pinv, transpose, dls,
+                       dls-adaptive, nullspace-gradient, or all (every one, one row each)
+  --csv PATH           every 1 ms sample into PATH: method,t,q1..q3,qd1..qd3,tau1..tau3,y1,y2,
+                       yref1,yref2,dq1..dq3 (the columns of out/results.csv), all methods in one
+  --kinematic          the arm follows q̇ = Δq/Ts exactly (no dynamics)
+  --w-sat-norm         saturate w by its norm instead of per component
+EKF tuning (see docs/paper-notes.md):
+  --null-space MODE    k of eq. (22): literal (null space of M), project-j (default), zero
+  --r-sat X, --r-model X, --r-square X, --p0 X
+  --q X                process noise of every block; --q1 X, --q2 X, --q3 X one block each
+  -h, --help           this text
+
+Columns: err@31s, err@62s: |y − target| at the end of each movement (m); max|y2|: the largest
+v_r excursion (m); max|qd|: the largest measured joint rate (rad/s); max|dq|/Ts: the largest
+commanded one (never above q̇sat = 10 rad/s); wall_s, rtf: wall time and real-time factor.
+";
 
 fn real_main() -> Result<(), String> {
     let mut args = std::env::args().skip(1);
@@ -38,7 +58,10 @@ fn real_main() -> Result<(), String> {
                 methods = if v == "all" {
                     Method::ALL.to_vec()
                 } else {
-                    vec![Method::from_name(&v).ok_or(format!("unknown method {v}"))?]
+                    vec![Method::from_name(&v).ok_or_else(|| {
+                        let names: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
+                        format!("unknown method {v:?}; one of {}, or all", names.join(", "))
+                    })?]
                 };
             }
             "--csv" => csv = Some(args.next().ok_or("--csv needs a path")?),
@@ -47,7 +70,11 @@ fn real_main() -> Result<(), String> {
                     Some("literal") => NullSpaceMode::LiteralM,
                     Some("project-j") => NullSpaceMode::ProjectJ,
                     Some("zero") => NullSpaceMode::Zero,
-                    other => return Err(format!("unknown null-space mode {other:?}")),
+                    other => {
+                        return Err(format!(
+                            "unknown null-space mode {other:?}; one of literal, project-j, zero"
+                        ));
+                    }
                 }
             }
             "--kinematic" => scen.plant = Plant::Kinematic,
@@ -61,50 +88,35 @@ fn real_main() -> Result<(), String> {
             "--q3" => t.q[2] = num(args.next(), &a)?,
             "--p0" => t.p0 = num(args.next(), &a)?,
             "--help" | "-h" => {
-                println!("see the header of examples/paper_loop.rs");
+                print!("{HELP}");
                 return Ok(());
             }
-            other => return Err(format!("unknown argument {other}")),
+            other => return Err(format!("unknown argument {other}; see --help")),
         }
     }
     println!(
-        "{:<20} {:>12} {:>12} {:>12} {:>12} {:>12} {:>10} {:>8}",
-        "method",
-        "err@31s (m)",
-        "err@62s (m)",
-        "max|vr| (m)",
-        "cmd rate",
-        "joint rate",
-        "wall (s)",
-        "RTF"
+        "{:<20} {:>10} {:>10} {:>10} {:>10} {:>11} {:>7} {:>5}",
+        "method", "err@31s", "err@62s", "max|y2|", "max|qd|", "max|dq|/Ts", "wall_s", "rtf"
     );
-    let several = methods.len() > 1;
-    for m in methods {
-        scen.controller.method = m;
-        let mut out = match &csv {
-            Some(p) => {
-                // With several methods, one file each: PATH becomes PATH-<method>.csv.
-                let path = if several {
-                    format!("{}-{}.csv", p.trim_end_matches(".csv"), m.name())
-                } else {
-                    p.clone()
-                };
-                let f = std::fs::File::create(&path).map_err(|e| format!("{path}: {e}"))?;
-                Some(std::io::BufWriter::new(f))
-            }
-            None => None,
-        };
-        if let Some(w) = out.as_mut() {
+    let mut out = match &csv {
+        Some(path) => {
+            let f = std::fs::File::create(path).map_err(|e| format!("{path}: {e}"))?;
+            let mut w = std::io::BufWriter::new(f);
             writeln!(
                 w,
-                "t,q1,q2,q3,qd1,qd2,qd3,tau1,tau2,tau3,y1,y2,yref1,yref2,dq1,dq2,dq3"
+                "method,t,q1,q2,q3,qd1,qd2,qd3,tau1,tau2,tau3,y1,y2,yref1,yref2,dq1,dq2,dq3"
             )
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| format!("{path}: {e}"))?;
+            Some(w)
         }
+        None => None,
+    };
+    for m in methods {
+        scen.controller.method = m;
         let start = Instant::now();
         let s = scenario::run(&scen, |x| {
             if let Some(w) = out.as_mut() {
-                let mut line = format!("{:.17e}", x.t);
+                let mut line = format!("{},{:.17e}", m.name(), x.t);
                 for v in x.q.iter().chain(x.qd).chain(x.tau) {
                     line += &format!(",{v:.17e}");
                 }
@@ -121,16 +133,19 @@ fn real_main() -> Result<(), String> {
         let wall = start.elapsed().as_secs_f64();
         let sim = s.steps as f64 * scen.controller.alloc.ts;
         println!(
-            "{:<20} {:>12.3e} {:>12.3e} {:>12.3e} {:>12.3} {:>12.3} {:>10.3} {:>8.0}",
+            "{:<20} {:>10.3e} {:>10.3e} {:>10.3e} {:>10.3} {:>11.3} {:>7.3} {:>5.0}",
             m.name(),
             s.final_errors.first().copied().unwrap_or(f64::NAN),
             s.final_errors.get(1).copied().unwrap_or(f64::NAN),
             s.max_vr,
-            s.max_commanded_rate,
             s.max_rate,
+            s.max_commanded_rate,
             wall,
             sim / wall
         );
+    }
+    if let (Some(mut w), Some(path)) = (out, &csv) {
+        w.flush().map_err(|e| format!("{path}: {e}"))?;
     }
     Ok(())
 }
