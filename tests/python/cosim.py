@@ -11,9 +11,9 @@ interface contract of the FMI issue (`q[1]`, `tau[3]`, …). The hot loop uses t
 entry points with value-reference arrays and numpy-backed buffers prepared once, so a step
 costs seven FMI calls and one row copy into a preallocated result array.
 
-Usable as a module (`run(...)`) and as a CLI::
+Usable as a module (`run(...)`) and as a CLI, with the project's venv (`make venv`)::
 
-    python tests/python/cosim.py --method 0 --csv out/results.csv
+    .venv/bin/python tests/python/cosim.py --method 0 --csv out/ekf2.csv
 """
 
 from __future__ import annotations
@@ -67,9 +67,10 @@ COLUMNS = (
     + [f"dq{i}" for i in range(1, 4)]
 )
 COL = {name: i for i, name in enumerate(COLUMNS)}
-# CSV column order: the brief's (time, q, q̇, τ, y, target, Δq), the same as the native paper_loop.
+# CSV column order: the method, then the brief's (time, q, q̇, τ, y, target, Δq), the same as the
+# native paper_loop's --csv.
 CSV_COLUMNS = (
-    ["t"] + [f"q{i}" for i in range(1, 4)] + [f"qd{i}" for i in range(1, 4)]
+    ["method", "t"] + [f"q{i}" for i in range(1, 4)] + [f"qd{i}" for i in range(1, 4)]
     + [f"tau{i}" for i in range(1, 4)] + ["y1", "y2", "yref1", "yref2"]
     + [f"dq{i}" for i in range(1, 4)]
 )
@@ -268,12 +269,29 @@ class Result:
         out["rtf"] = self.stop_time / self.wall_time if self.wall_time > 0 else float("inf")
         return out
 
-    def write_csv(self, path: Path | str):
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        cols = [COL[c] for c in CSV_COLUMNS]
-        np.savetxt(path, self.data[:, cols], delimiter=",", header=",".join(CSV_COLUMNS),
-                   comments="", fmt="%.17g")
+    def write_csv(self, path: Path | str, interval: float | None = None):
+        write_csv(path, [self], interval)
+
+
+# 12 significant digits: errors down to 1e-12 m on the arm's 1.2 m scale, and a target the user
+# typed as -1.2 reads -1.2 (the run's -(0.4 + 0.4 + 0.4) is -1.2000000000000002).
+CSV_FORMAT = "%.12g"
+
+
+def write_csv(path: Path | str, results: list[Result], interval: float | None = None):
+    """One CSV of several runs (CSV_COLUMNS, `method` being each run's label), a row every
+    `interval` seconds of each (default: every sample), the last sample always included."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = [COL[c] for c in CSV_COLUMNS[1:]]
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(",".join(CSV_COLUMNS) + "\n")
+        for res in results:
+            every = 1 if interval is None else max(1, int(round(interval / res.h)))
+            rows = np.unique(np.r_[np.arange(0, len(res.data), every), len(res.data) - 1])
+            label = res.method_label.replace(",", ";")
+            for row in res.data[rows][:, cols]:
+                f.write(label + "," + ",".join(CSV_FORMAT % v for v in row) + "\n")
 
 
 def allocator_methods(alloc: Unit) -> list[tuple[int, str]]:
@@ -432,6 +450,8 @@ def main(argv=None):
     p.add_argument("--list-methods", action="store_true", help="list the allocator variants and exit")
     p.add_argument("--stop-time", type=float, default=STOP_TIME)
     p.add_argument("--csv", default=None, help="write the per-step results here")
+    p.add_argument("--csv-interval", type=float, default=None,
+                   help="one CSV row every this many seconds (default: every step)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     a = p.parse_args(argv)
     if a.list_methods:
@@ -440,7 +460,7 @@ def main(argv=None):
         return 0
     res = run(a.fmu_dir, method=a.method, stop_time=a.stop_time, progress=not a.quiet)
     if a.csv:
-        res.write_csv(a.csv)
+        res.write_csv(a.csv, a.csv_interval)
     print(format_table([res.summary()]))
     return 0
 

@@ -1,9 +1,10 @@
 """The paper's experiment through fmpy: results CSV, Figs. 4–6, a baseline comparison, a summary.
 
-    python tests/python/figures.py --out out
+    .venv/bin/python tests/python/figures.py --out out     (the venv: `make venv`)
 
 writes into out/:
-  results.csv            one row per 1 ms step of the paper's run (see cosim.CSV_COLUMNS)
+  results.csv            every method's run, a row every --csv-interval s (default 0.05 s; the
+                         runs step at 1 ms), columns cosim.CSV_COLUMNS, the method column first
   fig4_first_move.png    arm snapshots 0–31 s (initial solid green, final solid black,
                          intermediate dashed; red/blue/green for links 1/2/3)
   fig5_second_move.png   the same for 31–62 s
@@ -135,6 +136,8 @@ def main(argv=None):
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="parallel runs for the method comparison")
     p.add_argument("--no-compare", action="store_true", help="skip the method comparison")
+    p.add_argument("--csv-interval", type=float, default=0.05,
+                   help="seconds between the rows of results.csv (0.001: every step)")
     a = p.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -159,7 +162,7 @@ def main(argv=None):
     main_run = results[0]
     results_sorted = sorted(results, key=lambda r: (r.method is None, r.method if r.method is not None else 0))
 
-    main_run.write_csv(out / "results.csv")
+    cosim.write_csv(out / "results.csv", results_sorted, a.csv_interval)
     first_end = cosim.SEGMENT_ENDS[0]
     snapshots(main_run, 0.0, first_end, lengths, out / "fig4_first_move.png",
               f"Fig. 4: first movement (0–{first_end:g} s), {main_run.method_label}")
