@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="EkfAllocator" guid="{6df23964-488b-7463-775a-fd9ac6a4b929}" description="Control allocator of Evain et al. (ACC 2016): an EKF inverting the second-order kinematics of a planar 3-joint arm" generationTool="ekf_allocator FMI layer" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="EkfAllocator" guid="{9fad66ff-a669-6c23-4510-0e29f56b80f2}" description="Control allocator of Evain et al. (ACC 2016): an EKF inverting the second-order kinematics of a planar 3-joint arm" generationTool="ekf_allocator FMI layer" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="EkfAllocator" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -37,8 +37,8 @@
   <DefaultExperiment startTime="0.0" stopTime="62.0" stepSize="0.001"/>
   <ModelVariables>
     <!-- index 1 -->
-    <ScalarVariable name="Ts" valueReference="0" description="Sampling period of the allocator" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.001" unit="s" min="0.0"/>
+    <ScalarVariable name="Ts" valueReference="0" description="Sampling period of the allocator (&gt; 0)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.001" unit="s" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 2 -->
     <ScalarVariable name="Kw" valueReference="1" description="Velocity-loop gain of u = Kw (dq/Ts - qd), every joint" causality="parameter" variability="fixed" initial="exact">

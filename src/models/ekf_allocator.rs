@@ -103,7 +103,16 @@ fn defaults() -> ControllerConfig {
 }
 
 pub static VARIABLES: [Variable; 42] = [
-    fixed("Ts", VR_TS, "Sampling period of the allocator", 1.0e-3, "s"),
+    // Ts > 0: FMI 2.0's min is inclusive, so the bound is the smallest positive normal double
+    // and fmi2SetReal refuses Ts = 0 at once instead of exitInitializationMode.
+    fixed(
+        "Ts",
+        VR_TS,
+        "Sampling period of the allocator (> 0)",
+        1.0e-3,
+        "s",
+    )
+    .with_real_range(Some(f64::MIN_POSITIVE), None),
     fixed(
         "Kw",
         VR_KW,
