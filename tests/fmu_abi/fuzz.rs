@@ -18,6 +18,7 @@
 use super::ffi::*;
 use super::host::record_total;
 use std::ffi::{CString, c_char};
+use std::io::Write;
 
 struct Rng(u64);
 
@@ -1007,8 +1008,29 @@ pub fn run() {
     println!("fuzz: {n} sequences, FUZZ_SEED={seed}");
     let t0 = std::time::Instant::now();
     let mut totals = (0usize, [0usize; 5], 0usize);
+    // A progress line a second, in bench-quality's form, straight to stderr: libtest captures
+    // eprintln! but not the stream itself, so it shows while `make test-robust` runs.
+    let mut shown = t0;
     for seq in 0..n {
         sequence(seed, seq, &mut totals);
+        if shown.elapsed().as_secs_f64() >= 1.0 {
+            shown = std::time::Instant::now();
+            let el = t0.elapsed().as_secs_f64();
+            let left = el * (n - seq - 1) as f64 / (seq + 1) as f64;
+            let _ = write!(
+                std::io::stderr(),
+                "\rfuzz: {}/{n} sequences, {el:.0} s elapsed, ~{left:.0} s left   ",
+                seq + 1
+            );
+        }
+    }
+    if shown != t0 {
+        let _ = writeln!(
+            std::io::stderr(),
+            "\rfuzz: {n} sequences in {:.1} s{:30}",
+            t0.elapsed().as_secs_f64(),
+            ""
+        );
     }
     let (calls, st, bad_guid) = totals;
     println!(
