@@ -25,8 +25,9 @@ usage: cargo run --release --example paper_loop -- [OPTIONS]
 
   --method NAME        the allocator: ekf2 (the paper's, default), ekf1, pinv, transpose, dls,
                        dls-adaptive, nullspace-gradient, or all (every one, one row each)
-  --csv PATH           every 1 ms sample into PATH: method,t,q1..q3,qd1..qd3,tau1..tau3,y1,y2,
-                       yref1,yref2,dq1..dq3 (the columns of out/results.csv), all methods in one
+  --csv PATH           every 1 ms sample into PATH: t,q1..q3,qd1..qd3,tau1..tau3,y1,y2,yref1,
+                       yref2,dq1..dq3 (out/results.csv's columns after `method`); with several
+                       methods one file each, PATH-<method>.csv
   --kinematic          the arm follows q̇ = Δq/Ts exactly (no dynamics)
   --w-sat-norm         saturate w by its norm instead of per component
 EKF tuning (see docs/paper-notes.md):
@@ -98,25 +99,32 @@ fn real_main() -> Result<(), String> {
         "{:<20} {:>10} {:>10} {:>10} {:>10} {:>11} {:>7} {:>5}",
         "method", "err@31s", "err@62s", "max|y2|", "max|qd|", "max|dq|/Ts", "wall_s", "rtf"
     );
-    let mut out = match &csv {
-        Some(path) => {
-            let f = std::fs::File::create(path).map_err(|e| format!("{path}: {e}"))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(
-                w,
-                "method,t,q1,q2,q3,qd1,qd2,qd3,tau1,tau2,tau3,y1,y2,yref1,yref2,dq1,dq2,dq3"
-            )
-            .map_err(|e| format!("{path}: {e}"))?;
-            Some(w)
-        }
-        None => None,
-    };
+    let several = methods.len() > 1;
     for m in methods {
         scen.controller.method = m;
+        let mut out = match &csv {
+            Some(p) => {
+                // With several methods, one file each: PATH becomes PATH-<method>.csv.
+                let path = if several {
+                    format!("{}-{}.csv", p.trim_end_matches(".csv"), m.name())
+                } else {
+                    p.clone()
+                };
+                let f = std::fs::File::create(&path).map_err(|e| format!("{path}: {e}"))?;
+                let mut w = std::io::BufWriter::new(f);
+                writeln!(
+                    w,
+                    "t,q1,q2,q3,qd1,qd2,qd3,tau1,tau2,tau3,y1,y2,yref1,yref2,dq1,dq2,dq3"
+                )
+                .map_err(|e| format!("{path}: {e}"))?;
+                Some((w, path))
+            }
+            None => None,
+        };
         let start = Instant::now();
         let s = scenario::run(&scen, |x| {
-            if let Some(w) = out.as_mut() {
-                let mut line = format!("{},{:.17e}", m.name(), x.t);
+            if let Some((w, _)) = out.as_mut() {
+                let mut line = format!("{:.17e}", x.t);
                 for v in x.q.iter().chain(x.qd).chain(x.tau) {
                     line += &format!(",{v:.17e}");
                 }
@@ -143,9 +151,9 @@ fn real_main() -> Result<(), String> {
             wall,
             sim / wall
         );
-    }
-    if let (Some(mut w), Some(path)) = (out, &csv) {
-        w.flush().map_err(|e| format!("{path}: {e}"))?;
+        if let Some((mut w, path)) = out {
+            w.flush().map_err(|e| format!("{path}: {e}"))?;
+        }
     }
     Ok(())
 }
