@@ -1,6 +1,9 @@
 # Top-level build entry points. Fragments in mk/*.mk (e.g. the Python side) are included at the
-# end and may use the targets defined here.
+# end and may use the targets defined here. `make` alone prints mk/help.txt: every target, one
+# line each, with measured times.
 #
+#   make help               the same
+#   make clean              remove what the build made: target/, out/, .venv/, __pycache__/
 #   make fmus               build the cdylib (release) for every platform of PLATFORMS (linux64
 #                           for glibc 2.17, win64; mk/platforms.mk) and package every registered
 #                           model into target/fmu/<id>/ and target/fmu/<id>.fmu
@@ -12,11 +15,13 @@
 #                           release cdylib and run them (the eka_* API without FMI); then a
 #                           driver built against an older header (a smaller EkaConfig), under
 #                           valgrind: refused, nothing written or read past the caller's struct
-#   make validate           fmpy's validate_fmu on every packaged FMU (needs python3 with fmpy)
+#   make validate           fmpy's validate_fmu on every packaged FMU (in the venv of mk/python.mk)
 #   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
 #   make model-description  regenerate the top-level modelDescription.xml
 #   make check              fmt, clippy, cargo test (which checks header and modelDescription drift)
 #   make test               check + test-c + test-c-native (+ the fragments' test targets)
+
+.DEFAULT_GOAL := help
 
 CARGO    ?= cargo
 ifeq ($(origin CC),default)
@@ -34,7 +39,14 @@ NATIVE_CXX := target/c/native_driver_cxx
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
-.PHONY: fmus lib test-c memcheck-c test-c-native valgrind-installed validate header model-description check test
+.PHONY: help clean fmus lib test-c memcheck-c test-c-native valgrind-installed validate header model-description check test
+
+help:
+	@cat mk/help.txt
+
+clean:
+	rm -rf target out .venv
+	find tests packaging scripts -name __pycache__ -type d -prune -exec rm -rf {} +
 
 lib:
 	$(CARGO) build --release --lib
@@ -97,7 +109,7 @@ memcheck-c: fmus $(DRIVER) valgrind-installed
 	@set -e; for m in $(C_MODELS); do $(VALGRIND) $(DRIVER) $(FMU_DIR)/$$m $$m; done
 
 validate: fmus
-	python3 -c 'import sys, fmpy, fmpy.validation as v; \
+	$(VENV_PY) -c 'import sys, fmpy, fmpy.validation as v; \
 	bad = {f: v.validate_fmu(f) for f in sys.argv[1:]}; \
 	[print(f, "platforms:", ", ".join(fmpy.supported_platforms(f))) for f in bad]; \
 	[print(f, "problem:", p) for f, ps in bad.items() for p in ps]; \

@@ -24,7 +24,7 @@ FMUSIM_LOOP     := $(IMPORTERS_DIR)/fmusim_loop
 OMS_BUILD       := $(IMPORTERS_DIR)/omsimulator-build
 OMS_LIB         := $(OMS_BUILD)/src/OMSimulatorLib/libOMSimulator.so
 OMS_LOOP        := $(IMPORTERS_DIR)/oms_loop
-IMPORTERS_CHECK  = $(PYTHON) tests/importers/check_importers.py --fmu-dir $(FMU_DIR) \
+IMPORTERS_CHECK  = $(VENV_PY) tests/importers/check_importers.py --fmu-dir $(FMU_DIR) \
                    --work $(IMPORTERS_DIR)/run
 
 .PHONY: test-importers importers-apt importers-src fmusim omsimulator

@@ -52,7 +52,7 @@ need-apt = command -v $(1) >/dev/null 2>&1 || { echo "$(1) is missing: installin
 fmus: $(addprefix lib-,$(PLATFORMS))
 
 $(BUILD_STAMP): requirements-build.txt
-	python3 -m venv $(BUILD_VENV)
+	$(PYTHON) -m venv $(BUILD_VENV)
 	$(BUILD_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements-build.txt
 	touch $@
 

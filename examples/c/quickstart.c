@@ -1,7 +1,7 @@
 /* The allocator from C without FMI: build it with the paper's defaults, then allocate one
  * sample of the paper's folded start. Build (after `cargo build --release`):
  *   gcc -std=c99 -Iinclude examples/c/quickstart.c -Ltarget/release -lekf_allocator \
- *       -Wl,-rpath,$PWD/target/release -o quickstart */
+ *       -Wl,-rpath,$PWD/target/release -o target/quickstart */
 #include <stdio.h>
 
 #include "ekf_allocator.h"
