@@ -1,6 +1,6 @@
 """Build target/fmu/PaperSystem.ssp: the paper's closed loop as an SSP 1.0 system.
 
-    python packaging/make_ssp.py [--fmu-dir target/fmu] [--out target/fmu/PaperSystem.ssp]
+    .venv/bin/python packaging/make_ssp.py [--fmu-dir target/fmu] [--out target/fmu/PaperSystem.ssp]
 
 The archive holds `SystemStructure.ssd` and `resources/{EkfAllocator,PlanarArm}.fmu`. Everything
 named in the SSD is read from the FMUs' own modelDescription.xml:

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Cost of one allocate step against n, from `cargo bench --bench allocate` output (divan's table).
 
-    python3 scripts/bench_plot.py out/bench-allocate.txt --out out
+    .venv/bin/python scripts/bench_plot.py out/bench-allocate.txt --out out
 
 Writes out/bench-allocate.csv (method, configuration, n, median ns) and, when matplotlib is
 importable, out/bench-allocate.png (log-log, generic configuration). Prints the fitted exponent

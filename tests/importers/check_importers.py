@@ -1,7 +1,7 @@
 """The paper's scenario (both targets, 62 s, 1 ms) through importers built from source, checked
 against fmpy: `make test-importers` (mk/importers.mk) runs it.
 
-    python tests/importers/check_importers.py --fmu-dir target/fmu --work target/importers/run \
+    .venv/bin/python tests/importers/check_importers.py --fmu-dir target/fmu --work target/importers/run \
         [--fmusim-loop BIN --fmusim BIN] [--oms-loop BIN --ssp PaperSystem.ssp]
 
 Runs, each compared with an fmpy run of the same master:
