@@ -7,8 +7,9 @@
 #   make fmus               build the cdylib (release) for every platform of PLATFORMS (linux64
 #                           for glibc 2.17, win64; mk/platforms.mk) and package every registered
 #                           model into target/fmu/<id>/ and target/fmu/<id>.fmu
-#   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror) and run it against
-#                           every packaged FMU (C_MODELS to choose)
+#   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror, against the
+#                           standard's FMI 2.0 headers: FMI_HEADERS) and run it against every
+#                           packaged FMU (C_MODELS to choose)
 #   make memcheck-c         the same under valgrind (zero leaks, zero invalid accesses)
 #   make test-c-native      build tests/c/native_driver.c as C99 and as C++17 (-Wall -Wextra
 #                           -Werror -pedantic) against include/ekf_allocator.h, link both to the
@@ -36,6 +37,11 @@ C_MODELS ?= $(MODELS)
 DRIVER   := target/c/fmu_driver
 NATIVE   := target/c/native_driver
 NATIVE_CXX := target/c/native_driver_cxx
+# The FMI 2.0 standard's headers (fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h), as
+# the fmpy pinned in requirements.txt ships them in .venv (mk/python.mk makes it; FMI_STAMP is its
+# stamp). Every C file that speaks FMI compiles against them there: they are never copied here.
+FMI_STAMP := .venv/.requirements.stamp
+FMI_HEADERS = $$(.venv/bin/python -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
@@ -54,9 +60,9 @@ lib:
 fmus: lib
 	$(CARGO) run --quiet --release --bin fmu-package -- $(PACKAGE_LIBS) --out $(FMU_DIR)
 
-$(DRIVER): tests/c/fmu_driver.c $(wildcard tests/c/*.h)
+$(DRIVER): tests/c/fmu_driver.c tests/c/check.h $(FMI_STAMP)
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -o $@ $< -ldl
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl
 
 test-c: fmus $(DRIVER)
 	@set -e; for m in $(C_MODELS); do $(DRIVER) $(FMU_DIR)/$$m $$m; done

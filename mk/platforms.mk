@@ -34,8 +34,6 @@ MINGW_CC     := x86_64-w64-mingw32-gcc
 MINGW_CFLAGS := -std=c99 -O1 -Wall -Wextra -Werror -pedantic
 WINE         := /usr/lib/wine/wine64
 WINE_ENV      = WINEPREFIX=$(CURDIR)/target/wine WINEDEBUG=-all WINEDLLOVERRIDES='mscoree,mshtml='
-# The standard's FMI 2.0 headers, as fmpy ships them (not committed).
-FMI_HEADERS   = $$($(BUILD_VENV)/bin/python -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code
 SCENARIO     := target/c/scenario
 WIN64_DIR    := target/win64
 SCENARIO_EXE := $(WIN64_DIR)/scenario.exe

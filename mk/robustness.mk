@@ -16,9 +16,9 @@ ROBUST_ENV      = FMU_DIR=$(FMU_DIR) ABI_LOGGER=$(ABI_LOGGER)
 
 .PHONY: abi-logger test-robust memcheck-robust robustness-totals
 
-$(ABI_LOGGER): tests/c/abi_logger.c
+$(ABI_LOGGER): tests/c/abi_logger.c $(FMI_STAMP)
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -shared -fPIC -o $@ $<
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
 
 abi-logger: $(ABI_LOGGER)
 

@@ -2,11 +2,13 @@
  *
  * It formats the message with vsnprintf, as a C host does, and hands the text to a sink written
  * in Rust. componentEnvironment must point to an abi_log_env; a NULL environment or sink drops
- * the message. Built by `make abi-logger` into target/c/libabi_logger.so and dlopened by the
- * test. */
+ * the message. Built by `make abi-logger` into target/c/libabi_logger.so, against the standard's
+ * fmi2FunctionTypes.h (fmpy's), and dlopened by the test. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+
+#include "fmi2FunctionTypes.h"
 
 typedef void (*abi_log_sink)(void *user, const char *instance, int status, const char *category,
                              const char *message);
@@ -16,8 +18,8 @@ typedef struct {
     void *user;
 } abi_log_env;
 
-void abi_logger(void *env, const char *instance, int status, const char *category,
-                const char *format, ...) {
+void abi_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                fmi2String category, fmi2String format, ...) {
     abi_log_env *e = (abi_log_env *)env;
     char small[1024];
     char *buf = small;
@@ -45,3 +47,6 @@ void abi_logger(void *env, const char *instance, int status, const char *categor
     e->sink(e->user, instance, status, category, buf);
     if (buf != small) free(buf);
 }
+
+/* A logger of the standard's type, or this does not compile. */
+const fmi2CallbackLogger abi_logger_is_a_logger = abi_logger;

@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2.h"
+#include "fmi2FunctionTypes.h" /* the standard's, from fmpy: see the Makefile */
 
 /* ---------------------------------------------------------------------------------------------
  * Loading. */

@@ -14,7 +14,8 @@
  *   scenario compare <a> <b> <tol>           the largest |y_a - y_b| (m) over every sample, and of
  *                                            q and tau; exit 1 if the y difference exceeds tol
  *
- * The FMI types come from the standard's own headers (fmpy ships them; see mk/platforms.mk). */
+ * The FMI types come from the standard's own headers (fmpy ships them; see FMI_HEADERS in the
+ * Makefile). */
 #if !defined(_WIN32)
 #define _POSIX_C_SOURCE 200809L
 #endif
