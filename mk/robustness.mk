@@ -1,6 +1,7 @@
 # Robustness: the packaged FMUs driven through their C ABI by tests/fmu_abi.rs (misuse in every
 # state, bad arguments, rollback, threads, a state-machine fuzzer, the allocator in closed loop
-# under stress), and the same binaries under valgrind. Included by the top-level Makefile.
+# under stress; the exports' and the test's own signatures and types against the standard's FMI
+# 2.0 headers), and the same binaries under valgrind. Included by the top-level Makefile.
 #
 #   make test-robust      the ABI suite, 1e5 fuzzed sequences (FUZZ_SEQUENCES, FUZZ_SEED to change)
 #   make memcheck-robust  LEAK_CYCLES (1e4) full cycles + 2000 fuzzed sequences under valgrind:
@@ -22,9 +23,12 @@ $(ABI_LOGGER): tests/c/abi_logger.c $(FMI_STAMP)
 
 abi-logger: $(ABI_LOGGER)
 
-# --release: the profile `make fmus` already built, so only the test itself is compiled.
-test-robust: fmus $(ABI_LOGGER)
+# --release: the profile `make fmus` already built, so only the test itself is compiled. Its
+# module headers compiles tests/c/fmi2_signatures.c and fmi2_layout.c with $(CC) against
+# FMI_HEADERS.
+test-robust: fmus $(ABI_LOGGER) $(FMI_STAMP)
 	$(ROBUST_ENV) FUZZ_SEQUENCES=$(FUZZ_SEQUENCES) FUZZ_SEED=$(FUZZ_SEED) \
+	  FMI_HEADERS="$(FMI_HEADERS)" CC="$(CC)" \
 	  $(CARGO) test --release --test fmu_abi -- --ignored --test-threads=2
 
 # One test binary under valgrind: the leak cycles, then a shorter fuzz run (every path of the

@@ -10,6 +10,8 @@
 mod ffi;
 #[path = "fmu_abi/fuzz.rs"]
 mod fuzz;
+#[path = "fmu_abi/headers.rs"]
+mod headers;
 #[path = "fmu_abi/host.rs"]
 mod host;
 #[path = "fmu_abi/stress.rs"]

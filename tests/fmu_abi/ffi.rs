@@ -31,13 +31,18 @@ pub fn status_name(s: Status) -> &'static str {
     .unwrap_or("(not an fmi2Status)")
 }
 
-pub const ME: c_int = 0;
-pub const CS: c_int = 1;
+/// `fmi2Type` and `fmi2StatusKind` are C enums; as plain integers the tests can pass values no
+/// enumerator has. tests/fmu_abi/headers.rs checks that they are the size of the C enums.
+pub type Type = c_int;
+pub type Kind = c_int;
 
-pub const DO_STEP_STATUS: c_int = 0;
-pub const PENDING_STATUS: c_int = 1;
-pub const LAST_SUCCESSFUL_TIME: c_int = 2;
-pub const TERMINATED: c_int = 3;
+pub const ME: Type = 0;
+pub const CS: Type = 1;
+
+pub const DO_STEP_STATUS: Kind = 0;
+pub const PENDING_STATUS: Kind = 1;
+pub const LAST_SUCCESSFUL_TIME: Kind = 2;
+pub const TERMINATED: Kind = 3;
 
 #[repr(C)]
 #[derive(Clone, Copy)]
@@ -56,6 +61,11 @@ macro_rules! fmi2_functions {
             pub path: PathBuf,
             $(pub $field: unsafe extern "C" fn($($arg),*) $(-> $ret)?,)*
         }
+
+        /// Each function's symbol, parameter types and result type as written in the table
+        /// (`stringify!`), for headers.rs to check against the standard's headers.
+        pub const SIGNATURES: &[(&str, &str, &str)] =
+            &[$(($sym, stringify!($($arg),*), stringify!($($ret)?)),)*];
 
         impl Lib {
             fn load(path: &Path) -> Lib {
@@ -83,7 +93,7 @@ fmi2_functions! {
     get_types_platform = "fmi2GetTypesPlatform": fn() -> *const c_char;
     get_version = "fmi2GetVersion": fn() -> *const c_char;
     set_debug_logging = "fmi2SetDebugLogging": fn(Comp, c_int, usize, *const *const c_char) -> Status;
-    instantiate = "fmi2Instantiate": fn(*const c_char, c_int, *const c_char, *const c_char, *const Callbacks, c_int, c_int) -> Comp;
+    instantiate = "fmi2Instantiate": fn(*const c_char, Type, *const c_char, *const c_char, *const Callbacks, c_int, c_int) -> Comp;
     free_instance = "fmi2FreeInstance": fn(Comp);
     setup_experiment = "fmi2SetupExperiment": fn(Comp, c_int, f64, f64, c_int, f64) -> Status;
     enter_initialization_mode = "fmi2EnterInitializationMode": fn(Comp) -> Status;
@@ -109,11 +119,11 @@ fmi2_functions! {
     get_real_output_derivatives = "fmi2GetRealOutputDerivatives": fn(Comp, *const u32, usize, *const c_int, *mut f64) -> Status;
     do_step = "fmi2DoStep": fn(Comp, f64, f64, c_int) -> Status;
     cancel_step = "fmi2CancelStep": fn(Comp) -> Status;
-    get_status = "fmi2GetStatus": fn(Comp, c_int, *mut Status) -> Status;
-    get_real_status = "fmi2GetRealStatus": fn(Comp, c_int, *mut f64) -> Status;
-    get_integer_status = "fmi2GetIntegerStatus": fn(Comp, c_int, *mut c_int) -> Status;
-    get_boolean_status = "fmi2GetBooleanStatus": fn(Comp, c_int, *mut c_int) -> Status;
-    get_string_status = "fmi2GetStringStatus": fn(Comp, c_int, *mut *const c_char) -> Status;
+    get_status = "fmi2GetStatus": fn(Comp, Kind, *mut Status) -> Status;
+    get_real_status = "fmi2GetRealStatus": fn(Comp, Kind, *mut f64) -> Status;
+    get_integer_status = "fmi2GetIntegerStatus": fn(Comp, Kind, *mut c_int) -> Status;
+    get_boolean_status = "fmi2GetBooleanStatus": fn(Comp, Kind, *mut c_int) -> Status;
+    get_string_status = "fmi2GetStringStatus": fn(Comp, Kind, *mut *const c_char) -> Status;
 }
 
 fn dl_error() -> String {
