@@ -40,8 +40,8 @@ def read_native_csv(path):
 def native_dir(tmp_path_factory):
     """Runs every native method once: `--method all --csv DIR/run.csv` gives DIR/run-<name>.csv."""
     if not EXAMPLE.is_file():
-        pytest.skip(f"native closed loop not available yet: {EXAMPLE.relative_to(cosim.REPO_ROOT)} "
-                    "does not exist (the core's `paper_loop` example)")
+        pytest.fail(f"{EXAMPLE.relative_to(cosim.REPO_ROOT)} does not exist: the native closed "
+                    "loop (the core's `paper_loop` example) must ship", pytrace=False)
     d = tmp_path_factory.mktemp("native")
     proc = subprocess.run(
         ["cargo", "run", "--release", "--quiet", "--example", "paper_loop", "--",
