@@ -45,7 +45,7 @@ FMI_HEADERS = $$(.venv/bin/python -c 'import fmpy, os; print(os.path.dirname(fmp
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
-.PHONY: help clean fmus lib test-c memcheck-c test-c-native valgrind-installed validate header model-description check test
+.PHONY: help clean mutation-check fmus lib test-c memcheck-c test-c-native valgrind-installed validate header model-description check test
 
 help:
 	@cat mk/help.txt
@@ -129,11 +129,15 @@ header:
 model-description:
 	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
 
+# One FMI mask at a time changed in a copy of the crate: the state-machine tests must fail.
+mutation-check:
+	CARGO=$(CARGO) scripts/mutation-check.sh
+
 check:
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
 
-test: check test-c memcheck-c test-c-native
+test: check mutation-check test-c memcheck-c test-c-native
 
 -include $(wildcard mk/*.mk)

@@ -518,6 +518,104 @@ fn null_handles_are_harmless() {
 
 type Call = fn(&Fmu) -> fmi2Status;
 
+/// Every state of the layer, fatal last.
+const EVERY_PHASE: &[Phase] = &[
+    Phase::Instantiated,
+    Phase::InitializationMode,
+    Phase::StepComplete,
+    Phase::StepInProgress,
+    Phase::Terminated,
+    Phase::Error,
+    Phase::Fatal,
+];
+
+/// The FMI 2.0 CS table of allowed calls (§4.2.4, "state machine of calling sequence"), for the
+/// states this layer can be in, written here from the standard and not from `api::mask`: a mask
+/// changed in the layer fails `every_mask_is_the_standards` and `every_function_in_every_state`
+/// (`scripts/mutation-check.sh` does so in `make test`). FreeInstance, allowed everywhere, is
+/// not a masked call.
+fn standard_allows(func: &str, phase: Phase) -> bool {
+    use Phase::*;
+    const ANY_BUT_FATAL: &[Phase] = EVERY_PHASE.split_last().unwrap().1;
+    let states: &[Phase] = match func {
+        "fmi2SetDebugLogging"
+        | "fmi2Reset"
+        | "fmi2GetFMUstate"
+        | "fmi2SetFMUstate"
+        | "fmi2FreeFMUstate"
+        | "fmi2SerializedFMUstateSize"
+        | "fmi2SerializeFMUstate"
+        | "fmi2DeSerializeFMUstate" => &[
+            Instantiated,
+            InitializationMode,
+            StepComplete,
+            Terminated,
+            Error,
+        ],
+        "fmi2SetupExperiment" | "fmi2EnterInitializationMode" => &[Instantiated],
+        "fmi2ExitInitializationMode" => &[InitializationMode],
+        "fmi2Terminate" | "fmi2DoStep" => &[StepComplete],
+        "fmi2GetReal"
+        | "fmi2GetInteger"
+        | "fmi2GetBoolean"
+        | "fmi2GetString"
+        | "fmi2GetDirectionalDerivative" => &[InitializationMode, StepComplete, Terminated, Error],
+        "fmi2SetReal"
+        | "fmi2SetInteger"
+        | "fmi2SetBoolean"
+        | "fmi2SetString"
+        | "fmi2SetRealInputDerivatives" => &[Instantiated, InitializationMode, StepComplete],
+        "fmi2GetRealOutputDerivatives" => &[StepComplete, Terminated, Error],
+        "fmi2CancelStep" => &[StepInProgress],
+        "fmi2GetStatus"
+        | "fmi2GetRealStatus"
+        | "fmi2GetIntegerStatus"
+        | "fmi2GetBooleanStatus"
+        | "fmi2GetStringStatus" => &[StepComplete, StepInProgress, Terminated],
+        "fmi2FreeInstance" => ANY_BUT_FATAL,
+        other => panic!("{other} is not in the table of the standard"),
+    };
+    states.contains(&phase)
+}
+
+#[test]
+fn every_mask_is_the_standards() {
+    let unsupported = [
+        (
+            "fmi2GetDirectionalDerivative",
+            api::mask::DIRECTIONAL_DERIVATIVE,
+        ),
+        (
+            "fmi2SetRealInputDerivatives",
+            api::mask::SET_REAL_INPUT_DERIVATIVES,
+        ),
+        (
+            "fmi2GetRealOutputDerivatives",
+            api::mask::GET_REAL_OUTPUT_DERIVATIVES,
+        ),
+        ("fmi2SetFMUstate", api::mask::SET_FMU_STATE),
+        ("fmi2SerializeFMUstate", api::mask::SERIALIZE),
+        ("fmi2DeSerializeFMUstate", api::mask::SERIALIZE),
+    ];
+    let masked = all_calls()
+        .into_iter()
+        .filter(|(_, m, _)| *m != 0)
+        .map(|(n, m, _)| (n, m))
+        .chain(unsupported);
+    let mut checked = 0;
+    for (name, m) in masked {
+        for &p in EVERY_PHASE {
+            assert_eq!(
+                m & p as u32 != 0,
+                standard_allows(name, p),
+                "{name} in {p:?}: the layer's mask and the standard's table differ"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 30 * EVERY_PHASE.len(), "{checked}");
+}
+
 /// Each function with arguments valid in the states that allow it, and its mask.
 fn all_calls() -> Vec<(&'static str, u32, Call)> {
     use api::mask;
@@ -665,7 +763,9 @@ fn every_function_in_every_state() {
     for (name, mask, call) in all_calls() {
         for phase in phases {
             let f = in_phase(phase);
-            let allowed = mask & phase as u32 != 0;
+            // From the standard's table; the optional functions this FMU does not provide
+            // (mask 0) are refused in every state.
+            let allowed = mask != 0 && standard_allows(name, phase);
             let status = call(&f);
             cases += 1;
             let needs_valid_state = name == "fmi2SerializedFMUstateSize";
