@@ -5,7 +5,8 @@
 //! Layers, each knowing only the ones above it in this list:
 //! * [`kinematics`], [`dynamics`]: the planar serial arm.
 //! * [`alloc`]: allocators (the paper's EKF, first- and second-order, and the baselines).
-//! * [`scenario`]: the paper's closed loop (§IV-B), native.
+//! * [`scenario`]: the paper's closed loop (§IV-B), native; [`study`]: one case of the
+//!   sensitivity study (random target, one uncertainty).
 //! * [`fmi`]: the generic FMI 2.0 Co-Simulation layer (knows no model); [`models`]: the models
 //!   shipped as FMUs and the registry the shared library exports.
 
@@ -22,6 +23,7 @@ pub mod kinematics;
 /// cbindgen:ignore
 pub mod models;
 pub mod scenario;
+pub mod study;
 
 #[cfg(test)]
 mod test_util;

@@ -29,73 +29,15 @@ use ekf_allocator::alloc::Method;
 use ekf_allocator::control::{Controller, ControllerConfig};
 use ekf_allocator::dynamics::ArmDynamics;
 use ekf_allocator::kinematics::PlanarArm;
+#[cfg(test)]
 use nalgebra::Vector2;
+#[cfg(test)]
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-const TOL: f64 = 1e-4;
-const RHO: f64 = 3.39;
-
-/// SplitMix64: small, seedable, and good enough for drawing configurations.
-struct Rng(u64);
-impl Rng {
-    fn new(seed: u64, stream: u64) -> Self {
-        let mut r = Rng(seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03));
-        r.next();
-        r
-    }
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Start {
-    Folded,
-    Stretched,
-    Random,
-}
-
-#[derive(Clone, Debug)]
-struct Case {
-    start: Start,
-    q0: Vec<f64>,
-    target: Vector2<f64>,
-}
-
-fn make_case(seed: u64, i: usize, arm: &PlanarArm) -> Case {
-    let mut r = Rng::new(seed, i as u64);
-    let n = arm.n();
-    let start = match i % 10 {
-        0 => Start::Folded,
-        5 => Start::Stretched,
-        _ => Start::Random,
-    };
-    let a = r.uniform(-PI, PI);
-    let q0: Vec<f64> = match start {
-        Start::Folded => (0..n).map(|k| if k == 0 { a } else { PI }).collect(),
-        Start::Stretched => (0..n).map(|k| if k == 0 { a } else { 0.0 }).collect(),
-        Start::Random => (0..n).map(|_| r.uniform(-PI, PI)).collect(),
-    };
-    let y0 = arm.forward(&q0);
-    let target = loop {
-        let qt: Vec<f64> = (0..n).map(|_| r.uniform(-PI, PI)).collect();
-        let t = arm.forward(&qt);
-        if (t - y0).norm() >= 0.1 {
-            break t;
-        }
-    };
-    Case { start, q0, target }
-}
+use ekf_allocator::study::{Case, RHO, Start, TOL, Tracker, make_case};
 
 /// Why a case missed its target.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -128,13 +70,6 @@ struct Outcome {
     steps: usize,
 }
 
-/// The distance from y to the segment a–b.
-fn segment_distance(y: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
-    let d = b - a;
-    let s = ((y - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
-    (y - (a + d * s)).norm()
-}
-
 fn run_case(method: Method, case: &Case, horizon: f64) -> Outcome {
     let cfg = ControllerConfig {
         method,
@@ -150,7 +85,8 @@ fn run_case(method: Method, case: &Case, horizon: f64) -> Outcome {
     let steps = (horizon / ts).round() as usize;
     let (settle, stuck) = ((0.5 / ts) as usize, (2.0 / ts) as usize);
     let mut out = Outcome::default();
-    let (mut below_since, mut settled_for, mut still_for) = (None::<usize>, 0, 0);
+    let mut track = Tracker::new(y0, case.target, settle);
+    let mut still_for = 0;
     let mut err = f64::INFINITY;
     // The last 2 s of error and step length, to tell a slow approach from an oscillation.
     let mut tail: std::collections::VecDeque<(f64, f64)> = std::collections::VecDeque::new();
@@ -158,27 +94,15 @@ fn run_case(method: Method, case: &Case, horizon: f64) -> Outcome {
     let mut diverged = false;
     for k in 0..=steps {
         let y = ctl.arm().forward(&q);
-        err = (y - case.target).norm();
+        let rate;
+        (err, rate) = track.observe(k, y, &qd);
         tail.push_back((err, (y - y_prev).norm()));
         if tail.len() > stuck {
             tail.pop_front();
         }
         y_prev = y;
-        out.excursion = out.excursion.max(segment_distance(y, y0, case.target));
-        let rate = qd.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        out.max_rate = out.max_rate.max(rate);
         out.steps = k;
-        if err < TOL {
-            below_since.get_or_insert(k);
-        } else {
-            below_since = None;
-        }
-        settled_for = if err < TOL && rate < 1e-3 {
-            settled_for + 1
-        } else {
-            0
-        };
-        if k == steps || settled_for >= settle || still_for >= stuck {
+        if k == steps || track.settled() || still_for >= stuck {
             break;
         }
         ctl.sample(&q, &qd, &case.target, &mut tau);
@@ -191,11 +115,12 @@ fn run_case(method: Method, case: &Case, horizon: f64) -> Outcome {
         dynamics.integrate(&mut q, &mut qd, &tau, ts);
         if q.iter().chain(&qd).any(|x| !x.is_finite()) {
             err = f64::INFINITY;
-            below_since = None;
             diverged = true;
             break;
         }
     }
+    let below_since = track.below_since.filter(|_| !diverged);
+    (out.excursion, out.max_rate) = (track.excursion, track.max_rate);
     out.success = err < TOL && below_since.is_some();
     out.final_err = err;
     out.miss = if out.success {

@@ -1,0 +1,134 @@
+//! The sensitivity study's native case runner (`make study`, `scripts/study.py`): one case per
+//! line of standard input, one result per line of standard output, in the same order.
+//!
+//! ```text
+//! study-case [--horizon T]        cases on stdin, results on stdout
+//! study-case --geometry N [--seed S]   the start and target of cases 0..N (ekf_allocator::study)
+//! study-case --describe           the methods and the uncertainties with their ranges
+//! ```
+//!
+//! A case: `key method uncertainty level seed index q0_1 q0_2 q0_3 target_x target_y`
+//! (whitespace-separated; `key` has no space; floats as Rust or Python print them, which read
+//! back exactly). A result: `key success t_conv final_err excursion max_rate steps`, the floats
+//! in the shortest form that reads back exactly. What a case is, and the RNG of its noise, is
+//! documented in `src/study.rs`. A malformed line stops the run with status 2.
+
+use ekf_allocator::alloc::Method;
+use ekf_allocator::kinematics::PlanarArm;
+use ekf_allocator::study::{self, Spec, Start, Uncertainty};
+use nalgebra::Vector2;
+use std::io::{BufRead, Write};
+
+fn parse_case(line: &str) -> Result<(String, Spec), String> {
+    let f: Vec<&str> = line.split_whitespace().collect();
+    if f.len() != 11 {
+        return Err(format!("expected 11 fields, got {}: {line:?}", f.len()));
+    }
+    let num = |i: usize| -> Result<f64, String> {
+        f[i].parse::<f64>()
+            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
+    };
+    let int = |i: usize| -> Result<u64, String> {
+        f[i].parse::<u64>()
+            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
+    };
+    let method = Method::from_name(f[1]).ok_or(format!("unknown method {:?}", f[1]))?;
+    let uncertainty =
+        Uncertainty::from_name(f[2]).ok_or(format!("unknown uncertainty {:?}", f[2]))?;
+    let level = num(3)?;
+    uncertainty.check(level)?;
+    Ok((
+        f[0].to_string(),
+        Spec {
+            method,
+            uncertainty,
+            level,
+            seed: int(4)?,
+            index: int(5)?,
+            q0: vec![num(6)?, num(7)?, num(8)?],
+            target: Vector2::new(num(9)?, num(10)?),
+        },
+    ))
+}
+
+fn run(horizon: f64) -> Result<(), String> {
+    let stdin = std::io::stdin();
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    for line in stdin.lock().lines() {
+        let line = line.map_err(|e| e.to_string())?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let (key, spec) = parse_case(&line)?;
+        let r = study::run_case(&spec, horizon)?;
+        writeln!(
+            out,
+            "{key} {} {:?} {:?} {:?} {:?} {}",
+            u8::from(r.success),
+            r.t_conv,
+            r.final_err,
+            r.excursion,
+            r.max_rate,
+            r.steps
+        )
+        .map_err(|e| e.to_string())?;
+    }
+    out.flush().map_err(|e| e.to_string())
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let (mut horizon, mut seed, mut geometry, mut describe) = (10.0f64, 1u64, None, false);
+    let result = (|| {
+        while let Some(a) = args.next() {
+            let mut val = || args.next().ok_or(format!("{a} needs a value"));
+            match a.as_str() {
+                "--horizon" => horizon = val()?.parse().map_err(|e| format!("--horizon: {e}"))?,
+                "--seed" => seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
+                "--geometry" => {
+                    geometry = Some(
+                        val()?
+                            .parse::<usize>()
+                            .map_err(|e| format!("--geometry: {e}"))?,
+                    )
+                }
+                "--describe" => describe = true,
+                "-h" | "--help" => return Err("see the header of src/bin/study-case.rs".into()),
+                other => return Err(format!("unknown argument {other}")),
+            }
+        }
+        if !(horizon.is_finite() && horizon > 0.0) {
+            return Err("--horizon must be > 0".into());
+        }
+        if describe {
+            let names: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
+            println!("methods {}", names.join(" "));
+            for u in Uncertainty::ALL {
+                let (lo, hi, int) = u.range();
+                println!("uncertainty {} {lo:?} {hi:?} {}", u.name(), u8::from(int));
+            }
+            return Ok(());
+        }
+        if let Some(n) = geometry {
+            let arm = PlanarArm::new(&study::true_lengths()).ok_or("bad arm")?;
+            for i in 0..n {
+                let c = study::make_case(seed, i, &arm);
+                let start = match c.start {
+                    Start::Folded => "folded",
+                    Start::Stretched => "stretched",
+                    Start::Random => "random",
+                };
+                println!(
+                    "{i} {start} {:?} {:?} {:?} {:?} {:?}",
+                    c.q0[0], c.q0[1], c.q0[2], c.target.x, c.target.y
+                );
+            }
+            return Ok(());
+        }
+        run(horizon)
+    })();
+    if let Err(e) = result {
+        eprintln!("study-case: {e}");
+        std::process::exit(2);
+    }
+}

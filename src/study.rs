@@ -1,0 +1,438 @@
+//! One case of the sensitivity study (issue 12; `make study`, `src/bin/study-case.rs`): a random
+//! reachable-target task for the paper's arm, closed loop with the arm's dynamics, under one
+//! uncertainty at one level. The pieces the quality harness (`bench-quality`) also uses live here:
+//! the seeded RNG, the random cases and the distance to the straight segment.
+//!
+//! # The RNG, exactly (so that a Python master reproduces it bit for bit)
+//! * **SplitMix64**: state s; `next()`: s ← s + 0x9E3779B97F4A7C15 (mod 2⁶⁴); z ← s;
+//!   z ← (z ⊕ (z ≫ 30)) · 0xBF58476D1CE4E5B9; z ← (z ⊕ (z ≫ 27)) · 0x94D049BB133111EB;
+//!   return z ⊕ (z ≫ 31). A stream (seed, k) starts from s = seed ⊕ (k · 0xD1B54A32D192ED03)
+//!   and discards one output.
+//! * **Uniform** in [0, 1): `(next() ≫ 11) / 2⁵³` (exact in f64); in [lo, hi): lo + (hi − lo) u.
+//! * **Normal** (Box–Muller, both outputs used, the cosine first): u₁ = 1 − uniform (in (0, 1]),
+//!   u₂ = uniform, r = √(−2 ln u₁), z₀ = r cos(2π u₂), z₁ = r sin(2π u₂), with the C library's
+//!   `log`, `sqrt`, `cos`, `sin` (what Rust's f64 methods and Python's `math` call).
+//!
+//! # A case
+//! The arm's true lengths are the paper's (0.4 m ×3, ρ = 3.39 kg/m); the start and the target
+//! come from [`make_case`]. Per sample k (Ts apart) the true end effector y = h(q) gives the
+//! error |y − target|; then the allocator's [`Controller`] is given a measurement of (q, q̇) and
+//! the torques it returns are held while the arm integrates over Ts. The uncertainties:
+//! * `mismatch` (level e, relative, 0–0.5): the controller's link lengths are the true ones ×
+//!   (1 + e);
+//! * `noise` (level σ, 0–0.1): q_m = q + σ z and q̇_m = q̇ + σ z (rad, rad/s), six normals per
+//!   sample in the order q₁, q₂, q₃, q̇₁, q̇₂, q̇₃, from the stream (!seed, index);
+//! * `delay` (level d, an integer 0–3): the controller gets the measurement of sample k − d (that
+//!   of sample 0 while k < d);
+//! * `ts` (level Ts, 1e-4–0.02 s): the sample time of the controller and of the loop.
+//!
+//! The run lasts at most `horizon` seconds and stops early once settled (error below
+//! [`TOL`] and every true |q̇_i| below 10⁻³ rad/s for 0.5 s). Success: the error ends below
+//! [`TOL`] (the time to converge is the first sample from which it stays below).
+
+use crate::alloc::Method;
+use crate::control::{Controller, ControllerConfig};
+use crate::dynamics::ArmDynamics;
+use crate::kinematics::PlanarArm;
+use nalgebra::Vector2;
+use std::collections::VecDeque;
+use std::f64::consts::PI;
+
+/// Success: the end effector within this distance of the target (m).
+pub const TOL: f64 = 1e-4;
+/// The paper's beams (kg/m).
+pub const RHO: f64 = 3.39;
+/// The longest integration of one sample (RK4 sub-steps), as the PlanarArm FMU's.
+pub const MAX_SUBSTEPS: usize = crate::models::planar_arm::MAX_SUBSTEPS;
+
+/// SplitMix64 (see the module's documentation for the exact definition).
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// The stream (seed, stream).
+    pub fn new(seed: u64, stream: u64) -> Self {
+        let mut r = Rng(seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03));
+        r.next_u64();
+        r
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    /// Two independent standard normals (Box–Muller).
+    pub fn normal_pair(&mut self) -> (f64, f64) {
+        let u1 = 1.0 - self.unit();
+        let u2 = self.unit();
+        let r = (-2.0 * u1.ln()).sqrt();
+        let a = 2.0 * PI * u2;
+        (r * a.cos(), r * a.sin())
+    }
+}
+
+/// How a random case starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// q = (a, π, π): the folded singularity.
+    Folded,
+    /// q = (a, 0, 0): the stretched singularity.
+    Stretched,
+    /// Uniform in [−π, π]ⁿ.
+    Random,
+}
+
+/// A start configuration and a reachable target.
+#[derive(Clone, Debug)]
+pub struct Case {
+    pub start: Start,
+    pub q0: Vec<f64>,
+    pub target: Vector2<f64>,
+}
+
+/// Case `i` of `seed`, from its own stream (seed, i): a tenth of the starts exactly folded
+/// (i mod 10 = 0), a tenth exactly stretched (i mod 10 = 5), the rest uniform in [−π, π]ⁿ; the
+/// target is h(q_t) for a uniform q_t (so it is reachable), at least 0.1 m from the start.
+pub fn make_case(seed: u64, i: usize, arm: &PlanarArm) -> Case {
+    let mut r = Rng::new(seed, i as u64);
+    let n = arm.n();
+    let start = match i % 10 {
+        0 => Start::Folded,
+        5 => Start::Stretched,
+        _ => Start::Random,
+    };
+    let a = r.uniform(-PI, PI);
+    let q0: Vec<f64> = match start {
+        Start::Folded => (0..n).map(|k| if k == 0 { a } else { PI }).collect(),
+        Start::Stretched => (0..n).map(|k| if k == 0 { a } else { 0.0 }).collect(),
+        Start::Random => (0..n).map(|_| r.uniform(-PI, PI)).collect(),
+    };
+    let y0 = arm.forward(&q0);
+    let target = loop {
+        let qt: Vec<f64> = (0..n).map(|_| r.uniform(-PI, PI)).collect();
+        let t = arm.forward(&qt);
+        if (t - y0).norm() >= 0.1 {
+            break t;
+        }
+    };
+    Case { start, q0, target }
+}
+
+/// The distance from y to the segment a–b.
+pub fn segment_distance(y: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    let d = b - a;
+    let s = ((y - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+    (y - (a + d * s)).norm()
+}
+
+/// What the study and the quality harness record at every sample of a run: the distance to the
+/// straight segment start–target, the largest true |q̇_i|, and since when the error is below
+/// [`TOL`] (and, with every |q̇_i| below 10⁻³ rad/s, settled).
+#[derive(Clone, Debug)]
+pub struct Tracker {
+    y0: Vector2<f64>,
+    target: Vector2<f64>,
+    settle: usize,
+    settled_for: usize,
+    /// The first sample from which the error stayed below [`TOL`].
+    pub below_since: Option<usize>,
+    pub excursion: f64,
+    pub max_rate: f64,
+    /// The last sample observed.
+    pub steps: usize,
+}
+
+impl Tracker {
+    /// From the start y0 to `target`; settled after `settle` samples settled in a row.
+    pub fn new(y0: Vector2<f64>, target: Vector2<f64>, settle: usize) -> Self {
+        Self {
+            y0,
+            target,
+            settle,
+            settled_for: 0,
+            below_since: None,
+            excursion: 0.0,
+            max_rate: 0.0,
+            steps: 0,
+        }
+    }
+
+    /// Sample k, at the true end effector y and joint rates qd: returns (error, largest |q̇_i|).
+    pub fn observe(&mut self, k: usize, y: Vector2<f64>, qd: &[f64]) -> (f64, f64) {
+        let err = (y - self.target).norm();
+        self.excursion = self
+            .excursion
+            .max(segment_distance(y, self.y0, self.target));
+        let rate = qd.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        self.max_rate = self.max_rate.max(rate);
+        self.steps = k;
+        if err < TOL {
+            self.below_since.get_or_insert(k);
+        } else {
+            self.below_since = None;
+        }
+        self.settled_for = if err < TOL && rate < 1e-3 {
+            self.settled_for + 1
+        } else {
+            0
+        };
+        (err, rate)
+    }
+
+    pub fn settled(&self) -> bool {
+        self.settled_for >= self.settle
+    }
+}
+
+/// A source of uncertainty (see the module's documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Uncertainty {
+    Mismatch,
+    Noise,
+    Delay,
+    Ts,
+}
+
+impl Uncertainty {
+    pub const ALL: [Uncertainty; 4] = [
+        Uncertainty::Mismatch,
+        Uncertainty::Noise,
+        Uncertainty::Delay,
+        Uncertainty::Ts,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Uncertainty::Mismatch => "mismatch",
+            Uncertainty::Noise => "noise",
+            Uncertainty::Delay => "delay",
+            Uncertainty::Ts => "ts",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|u| u.name() == s)
+    }
+
+    /// The levels allowed: (lowest, highest, integers only).
+    pub fn range(self) -> (f64, f64, bool) {
+        match self {
+            Uncertainty::Mismatch => (0.0, 0.5, false),
+            Uncertainty::Noise => (0.0, 0.1, false),
+            Uncertainty::Delay => (0.0, 3.0, true),
+            Uncertainty::Ts => (1e-4, 0.02, false),
+        }
+    }
+
+    /// Whether `level` is allowed.
+    pub fn check(self, level: f64) -> Result<(), String> {
+        let (lo, hi, int) = self.range();
+        if !(level >= lo && level <= hi) || (int && level.fract() != 0.0) {
+            return Err(format!(
+                "level {level} of {} is outside [{lo}, {hi}]{}",
+                self.name(),
+                if int { " (integers)" } else { "" }
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One case to run.
+#[derive(Clone, Debug)]
+pub struct Spec {
+    pub method: Method,
+    pub uncertainty: Uncertainty,
+    pub level: f64,
+    /// The study's seed and the case's index: the noise stream is (!seed, index).
+    pub seed: u64,
+    pub index: u64,
+    pub q0: Vec<f64>,
+    pub target: Vector2<f64>,
+}
+
+/// What one case gave.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Outcome {
+    pub success: bool,
+    /// The time after which the error stayed below [`TOL`] (s); NaN on a miss.
+    pub t_conv: f64,
+    /// |y − target| at the end (m); infinite when the state diverged.
+    pub final_err: f64,
+    /// The largest distance of y from the straight segment start–target (m).
+    pub excursion: f64,
+    /// The largest true |q̇_i| (rad/s).
+    pub max_rate: f64,
+    /// The last sample index reached.
+    pub steps: usize,
+}
+
+/// The true lengths of the arm.
+pub fn true_lengths() -> Vec<f64> {
+    ControllerConfig::default().lengths
+}
+
+/// Runs one case for at most `horizon` seconds.
+pub fn run_case(spec: &Spec, horizon: f64) -> Result<Outcome, String> {
+    spec.uncertainty.check(spec.level)?;
+    let lengths = true_lengths();
+    let n = lengths.len();
+    if spec.q0.len() != n {
+        return Err(format!("the start needs {n} joints"));
+    }
+    let mut cfg = ControllerConfig {
+        method: spec.method,
+        ..ControllerConfig::default()
+    };
+    let (mut sigma, mut delay) = (0.0, 0usize);
+    match spec.uncertainty {
+        Uncertainty::Mismatch => {
+            for l in &mut cfg.lengths {
+                *l *= 1.0 + spec.level;
+            }
+        }
+        Uncertainty::Noise => sigma = spec.level,
+        Uncertainty::Delay => delay = spec.level as usize,
+        Uncertainty::Ts => cfg.alloc.ts = spec.level,
+    }
+    let ts = cfg.alloc.ts;
+    let arm = PlanarArm::new(&lengths).ok_or("bad arm")?;
+    let mut dynamics = ArmDynamics::new(&lengths, RHO).ok_or("bad arm")?;
+    let mut ctl = Controller::new(cfg).map_err(|e| e.to_string())?;
+    let mut noise = Rng::new(!spec.seed, spec.index);
+    let (mut q, mut qd, mut tau): (Vec<f64>, Vec<f64>, Vec<f64>) =
+        (spec.q0.clone(), vec![0.0; n], vec![0.0; n]);
+    let steps = (horizon / ts).round() as usize;
+    let mut track = Tracker::new(arm.forward(&q), spec.target, (0.5 / ts).round() as usize);
+    let mut err = f64::INFINITY;
+    let mut measured: VecDeque<Vec<f64>> = VecDeque::with_capacity(delay + 1);
+    let mut diverged = false;
+    for k in 0..=steps {
+        err = track.observe(k, arm.forward(&q), &qd).0;
+        if k == steps || track.settled() {
+            break;
+        }
+        let mut m: Vec<f64> = q.iter().chain(&qd).copied().collect();
+        if sigma > 0.0 {
+            for pair in m.chunks_mut(2) {
+                let (z0, z1) = noise.normal_pair();
+                pair[0] += sigma * z0;
+                pair[1] += sigma * z1;
+            }
+        }
+        if measured.is_empty() {
+            measured.extend(std::iter::repeat_n(m.clone(), delay));
+        }
+        measured.push_back(m);
+        let m = measured.pop_front().expect("one measurement at least");
+        ctl.sample(&m[..n], &m[n..], &spec.target, &mut tau);
+        if dynamics
+            .integrate_within(&mut q, &mut qd, &tau, ts, MAX_SUBSTEPS)
+            .is_err()
+            || q.iter().chain(&qd).any(|x| !x.is_finite())
+        {
+            diverged = true;
+            break;
+        }
+    }
+    let below_since = if diverged {
+        err = f64::INFINITY;
+        None
+    } else {
+        track.below_since
+    };
+    let success = err < TOL && below_since.is_some();
+    Ok(Outcome {
+        success,
+        t_conv: match below_since {
+            Some(k) if success => k as f64 * ts,
+            _ => f64::NAN,
+        },
+        final_err: err,
+        excursion: track.excursion,
+        max_rate: track.max_rate,
+        steps: track.steps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(method: Method, u: Uncertainty, level: f64) -> Spec {
+        let arm = PlanarArm::new(&true_lengths()).unwrap();
+        let c = make_case(1, 3, &arm);
+        Spec {
+            method,
+            uncertainty: u,
+            level,
+            seed: 1,
+            index: 3,
+            q0: c.q0,
+            target: c.target,
+        }
+    }
+
+    #[test]
+    fn rng_is_splitmix64_and_normals_are_standard() {
+        // The first output of SplitMix64 from state 0 (the reference implementation's).
+        let mut r = Rng(0);
+        assert_eq!(r.next_u64(), 0xE220_A839_7B1D_CDAF);
+        let mut r = Rng::new(5, 9);
+        let z: Vec<f64> = (0..20_000)
+            .flat_map(|_| {
+                let (a, b) = r.normal_pair();
+                [a, b]
+            })
+            .collect();
+        let mean = z.iter().sum::<f64>() / z.len() as f64;
+        let var = z.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / z.len() as f64;
+        assert!(
+            mean.abs() < 0.02 && (var - 1.0).abs() < 0.03,
+            "{mean} {var}"
+        );
+    }
+
+    #[test]
+    fn nominal_case_converges_and_uncertainties_change_it() {
+        let nominal = run_case(&spec(Method::Ekf2, Uncertainty::Noise, 0.0), 10.0).unwrap();
+        assert!(nominal.success, "{nominal:?}");
+        assert_eq!(
+            nominal,
+            run_case(&spec(Method::Ekf2, Uncertainty::Delay, 0.0), 10.0).unwrap()
+        );
+        // A 10 % longer model arm puts the true end effector centimetres off.
+        let off = run_case(&spec(Method::Ekf2, Uncertainty::Mismatch, 0.1), 10.0).unwrap();
+        assert!(!off.success && off.final_err > 1e-3, "{off:?}");
+        let noisy = run_case(&spec(Method::Ekf2, Uncertainty::Noise, 1e-3), 2.0).unwrap();
+        let again = run_case(&spec(Method::Ekf2, Uncertainty::Noise, 1e-3), 2.0).unwrap();
+        // Bit for bit (NaN included, hence through the printed form).
+        assert_eq!(format!("{noisy:?}"), format!("{again:?}"));
+        let short = run_case(&spec(Method::Ekf2, Uncertainty::Noise, 0.0), 2.0).unwrap();
+        assert_ne!(noisy.final_err, short.final_err);
+    }
+
+    #[test]
+    fn levels_outside_the_range_are_refused() {
+        assert!(Uncertainty::Delay.check(1.5).is_err());
+        assert!(Uncertainty::Delay.check(4.0).is_err());
+        assert!(Uncertainty::Noise.check(-1e-3).is_err());
+        assert!(Uncertainty::Ts.check(0.0).is_err());
+        assert!(Uncertainty::Mismatch.check(f64::NAN).is_err());
+        assert!(Uncertainty::Ts.check(0.002).is_ok());
+        assert!(run_case(&spec(Method::Ekf2, Uncertainty::Delay, 7.0), 1.0).is_err());
+    }
+}
