@@ -1,0 +1,403 @@
+"""The paper's sensitivity study (issue 12) on Dask: `make study`.
+
+Every allocator on the same random reachable-target cases of the paper's arm, under one
+uncertainty at a time (the allocator's link lengths off, noise on the measured q and q̇, a
+measurement delay, another Ts; src/study.rs says exactly what each does), at several levels.
+
+    STUDY_CASES=N            cases per method and level (default DEFAULT_CASES)
+    STUDY_SCHEDULER=tcp://host:port   run on that Dask cluster (default: a LocalCluster sized to
+                             the machine, one single-threaded worker process per core)
+
+Writes OUT (out/study/): cases.csv, appended as cases finish (a rerun skips the cases already
+there with the same seed and horizon), summary.md, success.png, tconv.png. Case i of a level is
+the same start, target and noise stream for every method and level (seeded by its index), so its
+result does not depend on the worker that ran it or on the order. Bad arguments and an
+unreachable scheduler are refused with one line, before any work and before anything is written.
+
+Workers of an existing cluster need this repository, built (`make study` builds
+target/release/study-case), at the same path, and the project's Python packages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import study_case as sc  # noqa: E402
+
+DEFAULT_CASES = 20
+DEFAULT_LEVELS = {
+    "mismatch": [0.0, 1e-4, 1e-3, 1e-2, 0.1],
+    "noise": [0.0, 1e-5, 1e-4, 1e-3, 1e-2],
+    "delay": [0.0, 1.0, 2.0, 3.0],
+    "ts": [0.001, 0.002, 0.005, 0.01],
+}
+UNITS = {"mismatch": "relative", "noise": "rad, rad/s", "delay": "samples", "ts": "s"}
+COLUMNS = ["key", "method", "uncertainty", "level", "index", "start", "seed", "horizon",
+           "success", "t_conv", "final_err", "excursion", "max_rate", "steps"]
+# A method "breaks" at the first level whose success rate falls below this share of its
+# success rate at the uncertainty's first (nominal) level.
+BREAK_SHARE = 0.9
+
+
+class StudyError(Exception):
+    pass
+
+
+def describe(binary) -> tuple[list[str], dict]:
+    if not Path(binary).is_file():
+        raise StudyError(f"{binary} not found: build it with `cargo build --release --bin study-case`")
+    out = subprocess.run([str(binary), "--describe"], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    methods, ranges = [], {}
+    for line in out.splitlines():
+        f = line.split()
+        if f[0] == "methods":
+            methods = f[1:]
+        elif f[0] == "uncertainty":
+            ranges[f[1]] = (float(f[2]), float(f[3]), f[4] == "1")
+    return methods, ranges
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--cases", type=int, default=None,
+                   help=f"cases per method and level (default $STUDY_CASES or {DEFAULT_CASES})")
+    p.add_argument("--scheduler", default=None,
+                   help="address of a Dask scheduler (default $STUDY_SCHEDULER, else a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="LocalCluster worker processes (default: the machine's cores)")
+    p.add_argument("--methods", default=None, help="comma-separated (default: all)")
+    p.add_argument("--uncertainties", default=None,
+                   help="comma-separated, of " + ", ".join(DEFAULT_LEVELS) + " (default: all)")
+    p.add_argument("--levels", action="append", default=[], metavar="NAME=V1,V2,..",
+                   help="the levels of one uncertainty (the first is its nominal one)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--horizon", type=float, default=sc.HORIZON, help="seconds per case (10)")
+    p.add_argument("--path", choices=["native", "fmu"], default="native",
+                   help="native: the Rust runner (default, the faster); fmu: the FMUs from Python")
+    p.add_argument("--batch", type=int, default=8, help="cases per Dask task")
+    p.add_argument("--out", default="out/study")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--binary", default=str(sc.BINARY))
+    return p.parse_args(argv)
+
+
+def plan(a) -> tuple[list, dict]:
+    """Validates everything and returns (cases, levels); raises StudyError."""
+    methods, ranges = describe(a.binary)
+    cases = a.cases if a.cases is not None else int(os.environ.get("STUDY_CASES") or DEFAULT_CASES)
+    if cases <= 0:
+        raise StudyError(f"the number of cases must be > 0, got {cases}")
+    if a.batch <= 0 or not (a.horizon > 0 and math.isfinite(a.horizon)):
+        raise StudyError("--batch and --horizon must be > 0")
+    chosen = a.methods.split(",") if a.methods else methods
+    for m in chosen:
+        if m not in methods:
+            raise StudyError(f"unknown method {m!r}; the methods are {', '.join(methods)}")
+    given = {}
+    for spec in a.levels:
+        name, _, vals = spec.partition("=")
+        try:
+            given[name] = [float(v) for v in vals.split(",") if v]
+        except ValueError:
+            raise StudyError(f"--levels {spec}: levels must be numbers") from None
+        if not given[name]:
+            raise StudyError(f"--levels {spec}: no level given")
+    names = (a.uncertainties.split(",") if a.uncertainties
+             else list(given) if given else list(DEFAULT_LEVELS))
+    for name in names + list(given):
+        if name not in ranges:
+            raise StudyError(f"unknown parameter {name!r}; the parameters are {', '.join(ranges)}")
+    levels = {n: given.get(n, DEFAULT_LEVELS[n]) for n in names}
+    for name, vals in levels.items():
+        lo, hi, integer = ranges[name]
+        for v in vals:
+            if not (lo <= v <= hi) or (integer and v != int(v)):
+                raise StudyError(f"level {v:g} of {name} is outside its range [{lo:g}, {hi:g}]"
+                                 + (" (integers)" if integer else ""))
+    geo = sc.geometry(cases, a.seed, a.binary)
+    work = []
+    for name, vals in levels.items():
+        for v in vals:
+            for m in chosen:
+                for (i, start, q0, tgt) in geo:
+                    key = f"{m}:{name}:{v!r}:{i}"
+                    work.append((key, m, name, v, i, start,
+                                 sc.case_line(key, m, name, v, a.seed, i, q0, tgt)))
+    return work, {"methods": chosen, "levels": levels, "cases": cases}
+
+
+def check_scheduler(address: str):
+    u = urlparse(address)
+    if u.scheme not in ("tcp", "tls") or not u.hostname or not u.port:
+        raise StudyError(f"STUDY_SCHEDULER={address!r} is not a tcp://host:port address")
+    try:
+        socket.create_connection((u.hostname, u.port), timeout=3).close()
+    except OSError as e:
+        raise StudyError(f"the Dask scheduler {address} is unreachable: {e.strerror or e}") from None
+
+
+def read_done(path: Path, seed: int, horizon: float) -> dict:
+    """The finished cases of cases.csv (same seed and horizon), by key. A torn last line (a run
+    killed while writing) is cut off, so that appends start on a fresh line."""
+    done = {}
+    if not path.exists():
+        return done
+    raw = path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(raw.rfind(b"\n") + 1)
+    with open(path, newline="", encoding="utf-8") as f:
+        r = csv.reader(f)
+        header = next(r, None)
+        if header is None:
+            return done
+        if header != COLUMNS:
+            raise StudyError(f"{path} has other columns than this study's; move it away first")
+        for row in r:
+            if len(row) == len(COLUMNS) and int(row[6]) == seed and float(row[7]) == horizon:
+                done[row[0]] = row
+    return done
+
+
+def row_of(w, seed, horizon, res) -> list[str]:
+    key, m, name, v, i, start, _ = w
+    assert res[0] == key, (res[0], key)
+    _, ok, t, err, ex, rate, steps = res
+    return [key, m, name, repr(v), str(i), start, str(seed), repr(horizon), str(int(ok)),
+            repr(t), repr(err), repr(ex), repr(rate), str(steps)]
+
+
+def run_batch(lines, horizon, path, binary):
+    """One Dask task: a few cases, through the native runner or the FMUs."""
+    if path == "native":
+        return sc.run_native(lines, horizon, binary)
+    return sc.run_fmu_batch(lines, horizon)
+
+
+def make_client(a):
+    import logging
+
+    from distributed import Client, LocalCluster
+    if a.scheduler:
+        return Client(a.scheduler, timeout="10s"), None
+    n = a.workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def progress(n, total, t0, final=False):
+    el = time.perf_counter() - t0
+    left = el * (total - n) / n if n else float("nan")
+    end = "\n" if final or not sys.stderr.isatty() else ""
+    print(f"\rstudy: {n}/{total} cases, {el:.0f} s elapsed, ~{left:.0f} s left   ",
+          end=end, file=sys.stderr, flush=True)
+
+
+def execute(a, work, out: Path) -> float:
+    """Runs the cases not yet in cases.csv; returns the cases per second of this run."""
+    import cloudpickle
+    from distributed import as_completed
+
+    csv_path = out / "cases.csv"
+    done = read_done(csv_path, a.seed, a.horizon)
+    todo = [w for w in work if w[0] not in done]
+    print(f"study: {len(work)} cases, {len(work) - len(todo)} already in {csv_path}, "
+          f"{len(todo)} to run", file=sys.stderr, flush=True)
+    if not todo:
+        return float("nan")
+    cloudpickle.register_pickle_by_value(sc)
+    if __name__ != "__main__":
+        cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    client, cluster = make_client(a)
+    try:
+        print(f"study: Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)
+        by_key = {w[0]: w for w in todo}
+        batches = [todo[i:i + a.batch] for i in range(0, len(todo), a.batch)]
+        futures = [client.submit(run_batch, [w[6] for w in b], a.horizon, a.path, a.binary,
+                                 key=f"study-case-{b[0][0]}-{len(b)}", retries=2)
+                   for b in batches]
+        new = not csv_path.exists() or csv_path.stat().st_size == 0
+        t0 = time.perf_counter()
+        n, last = 0, 0.0
+        with open(csv_path, "a", newline="", encoding="utf-8") as f:
+            wr = csv.writer(f, lineterminator="\n")
+            if new:
+                wr.writerow(COLUMNS)
+            for fut in as_completed(futures):
+                res = fut.result()
+                for r in res:
+                    wr.writerow(row_of(by_key[r[0]], a.seed, a.horizon, r))
+                f.flush()
+                n += len(res)
+                if time.perf_counter() - last >= 1.0:
+                    last = time.perf_counter()
+                    progress(n, len(todo), t0)
+        wall = time.perf_counter() - t0
+        progress(n, len(todo), t0, final=True)
+        return len(todo) / wall
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def fnum(s):
+    return float(s)
+
+
+def median(v):
+    v = sorted(v)
+    if not v:
+        return math.nan
+    k = len(v) // 2
+    return v[k] if len(v) % 2 else 0.5 * (v[k - 1] + v[k])
+
+
+def quantile(v, p):
+    v = sorted(v)
+    return v[int(round((len(v) - 1) * p))] if v else math.nan
+
+
+def aggregate(rows, info):
+    """{(unc, level, method): dict of figures} over the study's own rows."""
+    cells = {}
+    for r in rows:
+        cells.setdefault((r[2], float(r[3]), r[1]), []).append(r)
+    agg = {}
+    for name, vals in info["levels"].items():
+        for v in vals:
+            for m in info["methods"]:
+                rs = cells.get((name, v, m), [])
+                ok = [r for r in rs if r[8] == "1"]
+                agg[(name, v, m)] = {
+                    "n": len(rs),
+                    "success": len(ok) / len(rs) if rs else math.nan,
+                    "t_conv": [fnum(r[9]) for r in ok],
+                    "final_err": median([fnum(r[10]) for r in rs]),
+                    "excursion": median([fnum(r[11]) for r in rs]),
+                    "max_rate": max((fnum(r[12]) for r in rs), default=math.nan),
+                }
+    return agg
+
+
+def breaks(agg, info, name, m):
+    vals = info["levels"][name]
+    nominal = agg[(name, vals[0], m)]["success"]
+    if not nominal > 0:
+        return "never succeeds"
+    for v in vals[1:]:
+        if agg[(name, v, m)]["success"] < BREAK_SHARE * nominal:
+            return f"{v:g}"
+    return f"> {vals[-1]:g}"
+
+
+def summary_md(agg, info, a) -> str:
+    meth = info["methods"]
+    s = [f"# Sensitivity study\n",
+         f"{info['cases']} cases per method and level (seed {a.seed}, horizon {a.horizon:g} s, "
+         f"the paper's arm, random reachable targets, a fifth of the starts exactly singular). "
+         f"Success: the end effector ends within 1e-4 m of the target and stays there. A method "
+         f"*breaks* at the first level whose success rate is below {BREAK_SHARE:g} × its rate at "
+         f"the first (nominal) level.\n",
+         "## First level at which each method breaks\n",
+         "| method | " + " | ".join(f"{n} ({UNITS[n]})" for n in info["levels"]) + " |",
+         "|---" * (len(info["levels"]) + 1) + "|"]
+    for m in meth:
+        s.append(f"| {m} | " + " | ".join(breaks(agg, info, n, m) for n in info["levels"]) + " |")
+    for name, vals in info["levels"].items():
+        s += [f"\n## {name} ({UNITS[name]})\n",
+              "| method | level | success | t_conv median (s) | t_conv p90 (s) | final error median (m) "
+              "| excursion median (m) | max \\|q̇\\| (rad/s) |",
+              "|---|---|---|---|---|---|---|---|"]
+        for m in meth:
+            for v in vals:
+                c = agg[(name, v, m)]
+                s.append(f"| {m} | {v:g} | {100 * c['success']:.0f} % | {median(c['t_conv']):.2f} | "
+                         f"{quantile(c['t_conv'], 0.9):.2f} | {c['final_err']:.2e} | "
+                         f"{c['excursion']:.3f} | {c['max_rate']:.2f} |")
+    return "\n".join(s) + "\n"
+
+
+def figures(agg, info, out: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(info["levels"])
+    cols = min(2, len(names))
+    rows_n = math.ceil(len(names) / cols)
+    for what in ("success", "tconv"):
+        fig, axes = plt.subplots(rows_n, cols, figsize=(6.5 * cols, 4 * rows_n), squeeze=False)
+        for ax, name in zip(axes.flat, names):
+            vals = info["levels"][name]
+            x = list(range(len(vals)))
+            for j, m in enumerate(info["methods"]):
+                cs = [agg[(name, v, m)] for v in vals]
+                if what == "success":
+                    ax.plot(x, [100 * c["success"] for c in cs], marker="o", label=m)
+                else:
+                    off = [xi + 0.08 * (j - (len(info["methods"]) - 1) / 2) for xi in x]
+                    med = [median(c["t_conv"]) for c in cs]
+                    lo = [med[i] - quantile(c["t_conv"], 0.1) for i, c in enumerate(cs)]
+                    hi = [quantile(c["t_conv"], 0.9) - med[i] for i, c in enumerate(cs)]
+                    ax.errorbar(off, med, yerr=[lo, hi], fmt="o", capsize=2, label=m)
+            ax.set_xticks(x, [f"{v:g}" for v in vals])
+            ax.set_xlabel(f"{name} ({UNITS[name]})")
+            ax.set_ylabel("success (%)" if what == "success"
+                          else "time to converge (s): median, p10–p90")
+            ax.grid(alpha=0.3)
+        for ax in list(axes.flat)[len(names):]:
+            ax.axis("off")
+        axes.flat[0].legend(fontsize=7)
+        fig.suptitle("Success rate against each uncertainty" if what == "success"
+                     else "Time to converge of the successful cases")
+        fig.tight_layout()
+        fig.savefig(out / f"{what}.png", dpi=110)
+        plt.close(fig)
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    if a.scheduler is None:
+        a.scheduler = os.environ.get("STUDY_SCHEDULER") or None
+    try:
+        work, info = plan(a)
+        if a.scheduler:
+            check_scheduler(a.scheduler)
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        rate = execute(a, work, out)
+        keys = {w[0] for w in work}
+        rows = [r for k, r in read_done(out / "cases.csv", a.seed, a.horizon).items() if k in keys]
+    except StudyError as e:
+        print(f"study: {e}", file=sys.stderr)
+        return 2
+    if len(rows) != len(work):
+        print(f"study: only {len(rows)} of {len(work)} cases finished", file=sys.stderr)
+        return 1
+    agg = aggregate(rows, info)
+    (out / "summary.md").write_text(summary_md(agg, info, a), encoding="utf-8")
+    if not a.no_figures:
+        figures(agg, info, out)
+    if rate == rate:
+        print(f"study: {len(work)} cases; this run: {rate:.1f} cases/s", file=sys.stderr)
+    print(f"study: wrote {out}/cases.csv, summary.md" + ("" if a.no_figures else
+                                                          ", success.png, tconv.png"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,251 @@
+"""One case of the sensitivity study (issue 12), two ways that give the same numbers bit for bit:
+
+* `run_native(lines)`: the Rust runner `target/release/study-case` (src/study.rs), fed the case
+  lines on stdin;
+* `run_fmu(line)`: a thin Gauss–Seidel master over `EkfAllocator.fmu` and `PlanarArm.fmu`
+  (tests/python/cosim.py's `Unit` and prepared ctypes ports), doing what src/study.rs does: the
+  true arm is the FMU PlanarArm with its default lengths, the allocator FMU gets the perturbed
+  lengths or Ts, and this master adds the measurement noise (the same SplitMix64 and Box–Muller
+  as the Rust, `Rng` below) and the delay before it hands q, q̇ to the allocator.
+
+A case line: `key method uncertainty level seed index q0_1 q0_2 q0_3 target_x target_y`.
+A result: (key, success, t_conv, final_err, excursion, max_rate, steps).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO_ROOT / "tests" / "python"))
+import cosim  # noqa: E402
+
+BINARY = Path(os.environ.get("STUDY_BINARY", REPO_ROOT / "target" / "release" / "study-case"))
+TOL = 1e-4
+HORIZON = 10.0
+MASK = (1 << 64) - 1
+# The allocator FMU's `method` values, in the order of Method::ALL (src/alloc/mod.rs).
+METHOD_INDEX = {name: i for i, name in enumerate(
+    ["ekf2", "ekf1", "pinv", "transpose", "dls", "dls-adaptive", "nullspace-gradient"])}
+
+
+class Rng:
+    """SplitMix64, exactly src/study.rs's `Rng` (its documentation gives the definition)."""
+
+    def __init__(self, seed: int, stream: int):
+        self.s = (seed ^ (stream * 0xD1B54A32D192ED03)) & MASK
+        self.next_u64()
+
+    def next_u64(self) -> int:
+        self.s = (self.s + 0x9E3779B97F4A7C15) & MASK
+        z = self.s
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
+        return z ^ (z >> 31)
+
+    def unit(self) -> float:
+        return (self.next_u64() >> 11) / float(1 << 53)
+
+    def normal_pair(self) -> tuple[float, float]:
+        u1 = 1.0 - self.unit()
+        u2 = self.unit()
+        r = math.sqrt(-2.0 * math.log(u1))
+        a = 2.0 * math.pi * u2
+        return r * math.cos(a), r * math.sin(a)
+
+
+def parse_result(line: str) -> tuple:
+    f = line.split()
+    return (f[0], f[1] == "1", float(f[2]), float(f[3]), float(f[4]), float(f[5]), int(f[6]))
+
+
+def run_native(lines: list[str], horizon: float = HORIZON, binary: Path | str = BINARY) -> list:
+    """The cases through the Rust runner, one process for the whole batch."""
+    p = subprocess.run([str(binary), "--horizon", repr(float(horizon))], input="\n".join(lines) + "\n",
+                       capture_output=True, text=True, timeout=3600)
+    if p.returncode != 0:
+        raise RuntimeError(f"{binary}: {p.stderr.strip()}")
+    out = [parse_result(r) for r in p.stdout.splitlines() if r.strip()]
+    if len(out) != len(lines):
+        raise RuntimeError(f"{binary}: {len(out)} results for {len(lines)} cases")
+    return out
+
+
+# FMUs extracted once per process (a Dask worker runs many cases).
+_UNITS: dict = {}
+
+
+def _unit(name: str, fmu_dir):
+    key = (name, str(fmu_dir))
+    if key not in _UNITS:
+        u = cosim.Unit(cosim.fmu_path(name, fmu_dir))
+        u.unzipdir = cosim.extract(str(u.path))
+        _UNITS[key] = u
+    return _UNITS[key]
+
+
+def _instantiate(u):
+    from fmpy.fmi2 import FMU2Slave
+    s = FMU2Slave(guid=u.md.guid, unzipDirectory=u.unzipdir,
+                  modelIdentifier=u.md.coSimulation.modelIdentifier, instanceName=u.instance_name)
+    s.instantiate(loggingOn=False)
+    s.setupExperiment(startTime=0.0)
+    return s
+
+
+def _segment_distance(yx, yy, ax, ay, bx, by) -> float:
+    """src/study.rs's segment_distance, operation for operation."""
+    dx, dy = bx - ax, by - ay
+    s = ((yx - ax) * dx + (yy - ay) * dy) / (dx * dx + dy * dy)
+    s = min(max(s, 0.0), 1.0)
+    ex, ey = yx - (ax + dx * s), yy - (ay + dy * s)
+    return math.sqrt(ex * ex + ey * ey)
+
+
+def run_fmu(line: str, horizon: float = HORIZON, fmu_dir=None) -> tuple:
+    """One case through the two FMUs."""
+    f = line.split()
+    key, method, unc, level = f[0], f[1], f[2], float(f[3])
+    seed, index = int(f[4]), int(f[5])
+    q0 = [float(v) for v in f[6:9]]
+    tx, ty = float(f[9]), float(f[10])
+    alloc_u, arm_u = _unit(cosim.ALLOCATOR, fmu_dir), _unit(cosim.ARM, fmu_dir)
+    lengths = [arm_u.start(n) for n in cosim.arr("l", 3)]
+    ts = alloc_u.start("Ts")
+    aparams = {"method": METHOD_INDEX[method]}
+    sigma, delay = 0.0, 0
+    if unc == "mismatch":
+        aparams.update({n: l * (1.0 + level) for n, l in zip(cosim.arr("l", 3), lengths)})
+    elif unc == "noise":
+        sigma = level
+    elif unc == "delay":
+        delay = int(level)
+    elif unc == "ts":
+        ts = level
+        aparams["Ts"] = ts
+    else:
+        raise ValueError(f"unknown uncertainty {unc!r}")
+    noise = Rng(~seed & MASK, index)
+    steps = int(round(horizon / ts))
+    settle = int(round(0.5 / ts))
+
+    buf = np.zeros(11)  # q(3) qd(3) y_ref(2) | y(2) ... laid out for the ports below
+    meas = np.zeros(8)  # the allocator's inputs: q, qd (measured), y_ref
+    meas[6:8] = (tx, ty)
+    tau = np.zeros(6)  # tau(3), dq(3)
+    state = np.zeros(6)  # true q, qd
+    y = np.zeros(2)
+    arm = _instantiate(arm_u)
+    alloc = _instantiate(alloc_u)
+    try:
+        arm_u.slave = arm
+        alloc_u.slave = alloc
+        arm_u.set(dict(zip(cosim.arr("q0", 3), q0)))
+        alloc_u.set(aparams)
+        arm.enterInitializationMode()
+        arm.exitInitializationMode()
+        alloc.enterInitializationMode()
+        alloc.exitInitializationMode()
+        arm_state = cosim._RealPort(arm_u, cosim.arr("q", 3) + cosim.arr("qd", 3), state, False)
+        arm_y = cosim._RealPort(arm_u, cosim.arr("y", 2), y, False)
+        alloc_in = cosim._RealPort(alloc_u, cosim.arr("q", 3) + cosim.arr("qd", 3)
+                                   + cosim.arr("y_ref", 2), meas, True)
+        alloc_out = cosim._RealPort(alloc_u, cosim.arr("tau", 3) + cosim.arr("dq", 3), tau, False)
+        arm_in = cosim._RealPort(arm_u, cosim.arr("tau", 3), tau[:3], True)
+        alloc_step, ac = alloc_u.raw("fmi2DoStep"), alloc.component
+        arm_step, rc = arm_u.raw("fmi2DoStep"), arm.component
+        arm_state()
+        arm_y()
+        y0x, y0y = float(y[0]), float(y[1])
+        excursion = max_rate = 0.0
+        below_since, settled_for = None, 0
+        err = math.inf
+        k_last = 0
+        diverged = False
+        queue: collections.deque = collections.deque()
+        for k in range(steps + 1):
+            yx, yy = float(y[0]), float(y[1])
+            dx, dy = yx - tx, yy - ty
+            err = math.sqrt(dx * dx + dy * dy)
+            excursion = max(excursion, _segment_distance(yx, yy, y0x, y0y, tx, ty))
+            m = state.tolist()
+            rate = 0.0
+            for v in m[3:]:
+                rate = max(rate, abs(v))
+            max_rate = max(max_rate, rate)
+            k_last = k
+            if err < TOL:
+                if below_since is None:
+                    below_since = k
+            else:
+                below_since = None
+            settled_for = settled_for + 1 if (err < TOL and rate < 1e-3) else 0
+            if k == steps or settled_for >= settle:
+                break
+            if sigma > 0.0:
+                for i in range(0, 6, 2):
+                    z0, z1 = noise.normal_pair()
+                    m[i] += sigma * z0
+                    m[i + 1] += sigma * z1
+            if not queue:
+                queue.extend([m] * delay)
+            queue.append(m)
+            meas[:6] = queue.popleft()
+            t = k * ts
+            alloc_in()
+            if alloc_step(ac, t, ts, 1) > 1:
+                raise cosim.FmiError(f"{cosim.ALLOCATOR} fmi2DoStep(t={t}) failed")
+            alloc_out()
+            arm_in()
+            if arm_step(rc, t, ts, 1) > 1:  # non-finite state or too many sub-steps
+                diverged = True
+                break
+            arm_state()
+            arm_y()
+    finally:
+        for s in (alloc, arm):
+            try:
+                s.terminate()
+            finally:
+                s.freeInstance()
+        arm_u.slave = alloc_u.slave = None
+    if diverged:
+        err, below_since = math.inf, None
+    success = err < TOL and below_since is not None
+    t_conv = below_since * ts if success else math.nan
+    return (key, success, t_conv, err, excursion, max_rate, k_last)
+
+
+def run_fmu_batch(lines: list[str], horizon: float = HORIZON, fmu_dir=None) -> list:
+    return [run_fmu(line, horizon, fmu_dir) for line in lines]
+
+
+def cleanup():
+    for u in _UNITS.values():
+        if u.unzipdir:
+            shutil.rmtree(u.unzipdir, ignore_errors=True)
+    _UNITS.clear()
+
+
+def geometry(n: int, seed: int, binary: Path | str = BINARY) -> list[tuple]:
+    """(index, start, q0, target) of cases 0..n, from the Rust (src/study.rs make_case)."""
+    p = subprocess.run([str(binary), "--geometry", str(n), "--seed", str(seed)],
+                       capture_output=True, text=True, timeout=600, check=True)
+    out = []
+    for r in p.stdout.splitlines():
+        f = r.split()
+        out.append((int(f[0]), f[1], [float(v) for v in f[2:5]], (float(f[5]), float(f[6]))))
+    return out
+
+
+def case_line(key, method, unc, level, seed, index, q0, target) -> str:
+    return " ".join([key, method, unc, repr(float(level)), str(seed), str(index),
+                     *(repr(float(v)) for v in q0), *(repr(float(v)) for v in target)])

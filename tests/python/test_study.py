@@ -1,0 +1,100 @@
+"""The sensitivity study (scripts/study.py, issue 12): the FMU master gives the native runner's
+numbers bit for bit, bad input is refused before any work, and a rerun resumes."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "scripts"))
+import study_case as sc  # noqa: E402
+
+STUDY = [sys.executable, str(REPO / "scripts" / "study.py")]
+
+
+def same(a, b) -> bool:
+    """Equal bit for bit, NaN equal to NaN."""
+    return len(a) == len(b) and all(
+        (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
+        or (type(x) is type(y) and x == y and (not isinstance(x, float) or math.copysign(1, x) == math.copysign(1, y)))
+        for x, y in zip(a, b))
+
+
+@pytest.fixture(scope="module")
+def cases():
+    if not sc.BINARY.is_file():
+        pytest.fail(f"{sc.BINARY} missing: `make pytest` builds it (mk/study.mk)")
+    geo = sc.geometry(6, 1)
+    lines = []
+    for unc, lev in [("noise", 1e-3), ("noise", 1e-4), ("mismatch", 1e-2), ("delay", 3.0),
+                     ("ts", 0.005), ("noise", 0.0)]:
+        for m in ("ekf2", "pinv", "dls-adaptive"):
+            for i, _start, q0, tgt in (geo[0], geo[5], geo[3]):
+                lines.append(sc.case_line(f"{m}:{unc}:{lev!r}:{i}", m, unc, lev, 1, i, q0, tgt))
+    return lines
+
+
+def test_fmu_master_matches_native_bit_for_bit(cases):
+    native = sc.run_native(cases, horizon=2.0)
+    fmu = sc.run_fmu_batch(cases, horizon=2.0)
+    assert [r[0] for r in native] == [r[0] for r in fmu]
+    diff = [(n, f) for n, f in zip(native, fmu) if not same(n, f)]
+    assert not diff, diff[:3]
+    # The uncertainties do change the outcome (the comparison is not of identical runs).
+    by = {r[0]: r for r in native}
+    assert not same(by["ekf2:noise:0.001:3"], by["ekf2:noise:0.0:3"])
+    assert not same(by["ekf2:delay:3.0:3"], by["ekf2:noise:0.0:3"])
+
+
+def test_rng_is_reproducible_and_standard():
+    a, b = sc.Rng(7, 3), sc.Rng(7, 3)
+    z = [a.normal_pair() for _ in range(5000)]
+    assert z == [b.normal_pair() for _ in range(5000)]
+    flat = [v for p in z for v in p]
+    mean = sum(flat) / len(flat)
+    var = sum((v - mean) ** 2 for v in flat) / len(flat)
+    assert abs(mean) < 0.05 and abs(var - 1) < 0.05
+    # SplitMix64's first output from state 0 (as src/study.rs checks).
+    r = sc.Rng(0, 0)
+    r.s = 0
+    assert r.next_u64() == 0xE220A8397B1DCDAF
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--methods", "ekf2,newton"], "unknown method 'newton'"),
+    (["--uncertainties", "gravity"], "unknown parameter 'gravity'"),
+    (["--levels", "delay=0,4"], "level 4 of delay is outside its range"),
+    (["--levels", "noise=-0.1"], "level -0.1 of noise is outside its range"),
+    (["--scheduler", "tcp://127.0.0.1:9"], "unreachable"),
+])
+def test_bad_input_is_refused_before_any_work(tmp_path, args, message):
+    out = tmp_path / "study"
+    out.mkdir()
+    (out / "cases.csv").write_text("keep me\n")
+    p = subprocess.run(STUDY + ["--cases", "2", "--out", str(out), *args],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("study: ") and message in lines[0], p.stderr
+    assert (out / "cases.csv").read_text() == "keep me\n"
+    assert sorted(x.name for x in out.iterdir()) == ["cases.csv"]
+
+
+def test_rerun_resumes_without_redoing_finished_cases(tmp_path):
+    out = tmp_path / "study"
+    args = STUDY + ["--cases", "3", "--methods", "ekf2,dls", "--levels", "delay=0,2",
+                    "--horizon", "1.5", "--workers", "1", "--no-figures", "--out", str(out)]
+    subprocess.run(args, check=True, capture_output=True, timeout=300)
+    full = (out / "cases.csv").read_text().splitlines()
+    assert len(full) == 1 + 2 * 2 * 3
+    summary = (out / "summary.md").read_text()
+    # Keep 5 finished cases and a torn sixth line, as a run killed while writing leaves them.
+    (out / "cases.csv").write_text("\n".join(full[:6]) + "\n" + full[6][:10])
+    p = subprocess.run(args, check=True, capture_output=True, text=True, timeout=300)
+    assert "5 already in" in p.stderr and "7 to run" in p.stderr, p.stderr
+    again = (out / "cases.csv").read_text().splitlines()
+    assert again[:6] == full[:6] and sorted(again) == sorted(full)
+    assert (out / "summary.md").read_text() == summary
