@@ -17,7 +17,7 @@ PYTEST_ARGS ?=
 # The goals that need Python. For them the interpreter is checked when the Makefile is read, so
 # that a wrong one stops make at once, before the Rust build, with one line saying what to do.
 comma := ,
-PYTHON_GOALS := venv ssp pytest demo test validate fmus test-platforms test-win64 check-binaries test-importers study
+PYTHON_GOALS := venv ssp pytest demo test validate fmus test-platforms test-win64 check-binaries test-importers study bench-study test-study-dask
 ifneq ($(filter $(PYTHON_GOALS),$(MAKECMDGOALS)),)
 # "<base prefix> <version>": the same for an interpreter and for a venv made from it.
 PY_ID_CODE := import sys; print(sys.base_prefix, "%d.%d.%d" % sys.version_info[:3])

@@ -13,7 +13,7 @@
 STUDY_BIN  := target/release/study-case
 STUDY_ARGS ?=
 
-.PHONY: study study-bin
+.PHONY: study study-bin bench-study test-study-dask
 
 study-bin:
 	$(CARGO) build --release --bin study-case
@@ -24,3 +24,10 @@ study: study-bin $(VENV_STAMP)
 
 # pytest runs the study's tests, which need the native runner.
 pytest: study-bin
+
+# Also run by `make pytest` (tests/python/test_study_dask.py, about 15-35 s).
+test-study-dask: study-bin $(VENV_STAMP)
+	$(VENV_PY) -m pytest tests/python/test_study_dask.py -q
+
+bench-study: study-bin $(VENV_STAMP)
+	$(VENV_PY) scripts/bench_study.py --out $(BENCH_OUT)

@@ -179,11 +179,17 @@ def row_of(w, seed, horizon, res) -> list[str]:
             repr(t), repr(err), repr(ex), repr(rate), str(steps)]
 
 
-def run_batch(lines, horizon, path, binary):
-    """One Dask task: a few cases, through the native runner or the FMUs."""
+def run_batch(lines, horizon, path, binary, scripts_dir):
+    """One Dask task: a few cases, through the native runner or the FMUs. It imports
+    study_case from this repository's scripts/ (at the same path on every worker), so that a
+    worker started with `dask worker` needs nothing on its own PYTHONPATH."""
+    import sys as _sys
+    if scripts_dir not in _sys.path:
+        _sys.path.insert(0, scripts_dir)
+    import study_case
     if path == "native":
-        return sc.run_native(lines, horizon, binary)
-    return sc.run_fmu_batch(lines, horizon)
+        return study_case.run_native(lines, horizon, binary)
+    return study_case.run_fmu_batch(lines, horizon)
 
 
 def make_client(a):
@@ -208,7 +214,6 @@ def progress(n, total, t0, final=False):
 
 def execute(a, work, out: Path) -> float:
     """Runs the cases not yet in cases.csv; returns the cases per second of this run."""
-    import cloudpickle
     from distributed import as_completed
 
     csv_path = out / "cases.csv"
@@ -218,15 +223,13 @@ def execute(a, work, out: Path) -> float:
           f"{len(todo)} to run", file=sys.stderr, flush=True)
     if not todo:
         return float("nan")
-    cloudpickle.register_pickle_by_value(sc)
-    if __name__ != "__main__":
-        cloudpickle.register_pickle_by_value(sys.modules[__name__])
     client, cluster = make_client(a)
     try:
         print(f"study: Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)
         by_key = {w[0]: w for w in todo}
         batches = [todo[i:i + a.batch] for i in range(0, len(todo), a.batch)]
-        futures = [client.submit(run_batch, [w[6] for w in b], a.horizon, a.path, a.binary,
+        futures = [client.submit(run_batch, [w[6] for w in b], a.horizon, a.path,
+                                 str(Path(a.binary).resolve()), str(HERE),
                                  key=f"study-case-{b[0][0]}-{len(b)}", retries=2)
                    for b in batches]
         new = not csv_path.exists() or csv_path.stat().st_size == 0
