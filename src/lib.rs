@@ -23,6 +23,7 @@ pub mod kinematics;
 /// cbindgen:ignore
 pub mod models;
 pub mod scenario;
+/// cbindgen:ignore
 pub mod study;
 
 #[cfg(test)]
