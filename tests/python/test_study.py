@@ -2,6 +2,7 @@
 numbers bit for bit, bad input is refused before any work, and a rerun resumes."""
 
 import math
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -68,9 +69,13 @@ def test_rng_is_reproducible_and_standard():
     (["--uncertainties", "gravity"], "unknown parameter 'gravity'"),
     (["--levels", "delay=0,4"], "level 4 of delay is outside its range"),
     (["--levels", "noise=-0.1"], "level -0.1 of noise is outside its range"),
-    (["--scheduler", "tcp://127.0.0.1:9"], "unreachable"),
+    (["--scheduler", "tcp://127.0.0.1:FREE"], "unreachable"),
 ])
 def test_bad_input_is_refused_before_any_work(tmp_path, args, message):
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        free = s.getsockname()[1]
+    args = [a.replace("FREE", str(free)) for a in args]
     out = tmp_path / "study"
     out.mkdir()
     (out / "cases.csv").write_text("keep me\n")

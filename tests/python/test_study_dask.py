@@ -59,9 +59,14 @@ class Cluster:
                 **common)
             self.procs.append(p)
             self.workers[name] = p
-        self.client = distributed.Client(self.address, timeout="30s")
-        self.client.wait_for_workers(2, timeout=60)
-        self.client.get_task_stream()  # installs the scheduler's task-stream plugin
+        self.client = None
+        try:
+            self.client = distributed.Client(self.address, timeout="30s")
+            self.client.wait_for_workers(2, timeout=60)
+            self.client.get_task_stream()  # installs the scheduler's task-stream plugin
+        except BaseException:
+            self.close()
+            raise
 
     def tasks_by_worker(self) -> dict:
         """Finished study tasks per worker address, from the scheduler's task stream."""
@@ -73,7 +78,8 @@ class Cluster:
 
     def close(self):
         try:
-            self.client.close(timeout=10)
+            if self.client is not None:
+                self.client.close(timeout=10)
         finally:
             stop(self.procs)
 
