@@ -1,6 +1,6 @@
 """`make bench-study`: the study's cases per second, (1) the native runner against the FMU master,
-one process, on the same cases; (2) the Dask study on LocalClusters of 1 and 2 workers, and the
-scaling from one to two. Prints a Markdown table and writes it into OUT/bench-study.md."""
+one process, on the same cases; (2) the Dask study on LocalClusters of 1 and 2 workers, run
+alternately REPEATS times each and the best kept, and the scaling from one to two. Prints a Markdown table and writes it into OUT/bench-study.md."""
 
 from __future__ import annotations
 
@@ -44,17 +44,22 @@ def dask_rate(workers: int, cases: int, out: Path) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=3, help="study cases per method and level")
+    ap.add_argument("--repeats", type=int, default=2, help="runs per worker count (best kept)")
     ap.add_argument("--out", default="out")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     native, fmu = paths(3, 10.0)
-    r1 = dask_rate(1, a.cases, Path("target/bench-study/w1"))
-    r2 = dask_rate(2, a.cases, Path("target/bench-study/w2"))
+    # Alternated and the best of each kept: on a shared machine, other work only slows a run.
+    r1 = r2 = 0.0
+    for _ in range(a.repeats):
+        r1 = max(r1, dask_rate(1, a.cases, Path("target/bench-study/w1")))
+        r2 = max(r2, dask_rate(2, a.cases, Path("target/bench-study/w2")))
     md = (f"| measure | cases/s |\n|---|---|\n"
           f"| native runner, one process (21 cases, noise 1e-4, 10 s horizon) | {native:.1f} |\n"
           f"| FMU master from Python, one process (the same cases) | {fmu:.1f} |\n"
-          f"| Dask study, LocalCluster of 1 worker ({a.cases} cases per method and level) | {r1:.1f} |\n"
+          f"| Dask study, LocalCluster of 1 worker ({a.cases} cases per method and level, "
+          f"best of {a.repeats}) | {r1:.1f} |\n"
           f"| Dask study, LocalCluster of 2 workers (the same) | {r2:.1f} |\n"
           f"| scaling 1 → 2 workers | {r2 / r1:.2f} × |\n")
     print(md, end="")
