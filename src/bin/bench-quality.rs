@@ -5,7 +5,15 @@
 //! ```text
 //! bench-quality [--cases N] [--seed S] [--horizon T] [--threads K] [--methods a,b,..]
 //!               [--markdown PATH]...
+//! bench-quality --case-range A..B --emit-results PATH [--seed S] [--horizon T] [--methods ..]
+//! bench-quality --from-results PATH... [--markdown PATH]...
 //! ```
+//!
+//! `--case-range A..B` runs cases A to B − 1 only (of the same seeded stream) and
+//! `--emit-results PATH` writes their outcomes, one line per method and case with exact values;
+//! `--from-results` builds the table from such files as if it had run their cases itself (they
+//! must cover cases 0..N once each, with one seed, horizon and method list). This is how
+//! `scripts/bench_quality_dask.py` makes the table on a Dask cluster.
 //!
 //! A case is a start configuration and a target: a tenth of the starts are exactly folded
 //! (q = (a, π, π)), a tenth exactly stretched (q = (a, 0, 0)), the rest uniform in [−π, π]³; the
@@ -150,6 +158,12 @@ struct Options {
     methods: Vec<Method>,
     /// Files whose block between the bench-quality markers is replaced by the table.
     markdown: Vec<String>,
+    /// The first case run (`--case-range A..B`: A; else 0); `cases` is then B − A.
+    first: usize,
+    /// Where to write the per-case outcomes (`--emit-results`).
+    emit: Option<String>,
+    /// Result files to build the table from instead of running (`--from-results`).
+    from: Vec<String>,
 }
 
 fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
@@ -160,7 +174,11 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
         threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
         methods: Method::ALL.to_vec(),
         markdown: Vec::new(),
+        first: 0,
+        emit: None,
+        from: Vec::new(),
     };
+    let mut from_mode = false;
     let mut args = args;
     while let Some(a) = args.next() {
         let mut val = || args.next().ok_or(format!("{a} needs a value"));
@@ -170,6 +188,18 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "--horizon" => o.horizon = val()?.parse().map_err(|e| format!("--horizon: {e}"))?,
             "--threads" => o.threads = val()?.parse().map_err(|e| format!("--threads: {e}"))?,
             "--markdown" => o.markdown.push(val()?),
+            "--emit-results" => o.emit = Some(val()?),
+            "--case-range" => {
+                let v = val()?;
+                let (a, b) = v
+                    .split_once("..")
+                    .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
+                    .filter(|(a, b)| a < b)
+                    .ok_or(format!("--case-range {v}: expected A..B with A < B"))?;
+                (o.first, o.cases) = (a, b - a);
+            }
+            "--from-results" => from_mode = true,
+            f if from_mode && !f.starts_with("--") => o.from.push(f.to_string()),
             "--methods" => {
                 o.methods = val()?
                     .split(',')
@@ -179,6 +209,12 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "-h" | "--help" => return Err("see the header of src/bin/bench-quality.rs".into()),
             other => return Err(format!("unknown argument {other}")),
         }
+        if a != "--from-results" && a.starts_with("--") {
+            from_mode = false;
+        }
+    }
+    if from_mode && o.from.is_empty() {
+        return Err("--from-results needs at least one file".into());
     }
     if o.cases == 0 || o.threads == 0 || !o.horizon.is_finite() || o.horizon <= 0.0 {
         return Err("--cases, --threads and --horizon must be > 0".into());
@@ -189,8 +225,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
 /// Runs every (method, case) pair on `threads` threads; results indexed [method][case].
 fn run_all(o: &Options, progress: bool) -> Vec<Vec<Outcome>> {
     let arm = PlanarArm::new(&ControllerConfig::default().lengths).unwrap();
-    let cases: Arc<Vec<Case>> =
-        Arc::new((0..o.cases).map(|i| make_case(o.seed, i, &arm)).collect());
+    let cases: Arc<Vec<Case>> = Arc::new(case_set(o, &arm));
     let total = o.cases * o.methods.len();
     let next = Arc::new(AtomicUsize::new(0));
     let done = Arc::new(AtomicUsize::new(0));
@@ -241,6 +276,172 @@ fn run_all(o: &Options, progress: bool) -> Vec<Vec<Outcome>> {
         );
     }
     Arc::try_unwrap(results).ok().unwrap().into_inner().unwrap()
+}
+
+/// The cases `first..first + cases` of the seeded stream.
+fn case_set(o: &Options, arm: &PlanarArm) -> Vec<Case> {
+    (o.first..o.first + o.cases)
+        .map(|i| make_case(o.seed, i, arm))
+        .collect()
+}
+
+fn miss_name(m: Miss) -> &'static str {
+    match m {
+        Miss::None => "none",
+        Miss::Stuck => "stuck",
+        Miss::Slow => "slow",
+        Miss::Oscillating => "oscillating",
+        Miss::Diverged => "diverged",
+    }
+}
+
+/// The outcomes of a run as text: a header line (seed, horizon, methods, threads, wall), then
+/// `r method case success final_err miss t_conv max_rate excursion steps` per method and case.
+/// Floats are written in Rust's shortest round-trip form, so that they read back exactly.
+fn emit_results(o: &Options, res: &[Vec<Outcome>], wall: f64) -> String {
+    let names: Vec<_> = o.methods.iter().map(|m| m.name()).collect();
+    let mut s = format!(
+        "# bench-quality results seed={} horizon={:?} methods={} threads={} wall={:?}\n",
+        o.seed,
+        o.horizon,
+        names.join(","),
+        o.threads,
+        wall
+    );
+    for (m, r) in o.methods.iter().zip(res) {
+        for (k, x) in r.iter().enumerate() {
+            s += &format!(
+                "r {} {} {} {:?} {} {:?} {:?} {:?} {}\n",
+                m.name(),
+                o.first + k,
+                u8::from(x.success),
+                x.final_err,
+                miss_name(x.miss),
+                x.t_conv,
+                x.max_rate,
+                x.excursion,
+                x.steps
+            );
+        }
+    }
+    s
+}
+
+/// What `--from-results` read: the options of the merged run (cases 0..N), the outcomes indexed
+/// [method][case], the slices' summed wall time and threads.
+struct Merged {
+    o: Options,
+    res: Vec<Vec<Outcome>>,
+    wall: f64,
+}
+
+/// Merges result files (their texts, with a name for the errors); they must agree on seed,
+/// horizon and methods, and cover cases 0..N of every method exactly once.
+fn merge_results(files: &[(String, String)]) -> Result<Merged, String> {
+    let mut head: Option<(String, String, String)> = None;
+    let (mut wall, mut threads) = (0.0, 0);
+    let mut cells: std::collections::BTreeMap<(usize, usize), Outcome> = Default::default();
+    let mut methods: Vec<Method> = Vec::new();
+    let (mut seed, mut horizon) = (0u64, 0.0f64);
+    for (name, text) in files {
+        let mut lines = text.lines();
+        let h = lines.next().unwrap_or_default();
+        let field = |k: &str| {
+            h.split_whitespace()
+                .find_map(|f| f.strip_prefix(k).and_then(|v| v.strip_prefix('=')))
+                .map(str::to_string)
+                .ok_or(format!(
+                    "{name}: not a bench-quality results file (no {k}=)"
+                ))
+        };
+        if !h.starts_with("# bench-quality results ") {
+            return Err(format!("{name}: not a bench-quality results file"));
+        }
+        let this = (field("seed")?, field("horizon")?, field("methods")?);
+        match &head {
+            None => {
+                seed = this.0.parse().map_err(|e| format!("{name}: seed: {e}"))?;
+                horizon = this
+                    .1
+                    .parse()
+                    .map_err(|e| format!("{name}: horizon: {e}"))?;
+                methods = this
+                    .2
+                    .split(',')
+                    .map(|m| Method::from_name(m).ok_or(format!("{name}: unknown method {m}")))
+                    .collect::<Result<_, _>>()?;
+                head = Some(this);
+            }
+            Some(first) if *first != this => {
+                return Err(format!(
+                    "{name}: seed, horizon or methods differ from the first file's"
+                ));
+            }
+            _ => {}
+        }
+        wall += field("wall")?.parse::<f64>().unwrap_or(f64::NAN);
+        threads += field("threads")?.parse::<usize>().unwrap_or(0);
+        for (ln, line) in lines.enumerate() {
+            let bad = || format!("{name}:{}: malformed line", ln + 2);
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() != 10 || f[0] != "r" {
+                return Err(bad());
+            }
+            let m = methods
+                .iter()
+                .position(|m| m.name() == f[1])
+                .ok_or_else(bad)?;
+            let c: usize = f[2].parse().map_err(|_| bad())?;
+            let num = |s: &str| s.parse::<f64>().map_err(|_| bad());
+            let miss = match f[5] {
+                "none" => Miss::None,
+                "stuck" => Miss::Stuck,
+                "slow" => Miss::Slow,
+                "oscillating" => Miss::Oscillating,
+                "diverged" => Miss::Diverged,
+                _ => return Err(bad()),
+            };
+            let x = Outcome {
+                success: f[3] == "1",
+                final_err: num(f[4])?,
+                miss,
+                t_conv: num(f[6])?,
+                max_rate: num(f[7])?,
+                excursion: num(f[8])?,
+                steps: f[9].parse().map_err(|_| bad())?,
+            };
+            if cells.insert((m, c), x).is_some() {
+                return Err(format!("{name}: case {c} of {} given twice", f[1]));
+            }
+        }
+    }
+    if head.is_none() {
+        return Err("no result files".into());
+    }
+    let n = cells.keys().map(|k| k.1 + 1).max().unwrap_or(0);
+    if n == 0 || cells.len() != n * methods.len() {
+        return Err(format!(
+            "the files hold {} (method, case) results, not every case 0..{n} of the {} methods",
+            cells.len(),
+            methods.len()
+        ));
+    }
+    let mut res = vec![Vec::with_capacity(n); methods.len()];
+    for ((m, _), x) in cells {
+        res[m].push(x);
+    }
+    let o = Options {
+        cases: n,
+        seed,
+        horizon,
+        threads: threads.max(1),
+        methods,
+        markdown: Vec::new(),
+        first: 0,
+        emit: None,
+        from: Vec::new(),
+    };
+    Ok(Merged { o, res, wall })
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -336,7 +537,7 @@ fn machine() -> String {
 }
 
 fn main() {
-    let o = match parse_args(std::env::args().skip(1)) {
+    let mut o = match parse_args(std::env::args().skip(1)) {
         Ok(o) => o,
         Err(e) => {
             eprintln!("bench-quality: {e}");
@@ -344,21 +545,65 @@ fn main() {
         }
     };
     let arm = PlanarArm::new(&ControllerConfig::default().lengths).unwrap();
-    let cases: Vec<Case> = (0..o.cases).map(|i| make_case(o.seed, i, &arm)).collect();
-    let t0 = Instant::now();
-    let res = run_all(&o, true);
-    let wall = t0.elapsed().as_secs_f64();
+    let (res, wall, slices) = if o.from.is_empty() {
+        let t0 = Instant::now();
+        let res = run_all(&o, o.emit.is_none());
+        (res, t0.elapsed().as_secs_f64(), 0)
+    } else {
+        let files: Result<Vec<_>, String> = o
+            .from
+            .iter()
+            .map(|p| {
+                std::fs::read_to_string(p)
+                    .map(|t| (p.clone(), t))
+                    .map_err(|e| format!("{p}: {e}"))
+            })
+            .collect();
+        match files.and_then(|f| merge_results(&f)) {
+            Ok(Merged {
+                o: merged,
+                res,
+                wall,
+                ..
+            }) => {
+                let (markdown, n) = (std::mem::take(&mut o.markdown), o.from.len());
+                o = Options { markdown, ..merged };
+                (res, wall, n)
+            }
+            Err(e) => {
+                eprintln!("bench-quality: {e}");
+                std::process::exit(2);
+            }
+        }
+    };
+    if let Some(path) = &o.emit {
+        std::fs::write(path, emit_results(&o, &res, wall))
+            .unwrap_or_else(|e| panic!("{path}: {e}"));
+        eprintln!(
+            "bench-quality: cases {}..{} written into {path}",
+            o.first,
+            o.first + o.cases
+        );
+        return;
+    }
+    let cases = case_set(&o, &arm);
     let samples: usize = res.iter().flatten().map(|x| x.steps).sum();
+    let ran_on = if slices == 0 {
+        format!("{} threads on {}: {wall:.0} s wall", o.threads, machine())
+    } else {
+        format!(
+            "{slices} slices on a Dask cluster ({} threads in all): {wall:.0} s of slice wall \
+             time summed",
+            o.threads
+        )
+    };
     let header = format!(
-        "{} cases per method (seed {}, horizon {} s, a fifth of the starts exactly singular), {} \
-         threads on {}: {:.0} s wall, {:.1} µs per simulated sample and thread.\n\n",
+        "{} cases per method (seed {}, horizon {} s, a fifth of the starts exactly singular), \
+         {ran_on}, {:.1} µs per simulated sample and thread.\n\n",
         o.cases,
         o.seed,
         o.horizon,
-        o.threads,
-        machine(),
-        wall,
-        wall * o.threads as f64 / samples.max(1) as f64 * 1e6
+        wall * if slices == 0 { o.threads as f64 } else { 1.0 } / samples.max(1) as f64 * 1e6
     );
     let md = header + &table(&o, &res, &cases);
     print!("{md}");
@@ -403,6 +648,45 @@ mod tests {
         }
         let t = table(&o, &res, &cases);
         assert_eq!(t.lines().count(), 2 + Method::ALL.len());
+    }
+
+    /// A run split into two slices, emitted and merged, gives the table of a single run byte
+    /// for byte; and the merge refuses a gap or a case given twice.
+    #[test]
+    fn split_run_merges_to_the_same_table() {
+        let args = |extra: &[&str]| {
+            let base = ["--cases", "20", "--horizon", "1.5", "--threads", "2"];
+            parse_args(base.iter().chain(extra).map(|s| s.to_string())).unwrap()
+        };
+        let arm = PlanarArm::new(&ControllerConfig::default().lengths).unwrap();
+        let whole = args(&[]);
+        let single = table(&whole, &run_all(&whole, false), &case_set(&whole, &arm));
+        let slice = |r: &str| {
+            let o = args(&["--case-range", r, "--emit-results", "unused"]);
+            (r.to_string(), emit_results(&o, &run_all(&o, false), 1.0))
+        };
+        let (a, b) = (slice("0..7"), slice("7..20"));
+        assert_eq!(
+            parse_args(["--case-range", "7..20"].map(String::from).into_iter())
+                .unwrap()
+                .cases,
+            13
+        );
+        // Given in either order.
+        let m = merge_results(&[b.clone(), a.clone()]).unwrap();
+        assert_eq!((m.o.cases, m.o.first), (20, 0));
+        let merged = table(&m.o, &m.res, &case_set(&m.o, &arm));
+        assert_eq!(merged, single);
+        assert!(
+            merge_results(std::slice::from_ref(&b)).is_err(),
+            "cases 0..7 missing"
+        );
+        assert!(
+            merge_results(&[a.clone(), a.clone(), b.clone()]).is_err(),
+            "given twice"
+        );
+        let other_seed = ("s".to_string(), a.1.replacen("seed=1", "seed=2", 1));
+        assert!(merge_results(&[other_seed, b]).is_err(), "two seeds");
     }
 
     #[test]
