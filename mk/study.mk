@@ -15,8 +15,9 @@ STUDY_ARGS ?=
 
 .PHONY: study study-bin bench-study test-study-dask
 
+# bench-quality too: tests/python/test_bench_quality_dask.py runs it on Dask workers.
 study-bin:
-	$(CARGO) build --release --bin study-case
+	$(CARGO) build --release --bin study-case --bin bench-quality
 
 # STUDY_SCHEDULER and STUDY_CASES reach scripts/study.py through the environment.
 study: study-bin $(VENV_STAMP)

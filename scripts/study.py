@@ -138,10 +138,10 @@ def plan(a) -> tuple[list, dict]:
     return work, {"methods": chosen, "levels": levels, "cases": cases}
 
 
-def check_scheduler(address: str):
+def check_scheduler(address: str, variable: str = "STUDY_SCHEDULER"):
     u = urlparse(address)
     if u.scheme not in ("tcp", "tls") or not u.hostname or not u.port:
-        raise StudyError(f"STUDY_SCHEDULER={address!r} is not a tcp://host:port address")
+        raise StudyError(f"{variable}={address!r} is not a tcp://host:port address")
     try:
         socket.create_connection((u.hostname, u.port), timeout=3).close()
     except OSError as e:
@@ -204,11 +204,11 @@ def make_client(a):
     return Client(cluster), cluster
 
 
-def progress(n, total, t0, final=False):
+def progress(n, total, t0, final=False, name="study"):
     el = time.perf_counter() - t0
     left = el * (total - n) / n if n else float("nan")
     end = "\n" if final or not sys.stderr.isatty() else ""
-    print(f"\rstudy: {n}/{total} cases, {el:.0f} s elapsed, ~{left:.0f} s left   ",
+    print(f"\r{name}: {n}/{total} cases, {el:.0f} s elapsed, ~{left:.0f} s left   ",
           end=end, file=sys.stderr, flush=True)
 
 
