@@ -37,11 +37,15 @@ C_MODELS ?= $(MODELS)
 DRIVER   := target/c/fmu_driver
 NATIVE   := target/c/native_driver
 NATIVE_CXX := target/c/native_driver_cxx
+# The project's venv, its interpreter and its stamp, named once here so that the rules of every
+# fragment can depend on them (mk/python.mk makes the venv from requirements.txt).
+VENV       := .venv
+VENV_PY    := $(VENV)/bin/python
+VENV_STAMP := $(VENV)/.requirements.stamp
 # The FMI 2.0 standard's headers (fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h), as
-# the fmpy pinned in requirements.txt ships them in .venv (mk/python.mk makes it; FMI_STAMP is its
-# stamp). Every C file that speaks FMI compiles against them there: they are never copied here.
-FMI_STAMP := .venv/.requirements.stamp
-FMI_HEADERS = $$(.venv/bin/python -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code
+# the fmpy pinned in requirements.txt ships them in the venv. Every C file that speaks FMI
+# compiles against them there: they are never copied here.
+FMI_HEADERS = $$($(VENV_PY) -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
@@ -60,7 +64,7 @@ lib:
 fmus: lib
 	$(CARGO) run --quiet --release --bin fmu-package -- $(PACKAGE_LIBS) --out $(FMU_DIR)
 
-$(DRIVER): tests/c/fmu_driver.c tests/c/check.h $(FMI_STAMP)
+$(DRIVER): tests/c/fmu_driver.c tests/c/check.h $(VENV_STAMP)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl
 

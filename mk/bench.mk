@@ -30,9 +30,7 @@ bench-quality:
 	$(CARGO) run --release --bin bench-quality -- --cases $(QUALITY_CASES) \
 	  --markdown docs/benchmarks.md --markdown README.md $(QUALITY_ARGS)
 else
-# The venv's stamp is a rule of mk/python.mk, read after this fragment: made from the recipe.
-bench-quality:
-	@$(MAKE) --no-print-directory $(VENV_STAMP)
+bench-quality: $(VENV_STAMP)
 	$(CARGO) build --release --bin bench-quality
 	$(VENV_PY) scripts/bench_quality_dask.py --scheduler $(BENCH_SCHEDULER) \
 	  --cases $(QUALITY_CASES) --markdown docs/benchmarks.md --markdown README.md $(QUALITY_ARGS)

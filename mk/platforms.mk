@@ -25,11 +25,8 @@ WIN64_TARGET := x86_64-pc-windows-gnu
 LIB_linux64  := target/x86_64-unknown-linux-gnu/release/libekf_allocator.so
 LIB_win64    := target/$(WIN64_TARGET)/release/ekf_allocator.dll
 PACKAGE_LIBS  = $(foreach p,$(PLATFORMS),--lib $(p)=$(LIB_$(p)))
-# The project's .venv (mk/python.mk, included after this file, makes it from requirements.txt);
-# the build tools have their own requirements file and stamp in it.
-BUILD_VENV   := .venv
-BUILD_STAMP  := $(BUILD_VENV)/.build-requirements.stamp
-PY_STAMP     := $(BUILD_VENV)/.requirements.stamp
+# The build tools have their own requirements file and stamp in the project's venv.
+BUILD_STAMP  := $(VENV)/.build-requirements.stamp
 MINGW_CC     := x86_64-w64-mingw32-gcc
 MINGW_CFLAGS := -std=c99 -O1 -Wall -Wextra -Werror -pedantic
 WINE         := /usr/lib/wine/wine64
@@ -50,13 +47,13 @@ need-apt = command -v $(1) >/dev/null 2>&1 || { echo "$(1) is missing: installin
 fmus: $(addprefix lib-,$(PLATFORMS))
 
 $(BUILD_STAMP): requirements-build.txt
-	$(PYTHON) -m venv $(BUILD_VENV)
-	$(BUILD_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements-build.txt
+	$(PYTHON) -m venv $(VENV)
+	$(VENV_PY) -m pip install --quiet --disable-pip-version-check -r requirements-build.txt
 	touch $@
 
 # cargo-zigbuild finds zig as `python3 -m ziglang`, hence the venv first on PATH.
 lib-linux64: $(BUILD_STAMP)
-	PATH="$(CURDIR)/$(BUILD_VENV)/bin:$$PATH" $(CARGO) zigbuild --release --lib --target $(ZIG_TARGET)
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --release --lib --target $(ZIG_TARGET)
 
 mingw:
 	@$(call need-apt,$(MINGW_CC),gcc-mingw-w64-x86-64-win32)
@@ -65,14 +62,14 @@ lib-win64: mingw
 	@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET)
 	$(CARGO) build --release --lib --target $(WIN64_TARGET)
 
-check-binaries: fmus $(PY_STAMP)
-	FMU_DIR=$(FMU_DIR) PLATFORMS="$(PLATFORMS)" $(BUILD_VENV)/bin/python -m pytest tests/platforms -q -s
+check-binaries: fmus $(VENV_STAMP)
+	FMU_DIR=$(FMU_DIR) PLATFORMS="$(PLATFORMS)" $(VENV_PY) -m pytest tests/platforms -q -s
 
-$(SCENARIO): tests/platforms/scenario.c $(PY_STAMP)
+$(SCENARIO): tests/platforms/scenario.c $(VENV_STAMP)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 
-$(SCENARIO_EXE): tests/platforms/scenario.c $(PY_STAMP) | mingw
+$(SCENARIO_EXE): tests/platforms/scenario.c $(VENV_STAMP) | mingw
 	@mkdir -p $(dir $@)
 	$(MINGW_CC) $(MINGW_CFLAGS) -I"$(FMI_HEADERS)" -o $@ $<
 

@@ -4,13 +4,10 @@
 #
 # PYTHON chooses the interpreter the venv is made from (`make demo PYTHON=python3.12`); the pins
 # of requirements.txt need CPython >= PYTHON_MIN. VENV_PY is the venv's own interpreter, which
-# every recipe uses.
+# every recipe uses (VENV, VENV_PY and VENV_STAMP are named in the top-level Makefile).
 
 PYTHON      ?= python3
 PYTHON_MIN  := 3.11
-VENV        := .venv
-VENV_PY     := $(VENV)/bin/python
-VENV_STAMP  := $(VENV)/.requirements.stamp
 SSP         := target/fmu/PaperSystem.ssp
 PYTEST_ARGS ?=
 

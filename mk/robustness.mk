@@ -17,7 +17,7 @@ ROBUST_ENV      = FMU_DIR=$(FMU_DIR) ABI_LOGGER=$(ABI_LOGGER)
 
 .PHONY: abi-logger test-robust memcheck-robust robustness-totals
 
-$(ABI_LOGGER): tests/c/abi_logger.c $(FMI_STAMP)
+$(ABI_LOGGER): tests/c/abi_logger.c $(VENV_STAMP)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
 
@@ -26,7 +26,7 @@ abi-logger: $(ABI_LOGGER)
 # --release: the profile `make fmus` already built, so only the test itself is compiled. Its
 # module headers compiles tests/c/fmi2_signatures.c and fmi2_layout.c with $(CC) against
 # FMI_HEADERS.
-test-robust: fmus $(ABI_LOGGER) $(FMI_STAMP)
+test-robust: fmus $(ABI_LOGGER) $(VENV_STAMP)
 	$(ROBUST_ENV) FUZZ_SEQUENCES=$(FUZZ_SEQUENCES) FUZZ_SEED=$(FUZZ_SEED) \
 	  FMI_HEADERS="$(FMI_HEADERS)" CC="$(CC)" \
 	  $(CARGO) test --release --test fmu_abi -- --ignored --test-threads=2
