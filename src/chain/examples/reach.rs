@@ -137,7 +137,11 @@ fn main() {
                     );
                 }
             },
-        );
+        )
+        .unwrap_or_else(|e| {
+            eprintln!("reach: target {k}: {e}");
+            std::process::exit(1);
+        });
         let (p, o) = (summary.final_errors[0], summary.final_orientation_errors[0]);
         let converged = if p < 1e-4 && o < 1e-3 {
             last_bad.map_or("0".to_string(), |t| format!("{:e}", t + ts))

@@ -276,6 +276,28 @@ pub struct ChainController {
     y: Vec<f64>,
     dq: Vec<f64>,
     g: Vec<f64>,
+    /// τ of the sample in progress, handed out only when it is finite.
+    tau: Vec<f64>,
+    /// [`Self::state`] before the sample in progress, to undo one that is not finite.
+    snapshot: Vec<f64>,
+}
+
+/// Why [`ChainController::sample`] refused a sample; the controller is as before it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleError(pub String);
+
+impl std::fmt::Display for SampleError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SampleError {}
+
+fn first_non_finite(name: &str, v: &[f64]) -> Option<String> {
+    v.iter()
+        .position(|x| !x.is_finite())
+        .map(|i| format!("{name}[{}] = {}", i + 1, v[i]))
 }
 
 impl ChainController {
@@ -346,6 +368,12 @@ impl ChainController {
                 ChainAllocator::Baseline(TaskBaseline::new(kin, cfg.alloc, b, Some(qd_sat))?)
             }
         };
+        let snapshot_len = match &alloc {
+            ChainAllocator::Ekf(e) => e.state_len(),
+            _ => 0,
+        } + n
+            + m
+            + task.output_dim();
         Ok(Self {
             alloc,
             cfg: cfg.clone(),
@@ -358,6 +386,8 @@ impl ChainController {
             y: vec![0.0; task.output_dim()],
             dq: vec![0.0; n],
             g: vec![0.0; n],
+            tau: vec![0.0; n],
+            snapshot: vec![0.0; snapshot_len],
         })
     }
 
@@ -431,7 +461,82 @@ impl ChainController {
 
     /// One sample: torques into `tau` for the measured `q`, `qd` and the reference `y_ref`
     /// (output_dim entries). Allocates nothing.
-    pub fn sample(&mut self, q: &[f64], qd: &[f64], y_ref: &[f64], tau: &mut [f64]) {
+    ///
+    /// A sample is all or nothing. Inputs of the wrong length, non-finite inputs and a target
+    /// that [`Task::check_reference`] refuses (a pose quaternion near zero) are refused before
+    /// anything runs; a sample whose Δq, τ or filter state would not be finite is undone. Either
+    /// way the error says why, and the controller and `tau` are as before the call: no input
+    /// leaves the filter non-finite.
+    pub fn sample(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+        y_ref: &[f64],
+        tau: &mut [f64],
+    ) -> Result<(), SampleError> {
+        let n = self.n();
+        for (name, len) in [("q", q.len()), ("qd", qd.len()), ("tau", tau.len())] {
+            if len != n {
+                return Err(SampleError(format!(
+                    "{name} has {len} entries, not n = {n}"
+                )));
+            }
+        }
+        for (name, v) in [("q", q), ("qd", qd)] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(SampleError(format!(
+                    "{name}[{}] = {} is not finite",
+                    i + 1,
+                    v[i]
+                )));
+            }
+        }
+        let task = self.alloc.kinematics().task();
+        task.check_reference(y_ref).map_err(SampleError)?;
+        self.save_snapshot();
+        self.step(q, qd, y_ref);
+        let bad = first_non_finite("dq", &self.dq)
+            .or_else(|| first_non_finite("tau", &self.tau))
+            .or_else(|| {
+                self.ekf()
+                    .is_some_and(|e| !e.is_finite())
+                    .then(|| "the filter's state".to_string())
+            });
+        if let Some(what) = bad {
+            self.restore_snapshot();
+            return Err(SampleError(format!(
+                "{what} would not be finite: the sample is refused and the controller is as \
+                 before it (measured rates, gravity or the tuning too large for the velocity loop)"
+            )));
+        }
+        tau.copy_from_slice(&self.tau);
+        Ok(())
+    }
+
+    /// The filter state and the last sample's Δq, r, y into `snapshot` ([`Self::state`]'s
+    /// layout, into storage of the right size: nothing allocated).
+    fn save_snapshot(&mut self) {
+        let k = self.ekf().map_or(0, |e| e.state_len());
+        let (n, m) = (self.dq.len(), self.r.len());
+        let mut s = std::mem::take(&mut self.snapshot);
+        if let Some(e) = self.ekf() {
+            e.save_state(&mut s[..k]);
+        }
+        s[k..k + n].copy_from_slice(&self.dq);
+        s[k + n..k + n + m].copy_from_slice(&self.r);
+        s[k + n + m..].copy_from_slice(&self.y);
+        self.snapshot = s;
+    }
+
+    fn restore_snapshot(&mut self) {
+        let s = std::mem::take(&mut self.snapshot);
+        self.set_state(&s)
+            .expect("a state saved before the sample was finite and loads again");
+        self.snapshot = s;
+    }
+
+    /// One sample without the checks of [`Self::sample`]: its τ into `self.tau`.
+    fn step(&mut self, q: &[f64], qd: &[f64], y_ref: &[f64]) {
         let cfg = *self.alloc.config();
         let task = self.alloc.kinematics_mut();
         task.set_reference(y_ref);
@@ -446,8 +551,7 @@ impl ChainController {
             let chain = self.alloc.kinematics().chain();
             self.dynamics.gravity_torque(chain, q, &mut self.g);
         }
-        let ts = cfg.ts;
-        let n = self.dq.len();
+        let (ts, n, tau) = (cfg.ts, self.dq.len(), &mut self.tau);
         match self.mass_scaled {
             None => {
                 for i in 0..n {
@@ -641,7 +745,8 @@ pub struct ChainSummary {
 
 /// The closed loop: from (q0, q̇0) at rest, the targets `targets` = (end time, y_ref) held in
 /// turn, Ts from the controller; the plant integrates each sample with the torques held.
-/// `observe` sees every sample before the arm moves. Allocates nothing per sample.
+/// `observe` sees every sample before the arm moves. Allocates nothing per sample. A sample the
+/// controller refuses ([`ChainController::sample`]) ends the run with its error.
 pub fn run(
     ctl: &mut ChainController,
     plant: &mut ChainPlant,
@@ -649,7 +754,7 @@ pub fn run(
     qd0: &[f64],
     targets: &[(f64, Vec<f64>)],
     mut observe: impl FnMut(&ChainSample),
-) -> ChainSummary {
+) -> Result<ChainSummary, SampleError> {
     let n = ctl.n();
     let ts = ctl.config().ts;
     let qd_sat = ctl.qd_sat().to_vec();
@@ -687,7 +792,7 @@ pub fn run(
             break;
         }
         let y_ref = &targets[interval.min(targets.len() - 1)].1;
-        ctl.sample(&q, &qd, y_ref, &mut tau);
+        ctl.sample(&q, &qd, y_ref, &mut tau)?;
         if ctl.output().len() > 1 {
             s.max_y2 = s.max_y2.max(ctl.output()[1].abs());
         }
@@ -713,7 +818,7 @@ pub fn run(
         });
         plant.integrate(&mut q, &mut qd, &tau, ts);
     }
-    s
+    Ok(s)
 }
 
 impl ChainController {

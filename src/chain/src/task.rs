@@ -35,6 +35,14 @@ use nalgebra::{DMatrix, Matrix3, Quaternion, UnitQuaternion, Vector3};
 use crate::Kinematics;
 use crate::spatial::skew;
 
+/// The smallest norm of a pose target's quaternion (qw, qx, qy, qz) that
+/// [`Task::check_reference`] accepts. Far above the underflow of its squares (1e-154) and far
+/// below any quaternion a user means: a unit quaternion rounded to single precision is off by
+/// 1e-7 at most.
+pub const MIN_QUATERNION_NORM: f64 = 1e-6;
+/// The largest: far below the overflow of its squares (1.3e154).
+pub const MAX_QUATERNION_NORM: f64 = 1e6;
+
 /// The three tasks of issue 10.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Task {
@@ -142,6 +150,38 @@ impl Task {
                 }
             }
         }
+    }
+
+    /// Whether `y_ref` names a target of this task: `output_dim` finite values and, for the
+    /// pose, a quaternion whose norm lies in [[`MIN_QUATERNION_NORM`], [`MAX_QUATERNION_NORM`]]
+    /// (either sign; it is normalised). A quaternion near zero names no orientation: normalised,
+    /// it would be NaN and poison every state it reaches. The message names the entries (1-based,
+    /// as the FMUs' `y_ref[i]`).
+    pub fn check_reference(self, y_ref: &[f64]) -> Result<(), String> {
+        if y_ref.len() != self.output_dim() {
+            return Err(format!(
+                "y_ref of the {} task has {} entries, got {}",
+                self.name(),
+                self.output_dim(),
+                y_ref.len()
+            ));
+        }
+        if let Some(i) = y_ref.iter().position(|x| !x.is_finite()) {
+            return Err(format!("y_ref[{}] = {} is not finite", i + 1, y_ref[i]));
+        }
+        if self == Task::Pose {
+            let q = &y_ref[3..7];
+            let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !(MIN_QUATERNION_NORM..=MAX_QUATERNION_NORM).contains(&norm) {
+                return Err(format!(
+                    "y_ref[4..7] = ({:e}, {:e}, {:e}, {:e}) is no orientation: the target \
+                     quaternion's norm {norm:e} is outside [{MIN_QUATERNION_NORM:e}, \
+                     {MAX_QUATERNION_NORM:e}]",
+                    q[0], q[1], q[2], q[3]
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check(self, y_ref: &[f64], r_len: usize) {

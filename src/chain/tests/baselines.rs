@@ -129,7 +129,8 @@ fn the_papers_target_with_each_method_through_the_chain_loop() {
             for i in 0..3 {
                 moved = moved.max((x.q[i] - q0[i]).abs());
             }
-        });
+        })
+        .unwrap();
         let (e, e_ref) = (summary.final_errors[0], reference.final_errors[0]);
         println!(
             "{} from {q0:?}: end error {e} (planar {e_ref}), joints moved ≤ {moved:e}",

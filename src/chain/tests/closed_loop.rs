@@ -53,7 +53,8 @@ fn planar_urdf_through_the_generic_path_gives_the_papers_results() {
             &[0.0; 3],
             &targets,
             |_| {},
-        );
+        )
+        .unwrap();
         println!("gravity {g:?}: chain {s:?}\nplanar {reference:?}");
         assert_eq!(s.final_errors.len(), 2);
         for (a, b) in s.final_errors.iter().zip(&reference.final_errors) {
@@ -119,7 +120,8 @@ fn a_target_pulling_a_joint_past_its_limit_is_reached_inside_the_limits() {
         let s = run(&mut ctl, &mut plant, &q0, &[0.0; 3], &target, |x| {
             q2 = (q2.0.min(x.q[1]), q2.1.max(x.q[1]));
             rows += x.limit_rows;
-        });
+        })
+        .unwrap();
         println!(
             "margin {margin:?}: q2 in [{}, {}], {rows} limit rows, {s:?}",
             q2.0, q2.1
@@ -178,7 +180,7 @@ fn a_chain_sample_and_step_allocate_nothing() {
             };
             let count = allocations(|| {
                 for _ in 0..50 {
-                    ctl.sample(&q, &qd, &y_ref, &mut tau);
+                    ctl.sample(&q, &qd, &y_ref, &mut tau).unwrap();
                     plant.integrate(&mut q, &mut qd, &tau, 1e-3);
                 }
             });

@@ -942,17 +942,23 @@ impl Model for RobotAllocator {
             .as_mut()
             .ok_or("the allocator is not initialised")?;
         // EkfAllocator's sample grid.
+        let grid = self.grid;
         if !self.grid.take(t, h, ctl.config().ts) {
             return Ok(());
         }
         let l = &*self.layout;
         let r = &self.reals;
-        ctl.sample(
+        // A refused sample (a target quaternion near zero, a τ that would not be finite)
+        // changes nothing: the controller undoes it, the grid is put back, the outputs hold.
+        if let Err(e) = ctl.sample(
             &r[l.q.range()],
             &r[l.qd.range()],
             &r[l.y_ref.range()],
             &mut self.tau,
-        );
+        ) {
+            self.grid = grid;
+            return Err(format!("sample at t = {t:?}: {e}"));
+        }
         self.reals[l.dq.range()].copy_from_slice(ctl.last_dq());
         self.reals[l.tau.range()].copy_from_slice(&self.tau);
         Ok(())
@@ -1141,7 +1147,7 @@ mod tests {
             let mut tau = vec![0.0; 3];
             for k in 0..1000 {
                 pair_step(&mut alloc, &mut arm, k);
-                ctl.sample(&q, &qd, &y_ref, &mut tau);
+                ctl.sample(&q, &qd, &y_ref, &mut tau).unwrap();
                 plant.integrate(&mut q, &mut qd, &tau, 1e-3);
                 for i in 0..3 {
                     assert_eq!(
@@ -1278,6 +1284,72 @@ mod tests {
                 }
                 assert_ne!(on[0], on[on.len() - 1], "{task} {method:?}: nothing moved");
             }
+        }
+    }
+
+    /// Issue 23's high finding: a target quaternion of (0, 0, 0, 0) for one sample poisoned the
+    /// filter for ever (Δq = 0 with fmi2OK at every later step, the state unsavable). Now the
+    /// step is refused with a message and changes nothing, for every method; a near-zero or
+    /// huge quaternion likewise, and a measured rate that would make τ infinite; after the
+    /// target is valid again, the allocator runs as its twin that never saw the bad input, to
+    /// the bit, and moves.
+    #[test]
+    fn a_bad_target_or_rate_is_refused_and_poisons_nothing() {
+        let zero = [0.0; 4];
+        let tiny = [1e-7, 0.0, 0.0, 1e-7];
+        let huge = [1e200, 0.0, 0.0, 0.0];
+        for method in Method::ALL {
+            let (mut alloc, mut arm) = pair("pose", method, &TARGET);
+            for k in 0..50 {
+                pair_step(&mut alloc, &mut arm, k);
+            }
+            let (mut twin, mut twin_arm) = (alloc.clone(), arm.clone());
+            let al = alloc.layout.clone();
+            let mut before = Vec::new();
+            alloc.save_state(&mut before);
+            let bad_inputs: [(&[f64], u32, &str); 4] = [
+                (&zero, al.y_ref.vr(3), "quaternion"),
+                (&tiny, al.y_ref.vr(3), "quaternion"),
+                (&huge, al.y_ref.vr(3), "quaternion"),
+                (&[1e308], al.qd.first, "tau[1]"),
+            ];
+            for (values, first, wanted) in bad_inputs {
+                let saved: Vec<f64> = (0..values.len() as u32)
+                    .map(|i| alloc.get_real(first + i))
+                    .collect();
+                for (i, v) in values.iter().enumerate() {
+                    alloc.set_real(first + i as u32, *v).unwrap();
+                }
+                let e = alloc
+                    .do_step(0.05, 1e-3, &mut Warnings::default())
+                    .unwrap_err();
+                assert!(e.contains(wanted), "{method:?} {values:?}: {e}");
+                for (i, v) in saved.iter().enumerate() {
+                    alloc.set_real(first + i as u32, *v).unwrap();
+                }
+                let mut after = Vec::new();
+                alloc.save_state(&mut after);
+                assert_eq!(
+                    after, before,
+                    "{method:?} {values:?}: the refused step changed the state"
+                );
+            }
+            let mut moved = 0.0f64;
+            for k in 50..150 {
+                pair_step(&mut alloc, &mut arm, k);
+                pair_step(&mut twin, &mut twin_arm, k);
+                assert_eq!(
+                    bits(&alloc, &arm),
+                    bits(&twin, &twin_arm),
+                    "{method:?} step {k}"
+                );
+                moved = moved.max(
+                    alloc.reals[al.dq.range()]
+                        .iter()
+                        .fold(0.0, |a, x| a.max(x.abs())),
+                );
+            }
+            assert!(moved > 0.0, "{method:?}: the allocator no longer moves");
         }
     }
 

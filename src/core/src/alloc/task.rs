@@ -536,6 +536,12 @@ impl<K: TaskKinematics> TaskEkf<K> {
         filter_state_len(self.v.len(), self.n)
     }
 
+    /// Whether every entry of the state (v, P, the last Δq) is finite.
+    pub fn is_finite(&self) -> bool {
+        let all = |s: &[f64]| s.iter().all(|x| x.is_finite());
+        all(self.v.as_slice()) && all(self.p.as_slice()) && all(&self.last_dq)
+    }
+
     /// Writes the state into `out` (exactly [`TaskEkf::state_len`] entries).
     pub fn save_state(&self, out: &mut [f64]) {
         save_filter(self.v.as_slice(), self.p.as_slice(), &self.last_dq, out);
