@@ -278,7 +278,8 @@ pub struct ChainController {
     g: Vec<f64>,
     /// τ of the sample in progress, handed out only when it is finite.
     tau: Vec<f64>,
-    /// [`Self::state`] before the sample in progress, to undo one that is not finite.
+    /// The state before the sample in progress ([`Self::save_snapshot`]), to undo one that is
+    /// not finite.
     snapshot: Vec<f64>,
 }
 
@@ -369,7 +370,7 @@ impl ChainController {
             }
         };
         let snapshot_len = match &alloc {
-            ChainAllocator::Ekf(e) => e.state_len(),
+            ChainAllocator::Ekf(e) => e.raw_state_len(),
             _ => 0,
         } + n
             + m
@@ -513,26 +514,39 @@ impl ChainController {
         Ok(())
     }
 
-    /// The filter state and the last sample's Δq, r, y into `snapshot` ([`Self::state`]'s
-    /// layout, into storage of the right size: nothing allocated).
+    /// The filter's raw state ([`TaskEkf::copy_raw_state`]) and the last sample's Δq, r, y into
+    /// `snapshot`, storage of the right size: plain copies, nothing allocated.
     fn save_snapshot(&mut self) {
-        let k = self.ekf().map_or(0, |e| e.state_len());
         let (n, m) = (self.dq.len(), self.r.len());
-        let mut s = std::mem::take(&mut self.snapshot);
-        if let Some(e) = self.ekf() {
-            e.save_state(&mut s[..k]);
-        }
+        let s = &mut self.snapshot;
+        let k = match &self.alloc {
+            ChainAllocator::Ekf(e) => {
+                let k = e.raw_state_len();
+                e.copy_raw_state(&mut s[..k]);
+                k
+            }
+            _ => 0,
+        };
         s[k..k + n].copy_from_slice(&self.dq);
         s[k + n..k + n + m].copy_from_slice(&self.r);
         s[k + n + m..].copy_from_slice(&self.y);
-        self.snapshot = s;
     }
 
+    /// Puts back what [`Self::save_snapshot`] copied, bit for bit.
     fn restore_snapshot(&mut self) {
-        let s = std::mem::take(&mut self.snapshot);
-        self.set_state(&s)
-            .expect("a state saved before the sample was finite and loads again");
-        self.snapshot = s;
+        let (n, m) = (self.dq.len(), self.r.len());
+        let s = &self.snapshot;
+        let k = match &mut self.alloc {
+            ChainAllocator::Ekf(e) => {
+                let k = e.raw_state_len();
+                e.restore_raw_state(&s[..k]);
+                k
+            }
+            _ => 0,
+        };
+        self.dq.copy_from_slice(&s[k..k + n]);
+        self.r.copy_from_slice(&s[k + n..k + n + m]);
+        self.y.copy_from_slice(&s[k + n + m..]);
     }
 
     /// One sample without the checks of [`Self::sample`]: its τ into `self.tau`.

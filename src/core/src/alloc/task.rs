@@ -536,10 +536,34 @@ impl<K: TaskKinematics> TaskEkf<K> {
         filter_state_len(self.v.len(), self.n)
     }
 
-    /// Whether every entry of the state (v, P, the last Δq) is finite.
+    /// Whether every entry of the state (v, P, the last Δq) is finite: x · 0 is 0 for a finite
+    /// x and NaN otherwise, so one sum per slice tells, without a branch per entry.
     pub fn is_finite(&self) -> bool {
-        let all = |s: &[f64]| s.iter().all(|x| x.is_finite());
+        let all = |s: &[f64]| s.iter().fold(0.0, |a, x| a + x * 0.0) == 0.0;
         all(self.v.as_slice()) && all(self.p.as_slice()) && all(&self.last_dq)
+    }
+
+    /// The length of [`TaskEkf::copy_raw_state`].
+    pub fn raw_state_len(&self) -> usize {
+        self.v.len() + self.p.len() + self.last_dq.len()
+    }
+
+    /// v, P as stored and the last Δq into `out`, three plain copies: for undoing a step within
+    /// the process ([`TaskEkf::restore_raw_state`]), where [`TaskEkf::save_state`] (P mirrored
+    /// from its lower triangle) is for states that leave it.
+    pub fn copy_raw_state(&self, out: &mut [f64]) {
+        let (v, p) = (self.v.len(), self.p.len());
+        out[..v].copy_from_slice(self.v.as_slice());
+        out[v..v + p].copy_from_slice(self.p.as_slice());
+        out[v + p..].copy_from_slice(&self.last_dq);
+    }
+
+    /// Puts back what [`TaskEkf::copy_raw_state`] copied, bit for bit.
+    pub fn restore_raw_state(&mut self, s: &[f64]) {
+        let (v, p) = (self.v.len(), self.p.len());
+        self.v.as_mut_slice().copy_from_slice(&s[..v]);
+        self.p.as_mut_slice().copy_from_slice(&s[v..v + p]);
+        self.last_dq.copy_from_slice(&s[v + p..]);
     }
 
     /// Writes the state into `out` (exactly [`TaskEkf::state_len`] entries).
