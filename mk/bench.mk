@@ -7,6 +7,8 @@
 #                       EkfAllocator step through the packaged FMU's C ABI (tests/c/bench_step.c: one
 #                       fmi2SetReal, fmi2DoStep, one fmi2GetReal; median of 3 x 200000 steps), and
 #                       their difference, the cost of the FMI frame
+#   make bench-eka-fmu  eka-fmu robot on the shipped Panda, and fmi2Instantiate of its pair from
+#                       resources/, cold and warm (scripts/bench_eka_fmu.py)
 #   make bench-quality  the quality harness on both cores (QUALITY_CASES per method, default
 #                       10000), its table written into docs/benchmarks.md and README.md;
 #                       with BENCH_SCHEDULER=tcp://host:port (or STUDY_SCHEDULER) set, on that
@@ -21,7 +23,12 @@ BENCH_SCHEDULER ?= $(STUDY_SCHEDULER)
 # writes the CSV and the exponents without the PNG if it lacks matplotlib.
 BENCH_PYTHON  ?= $(if $(wildcard .venv/bin/python),.venv/bin/python,python3)
 
-.PHONY: bench bench-step bench-quality
+.PHONY: bench bench-step bench-quality bench-eka-fmu
+
+# eka-fmu on the shipped Panda and fmi2Instantiate of its pair, cold and warm
+# (scripts/bench_eka_fmu.py); the table written into docs/benchmarks.md.
+bench-eka-fmu: fmus $(VENV_STAMP)
+	$(VENV_PY) scripts/bench_eka_fmu.py --runs 20 --markdown docs/benchmarks.md
 
 BENCH_STEP       := target/c/bench_step
 BENCH_STEP_STEPS ?= 200000

@@ -53,14 +53,14 @@ $(BUILD_STAMP): requirements-build.txt
 
 # cargo-zigbuild finds zig as `python3 -m ziglang`, hence the venv first on PATH.
 lib-linux64: $(BUILD_STAMP)
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --release $(FMU_CRATES) --target $(ZIG_TARGET)
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release $(FMU_CRATES) --target $(ZIG_TARGET)
 
 mingw:
 	@$(call need-apt,$(MINGW_CC),gcc-mingw-w64-x86-64-win32)
 
 lib-win64: mingw
 	@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET)
-	$(CARGO) build --release $(FMU_CRATES) --target $(WIN64_TARGET)
+	$(CARGO) build --quiet --release $(FMU_CRATES) --target $(WIN64_TARGET)
 
 check-binaries: fmus $(VENV_STAMP)
 	FMU_DIR=$(FMU_DIR) PLATFORMS="$(PLATFORMS)" $(VENV_PY) -m pytest tests/platforms -q -s

@@ -1,78 +1,56 @@
-# The FMU pair of any serial chain in a URDF (issue 10; docs/robots.md): `<NAME>Allocator.fmu` and
-# `<NAME>Arm.fmu` in $(FMU_DIR) (target/fmu), FMI 2.0 CS, with a library for every platform of
-# PLATFORMS, built as `make fmus` builds them: linux64 by cargo-zigbuild for glibc 2.17, win64 by
-# mingw-w64 (ZIG_TARGET, WIN64_TARGET, LIB_<platform> and BUILD_STAMP of mk/platforms.mk;
-# PLATFORMS=linux64 leaves Windows out).
-# Included by the top-level Makefile (CARGO and FMU_DIR are named there).
+# Robot FMU pairs (issues 10 and 19; docs/robots.md). The two generic robot libraries
+# (src/robots/allocator and arm) are built once per platform with the other FMUs' libraries
+# (FMU_CRATES, mk/platforms.mk) and serve any robot: each FMU carries its robot in resources/.
+# eka-fmu (src/generator) carries those libraries of every platform of PLATFORMS and writes a
+# robot's pair from its URDF with no compiler. Included by the top-level Makefile (CARGO and
+# FMU_DIR are named there).
 #
-#   make robot-fmus URDF=<file> TIP=<link> TASK=<planar|position|pose> NAME=<Name>
+#   make robot-fmus URDF=<file> TIP=<link> TASK=<planar|position|pose> NAME=<Name> [FMI=3]
 #
-# First fmu-package reads the URDF (--check): a wrong URDF, TIP, TASK or NAME stops here with one
-# error line, before anything is built or written. Then the two libraries of src/robots/ are built
-# with the robot embedded (build.rs reads EKA_ROBOT_*), and fmu-package --robot writes the pair
-# from the same URDF, so that the GUIDs match. The libraries serve the last robot built.
+# a thin call of `eka-fmu robot`: it checks the URDF, TIP, TASK and NAME (one error line, nothing
+# written) before it writes `<NAME>Allocator.fmu` and `<NAME>Arm.fmu` into FMU_DIR. Each value
+# reaches eka-fmu as one argument, taken unexpanded ($(value)) and single-quoted for the shell: a
+# quote, a space, a `$(shell ...)` or a `$(...)` in it is a character of the value, not make or
+# shell syntax, and eka-fmu refuses what is not a valid value.
 
-ROBOT_PACKAGE = $(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- \
-	--robot '$(URDF)' '$(TIP)' '$(TASK)' '$(NAME)'
+EKA_FMU := target/release/eka-fmu
+# The libraries eka-fmu embeds, one directory per platform (build.rs reads EKA_FMU_LIB_DIR_*).
+EKA_FMU_ENV = $(foreach p,$(PLATFORMS),EKA_FMU_LIB_DIR_$(p)=$(CURDIR)/$(LIB_$(p)))
+# $(call arg,VAR): the value of make variable VAR as written, unexpanded, as one shell word.
+arg = '$(subst ','\'',$(value $(1)))'
 
-.PHONY: robot-fmus
+.PHONY: eka-fmu robot-fmus shipped-robot-fmus print-shipped-robots
 
-robot-fmus: $(BUILD_STAMP) $(if $(filter win64,$(PLATFORMS)),mingw)
-	@if [ -z '$(URDF)' ] || [ -z '$(TIP)' ] || [ -z '$(TASK)' ] || [ -z '$(NAME)' ]; then \
+# make exports command-line variables to every recipe's environment, expanding them to do so:
+# a `$(shell ...)` in one would run then, in any recipe. These four are read only through `arg`.
+unexport URDF TIP TASK NAME FMI
+
+# After the platforms' libraries (cargo rebuilds eka-fmu when one of them changed).
+eka-fmu: $(addprefix lib-,$(PLATFORMS))
+	$(EKA_FMU_ENV) $(CARGO) build --quiet --release -p eka-fmu
+
+robot-fmus: eka-fmu
+	@if [ -z $(call arg,URDF) ] || [ -z $(call arg,TIP) ] || [ -z $(call arg,TASK) ] || \
+	  [ -z $(call arg,NAME) ]; then \
 	  echo "make robot-fmus: give URDF=<file> TIP=<link> TASK=<planar|position|pose> NAME=<Name>" >&2; \
 	  exit 2; fi
-	@$(ROBOT_PACKAGE) --check
-	$(if $(filter win64,$(PLATFORMS)),@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET))
-	$(foreach p,$(PLATFORMS),EKA_ROBOT_URDF='$(abspath $(URDF))' EKA_ROBOT_TIP='$(TIP)' EKA_ROBOT_TASK='$(TASK)' \
-	  EKA_ROBOT_NAME='$(NAME)' $(ROBOT_CARGO_$(p)) -p eka-robot-allocator -p eka-robot-arm &&) true
-	$(ROBOT_PACKAGE) $(foreach p,$(PLATFORMS),--lib-dir $(p)=$(LIB_$(p))) --out $(FMU_DIR)
+	@$(EKA_FMU) robot --urdf $(call arg,URDF) --tip $(call arg,TIP) --task $(call arg,TASK) \
+	  --name $(call arg,NAME) --fmi $(if $(value FMI),$(call arg,FMI),2) --out $(call arg,FMU_DIR)
 
-# The robot pairs `make fmus` ships, NAME:URDF:TIP:TASK. Their URDFs are ours, written from
-# published figures (the sources are cited in each file's comment). Each pair gets the libraries
-# of every platform in PLATFORMS, as the registered FMUs do, so check-binaries covers them.
-SHIPPED_ROBOTS := Panda:packaging/robots/panda.urdf:panda_hand_tcp:pose \
-                  UR5:packaging/robots/ur5.urdf:tool0:position
-SHIPPED_ROBOT_NAMES := $(foreach r,$(SHIPPED_ROBOTS),$(firstword $(subst :, ,$(r))))
-# $(call robot-field,NAME,K): field K (2 URDF, 3 TIP, 4 TASK) of robot NAME.
-robot-field = $(word $(2),$(subst :, ,$(filter $(1):%,$(SHIPPED_ROBOTS))))
-ROBOT_DIR := target/robots
-# What the robot libraries are built from: any change rebuilds them (cargo alone would rebuild
-# them on every `make fmus`, since each robot's build changes the EKA_ROBOT_* variables).
-ROBOT_SOURCES := Cargo.toml Cargo.lock $(shell find src -name '*.rs' -o -name Cargo.toml)
-ROBOT_CARGO_linux64 = PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --release --target $(ZIG_TARGET)
-ROBOT_CARGO_win64   = $(CARGO) build --release --target $(WIN64_TARGET)
-ROBOT_NEEDS_linux64 := $(BUILD_STAMP)
-ROBOT_NEEDS_win64   := lib-win64
+# The robot pairs `make fmus` ships, as NAME URDF TIP TASK rows. Their URDFs are ours, written
+# from published figures (the sources are cited in each file's comment).
+SHIPPED_ROBOTS := Panda packaging/robots/panda.urdf panda_hand_tcp pose \
+                  UR5 packaging/robots/ur5.urdf tool0 position
+SHIPPED_ROBOT_NAMES := Panda UR5
 
-# $(call shipped-robot-lib,NAME,PLATFORM): the two libraries of robot NAME for PLATFORM, built
-# with NAME's URDF embedded and kept in $(ROBOT_DIR)/NAME/PLATFORM (the cargo target directory
-# holds only the last robot built). fmu-package --check first, as `make robot-fmus` does.
-define shipped-robot-lib
-$(ROBOT_DIR)/$(1)/$(2)/.built: $(call robot-field,$(1),2) $(ROBOT_SOURCES) | $(ROBOT_NEEDS_$(2))
-	@$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --robot \
-	  '$(call robot-field,$(1),2)' '$(call robot-field,$(1),3)' '$(call robot-field,$(1),4)' '$(1)' --check
-	EKA_ROBOT_URDF='$(abspath $(call robot-field,$(1),2))' EKA_ROBOT_TIP='$(call robot-field,$(1),3)' \
-	  EKA_ROBOT_TASK='$(call robot-field,$(1),4)' EKA_ROBOT_NAME='$(1)' \
-	  $$(ROBOT_CARGO_$(2)) -p eka-robot-allocator -p eka-robot-arm
-	@rm -rf $$(@D) && mkdir -p $$(@D)
-	cp $(foreach l,RobotAllocator RobotArm,$(LIB_$(2))/$(if $(filter win64,$(2)),$(l).dll,lib$(l).so)) $$(@D)/
-	@touch $$@
-endef
-$(foreach n,$(SHIPPED_ROBOT_NAMES),$(foreach p,$(PLATFORMS),$(eval $(call shipped-robot-lib,$(n),$(p)))))
-
-.PHONY: shipped-robot-fmus
-
-# Packaged on every `make fmus` (fmu-package is cheap), so that a `make robot-fmus NAME=Panda`
-# of someone's own Panda into target/fmu is undone by the next `make fmus`.
-shipped-robot-fmus: $(foreach n,$(SHIPPED_ROBOT_NAMES),$(foreach p,$(PLATFORMS),$(ROBOT_DIR)/$(n)/$(p)/.built))
-	@set -e; $(foreach n,$(SHIPPED_ROBOT_NAMES),$(CARGO) run --quiet --release -p eka-tools \
-	  --bin fmu-package -- --robot '$(call robot-field,$(n),2)' '$(call robot-field,$(n),3)' \
-	  '$(call robot-field,$(n),4)' '$(n)' $(foreach p,$(PLATFORMS),--lib-dir $(p)=$(ROBOT_DIR)/$(n)/$(p)) \
-	  --out $(FMU_DIR);)
+# Written on every `make fmus` (eka-fmu takes milliseconds), so that a `make robot-fmus
+# NAME=Panda` of someone's own Panda into target/fmu is undone by the next `make fmus`.
+shipped-robot-fmus: eka-fmu
+	@set -e; set -- $(SHIPPED_ROBOTS); while [ $$# -gt 0 ]; do \
+	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --out $(FMU_DIR); shift 4; done
 
 fmus: shipped-robot-fmus
 
-.PHONY: print-shipped-robots
-# For the tests that must cover every shipped robot (test_chain_pinocchio.py).
+# For the tests that must cover every shipped robot (test_shipped_robots.py).
 print-shipped-robots:
-	@echo $(SHIPPED_ROBOTS)
+	@set -- $(SHIPPED_ROBOTS); while [ $$# -gt 0 ]; do echo "$$1:$$2:$$3:$$4"; shift 4; done

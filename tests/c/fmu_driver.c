@@ -6,6 +6,7 @@
  * Generic: the GUID, the variables and the step size come from the FMU's modelDescription.xml.
  * Ends with the line "N passed, M failed"; exit status 1 if anything failed. */
 #define _POSIX_C_SOURCE 200809L
+#define _XOPEN_SOURCE 700 /* realpath */
 #include <dirent.h>
 #include <dlfcn.h>
 #include <math.h>
@@ -71,6 +72,29 @@ typedef struct {
 static Var vars[512];
 static int nvars;
 static char guid[128];
+/* fmuResourceLocation: the file URI of <unpacked FMU dir>/resources, as an importer passes it
+ * (a generic robot library reads its robot from there; the other FMUs ignore it). */
+static char resources[8192];
+/* Whether the FMU carries its model in resources/ (a robot FMU of the generic libraries). */
+static int needs_resources;
+
+/* "file://" + the absolute path, each byte outside RFC 3986's unreserved set and '/'
+ * percent-encoded. Returns 0 when it does not fit. */
+static int file_uri(const char *dir, char *out, size_t cap) {
+    char *abs = realpath(dir, NULL);
+    if (!abs) return 0;
+    size_t k = (size_t)snprintf(out, cap, "file://");
+    int ok = 1;
+    for (const unsigned char *c = (const unsigned char *)abs; *c && ok; c++) {
+        int plain = (*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') ||
+                    strchr("-._~/", *c);
+        int n = plain ? snprintf(out + k, cap - k, "%c", *c) : snprintf(out + k, cap - k, "%%%02X", *c);
+        if (n < 0 || (size_t)n >= cap - k) ok = 0; else k += (size_t)n;
+    }
+    free(abs);
+    int n = snprintf(out + k, cap - k, "/resources");
+    return ok && n > 0 && (size_t)n < cap - k;
+}
 static double step_size = 1e-3;
 
 static int attr(const char *from, const char *end, const char *key, char *out, size_t n) {
@@ -190,7 +214,7 @@ static const Var *find(const char *causality, const char *type) {
 }
 
 static fmi2Component instantiate(const char *name) {
-    return F.Instantiate(name, fmi2CoSimulation, guid, NULL, &callbacks, fmi2False, fmi2False);
+    return F.Instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2False);
 }
 
 /* SetupExperiment(0, stop), initialization with the inputs at their start values. */
@@ -254,7 +278,7 @@ static int test_foreign_guids(const char *fmu_dir) {
         n++;
         last_message[0] = 0;
         fmi2Component c =
-            F.Instantiate("i", fmi2CoSimulation, other, NULL, &callbacks, fmi2False, fmi2False);
+            F.Instantiate("i", fmi2CoSimulation, other, resources, &callbacks, fmi2False, fmi2False);
         printf("the GUID of %s: %s\n", e->d_name, c ? "instantiated" : "refused");
         CHECK(c == NULL);
         if (c) F.FreeInstance(c);
@@ -268,15 +292,29 @@ static void test_platform_and_instantiation(void) {
     CHECK(!strcmp(F.GetVersion(), "2.0"));
     CHECK(!strcmp(F.GetTypesPlatform(), "default"));
     last_message[0] = 0;
-    CHECK(F.Instantiate("i", fmi2CoSimulation, "{00000000-0000-0000-0000-000000000000}", NULL,
+    CHECK(F.Instantiate("i", fmi2CoSimulation, "{00000000-0000-0000-0000-000000000000}", resources,
                         &callbacks, fmi2False, fmi2True) == NULL);
     CHECK(strstr(last_message, "fmi2Instantiate") && strstr(last_message, "GUID"));
-    CHECK(F.Instantiate("i", fmi2CoSimulation, NULL, NULL, &callbacks, 0, 0) == NULL);
-    CHECK(F.Instantiate("i", fmi2ModelExchange, guid, NULL, &callbacks, 0, 0) == NULL);
-    CHECK(F.Instantiate(NULL, fmi2CoSimulation, guid, NULL, &callbacks, 0, 0) == NULL);
-    CHECK(F.Instantiate("i", fmi2CoSimulation, guid, NULL, NULL, 0, 0) == NULL);
+    CHECK(F.Instantiate("i", fmi2CoSimulation, NULL, resources, &callbacks, 0, 0) == NULL);
+    CHECK(F.Instantiate("i", fmi2ModelExchange, guid, resources, &callbacks, 0, 0) == NULL);
+    CHECK(F.Instantiate(NULL, fmi2CoSimulation, guid, resources, &callbacks, 0, 0) == NULL);
+    CHECK(F.Instantiate("i", fmi2CoSimulation, guid, resources, NULL, 0, 0) == NULL);
+    /* A resource location that is not a directory of the FMU: a model read from its resources
+     * is refused with the reason (a model that needs none ignores it). */
+    if (needs_resources) {
+        last_message[0] = 0;
+        CHECK(F.Instantiate("i", fmi2CoSimulation, guid, NULL, &callbacks, 0, 0) == NULL);
+        CHECK(strstr(last_message, "fmuResourceLocation") != NULL);
+        last_message[0] = 0;
+        CHECK(F.Instantiate("i", fmi2CoSimulation, guid, "file:///nonexistent/resources", &callbacks,
+                            0, 0) == NULL);
+        CHECK(strstr(last_message, "/nonexistent/resources") != NULL);
+        last_message[0] = 0;
+        CHECK(F.Instantiate("i", fmi2CoSimulation, guid, "http://host/r", &callbacks, 0, 0) == NULL);
+        CHECK(strstr(last_message, "not a file URI") != NULL);
+    }
     /* A NULL logger: no logging, no crash. */
-    fmi2Component c = F.Instantiate("quiet", fmi2CoSimulation, guid, NULL, &no_logger, 0, 1);
+    fmi2Component c = F.Instantiate("quiet", fmi2CoSimulation, guid, resources, &no_logger, 0, 1);
     CHECK(c != NULL);
     CHECK(F.DoStep(c, 0, step_size, fmi2True) == fmi2Error);
     CHECK(F.Reset(c) == fmi2OK);
@@ -470,10 +508,16 @@ int main(int argc, char **argv) {
     }
     char so[4096];
     snprintf(so, sizeof so, "%s/binaries/linux64/%s.so", argv[1], argv[2]);
-    if (!read_model_description(argv[1]) || !load(so)) {
+    if (!read_model_description(argv[1]) || !load(so) ||
+        !file_uri(argv[1], resources, sizeof resources)) {
         fprintf(stderr, "cannot load the FMU in %s\n", argv[1]);
         return 2;
     }
+    char robot_txt[8192];
+    snprintf(robot_txt, sizeof robot_txt, "%s/resources/robot.txt", argv[1]);
+    FILE *desc = fopen(robot_txt, "r");
+    needs_resources = desc != NULL;
+    if (desc) fclose(desc);
     test_platform_and_instantiation();
     /* Every FMU is packaged beside the others (make fmus): there is always another GUID. */
     CHECK(test_foreign_guids(argv[1]) > 0);

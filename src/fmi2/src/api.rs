@@ -17,6 +17,7 @@ use super::model::{
 use super::state::{SavedPhase, Snapshot};
 use super::types::*;
 use super::xml::fnv1a_128;
+use crate::resources::{Registry as Models, resource_dir};
 use crate::state::LiveStates;
 use std::any::Any;
 use std::cell::OnceCell;
@@ -541,11 +542,11 @@ pub fn get_version() -> *const c_char {
 
 #[allow(clippy::too_many_arguments)]
 pub unsafe fn instantiate(
-    registry: &'static [&'static ModelEntry],
+    registry: &'static Models,
     instance_name: fmi2String,
     fmu_type: fmi2Type,
     fmu_guid: fmi2String,
-    _resource_location: fmi2String,
+    resource_location: fmi2String,
     functions: *const fmi2CallbackFunctions,
     _visible: fmi2Boolean,
     logging_on: fmi2Boolean,
@@ -582,6 +583,7 @@ pub unsafe fn instantiate(
                     raw_name,
                     fmu_type,
                     fmu_guid,
+                    resource_location,
                     f,
                     name,
                     logging_on,
@@ -602,11 +604,12 @@ pub unsafe fn instantiate(
 /// The checks of fmi2Instantiate, in order, and the new instance.
 #[allow(clippy::too_many_arguments)]
 unsafe fn new_instance(
-    registry: &'static [&'static ModelEntry],
+    registry: &'static Models,
     instance_name: fmi2String,
     raw_name: Option<&str>,
     fmu_type: fmi2Type,
     fmu_guid: fmi2String,
+    resource_location: fmi2String,
     f: fmi2CallbackFunctions,
     name: &CString,
     logging_on: fmi2Boolean,
@@ -626,16 +629,41 @@ unsafe fn new_instance(
     let Some(guid) = (unsafe { c_str(fmu_guid) }) else {
         return Err("fmuGUID is NULL or not valid UTF-8".into());
     };
-    let Some(entry) = registry.iter().copied().find(|e| e.guid() == guid) else {
-        let known: Vec<String> = registry
-            .iter()
-            .map(|e| format!("{} {}", e.info().model_identifier, e.guid()))
-            .collect();
-        return Err(format!(
-            "fmuGUID \"{guid}\" matches no model of this binary (its models: {}); \
-             the modelDescription.xml and the binary do not belong together",
-            known.join(", ")
-        ));
+    let entry = match registry {
+        Models::Models(models) => {
+            let Some(entry) = models.iter().copied().find(|e| e.guid() == guid) else {
+                let known: Vec<String> = models
+                    .iter()
+                    .map(|e| format!("{} {}", e.info().model_identifier, e.guid()))
+                    .collect();
+                return Err(format!(
+                    "fmuGUID \"{guid}\" matches no model of this binary (its models: {}); \
+                     the modelDescription.xml and the binary do not belong together",
+                    known.join(", ")
+                ));
+            };
+            entry
+        }
+        Models::Resources(load) => {
+            let Some(uri) = (unsafe { c_str(resource_location) }) else {
+                return Err(
+                    "fmuResourceLocation is NULL or not valid UTF-8: this library reads its \
+                     model from the FMU's resources"
+                        .into(),
+                );
+            };
+            let entry = load(&resource_dir(uri)?)?;
+            if entry.guid() != guid {
+                return Err(format!(
+                    "fmuGUID \"{guid}\" matches no model of this binary: the model in \
+                     {uri} is {} with GUID {}; the modelDescription.xml and the resources do \
+                     not belong together",
+                    entry.info().model_identifier,
+                    entry.guid()
+                ));
+            }
+            entry
+        }
     };
     let info = entry.info();
     if let Err(problems) = super::validate_info(info) {
@@ -664,7 +692,7 @@ unsafe fn new_instance(
         start_time: 0.0,
         stop_time: None,
         last_successful_time: 0.0,
-        model: (entry.create)(),
+        model: entry.create(),
     });
     inst.log(
         fmi2Status::fmi2OK,
@@ -810,7 +838,7 @@ pub unsafe fn terminate(c: fmi2Component) -> fmi2Status {
 pub unsafe fn reset(c: fmi2Component) -> fmi2Status {
     unsafe {
         recovering_call(c, "fmi2Reset", mask::RESET, |inst| {
-            inst.model = (inst.entry.create)();
+            inst.model = inst.entry.create();
             inst.phase = Phase::Instantiated;
             inst.time = 0.0;
             inst.start_time = 0.0;
@@ -1276,7 +1304,7 @@ pub unsafe fn de_serialize_fmu_state(
                 return Err("serializedState is NULL".into());
             }
             let data = std::slice::from_raw_parts(bytes as *const u8, size);
-            let snap = Snapshot::deserialize(data, inst.guid_hash, (inst.entry.create)())?;
+            let snap = Snapshot::deserialize(data, inst.guid_hash, inst.entry.create())?;
             if (*state).is_null() {
                 *state = live_states().insert(inst, snap);
             } else {

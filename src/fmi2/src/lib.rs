@@ -5,7 +5,9 @@
 //! * A registry, `&'static [ModelEntry]`, is handed to [`export_fmi2!`], which defines every
 //!   `fmi2*` function of the FMI 2.0 CS API with its exact C name and signature. One shared
 //!   library thus serves every registered model; `fmi2Instantiate` picks the model whose GUID is
-//!   the `fmuGUID` argument.
+//!   the `fmuGUID` argument. A generic library hands it a loader instead
+//!   ([`resources::Registry::Resources`]): `fmi2Instantiate` reads the model from the FMU's
+//!   `fmuResourceLocation` and serves it only if its GUID is the `fmuGUID` argument.
 //! * modelDescription.xml and the GUID are generated from the same table ([`xml`]).
 //!
 //! The implementation ([`api`]) checks, in every function and in this order: the instance handle
@@ -34,6 +36,7 @@ pub mod api;
 mod example;
 mod export;
 pub mod model;
+pub mod resources;
 pub mod state;
 pub mod types;
 pub mod xml;

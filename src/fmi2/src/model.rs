@@ -560,10 +560,12 @@ pub trait Model: CloneModel + Send + 'static {
 /// The table is either a `static` ([`ModelEntry::new`]) or built once, on first use, by a
 /// function ([`ModelEntry::built`]): a model generic over its size (an n-link arm) declares its
 /// variables for its n there. Either way [`ModelEntry::info`] is `&'static` and costs one load.
+/// A model read from its FMU's resources at instantiation ([`ModelEntry::loaded`]: a robot of a
+/// generic library) has its table, its GUID and a constructor that owns what it was read from.
 pub struct ModelEntry {
     source: InfoSource,
     info: OnceLock<&'static ModelInfo>,
-    pub create: fn() -> Box<dyn Model>,
+    create: Create,
     guid: OnceLock<String>,
 }
 
@@ -572,12 +574,20 @@ enum InfoSource {
     Built(fn() -> ModelInfo),
 }
 
+/// The constructor of an entry: a function, or a closure over what the model was loaded from.
+type Constructor = Box<dyn Fn() -> Box<dyn Model> + Send + Sync>;
+
+enum Create {
+    Fn(fn() -> Box<dyn Model>),
+    Closure(Constructor),
+}
+
 impl ModelEntry {
     pub const fn new(info: &'static ModelInfo, create: fn() -> Box<dyn Model>) -> Self {
         ModelEntry {
             source: InfoSource::Static(info),
             info: OnceLock::new(),
-            create,
+            create: Create::Fn(create),
             guid: OnceLock::new(),
         }
     }
@@ -588,8 +598,24 @@ impl ModelEntry {
         ModelEntry {
             source: InfoSource::Built(build),
             info: OnceLock::new(),
-            create,
+            create: Create::Fn(create),
             guid: OnceLock::new(),
+        }
+    }
+
+    /// An entry of a model read at run time (a generic library's, from its FMU's resources):
+    /// its table, its GUID as the loader derived it from everything the model was read from
+    /// (not only the table), and a constructor owning that data.
+    pub fn loaded(
+        info: &'static ModelInfo,
+        guid: String,
+        create: impl Fn() -> Box<dyn Model> + Send + Sync + 'static,
+    ) -> Self {
+        ModelEntry {
+            source: InfoSource::Static(info),
+            info: OnceLock::new(),
+            create: Create::Closure(Box::new(create)),
+            guid: OnceLock::from(guid),
         }
     }
 
@@ -601,9 +627,18 @@ impl ModelEntry {
         }
     }
 
-    /// The GUID, derived from the table (see [`crate::xml::guid`]); computed once.
+    /// The GUID, derived from the table (see [`crate::xml::guid`]) unless the entry was
+    /// [`ModelEntry::loaded`] with its own; computed once.
     pub fn guid(&self) -> &str {
         self.guid.get_or_init(|| crate::xml::guid(self.info()))
+    }
+
+    /// A new model in its start state.
+    pub fn create(&self) -> Box<dyn Model> {
+        match &self.create {
+            Create::Fn(f) => f(),
+            Create::Closure(f) => f(),
+        }
     }
 }
 

@@ -93,7 +93,8 @@ impl Model for Faulty {
     }
 }
 
-static REGISTRY: [&ModelEntry; 2] = [&example::ENTRY, &FAULTY];
+static MODELS: [&ModelEntry; 2] = [&example::ENTRY, &FAULTY];
+static REGISTRY: crate::resources::Registry = crate::resources::Registry::Models(&MODELS);
 
 // ------------------------------------------------------------------------------------------------
 // A recording logger.

@@ -203,7 +203,8 @@ fn scalar_variable(out: &mut String, v: &Variable) {
     out.push_str("/>\n    </ScalarVariable>\n");
 }
 
-fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
+/// The modelDescription.xml of a model with this GUID (empty: the text its GUID is hashed from).
+pub fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
     let mut o = String::new();
     o.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     let _ = writeln!(

@@ -544,7 +544,7 @@ pub unsafe fn instantiate_co_simulation(
             time: 0.0,
             start_time: 0.0,
             stop_time: None,
-            model: (entry.create)(),
+            model: entry.create(),
             event_mode_used,
             clock_active: false,
             ticks: 0,
@@ -869,7 +869,7 @@ pub unsafe fn reset(c: fmi3Instance) -> fmi3Status {
             "the instance is in the fatal state: only fmi3FreeInstance is possible",
         );
     }
-    match catch_unwind(AssertUnwindSafe(|| (inst.entry.create)())) {
+    match catch_unwind(AssertUnwindSafe(|| inst.entry.create())) {
         Ok(model) => {
             inst.model = model;
             inst.phase = Phase::Instantiated;
@@ -1444,8 +1444,7 @@ pub unsafe fn deserialize_fmu_state(
                 return Err("serializedState is NULL".into());
             }
             let data = std::slice::from_raw_parts(bytes, size);
-            let snap =
-                Snapshot::deserialize(data, inst.compiled.token_hash, (inst.entry.create)())?;
+            let snap = Snapshot::deserialize(data, inst.compiled.token_hash, inst.entry.create())?;
             if snap.phase == SavedPhase::EventMode && !inst.event_mode_used {
                 return Err(
                     "serialized FMU state: Event Mode, which this instance does not use \

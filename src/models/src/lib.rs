@@ -46,7 +46,7 @@ mod tests {
     fn fresh_instances_hold_the_start_values() {
         for e in REGISTRY {
             let info = e.info();
-            let m = (e.create)();
+            let m = e.create();
             for v in info.variables {
                 let vr = v.value_reference;
                 match v.kind {

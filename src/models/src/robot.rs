@@ -61,6 +61,10 @@ fn units() -> &'static [Unit] {
     })
 }
 
+/// The longest NAME: its FMUs' identifiers, file names and directories stay far inside every
+/// file system's 255-byte name limit (`<NAME>Allocator.fmu.new<pid>` included).
+pub const MAX_NAME_LEN: usize = 64;
+
 /// A robot: the chain from the URDF's root to the tip, the task, and the FMUs' name prefix.
 #[derive(Clone, Debug)]
 pub struct Robot {
@@ -80,6 +84,12 @@ impl Robot {
                 "NAME `{name}`: a model name starts with a letter and has only letters, digits and _"
             ));
         }
+        if name.len() > MAX_NAME_LEN {
+            return Err(format!(
+                "NAME: {} characters, more than the {MAX_NAME_LEN} a model name may have",
+                name.len()
+            ));
+        }
         let task = Task::from_name(task)
             .ok_or_else(|| format!("TASK `{task}`: not one of planar, position, pose"))?;
         let chain = Chain::from_urdf_str(xml, tip).map_err(|e| e.to_string())?;
@@ -94,6 +104,14 @@ impl Robot {
     pub fn from_urdf_file(path: &str, tip: &str, task: &str, name: &str) -> Result<Robot, String> {
         let xml = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
         Robot::from_urdf_str(&xml, tip, task, name).map_err(|e| format!("{path}: {e}"))
+    }
+
+    /// The modelIdentifier of one FMU of its pair.
+    pub fn id(&self, side: Side) -> String {
+        match side {
+            Side::Allocator => self.allocator_id(),
+            Side::Arm => self.arm_id(),
+        }
     }
 
     pub fn allocator_id(&self) -> String {
@@ -140,6 +158,180 @@ impl Robot {
         );
         info(self.arm_id(), d, arm_table(self).0)
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The robot an FMU carries in resources/
+// ---------------------------------------------------------------------------------------------
+
+/// The URDF in a robot FMU's `resources/`, byte for byte as its user gave it.
+pub const RESOURCE_URDF: &str = "robot.urdf";
+/// The rest of the robot in `resources/`: its name, tip and task ([`RobotDescription::text`]).
+pub const RESOURCE_DESCRIPTION: &str = "robot.txt";
+/// The largest URDF a library reads from resources/ (and the generator accepts): 16 MiB, a
+/// thousand times the shipped Panda's.
+pub const MAX_URDF_BYTES: u64 = 16 << 20;
+/// The largest robot.txt.
+const MAX_DESCRIPTION_BYTES: u64 = 4096;
+
+/// Everything a robot's FMUs are made from: the URDF text and the tip, task and name. The
+/// libraries of src/robots/ read it from the FMU's resources at instantiation, and the GUID of
+/// both FMUs is derived from all of it ([`RobotDescription::guid`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RobotDescription {
+    pub urdf: String,
+    pub tip: String,
+    pub task: String,
+    pub name: String,
+}
+
+/// Which FMU of a robot's pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    Allocator,
+    Arm,
+}
+
+impl RobotDescription {
+    /// The text of `resources/robot.txt`: one `key = value` line each for name, tip and task.
+    pub fn text(&self) -> String {
+        format!(
+            "# The robot of this FMU (eka-fmu robot): {RESOURCE_URDF} from its root to the tip, and the\n\
+             # task. The FMU's GUID is derived from this file, {RESOURCE_URDF} and the model's table.\n\
+             name = {}\ntip = {}\ntask = {}\n",
+            self.name, self.tip, self.task
+        )
+    }
+
+    /// The description of a robot.txt text and a URDF text; the error names the line.
+    pub fn parse(text: &str, urdf: String) -> Result<Self, String> {
+        let (mut name, mut tip, mut task) = (None, None, None);
+        for (i, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let Some((key, value)) = line.split_once('=') else {
+                return Err(format!("line {}: not `key = value`", i + 1));
+            };
+            let slot = match key.trim() {
+                "name" => &mut name,
+                "tip" => &mut tip,
+                "task" => &mut task,
+                k => return Err(format!("line {}: unknown key `{k}`", i + 1)),
+            };
+            if slot.replace(value.trim().to_string()).is_some() {
+                return Err(format!("line {}: `{}` given twice", i + 1, key.trim()));
+            }
+        }
+        let need = |v: Option<String>, k: &str| v.ok_or_else(|| format!("no `{k} = ...` line"));
+        Ok(RobotDescription {
+            name: need(name, "name")?,
+            tip: need(tip, "tip")?,
+            task: need(task, "task")?,
+            urdf,
+        })
+    }
+
+    /// The description in an FMU's resources directory; the error names the file.
+    pub fn read(dir: &std::path::Path) -> Result<Self, String> {
+        let read = |file: &str, max: u64| {
+            let path = dir.join(file);
+            let what = || path.display().to_string();
+            let len = std::fs::metadata(&path)
+                .map_err(|e| format!("{}: {e}", what()))?
+                .len();
+            if len > max {
+                return Err(format!(
+                    "{}: {len} bytes, more than the {max} allowed",
+                    what()
+                ));
+            }
+            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", what()))
+        };
+        let text = read(RESOURCE_DESCRIPTION, MAX_DESCRIPTION_BYTES)?;
+        let urdf = read(RESOURCE_URDF, MAX_URDF_BYTES)?;
+        RobotDescription::parse(&text, urdf)
+            .map_err(|e| format!("{}: {e}", dir.join(RESOURCE_DESCRIPTION).display()))
+    }
+
+    /// The robot it describes; the error names what is wrong (the tip, the task, the name, or
+    /// the URDF's element and rule).
+    pub fn robot(&self) -> Result<Robot, String> {
+        Robot::from_urdf_str(&self.urdf, &self.tip, &self.task, &self.name)
+    }
+
+    /// The GUID of one FMU of the pair, with `info` that FMU's table: the FNV-1a hash of its
+    /// modelDescription.xml (without the GUID), robot.txt and the URDF, so that every number
+    /// the model uses (masses, origins, axes, limits: all in the URDF) changes it.
+    pub fn guid(&self, info: &ModelInfo) -> String {
+        eka_fmi2::xml::guid_of(&format!(
+            "{}\n{}\n{}",
+            eka_fmi2::xml::model_description_with_guid(info, ""),
+            self.text(),
+            self.urdf
+        ))
+    }
+}
+
+impl Robot {
+    /// The table of one FMU of its pair.
+    pub fn info(&self, side: Side) -> ModelInfo {
+        match side {
+            Side::Allocator => self.allocator_info(),
+            Side::Arm => self.arm_info(),
+        }
+    }
+
+    /// A new model of one FMU of its pair.
+    pub fn model(self: &Arc<Self>, side: Side) -> Box<dyn Model> {
+        match side {
+            Side::Allocator => Box::new(RobotAllocator::new(self.clone())),
+            Side::Arm => Box::new(RobotArm::new(self.clone())),
+        }
+    }
+}
+
+/// The entry of the robot in an FMU's resources directory, for one side of the pair: what the
+/// generic libraries of src/robots/ serve ([`eka_fmi2::resources::ResourceLoader`]). Each
+/// distinct description is read into tables once per process and kept (a process that
+/// instantiates one robot many times builds it once); the files are read and hashed at every
+/// call, so an edited resource is never served from the cache.
+pub fn load_entry(
+    dir: &std::path::Path,
+    side: Side,
+) -> Result<&'static eka_fmi2::ModelEntry, String> {
+    use std::sync::Mutex;
+    type Cache = Mutex<Vec<(u128, &'static eka_fmi2::ModelEntry)>>;
+    static CACHE: Cache = Mutex::new(Vec::new());
+    let d = RobotDescription::read(dir)?;
+    let key = eka_fmi2::xml::fnv1a_128(format!("{side:?}\n{}\n{}", d.text(), d.urdf).as_bytes());
+    // A panic while the lock was held left the list as it was: every push is complete.
+    let cached = CACHE
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .iter()
+        .find(|(k, _)| *k == key)
+        .map(|(_, e)| *e);
+    if let Some(e) = cached {
+        return Ok(e);
+    }
+    let robot = Arc::new(
+        d.robot()
+            .map_err(|e| format!("{}: {e}", dir.join(RESOURCE_URDF).display()))?,
+    );
+    let info: &'static ModelInfo = Box::leak(Box::new(robot.info(side)));
+    let guid = d.guid(info);
+    let entry: &'static eka_fmi2::ModelEntry = Box::leak(Box::new(eka_fmi2::ModelEntry::loaded(
+        info,
+        guid,
+        move || robot.model(side),
+    )));
+    CACHE
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push((key, entry));
+    Ok(entry)
 }
 
 fn info(id: String, description: String, variables: &'static [Variable]) -> ModelInfo {

@@ -17,6 +17,8 @@ pub fn machine() -> String {
 
 /// Generated blocks of Markdown files: the text between `<!-- NAME:begin -->` and
 /// `<!-- NAME:end -->` belongs to the tool that writes it.
+pub mod package;
+
 pub mod markdown {
     /// Replaces the block `name` of the file at `path` by `md` (the markers kept), or appends
     /// the block to the file when it has none.

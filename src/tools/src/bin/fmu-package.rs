@@ -9,7 +9,6 @@
 //! fmu-package --markdown ID         # the variables of model ID as a Markdown table
 //! fmu-package --fmi3 [--lib-dir [PLATFORM=]DIR]... [--out target/fmu3] [ID...]
 //! fmu-package --fmi3 --list         # modelIdentifier and instantiationToken of each FMI 3.0 FMU
-//! fmu-package --robot URDF TIP TASK NAME [--check] [--lib-dir DIR]... [--out target/fmu]
 //! ```
 //!
 //! With `--fmi3`, the same models as FMI 3.0 CS FMUs (eka_fmi3): the FMI 3.0
@@ -25,24 +24,16 @@
 //! and each model's own cdylib (src/fmus/<id>, exporting that model alone) is DIR/lib<id>.so on
 //! linux64, DIR/<id>.dll on win64, DIR/lib<id>.dylib on darwin64, copied as <id>.<ext>. A DIR
 //! without `PLATFORM=` is linux64's, and with no `--lib-dir` at all linux64's is target/release.
-//! Then `<out>/<id>.fmu`, a zip of that directory with
-//! modelDescription.xml at its root. A platform not given is removed from `<out>/<id>/binaries/`,
-//! so the directory always holds what the zip holds. The zip is written here (method
-//! "stored", fixed timestamps) rather than by an external tool: no dependency on a `zip` binary
-//! or crate, and byte-identical FMUs for identical inputs.
+//! Then `<out>/<id>.fmu`, a zip of that directory with modelDescription.xml at its root
+//! ([`eka_tools::package::write_fmu`]). A platform not given is removed from
+//! `<out>/<id>/binaries/`, so the directory always holds what the zip holds.
 //!
-//! With `--robot URDF TIP TASK NAME` (issue 10), instead of the registered models: `<NAME>Allocator`
-//! and `<NAME>Arm` (eka_models::robot) for the chain of URDF from its root to TIP and the task
-//! TASK (planar, position or pose), their tables built from the URDF file as the libraries
-//! src/robots/{allocator,arm} build them from the same file embedded (so the GUIDs match); the
-//! libraries are DIR/libRobotAllocator.so and DIR/libRobotArm.so, copied as `<NAME>Allocator.so`
-//! and `<NAME>Arm.so`. `--check` only reads the URDF and prints the one error line, if any,
-//! before anything is built or written (`make robot-fmus`, mk/robots.mk).
+//! A robot's pair is written by `eka-fmu robot` (src/generator), not here.
 
-use eka_fmi2::state::crc32;
 use eka_fmi2::{validate_info, xml};
 use eka_models::{REGISTRY, TOP_LEVEL_MODEL, find};
-use std::path::{Path, PathBuf};
+use eka_tools::package::write_fmu;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// The FMI 3.0 clocked forms, each also an FMU (src/fmus3/<id> exports the same spec).
@@ -55,8 +46,6 @@ static CLOCKED: [eka_fmi3::clock::ClockSpec; 1] = [eka_fmi3::clock::ClockSpec::s
 /// What one FMU is made of: its identifier, XML, token, and the model's table to validate.
 struct Package {
     id: &'static str,
-    /// The `[lib] name` of its cdylib: the id, but RobotAllocator/RobotArm for a robot's pair.
-    lib: &'static str,
     xml: String,
     guid: String,
     info: &'static eka_fmi2::ModelInfo,
@@ -65,7 +54,6 @@ struct Package {
 fn packages(fmi3: bool) -> Vec<Package> {
     let plain = REGISTRY.iter().map(|e| Package {
         id: e.info().model_identifier,
-        lib: e.info().model_identifier,
         xml: if fmi3 {
             eka_fmi3::xml::model_description(e.info())
         } else {
@@ -80,44 +68,11 @@ fn packages(fmi3: bool) -> Vec<Package> {
     });
     let clocked = CLOCKED.iter().filter(|_| fmi3).map(|c| Package {
         id: c.model_identifier,
-        lib: c.model_identifier,
         xml: eka_fmi3::xml::clocked_model_description(c),
         guid: eka_fmi3::xml::clocked_token(c),
         info: c.entry.info(),
     });
     plain.chain(clocked).collect()
-}
-
-/// The pair of a robot (`--robot`): its allocator and its arm, from the URDF file.
-fn robot_packages(args: &[String]) -> Result<Vec<Package>, String> {
-    let [urdf, tip, task, name] = args else {
-        return Err("--robot needs URDF TIP TASK NAME".into());
-    };
-    for id in [format!("{name}Allocator"), format!("{name}Arm")] {
-        if find(&id).is_some() {
-            return Err(format!(
-                "NAME `{name}`: {id} is a model `make fmus` ships; choose another name"
-            ));
-        }
-    }
-    let robot = eka_models::robot::Robot::from_urdf_file(urdf, tip, task, name)?;
-    let pair = [
-        (robot.allocator_info(), "RobotAllocator"),
-        (robot.arm_info(), "RobotArm"),
-    ];
-    Ok(pair
-        .into_iter()
-        .map(|(info, lib)| {
-            let info: &'static eka_fmi2::ModelInfo = Box::leak(Box::new(info));
-            Package {
-                id: info.model_identifier,
-                lib,
-                xml: xml::model_description(info),
-                guid: xml::guid(info),
-                info,
-            }
-        })
-        .collect())
 }
 
 fn main() -> ExitCode {
@@ -141,8 +96,6 @@ fn run(args: Vec<String>) -> Result<(), String> {
     let mut out = None;
     let mut fmi3 = false;
     let mut ids = Vec::new();
-    let mut robot: Option<Vec<String>> = None;
-    let mut check = false;
     let mut it = args.into_iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -153,8 +106,6 @@ fn run(args: Vec<String>) -> Result<(), String> {
             }
             "--out" => out = Some(PathBuf::from(it.next().ok_or("--out needs a path")?)),
             "--fmi3" => fmi3 = true,
-            "--robot" => robot = Some(it.by_ref().take(4).collect()),
-            "--check" => check = true,
             "--write-top-level" => {
                 std::fs::write("modelDescription.xml", top_level_xml()?)
                     .map_err(|e| format!("writing modelDescription.xml: {e}"))?;
@@ -193,28 +144,22 @@ fn run(args: Vec<String>) -> Result<(), String> {
         libs.push(("linux64", "target/release".into()));
     }
     let out = out.unwrap_or_else(|| if fmi3 { "target/fmu3" } else { "target/fmu" }.into());
-    let all = match &robot {
-        Some(args) if fmi3 => return Err(format!("--robot {}: FMI 2.0 only", args.join(" "))),
-        Some(args) => robot_packages(args)?,
-        None => packages(fmi3),
-    };
-    if check {
-        return match robot {
-            Some(_) => Ok(()),
-            None => Err("--check goes with --robot".into()),
-        };
-    }
+    let all = packages(fmi3);
     for p in &all {
         let id = p.id;
         if !ids.is_empty() && !ids.iter().any(|i| i == id) {
             continue;
         }
-        let mut binaries = Vec::new();
+        validate_info(p.info).map_err(|p| format!("{id}: {}", p.join("; ")))?;
+        let mut files = vec![(
+            "modelDescription.xml".to_string(),
+            p.xml.clone().into_bytes(),
+        )];
         for (platform, dir) in &libs {
             let path = dir.join(if fmi3 {
                 library_file(platform, &format!("{id}_fmi3"))
             } else {
-                library_file(platform, p.lib)
+                library_file(platform, id)
             });
             let bytes = std::fs::read(&path).map_err(|e| {
                 format!(
@@ -222,46 +167,16 @@ fn run(args: Vec<String>) -> Result<(), String> {
                     path.display()
                 )
             })?;
-            binaries.push((*platform, extension(platform), bytes));
-        }
-        validate_info(p.info).map_err(|p| format!("{id}: {}", p.join("; ")))?;
-        let md = &p.xml;
-        let dir = out.join(id);
-        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        write(&dir.join("modelDescription.xml"), md.as_bytes())?;
-        let mut files = vec![("modelDescription.xml".to_string(), md.as_bytes())];
-        for (platform, ext, bytes) in &binaries {
-            let platform = if fmi3 {
+            let folder = if fmi3 {
                 fmi3_platform(platform)
             } else {
                 platform
             };
-            let bin = dir.join("binaries").join(platform);
-            std::fs::create_dir_all(&bin).map_err(|e| format!("{}: {e}", bin.display()))?;
-            write(&bin.join(format!("{id}.{ext}")), bytes)?;
-            files.push((format!("binaries/{platform}/{id}.{ext}"), bytes.as_slice()));
+            let ext = extension(platform);
+            files.push((format!("binaries/{folder}/{id}.{ext}"), bytes));
         }
-        // A platform packaged by an earlier run but not by this one.
-        for (platform, _) in PLATFORMS
-            .iter()
-            .filter(|(p, _)| !libs.iter().any(|l| l.0 == *p))
-        {
-            let platform = if fmi3 {
-                fmi3_platform(platform)
-            } else {
-                platform
-            };
-            let stale = dir.join("binaries").join(platform);
-            if stale.exists() {
-                std::fs::remove_dir_all(&stale)
-                    .map_err(|e| format!("removing {}: {e}", stale.display()))?;
-            }
-        }
-        let files: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (n.as_str(), *b)).collect();
-        let zip = zip_stored(&files)?;
-        let fmu = out.join(format!("{id}.fmu"));
-        write(&fmu, &zip)?;
-        println!("{} ({} bytes, GUID {})", fmu.display(), zip.len(), p.guid);
+        let (fmu, len) = write_fmu(&out, id, &files)?;
+        println!("{} ({len} bytes, GUID {})", fmu.display(), p.guid);
     }
     if let Some(missing) = ids.iter().find(|i| !all.iter().any(|p| p.id == i.as_str())) {
         return Err(format!("no registered model {missing}"));
@@ -313,75 +228,6 @@ fn parse_lib(arg: &str) -> Result<(&'static str, PathBuf), String> {
             )
         })?;
     Ok((platform, path.into()))
-}
-
-/// Writes a new file and renames it over `path`: a process that has the old library mapped (a
-/// test still running while `make fmus` runs again) keeps its pages, instead of reading the
-/// truncated, half-written file through them.
-fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".new");
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|e| format!("writing {}: {e}", path.display()))
-}
-
-/// A zip archive (PKWARE APPNOTE 6.3, no ZIP64) of the given files, method 0 ("stored"), dated
-/// 1980-01-01 00:00. FMI 2.0 allows "stored" and "deflate".
-fn zip_stored(files: &[(&str, &[u8])]) -> Result<Vec<u8>, String> {
-    let mut out = Vec::new();
-    let mut central = Vec::new();
-    const DOS_TIME: u16 = 0;
-    const DOS_DATE: u16 = (1 << 5) | 1; // 1980-01-01
-    for (name, data) in files {
-        let size = u32::try_from(data.len()).map_err(|_| format!("{name}: too large for a zip"))?;
-        let offset = u32::try_from(out.len()).map_err(|_| "archive too large".to_string())?;
-        let crc = crc32(data);
-        let n = name.len() as u16;
-        // Local file header.
-        out.extend_from_slice(&0x0403_4b50u32.to_le_bytes());
-        for v in [20u16, 0, 0, DOS_TIME, DOS_DATE] {
-            out.extend_from_slice(&v.to_le_bytes()); // version, flags, method, time, date
-        }
-        for v in [crc, size, size] {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        out.extend_from_slice(&n.to_le_bytes());
-        out.extend_from_slice(&0u16.to_le_bytes());
-        out.extend_from_slice(name.as_bytes());
-        out.extend_from_slice(data);
-        // Central directory entry.
-        central.extend_from_slice(&0x0201_4b50u32.to_le_bytes());
-        for v in [0x031Eu16, 20, 0, 0, DOS_TIME, DOS_DATE] {
-            central.extend_from_slice(&v.to_le_bytes()); // made by (unix, 3.0), needed, ...
-        }
-        for v in [crc, size, size] {
-            central.extend_from_slice(&v.to_le_bytes());
-        }
-        for v in [n, 0, 0, 0, 0] {
-            central.extend_from_slice(&v.to_le_bytes()); // name, extra, comment, disk, int attr
-        }
-        let mode: u32 = if name.starts_with("binaries/") {
-            0o100755
-        } else {
-            0o100644
-        };
-        central.extend_from_slice(&(mode << 16).to_le_bytes()); // external attributes
-        central.extend_from_slice(&offset.to_le_bytes());
-        central.extend_from_slice(name.as_bytes());
-    }
-    let cd_offset = u32::try_from(out.len()).map_err(|_| "archive too large".to_string())?;
-    let cd_size = central.len() as u32;
-    out.extend_from_slice(&central);
-    out.extend_from_slice(&0x0605_4b50u32.to_le_bytes());
-    let count = files.len() as u16;
-    for v in [0u16, 0, count, count] {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
-    out.extend_from_slice(&cd_size.to_le_bytes());
-    out.extend_from_slice(&cd_offset.to_le_bytes());
-    out.extend_from_slice(&0u16.to_le_bytes());
-    Ok(out)
 }
 
 #[cfg(test)]

@@ -1,0 +1,209 @@
+//! eka-fmu: a robot's FMU pair from its URDF, with no compiler (issue 19).
+//!
+//! The executable carries the generic robot libraries of every platform it was built with
+//! ([`LIBRARIES`], embedded by build.rs). `eka-fmu robot` reads the URDF, checks everything
+//! (the URDF's elements and rules, the tip, the task, the name, the libraries) before it writes
+//! anything, then writes `<Name>Allocator` and `<Name>Arm`: each FMU's modelDescription.xml
+//! (generated from the model's table, as every FMU of the project), the URDF exactly as given
+//! and robot.txt in `resources/`, and the same generic library bytes for every robot under
+//! `binaries/<platform>/`. The GUID of each is derived from its table, robot.txt and the URDF
+//! ([`eka_models::robot::RobotDescription::guid`]): the library derives it again from the
+//! resources at instantiation and refuses an FMU whose resources were edited.
+
+use eka_models::robot::{
+    MAX_URDF_BYTES, RESOURCE_DESCRIPTION, RESOURCE_URDF, RobotDescription, Side,
+};
+use eka_tools::package::{File, write_fmu};
+use std::path::{Path, PathBuf};
+
+/// The two generic libraries of one platform.
+pub struct Library {
+    /// The FMI 2.0 platform folder (`binaries/<platform>/`).
+    pub platform: &'static str,
+    pub allocator: &'static [u8],
+    pub arm: &'static [u8],
+}
+
+include!(concat!(env!("OUT_DIR"), "/libraries.rs"));
+
+/// The file extension of a shared library on an FMI 2.0 platform.
+pub fn extension(platform: &str) -> &'static str {
+    match platform {
+        "win64" | "win32" => "dll",
+        "darwin64" => "dylib",
+        _ => "so",
+    }
+}
+
+/// What `eka-fmu robot` was asked for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotRequest {
+    pub urdf: PathBuf,
+    pub tip: String,
+    pub task: String,
+    pub name: String,
+    /// 2 or 3.
+    pub fmi: u8,
+    pub out: Option<PathBuf>,
+    pub ssp: bool,
+    /// Only check the inputs; write nothing.
+    pub check: bool,
+}
+
+/// The usage text.
+pub const USAGE: &str = "usage:
+  eka-fmu robot --urdf <file> --tip <link> --task <planar|position|pose> --name <Name>
+                [--fmi 2|3] [--out <dir>] [--ssp] [--check]
+      the FMU pair <Name>Allocator.fmu and <Name>Arm.fmu of the chain of <file> from its root
+      to <link> (FMI 2.0 into target/fmu by default); --check reads and checks everything and
+      writes nothing
+  eka-fmu platforms
+      the platforms whose libraries this executable carries";
+
+impl RobotRequest {
+    /// The options after `robot`; every option once, every required one given.
+    pub fn parse(args: &[String]) -> Result<Self, String> {
+        let (mut urdf, mut tip, mut task, mut name, mut fmi, mut out) =
+            (None, None, None, None, None, None);
+        let (mut ssp, mut check) = (false, false);
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            let slot = match a.as_str() {
+                "--urdf" => &mut urdf,
+                "--tip" => &mut tip,
+                "--task" => &mut task,
+                "--name" => &mut name,
+                "--fmi" => &mut fmi,
+                "--out" => &mut out,
+                "--ssp" => {
+                    ssp = true;
+                    continue;
+                }
+                "--check" => {
+                    check = true;
+                    continue;
+                }
+                other => return Err(format!("unknown option `{other}`\n{USAGE}")),
+            };
+            let value = it.next().ok_or_else(|| format!("{a} needs a value"))?;
+            if slot.replace(value.clone()).is_some() {
+                return Err(format!("{a} is given twice"));
+            }
+        }
+        let need = |v: Option<String>, o: &str| v.ok_or_else(|| format!("{o} is missing\n{USAGE}"));
+        let fmi = match fmi.as_deref() {
+            None | Some("2") => 2,
+            Some("3") => 3,
+            Some(v) => return Err(format!("--fmi {v}: 2 or 3")),
+        };
+        Ok(RobotRequest {
+            urdf: need(urdf, "--urdf")?.into(),
+            tip: need(tip, "--tip")?,
+            task: need(task, "--task")?,
+            name: need(name, "--name")?,
+            fmi,
+            out: out.map(PathBuf::from),
+            ssp,
+            check,
+        })
+    }
+
+    /// The output directory: `--out`, else target/fmu (FMI 2.0) or target/fmu3 (FMI 3.0).
+    pub fn out_dir(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| {
+            if self.fmi == 3 {
+                "target/fmu3"
+            } else {
+                "target/fmu"
+            }
+            .into()
+        })
+    }
+}
+
+/// One FMU to write: its identifier and files.
+pub struct Fmu {
+    pub id: String,
+    pub guid: String,
+    pub files: Vec<File>,
+}
+
+/// The pair of `req` with `libs`, every check made; nothing written.
+pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], String> {
+    let path = req.urdf.display().to_string();
+    let len = std::fs::metadata(&req.urdf)
+        .map_err(|e| format!("{path}: {e}"))?
+        .len();
+    if len > MAX_URDF_BYTES {
+        return Err(format!(
+            "{path}: {len} bytes, more than the {MAX_URDF_BYTES} a robot FMU reads"
+        ));
+    }
+    let urdf = std::fs::read_to_string(&req.urdf).map_err(|e| format!("{path}: {e}"))?;
+    let d = RobotDescription {
+        urdf,
+        tip: req.tip.clone(),
+        task: req.task.clone(),
+        name: req.name.clone(),
+    };
+    let robot = std::sync::Arc::new(d.robot().map_err(|e| format!("{path}: {e}"))?);
+    for side in [Side::Allocator, Side::Arm] {
+        let id = robot.id(side);
+        if eka_models::find(&id).is_some() {
+            return Err(format!(
+                "NAME `{}`: {id} is a model `make fmus` ships; choose another name",
+                req.name
+            ));
+        }
+    }
+    if req.fmi == 3 {
+        return Err("--fmi 3: FMI 3.0 robot FMUs are not made yet (FMI 2.0 only)".into());
+    }
+    if req.ssp {
+        return Err("--ssp: the robot pair's SSP is not made yet".into());
+    }
+    if libs.is_empty() {
+        return Err(
+            "this eka-fmu carries no robot libraries (it was built by a plain cargo \
+                    build before them): build it with `make fmus`"
+                .into(),
+        );
+    }
+    Ok([Side::Allocator, Side::Arm].map(|side| {
+        let info = robot.info(side);
+        let guid = d.guid(&info);
+        if let Err(p) = eka_fmi2::validate_info(&info) {
+            unreachable!("a robot's table is valid by construction: {}", p.join("; "));
+        }
+        let xml = eka_fmi2::xml::model_description_with_guid(&info, &guid);
+        let id = info.model_identifier.to_string();
+        let mut files: Vec<File> = vec![
+            ("modelDescription.xml".into(), xml.into_bytes()),
+            (
+                format!("resources/{RESOURCE_URDF}"),
+                d.urdf.clone().into_bytes(),
+            ),
+            (
+                format!("resources/{RESOURCE_DESCRIPTION}"),
+                d.text().into_bytes(),
+            ),
+        ];
+        for l in libs {
+            let bytes = match side {
+                Side::Allocator => l.allocator,
+                Side::Arm => l.arm,
+            };
+            let file = format!("binaries/{}/{id}.{}", l.platform, extension(l.platform));
+            files.push((file, bytes.to_vec()));
+        }
+        Fmu { id, guid, files }
+    }))
+}
+
+/// Writes both FMUs of the pair into `out`; their paths, sizes and GUIDs.
+pub fn write_pair(pair: &[Fmu; 2], out: &Path) -> Result<Vec<(PathBuf, usize, String)>, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    pair.iter()
+        .map(|f| write_fmu(out, &f.id, &f.files).map(|(p, n)| (p, n, f.guid.clone())))
+        .collect()
+}

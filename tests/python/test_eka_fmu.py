@@ -1,0 +1,283 @@
+"""The generic robot libraries and their generator (issue 19; docs/robots.md), and the findings of
+issue 23 they close, through the FMUs as a user gets them:
+
+* `eka-fmu robot` writes pairs whose FMUs carry the URDF byte for byte and robot.txt in
+  resources/, and the same library bytes (SHA-256) for the Panda, the UR5, example-robot-data's
+  UR10 and a 4-joint arm written here; each pair reaches random reachable targets through fmpy;
+  a copy of eka-fmu moved elsewhere (another directory, another working directory, a space in
+  the paths) writes the same pair;
+* fmi2Instantiate refuses, with the reason logged, an FMU whose resources were edited (a mass,
+  a joint origin, an axis: the GUID covers every number of the URDF), removed or malformed;
+* four URDFs that differ in a mass, a joint origin or an axis give four GUIDs, and a state saved
+  in one robot's allocator does not load into another's;
+* `make robot-fmus` passes NAME, TIP, TASK and URDF to eka-fmu as values: a quote, a `$(...)`
+  or make's `$(shell ...)` in them runs nothing, and the value is refused with one line, nothing
+  written;
+* a target quaternion of zero through fmpy is refused (fmi2Error, the reason logged), the state
+  is still savable, and the restored allocator steps on as its twin that never saw it.
+"""
+
+import hashlib
+import shutil
+import subprocess
+import sysconfig
+import zipfile
+from pathlib import Path
+
+from ctypes import CFUNCTYPE, c_char_p, c_int, c_void_p, cast
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions
+
+import cosim
+from robotloop import chain_model, close_loop, count, errors, slave, task_pose, vrs
+
+ROOT = Path(__file__).resolve().parents[2]
+EKA_FMU = ROOT / "target" / "release" / "eka-fmu"
+PANDA = ROOT / "packaging" / "robots" / "panda.urdf"
+UR5 = ROOT / "packaging" / "robots" / "ur5.urdf"
+
+
+def eka_fmu(*args, exe=EKA_FMU, cwd=ROOT):
+    if not exe.is_file():
+        pytest.fail(f"{exe} is missing; run `make fmus`", pytrace=False)
+    return subprocess.run([str(exe), *map(str, args)], cwd=cwd, capture_output=True, text=True)
+
+
+def make_pair(out, name, urdf, tip, task, exe=EKA_FMU, cwd=ROOT):
+    r = eka_fmu("robot", "--urdf", urdf, "--tip", tip, "--task", task, "--name", name, "--out", out,
+                exe=exe, cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    return Path(out) / f"{name}Allocator.fmu", Path(out) / f"{name}Arm.fmu"
+
+
+# The FMI 2.0 logger is variadic; every message of this project's layer is logged as
+# logger(env, name, status, category, "%s", text), so on x86-64 (SysV: variadic arguments are
+# passed as the fixed ones) a callback declared with the sixth argument reads the text, with
+# none of fmpy's logger proxy (whose one global callback would outlive ours).
+LOGGER = CFUNCTYPE(None, c_void_p, c_char_p, c_int, c_char_p, c_char_p, c_char_p)
+
+
+def instantiate(unzipped, md, guid=None):
+    """fmi2Instantiate on an unpacked FMU, as fmpy does; (the slave or None, the messages logged)."""
+    messages = []
+    log = LOGGER(lambda env, name, status, category, fmt, text: messages.append(text.decode()))
+    cb = fmi2CallbackFunctions()
+    cb.logger = cast(log, type(cb.logger))
+    s = FMU2Slave(guid=guid or md.guid, unzipDirectory=str(unzipped),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="i")
+    s._keep = (cb, log)
+    try:
+        s.instantiate(callbacks=cb)
+    except Exception:
+        s.freeLibrary()
+        return None, messages
+    return s, messages
+
+
+ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+UR10 = ROBOTS_DIR / "ur_description/urdf/ur10_robot.urdf"
+
+
+def four_joint_urdf():
+    """A 4-joint arm written here (axes z, y, y, x; 0.3 m links of 2 kg), for the position task."""
+    def link(name, mass):
+        return (f'<link name="{name}"><inertial><origin xyz="0 0 0.15"/><mass value="{mass}"/>'
+                '<inertia ixx="0.02" iyy="0.02" izz="0.005" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    joints = [("j1", "base", "l1", "0 0 0.1", "0 0 1"), ("j2", "l1", "l2", "0 0 0.3", "0 1 0"),
+              ("j3", "l2", "l3", "0 0 0.3", "0 1 0"), ("j4", "l3", "l4", "0 0 0.3", "1 0 0")]
+    body = link("base", 5) + "".join(link(c, 2) for _, _, c, _, _ in joints)
+    body += '<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="l4"/><child link="tip"/>' \
+            '<origin xyz="0 0 0.2"/></joint>'
+    for name, parent, child, xyz, axis in joints:
+        body += (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+                 f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
+                 '<limit lower="-2.5" upper="2.5" effort="50" velocity="2"/></joint>')
+    return f'<?xml version="1.0"?>\n<robot name="four">{body}</robot>\n'
+
+
+@pytest.fixture(scope="module")
+def robots(tmp_path_factory):
+    """Name: (URDF, tip, task, the pair eka-fmu wrote)."""
+    out = tmp_path_factory.mktemp("eka-fmu")
+    four = out / "four.urdf"
+    four.write_text(four_joint_urdf())
+    specs = {"P": (PANDA, "panda_hand_tcp", "pose"), "U": (UR5, "tool0", "position"),
+             "UR10": (UR10, "tool0", "position"), "Four": (four, "tip", "position")}
+    return {k: (u, t, task, make_pair(out / "fmus", k, u, t, task)) for k, (u, t, task) in specs.items()}
+
+
+@pytest.fixture(scope="module")
+def two_robots(robots):
+    return {k: robots[k][3] for k in ("P", "U")}
+
+
+def test_every_robot_carries_the_same_libraries_and_its_own_urdf(robots):
+    for side in (0, 1):
+        libraries = set()
+        for name, (urdf, _, _, paths) in robots.items():
+            with zipfile.ZipFile(paths[side]) as z:
+                assert z.read("resources/robot.urdf") == urdf.read_bytes()
+                assert f"name = {name}" in z.read("resources/robot.txt").decode()
+                bins = sorted((n.split("/")[1], hashlib.sha256(z.read(n)).hexdigest())
+                              for n in z.namelist() if n.startswith("binaries/"))
+            assert bins, paths[side]
+            libraries.add(tuple(bins))
+        assert len(libraries) == 1, libraries
+        print(f"{('allocator', 'arm')[side]}: {len(robots)} robots, one library per platform: {bins}")
+    platforms = eka_fmu("platforms").stdout.split()
+    assert sorted(platforms) == sorted(p for p, _ in bins)
+
+
+@pytest.mark.parametrize("name", ["P", "U", "UR10", "Four"])
+def test_each_pair_reaches_random_reachable_targets(robots, name):
+    """Through fmpy, as the shipped pairs do: targets the forward kinematics (by Pinocchio) of
+    configurations drawn in the middle half of the joint ranges, from rest at the midpoints with
+    gravity on, reached within 10 s to 1e-4 m and 1e-3 rad, no joint outside its limits."""
+    pin = pytest.importorskip("pinocchio")
+    urdf, tip, task, paths = robots[name]
+    model, fid = chain_model(pin, urdf, tip)
+    data = model.createData()
+    lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    rng = np.random.default_rng(19)
+    for k in range(3):
+        q_star = mid + 0.5 * half * rng.uniform(-1, 1, model.nq)
+        target = task_pose(pin, model, data, fid, q_star, task)
+        qs, ys, _, _ = close_loop(paths, target, 10.0)
+        p, o = errors(ys[-1], target, task)
+        inside = float(min((qs - lo).min(), (hi - qs).min()))
+        print(f"{name} target {k}: {p:.2e} m, {o:.2e} rad at 10 s; closest to a limit {inside:.3f}")
+        assert p < 1e-4 and o < 1e-3, (k, p, o)
+        assert inside >= 0, f"target {k}: a joint left its limits by {-inside}"
+
+
+def test_a_copy_of_eka_fmu_elsewhere_writes_the_same_pair(two_robots, tmp_path):
+    exe = tmp_path / "elsewhere" / "eka-fmu"
+    exe.parent.mkdir()
+    shutil.copy2(EKA_FMU, exe)
+    work = tmp_path / "work"
+    work.mkdir()
+    shutil.copy(PANDA, work / "my panda.urdf")  # a space in the path
+    made = make_pair("out dir", "P", "my panda.urdf", "panda_hand_tcp", "pose", exe=exe, cwd=work)
+    for a, b in zip(made, two_robots["P"]):
+        assert (work / a).read_bytes() == b.read_bytes(), a
+
+
+def edit(text, old, new):
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+# Each changes one number the model uses: a mass, a joint origin, an axis.
+EDITS = {
+    "mass": lambda u: edit(u, '<mass value="', '<mass value="1'),
+    "origin": lambda u: edit(u, '<origin xyz="0 0 0.333"', '<origin xyz="0 0 0.334"'),
+    "axis": lambda u: edit(u, '<axis xyz="0 0 1"/>', '<axis xyz="0 1 0"/>'),
+}
+
+
+def test_an_edited_missing_or_malformed_resource_is_refused_with_the_reason(two_robots, tmp_path):
+    path = two_robots["P"][0]
+    md = read_model_description(str(path))
+    s, _ = instantiate(extract(str(path)), md)
+    assert s is not None
+    s.freeInstance()
+    urdf = PANDA.read_text()
+    cases = [(f"{k} edited", "robot.urdf", f(urdf), "matches no model") for k, f in EDITS.items()]
+    cases += [("robot.urdf removed", "robot.urdf", None, "robot.urdf"),
+              ("robot.txt removed", "robot.txt", None, "robot.txt"),
+              ("robot.txt malformed", "robot.txt", "name: P\n", "not `key = value`"),
+              ("URDF malformed", "robot.urdf", "<robot", "malformed XML")]
+    for what, file, content, says in cases:
+        d = Path(extract(str(path), unzipdir=str(tmp_path / what)))
+        if content is None:
+            (d / "resources" / file).unlink()
+        else:
+            (d / "resources" / file).write_text(content)
+        s, messages = instantiate(d, md)
+        assert s is None, what
+        text = " ".join(messages)
+        assert "fmi2Instantiate" in text and says in text, f"{what}: {messages}"
+        print(f"{what}: {messages[-1]}")
+
+
+def test_every_number_of_the_urdf_is_in_the_guid_and_states_do_not_cross(tmp_path):
+    urdf = PANDA.read_text()
+    variants = {"base": urdf, **{k: f(urdf) for k, f in EDITS.items()}}
+    guids, pairs = {}, {}
+    for k, text in variants.items():
+        f = tmp_path / f"{k}.urdf"
+        f.write_text(text)
+        pairs[k] = make_pair(tmp_path / k, "P", f, "panda_hand_tcp", "pose")
+        guids[k] = read_model_description(str(pairs[k][0])).guid
+    assert len(set(guids.values())) == len(variants), guids
+    # A state of the base robot's allocator, offered to the mass-edited one: refused.
+    base, other = (read_model_description(str(pairs[k][0])) for k in ("base", "mass"))
+    a = slave(pairs["base"][0], base)
+    b = slave(pairs["mass"][0], other)
+    try:
+        blob = a.serializeFMUstate(a.getFMUstate())
+        with pytest.raises(Exception, match="fmi2DeSerializeFMUstate"):
+            b.deSerializeFMUstate(blob)
+    finally:
+        a.freeInstance()
+        b.freeInstance()
+
+
+@pytest.mark.parametrize("var", ["NAME", "TIP", "TASK", "URDF"])
+def test_make_robot_fmus_passes_its_variables_as_values(var, tmp_path):
+    marker = tmp_path / "ran"
+    values = {"NAME": "Inj", "TIP": "panda_hand_tcp", "TASK": "pose", "URDF": str(PANDA)}
+    values[var] = (f"x' \"$(touch {marker})\" `touch {marker}`; touch {marker}; ' "
+                   f"$(shell touch {marker}) $$(touch {marker})")
+    out = tmp_path / "out"
+    r = subprocess.run(["make", "--no-print-directory", "robot-fmus", *(f"{k}={v}" for k, v in values.items()),
+                        f"FMU_DIR={out}"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode != 0
+    lines = [line for line in r.stderr.splitlines() if not line.startswith("make")]
+    assert len(lines) == 1 and lines[0].startswith("eka-fmu: "), r.stderr
+    print(lines[0])
+    assert not marker.exists(), "the payload ran"
+    assert not out.exists() or not list(out.iterdir()), "something was written"
+
+
+def test_a_zero_target_quaternion_is_refused_and_poisons_nothing(two_robots):
+    """Issue 23's high finding, at the C boundary, on the default method (ekf2)."""
+    path = two_robots["P"][0]
+    md = read_model_description(str(path))
+    n = count(md, "q")
+    q, qd, y_ref = cosim.arr("q", n), cosim.arr("qd", n), cosim.arr("y_ref", 7)
+    a, b = slave(path, md), slave(path, md)
+    target = [0.4, 0.1, 0.5, 0.0, 1.0, 0.0, 0.0]
+    state = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8] + [0.0] * n
+    out = vrs(md, cosim.arr("tau", n) + cosim.arr("dq", n))
+    try:
+        for s in (a, b):
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            s.setReal(vrs(md, q + qd + y_ref), state + target)
+            s.exitInitializationMode()
+        h = 1e-3
+        for k in range(20):
+            for s in (a, b):
+                s.doStep(k * h, h)
+        saved = a.getFMUstate()
+        a.setReal(vrs(md, y_ref[3:]), [0.0] * 4)
+        with pytest.raises(Exception, match="fmi2DoStep"):
+            a.doStep(20 * h, h)
+        a.freeFMUstate(a.getFMUstate())  # still savable
+        a.setFMUstate(saved)
+        a.setReal(vrs(md, y_ref), target)
+        for k in range(20, 40):
+            for s in (a, b):
+                s.doStep(k * h, h)
+            ra, rb = np.array(a.getReal(out)), np.array(b.getReal(out))
+            assert np.array_equal(ra.view(np.uint64), rb.view(np.uint64)), k
+        assert np.abs(ra[n:]).max() > 0, "the allocator no longer moves"
+        a.freeFMUstate(saved)
+    finally:
+        for s in (a, b):
+            s.freeInstance()
