@@ -20,7 +20,7 @@
 FMU3_DIR    := target/fmu3
 # The FMI 3.0 libraries (packages fmu3-*, lib names <Id>_fmi3: not <Id>, which the FMI 2.0
 # crates' libraries have in the same target directories; fmu-package --fmi3 renames them).
-FMU3_CRATES := -p 'fmu3-*'
+FMU3_CRATES := -p 'fmu3-*' -p eka-robot-allocator-fmi3 -p eka-robot-arm-fmi3
 
 .PHONY: fmus3 lib3-linux64 lib3-win64 test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3
 
@@ -52,11 +52,14 @@ $(DRIVER3): tests/c/fmi3_driver.c tests/c/check.h $(VENV_STAMP)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 
-test-c3: fmus3 $(DRIVER3)
-	@set -e; for m in $(MODELS3); do $(DRIVER3) $(FMU3_DIR)/$$m $$m; done
+# The registered models and the shipped robot pairs (mk/robots.mk writes them into FMU3_DIR too).
+C_MODELS3 = $(MODELS3) $(foreach n,$(SHIPPED_ROBOT_NAMES),$(n)Allocator $(n)Arm)
 
-memcheck-c3: fmus3 $(DRIVER3) valgrind-installed
-	@set -e; for m in $(MODELS3); do $(VALGRIND) $(DRIVER3) $(FMU3_DIR)/$$m $$m; done
+test-c3: fmus $(DRIVER3)
+	@set -e; for m in $(C_MODELS3); do $(DRIVER3) $(FMU3_DIR)/$$m $$m; done
+
+memcheck-c3: fmus $(DRIVER3) valgrind-installed
+	@set -e; for m in $(C_MODELS3); do $(VALGRIND) $(DRIVER3) $(FMU3_DIR)/$$m $$m; done
 
 # cargo runs the test binary under valgrind (its runner), one test at a time.
 memcheck-fmi3: valgrind-installed

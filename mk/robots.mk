@@ -8,7 +8,8 @@
 #   make robot-fmus URDF=<file> TIP=<link> TASK=<planar|position|pose> NAME=<Name> [FMI=3]
 #
 # a thin call of `eka-fmu robot`: it checks the URDF, TIP, TASK and NAME (one error line, nothing
-# written) before it writes `<NAME>Allocator.fmu` and `<NAME>Arm.fmu` into FMU_DIR. Each value
+# written) before it writes `<NAME>Allocator.fmu` and `<NAME>Arm.fmu` into FMU_DIR (FMI 2.0), or
+# with FMI=3 into FMU3_DIR unless FMU_DIR is given. Each value
 # reaches eka-fmu as one argument, taken unexpanded ($(value)) and single-quoted for the shell: a
 # quote, a space, a `$(shell ...)` or a `$(...)` in it is a character of the value, not make or
 # shell syntax, and eka-fmu refuses what is not a valid value.
@@ -25,8 +26,9 @@ arg = '$(subst ','\'',$(value $(1)))'
 # a `$(shell ...)` in one would run then, in any recipe. These four are read only through `arg`.
 unexport URDF TIP TASK NAME FMI
 
-# After the platforms' libraries (cargo rebuilds eka-fmu when one of them changed).
-eka-fmu: $(addprefix lib-,$(PLATFORMS))
+# After the platforms' libraries of both standards (cargo rebuilds eka-fmu when one of them
+# changed).
+eka-fmu: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS))
 	$(EKA_FMU_ENV) $(CARGO) build --quiet --release -p eka-fmu
 
 robot-fmus: eka-fmu
@@ -35,7 +37,8 @@ robot-fmus: eka-fmu
 	  echo "make robot-fmus: give URDF=<file> TIP=<link> TASK=<planar|position|pose> NAME=<Name>" >&2; \
 	  exit 2; fi
 	@$(EKA_FMU) robot --urdf $(call arg,URDF) --tip $(call arg,TIP) --task $(call arg,TASK) \
-	  --name $(call arg,NAME) --fmi $(if $(value FMI),$(call arg,FMI),2) --out $(call arg,FMU_DIR)
+	  --name $(call arg,NAME) --fmi $(if $(value FMI),$(call arg,FMI),2) \
+	  --out $(if $(filter command line,$(origin FMU_DIR)),$(call arg,FMU_DIR),$(if $(filter 3,$(value FMI)),$(FMU3_DIR),$(FMU_DIR)))
 
 # The robot pairs `make fmus` ships, as NAME URDF TIP TASK rows. Their URDFs are ours, written
 # from published figures (the sources are cited in each file's comment).
@@ -43,11 +46,14 @@ SHIPPED_ROBOTS := Panda packaging/robots/panda.urdf panda_hand_tcp pose \
                   UR5 packaging/robots/ur5.urdf tool0 position
 SHIPPED_ROBOT_NAMES := Panda UR5
 
-# Written on every `make fmus` (eka-fmu takes milliseconds), so that a `make robot-fmus
-# NAME=Panda` of someone's own Panda into target/fmu is undone by the next `make fmus`.
+# Written on every `make fmus` (eka-fmu takes milliseconds), as FMI 2.0 into target/fmu and FMI
+# 3.0 into target/fmu3, so that a `make robot-fmus NAME=Panda` of someone's own Panda into
+# target/fmu is undone by the next `make fmus`.
 shipped-robot-fmus: eka-fmu
 	@set -e; set -- $(SHIPPED_ROBOTS); while [ $$# -gt 0 ]; do \
-	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --out $(FMU_DIR); shift 4; done
+	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --out $(FMU_DIR); \
+	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --fmi 3 --out $(FMU3_DIR); \
+	  shift 4; done
 
 fmus: shipped-robot-fmus
 

@@ -11,6 +11,7 @@
  *
  * Ends with the line "N passed, M failed"; exit status 1 if anything failed. */
 #define _POSIX_C_SOURCE 200809L
+#define _XOPEN_SOURCE 700 /* realpath */
 #include <dlfcn.h>
 #include <math.h>
 #include <stdio.h>
@@ -159,8 +160,12 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
     }
 }
 
+/* resourcePath: the absolute path of <unpacked FMU dir>/resources/, with the trailing separator
+ * FMI 3.0 asks for (a generic robot library reads its robot from there; the others ignore it). */
+static char resources[4096];
+
 static fmi3Instance instantiate(const char *token, fmi3Boolean event_mode) {
-    return F.InstantiateCoSimulation("driver", token, NULL, fmi3False, fmi3False, event_mode,
+    return F.InstantiateCoSimulation("driver", token, resources, fmi3False, fmi3False, event_mode,
                                      fmi3False, NULL, 0, NULL, logger, NULL);
 }
 
@@ -228,6 +233,13 @@ int main(int argc, char **argv) {
         return 2;
     }
     snprintf(path, sizeof path, "%s/binaries/x86_64-linux/%s.so", argv[1], argv[2]);
+    {
+        char *abs = realpath(argv[1], NULL);
+        CHECK(abs != NULL, "realpath %s", argv[1]);
+        if (!abs) goto done;
+        snprintf(resources, sizeof resources, "%s/resources/", abs);
+        free(abs);
+    }
     CHECK(read_xml(argv[1]), "read %s/modelDescription.xml", argv[1]);
     if (!xml || !load(path)) goto done;
     CHECK(attr(strstr(xml, "<fmiModelDescription"), "instantiationToken", token, sizeof token),
@@ -255,6 +267,24 @@ int main(int argc, char **argv) {
     CHECK(instantiate("{00000000-0000-0000-0000-000000000000}", clocked) == NULL, "wrong token");
     CHECK(strstr(last_error, "matches no model") != NULL, "explained: %s", last_error);
     if (clocked) CHECK(instantiate(token, fmi3False) == NULL, "a clocked FMU needs event mode");
+    {
+        /* A model read from its resources: refused without them, with the reason. */
+        char txt[4200];
+        FILE *f;
+        snprintf(txt, sizeof txt, "%srobot.txt", resources);
+        if ((f = fopen(txt, "r")) != NULL) {
+            fclose(f);
+            CHECK(F.InstantiateCoSimulation("driver", token, NULL, fmi3False, fmi3False, fmi3False,
+                                            fmi3False, NULL, 0, NULL, logger, NULL) == NULL &&
+                      strstr(last_error, "resourcePath") != NULL,
+                  "no resourcePath refused: %s", last_error);
+            CHECK(F.InstantiateCoSimulation("driver", token, "/nonexistent/", fmi3False, fmi3False,
+                                            fmi3False, fmi3False, NULL, 0, NULL, logger,
+                                            NULL) == NULL &&
+                      strstr(last_error, "/nonexistent/") != NULL,
+                  "a wrong resourcePath refused: %s", last_error);
+        }
+    }
     c = instantiate(token, clocked);
     CHECK(c != NULL, "fmi3InstantiateCoSimulation: %s", last_error);
     if (!c) goto done;

@@ -281,3 +281,138 @@ def test_a_zero_target_quaternion_is_refused_and_poisons_nothing(two_robots):
     finally:
         for s in (a, b):
             s.freeInstance()
+
+
+# ------------------------------------------------------------------------------------------------
+# FMI 3.0 robots: the same libraries' FMI 3.0 twins, the vectors as arrays.
+
+def close_loop3(paths, target, steps, start):
+    """close_loop's Gauss–Seidel master over the FMI 3.0 pair, one value reference per array;
+    the arm's q and qd after each step, and the allocator's tau and dq."""
+    from fmpy.fmi3 import FMU3Slave
+    mds = [read_model_description(str(p)) for p in paths]
+    by = [{v.name: v for v in md.modelVariables} for md in mds]
+    n = len(start) // 2
+    s = [FMU3Slave(guid=md.guid, unzipDirectory=extract(str(p)),
+                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
+         for p, md in zip(paths, mds)]
+    alloc, arm = s
+    vr = lambda k, *names: [by[k][x].valueReference for x in names]  # noqa: E731
+    rows = []
+    try:
+        for x in s:
+            x.instantiate()
+            x.enterInitializationMode(startTime=0.0)
+        arm.setFloat64(vr(1, "q0", "qd0"), start)
+        arm.exitInitializationMode()
+        state = arm.getFloat64(vr(1, "q", "qd"), 2 * n)
+        alloc.setFloat64(vr(0, "q", "qd", "y_ref"), state + list(target))
+        alloc.exitInitializationMode()
+        h = alloc.getFloat64(vr(0, "Ts"))[0]
+        for k in range(steps):
+            t = k * h
+            alloc.setFloat64(vr(0, "q", "qd"), state)
+            alloc.doStep(t, h)
+            out = alloc.getFloat64(vr(0, "tau", "dq"), 2 * n)
+            arm.setFloat64(vr(1, "tau"), out[:n])
+            arm.doStep(t, h)
+            state = arm.getFloat64(vr(1, "q", "qd"), 2 * n)
+            rows.append(state + out)
+    finally:
+        for x in s:
+            x.terminate()
+            x.freeInstance()
+    return np.array(rows)
+
+
+def close_loop2(paths, target, steps, start):
+    """The same master over the FMI 2.0 pair (scalars)."""
+    mds = [read_model_description(str(p)) for p in paths]
+    n = count(mds[0], "q")
+    q, qd = cosim.arr("q", n), cosim.arr("qd", n)
+    alloc, arm = (slave(p, md) for p, md in zip(paths, mds))
+    rows = []
+    try:
+        for x in (alloc, arm):
+            x.setupExperiment(startTime=0.0)
+            x.enterInitializationMode()
+        arm.setReal(vrs(mds[1], cosim.arr("q0", n) + cosim.arr("qd0", n)), start)
+        arm.exitInitializationMode()
+        state = arm.getReal(vrs(mds[1], q + qd))
+        alloc.setReal(vrs(mds[0], q + qd + cosim.arr("y_ref", len(target))), state + list(target))
+        alloc.exitInitializationMode()
+        h = alloc.getReal(vrs(mds[0], ["Ts"]))[0]
+        for k in range(steps):
+            t = k * h
+            alloc.setReal(vrs(mds[0], q + qd), state)
+            alloc.doStep(t, h)
+            out = alloc.getReal(vrs(mds[0], cosim.arr("tau", n) + cosim.arr("dq", n)))
+            arm.setReal(vrs(mds[1], cosim.arr("tau", n)), out[:n])
+            arm.doStep(t, h)
+            state = arm.getReal(vrs(mds[1], q + qd))
+            rows.append(state + out)
+    finally:
+        for x in (alloc, arm):
+            x.terminate()
+            x.freeInstance()
+    return np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def fmi3_pairs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eka-fmu3")
+    made = {}
+    for name, (urdf, tip, task) in {"P": (PANDA, "panda_hand_tcp", "pose"),
+                                    "U": (UR5, "tool0", "position")}.items():
+        r = eka_fmu("robot", "--urdf", urdf, "--tip", tip, "--task", task, "--name", name,
+                    "--fmi", "3", "--out", out)
+        assert r.returncode == 0, r.stderr
+        made[name] = (out / f"{name}Allocator.fmu", out / f"{name}Arm.fmu")
+    return made
+
+
+def test_fmi3_pairs_validate_and_declare_arrays(fmi3_pairs):
+    from fmpy.validation import validate_fmu
+    for name, paths in fmi3_pairs.items():
+        for p in paths:
+            problems = validate_fmu(str(p))
+            md = read_model_description(str(p))
+            print(f"{p.name}: FMI {md.fmiVersion}, validate_fmu {len(problems)} problems")
+            assert md.fmiVersion == "3.0" and problems == [], problems
+            q = next(v for v in md.modelVariables if v.name == "q")
+            assert len(q.dimensions) == 1, "q is one array variable"
+            with zipfile.ZipFile(p) as z:
+                assert sorted(n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")) \
+                    == sorted({"linux64": "x86_64-linux", "win64": "x86_64-windows"}[x]
+                              for x in eka_fmu("platforms").stdout.split())
+
+
+@pytest.mark.parametrize("name", ["P", "U"])
+def test_the_fmi3_loop_is_the_fmi2_loop_bit_for_bit(two_robots, fmi3_pairs, name):
+    md = read_model_description(str(two_robots[name][1]))
+    n = count(md, "q")
+    target = {"P": [0.4, 0.1, 0.5, 0.0, 1.0, 0.0, 0.0], "U": [0.3, 0.2, 0.4]}[name]
+    start = [0.1 * (i + 1) for i in range(n)] + [0.0] * n
+    a = close_loop2(two_robots[name], target, 500, start)
+    b = close_loop3(fmi3_pairs[name], target, 500, start)
+    assert np.abs(a[-1] - a[0]).max() > 1e-3, "the arm moved"
+    assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
+
+
+def test_fmi3_refuses_edited_and_missing_resources(fmi3_pairs, tmp_path):
+    from fmpy.fmi3 import FMU3Slave
+    path = fmi3_pairs["P"][0]
+    md = read_model_description(str(path))
+    for what, change, says in (("mass edited", lambda d: (d / "robot.urdf").write_text(EDITS["mass"](PANDA.read_text())),
+                                "matches no model"),
+                               ("robot.urdf removed", lambda d: (d / "robot.urdf").unlink(), "robot.urdf")):
+        d = Path(extract(str(path), unzipdir=str(tmp_path / what)))
+        change(d / "resources")
+        messages = []
+        s = FMU3Slave(guid=md.guid, unzipDirectory=str(d), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="i")
+        with pytest.raises(Exception):
+            s.instantiate(logMessage=lambda env, status, category, message: messages.append(message.decode()))
+        s.freeLibrary()
+        assert any(says in m for m in messages), f"{what}: {messages}"
+        print(f"{what}: {messages[-1]}")

@@ -566,6 +566,7 @@ pub struct ModelEntry {
     source: InfoSource,
     info: OnceLock<&'static ModelInfo>,
     create: Create,
+    salt: Option<String>,
     guid: OnceLock<String>,
 }
 
@@ -588,6 +589,7 @@ impl ModelEntry {
             source: InfoSource::Static(info),
             info: OnceLock::new(),
             create: Create::Fn(create),
+            salt: None,
             guid: OnceLock::new(),
         }
     }
@@ -599,24 +601,32 @@ impl ModelEntry {
             source: InfoSource::Built(build),
             info: OnceLock::new(),
             create: Create::Fn(create),
+            salt: None,
             guid: OnceLock::new(),
         }
     }
 
     /// An entry of a model read at run time (a generic library's, from its FMU's resources):
-    /// its table, its GUID as the loader derived it from everything the model was read from
-    /// (not only the table), and a constructor owning that data.
+    /// its table, the text of everything else it was read from (`salt`: the GUID and the FMI
+    /// 3.0 instantiationToken hash it after the model description, so that a change of any of
+    /// it changes them), and a constructor owning that data.
     pub fn loaded(
         info: &'static ModelInfo,
-        guid: String,
+        salt: String,
         create: impl Fn() -> Box<dyn Model> + Send + Sync + 'static,
     ) -> Self {
         ModelEntry {
             source: InfoSource::Static(info),
             info: OnceLock::new(),
             create: Create::Closure(Box::new(create)),
-            guid: OnceLock::from(guid),
+            salt: Some(salt),
+            guid: OnceLock::new(),
         }
+    }
+
+    /// What the identifiers of a [`ModelEntry::loaded`] entry hash besides its table.
+    pub fn salt(&self) -> Option<&str> {
+        self.salt.as_deref()
     }
 
     /// The model's table.
@@ -627,10 +637,11 @@ impl ModelEntry {
         }
     }
 
-    /// The GUID, derived from the table (see [`crate::xml::guid`]) unless the entry was
-    /// [`ModelEntry::loaded`] with its own; computed once.
+    /// The GUID, derived from the table and the salt (see [`crate::xml::salted_guid`]);
+    /// computed once.
     pub fn guid(&self) -> &str {
-        self.guid.get_or_init(|| crate::xml::guid(self.info()))
+        self.guid
+            .get_or_init(|| crate::xml::salted_guid(self.info(), self.salt()))
     }
 
     /// A new model in its start state.

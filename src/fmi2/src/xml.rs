@@ -19,7 +19,18 @@ pub fn fnv1a_128(bytes: &[u8]) -> u128 {
 
 /// The GUID of a model: `{xxxxxxxx-xxxx-xxxx-xxxx-xxxxxxxxxxxx}` from the hash of its XML.
 pub fn guid(info: &ModelInfo) -> String {
-    guid_of(&model_description_with_guid(info, ""))
+    salted_guid(info, None)
+}
+
+/// The GUID of a model whose identity is its table and, for a model read at run time, the text
+/// of what else it was read from (`salt`, [`crate::ModelEntry::loaded`]): the hash of the model
+/// description without its GUID, then a newline and the salt.
+pub fn salted_guid(info: &ModelInfo, salt: Option<&str>) -> String {
+    let xml = model_description_with_guid(info, "");
+    match salt {
+        None => guid_of(&xml),
+        Some(s) => guid_of(&format!("{xml}\n{s}")),
+    }
 }
 
 /// `{xxxxxxxx-xxxx-xxxx-xxxx-xxxxxxxxxxxx}` from the FNV-1a hash of `text` (the FMI 3.0 layer

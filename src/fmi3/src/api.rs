@@ -127,10 +127,12 @@ pub struct ClockInfo {
     pub spec: &'static ClockSpec,
 }
 
-/// The models one library serves: plain FMUs (by instantiationToken), or one clocked form.
+/// The models one library serves: plain FMUs (by instantiationToken), one clocked form, or the
+/// model its FMU's resources describe (a generic library: read at every instantiation).
 pub enum Forms {
     Plain(&'static [&'static ModelEntry]),
     Clocked(&'static ClockSpec),
+    Resources(eka_fmi2::resources::ResourceLoader),
 }
 
 /// The [`Compiled`] plain form of `entry`, built on first use and kept for the process.
@@ -160,7 +162,7 @@ fn compiled_form(
     let (table, token) = match clock {
         None => (
             Table::new(entry.info(), None),
-            crate::xml::instantiation_token(entry.info()),
+            crate::xml::salted_token(entry.info(), entry.salt()),
         ),
         Some(spec) => (
             crate::xml::clocked_table(spec),
@@ -445,7 +447,7 @@ pub unsafe fn instantiate_co_simulation(
     forms: &'static Forms,
     instance_name: fmi3String,
     token: fmi3String,
-    _resource_path: fmi3String,
+    resource_path: fmi3String,
     _visible: fmi3Boolean,
     logging_on: fmi3Boolean,
     event_mode_used: fmi3Boolean,
@@ -484,14 +486,29 @@ pub unsafe fn instantiate_co_simulation(
             Forms::Clocked(spec) => {
                 vec![(spec.entry, compiled_clocked(spec), spec.model_identifier)]
             }
+            Forms::Resources(load) => {
+                let Some(dir) = (unsafe { c_str(resource_path) }) else {
+                    return Err(
+                        "resourcePath is NULL or not valid UTF-8: this library reads \
+                         its model from the FMU's resources"
+                            .into(),
+                    );
+                };
+                let e = load(std::path::Path::new(dir))?;
+                vec![(e, compiled(e), e.info().model_identifier)]
+            }
         };
         let Some(&(entry, form, _)) = candidates.iter().find(|(_, c, _)| c.token == token) else {
             let known: Vec<String> = (candidates.iter())
                 .map(|(_, c, id)| format!("{id} {}", c.token))
                 .collect();
+            let other = match forms {
+                Forms::Resources(_) => "the resources",
+                _ => "the binary",
+            };
             return Err(format!(
                 "instantiationToken \"{token}\" matches no model of this binary (its models: {}); \
-                 the modelDescription.xml and the binary do not belong together",
+                 the modelDescription.xml and {other} do not belong together",
                 known.join(", ")
             ));
         };

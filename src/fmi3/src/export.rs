@@ -730,6 +730,11 @@ macro_rules! export_fmi3 {
         static __FMI3_FORMS: $crate::api::Forms = $crate::api::Forms::Clocked($spec);
         $crate::export_fmi3!(@exports);
     };
+    (resources = $loader:expr) => {
+        /// The loader of the model the FMU's resources describe.
+        static __FMI3_FORMS: $crate::api::Forms = $crate::api::Forms::Resources($loader);
+        $crate::export_fmi3!(@exports);
+    };
     ($registry:expr) => {
         /// The registry the exports serve (evaluated where `export_fmi3!` is invoked).
         static __FMI3_FORMS: $crate::api::Forms = $crate::api::Forms::Plain($registry);

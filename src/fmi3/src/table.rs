@@ -1,8 +1,10 @@
 //! The FMI 3.0 view of a model's [`ModelInfo`]: the same table, its vectors made arrays.
 //!
 //! A vector variable of the table, `name[1]` … `name[n]` on consecutive value references with the
-//! same causality, variability, initial, type, unit and range, becomes ONE FMI 3.0 array variable
-//! `name` with `<Dimension start="n"/>`. Its value reference is the one of `name[1]`; a get or set
+//! same causality, variability, initial, type and range, becomes ONE FMI 3.0 array variable
+//! `name` with `<Dimension start="n"/>`; its unit is its elements' when they share one, and it
+//! has none when they differ (a pose target: metres, then a quaternion), its description then
+//! giving each element's. Its value reference is the one of `name[1]`; a get or set
 //! of it moves the n values of the model's scalars `first .. first + n`, in order. The other
 //! value references of the vector are not FMI 3.0 value references (a call with one is refused).
 //! Every other variable is a scalar of the same value reference. FMI 3.0 also needs the
@@ -71,9 +73,23 @@ pub struct Var {
 }
 
 impl Var {
-    /// The first element: causality, variability, initial, kind are those of every element.
+    /// The first element: causality, variability, initial, kind are those of every element
+    /// (but the unit: [`Var::unit`]).
     pub fn head(&self) -> Option<&'static Variable> {
         self.elements.first()
+    }
+
+    /// The unit of a Real: its elements' when they share one, else none.
+    pub fn unit(&self) -> Option<&'static str> {
+        let unit = |v: &Variable| match v.kind {
+            Kind::Real { unit, .. } => unit,
+            _ => None,
+        };
+        let first = unit(self.head()?);
+        self.elements
+            .iter()
+            .all(|e| unit(e) == first)
+            .then_some(first)?
     }
 
     pub fn ty(&self) -> Ty {
@@ -135,23 +151,22 @@ fn element_of(name: &'static str) -> Option<(&'static str, u32)> {
     Some((base, k.parse().ok()?))
 }
 
-/// Whether `b` is the same kind of variable as `a` but for its start and description.
+/// Whether `b` is the same kind of variable as `a` but for its start, description and unit (an
+/// array of elements of several units has none: [`Var::unit`]).
 fn same_shape(a: &Variable, b: &Variable) -> bool {
     let kind = match (a.kind, b.kind) {
         (
             Kind::Real {
-                unit: ua,
                 min: mina,
                 max: maxa,
                 ..
             },
             Kind::Real {
-                unit: ub,
                 min: minb,
                 max: maxb,
                 ..
             },
-        ) => ua == ub && mina == minb && maxa == maxb,
+        ) => mina == minb && maxa == maxb,
         (
             Kind::Integer {
                 min: mina,
@@ -176,7 +191,42 @@ fn same_shape(a: &Variable, b: &Variable) -> bool {
 /// by the element's number, that number written `i`; when they share a beginning up to a comma,
 /// that beginning and each element's rest (`pos: [1] u_r, [2] v_r`); else each element's,
 /// `[k] …`, joined.
+/// The longest common beginning of the elements' descriptions that ends at a ", " of every one.
+fn common_prefix<'a>(elements: &[Variable], first: &'a str) -> Option<&'a str> {
+    first
+        .match_indices(", ")
+        .map(|(at, _)| &first[..at])
+        .filter(|p| {
+            elements
+                .iter()
+                .all(|e| e.description.starts_with(&format!("{p}, ")))
+        })
+        .last()
+}
+
 fn array_description(elements: &[Variable]) -> String {
+    let unit = |v: &Variable| match v.kind {
+        Kind::Real { unit, .. } => unit,
+        _ => None,
+    };
+    if elements.iter().any(|e| unit(e) != unit(&elements[0])) {
+        // Elements of several units: each named with its own, as the array has none.
+        let first = elements[0].description;
+        let prefix = common_prefix(elements, first);
+        let parts: Vec<String> = (elements.iter().enumerate())
+            .map(|(i, e)| {
+                let d = prefix.map_or(e.description, |p| &e.description[p.len() + 2..]);
+                match unit(e) {
+                    Some(u) => format!("[{}] {d} ({u})", i + 1),
+                    None => format!("[{}] {d}", i + 1),
+                }
+            })
+            .collect();
+        return match prefix {
+            Some(p) => format!("{p}: {}", parts.join(", ")),
+            None => parts.join("; "),
+        };
+    }
     let first = elements[0].description;
     if elements.iter().all(|e| e.description == first) {
         return first.to_string();
@@ -201,17 +251,7 @@ fn array_description(elements: &[Variable]) -> String {
     if generic.iter().all(|g| *g == generic[0]) && generic[0] != first {
         return format!("{} (i = 1..{})", generic[0], elements.len());
     }
-    // The longest common beginning that ends at a ", " of every description.
-    let prefix = first
-        .match_indices(", ")
-        .map(|(at, _)| &first[..at])
-        .filter(|p| {
-            elements
-                .iter()
-                .all(|e| e.description.starts_with(&format!("{p}, ")))
-        })
-        .last();
-    match prefix {
+    match common_prefix(elements, first) {
         Some(p) => {
             let rest: Vec<String> = (elements.iter().enumerate())
                 .map(|(i, e)| format!("[{}] {}", i + 1, &e.description[p.len() + 2..]))

@@ -14,17 +14,28 @@ use std::fmt::Write;
 
 /// The instantiationToken of a model.
 pub fn instantiation_token(info: &ModelInfo) -> String {
-    token_of(&with_token(info, &Table::new(info, None), "", None))
+    salted_token(info, None)
+}
+
+/// The instantiationToken of a model whose identity is its table and, for a model read at run
+/// time, the text of what else it was read from (`salt`, [`eka_fmi2::ModelEntry::loaded`]): the
+/// hash of the XML without its token, then a newline and the salt (as the FMI 2.0 GUID).
+pub fn salted_token(info: &ModelInfo, salt: Option<&str>) -> String {
+    let xml = with_token(info, &Table::new(info, None), "", None);
+    match salt {
+        None => token_of(&xml),
+        Some(s) => token_of(&format!("{xml}\n{s}")),
+    }
 }
 
 /// The complete FMI 3.0 modelDescription.xml of a model.
 pub fn model_description(info: &ModelInfo) -> String {
-    with_token(
-        info,
-        &Table::new(info, None),
-        &instantiation_token(info),
-        None,
-    )
+    model_description_with_token(info, &instantiation_token(info))
+}
+
+/// The FMI 3.0 modelDescription.xml of a model with this instantiationToken.
+pub fn model_description_with_token(info: &ModelInfo, token: &str) -> String {
+    with_token(info, &Table::new(info, None), token, None)
 }
 
 /// The instantiationToken of a clocked form.
@@ -101,8 +112,8 @@ fn variable(o: &mut String, v: &Var, clock: Option<&ClockSpec>) {
         let _ = write!(o, " initial=\"{}\"", initial(i));
     }
     match v.head().map(|h| h.kind) {
-        Some(Kind::Real { unit, min, max, .. }) => {
-            if let Some(u) = unit {
+        Some(Kind::Real { min, max, .. }) => {
+            if let Some(u) = v.unit() {
                 let _ = write!(o, " unit=\"{}\"", esc(u));
             }
             if let Some(m) = min {

@@ -6,9 +6,11 @@
 //! anything, then writes `<Name>Allocator` and `<Name>Arm`: each FMU's modelDescription.xml
 //! (generated from the model's table, as every FMU of the project), the URDF exactly as given
 //! and robot.txt in `resources/`, and the same generic library bytes for every robot under
-//! `binaries/<platform>/`. The GUID of each is derived from its table, robot.txt and the URDF
-//! ([`eka_models::robot::RobotDescription::guid`]): the library derives it again from the
-//! resources at instantiation and refuses an FMU whose resources were edited.
+//! `binaries/<platform>/`, for FMI 2.0 or FMI 3.0 (`--fmi 3`: the 3.0 XML with arrays, the
+//! platform tuples, the 3.0 libraries). The GUID (instantiationToken) of each is derived from its
+//! table, robot.txt and the URDF ([`eka_models::robot::RobotDescription::salt`]): the library
+//! derives it again from the resources at instantiation and refuses an FMU whose resources were
+//! edited.
 
 use eka_models::robot::{
     MAX_URDF_BYTES, RESOURCE_DESCRIPTION, RESOURCE_URDF, RobotDescription, Side,
@@ -16,12 +18,37 @@ use eka_models::robot::{
 use eka_tools::package::{File, write_fmu};
 use std::path::{Path, PathBuf};
 
-/// The two generic libraries of one platform.
+/// The generic libraries of one platform.
 pub struct Library {
     /// The FMI 2.0 platform folder (`binaries/<platform>/`).
     pub platform: &'static str,
+    /// FMI 2.0.
     pub allocator: &'static [u8],
     pub arm: &'static [u8],
+    /// FMI 3.0.
+    pub allocator3: &'static [u8],
+    pub arm3: &'static [u8],
+}
+
+impl Library {
+    /// The library of one side for one standard.
+    pub fn bytes(&self, side: Side, fmi: u8) -> &'static [u8] {
+        match (side, fmi) {
+            (Side::Allocator, 3) => self.allocator3,
+            (Side::Arm, 3) => self.arm3,
+            (Side::Allocator, _) => self.allocator,
+            (Side::Arm, _) => self.arm,
+        }
+    }
+}
+
+/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of an FMI 2.0 platform folder.
+pub fn fmi3_platform(platform: &str) -> &'static str {
+    match platform {
+        "win64" => "x86_64-windows",
+        "darwin64" => "x86_64-darwin",
+        _ => "x86_64-linux",
+    }
 }
 
 include!(concat!(env!("OUT_DIR"), "/libraries.rs"));
@@ -156,9 +183,6 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
             ));
         }
     }
-    if req.fmi == 3 {
-        return Err("--fmi 3: FMI 3.0 robot FMUs are not made yet (FMI 2.0 only)".into());
-    }
     if req.ssp {
         return Err("--ssp: the robot pair's SSP is not made yet".into());
     }
@@ -169,13 +193,21 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
                 .into(),
         );
     }
+    let salt = d.salt();
     Ok([Side::Allocator, Side::Arm].map(|side| {
         let info = robot.info(side);
-        let guid = d.guid(&info);
         if let Err(p) = eka_fmi2::validate_info(&info) {
             unreachable!("a robot's table is valid by construction: {}", p.join("; "));
         }
-        let xml = eka_fmi2::xml::model_description_with_guid(&info, &guid);
+        let (guid, xml) = if req.fmi == 3 {
+            let token = eka_fmi3::xml::salted_token(&info, Some(&salt));
+            let xml = eka_fmi3::xml::model_description_with_token(&info, &token);
+            (token, xml)
+        } else {
+            let guid = eka_fmi2::xml::salted_guid(&info, Some(&salt));
+            let xml = eka_fmi2::xml::model_description_with_guid(&info, &guid);
+            (guid, xml)
+        };
         let id = info.model_identifier.to_string();
         let mut files: Vec<File> = vec![
             ("modelDescription.xml".into(), xml.into_bytes()),
@@ -189,12 +221,13 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
             ),
         ];
         for l in libs {
-            let bytes = match side {
-                Side::Allocator => l.allocator,
-                Side::Arm => l.arm,
+            let folder = if req.fmi == 3 {
+                fmi3_platform(l.platform)
+            } else {
+                l.platform
             };
-            let file = format!("binaries/{}/{id}.{}", l.platform, extension(l.platform));
-            files.push((file, bytes.to_vec()));
+            let file = format!("binaries/{folder}/{id}.{}", extension(l.platform));
+            files.push((file, l.bytes(side, req.fmi).to_vec()));
         }
         Fmu { id, guid, files }
     }))

@@ -176,7 +176,8 @@ const MAX_DESCRIPTION_BYTES: u64 = 4096;
 
 /// Everything a robot's FMUs are made from: the URDF text and the tip, task and name. The
 /// libraries of src/robots/ read it from the FMU's resources at instantiation, and the GUID of
-/// both FMUs is derived from all of it ([`RobotDescription::guid`]).
+/// both FMUs (and the FMI 3.0 instantiationToken) is derived from all of it
+/// ([`RobotDescription::salt`]).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RobotDescription {
     pub urdf: String,
@@ -261,16 +262,11 @@ impl RobotDescription {
         Robot::from_urdf_str(&self.urdf, &self.tip, &self.task, &self.name)
     }
 
-    /// The GUID of one FMU of the pair, with `info` that FMU's table: the FNV-1a hash of its
-    /// modelDescription.xml (without the GUID), robot.txt and the URDF, so that every number
-    /// the model uses (masses, origins, axes, limits: all in the URDF) changes it.
-    pub fn guid(&self, info: &ModelInfo) -> String {
-        eka_fmi2::xml::guid_of(&format!(
-            "{}\n{}\n{}",
-            eka_fmi2::xml::model_description_with_guid(info, ""),
-            self.text(),
-            self.urdf
-        ))
+    /// What the identifiers of its FMUs hash after the model description: robot.txt and the
+    /// URDF text, so that every number the model uses (masses, origins, axes, limits: all in
+    /// the URDF) changes them ([`eka_fmi2::ModelEntry::loaded`]).
+    pub fn salt(&self) -> String {
+        format!("{}\n{}", self.text(), self.urdf)
     }
 }
 
@@ -321,10 +317,9 @@ pub fn load_entry(
             .map_err(|e| format!("{}: {e}", dir.join(RESOURCE_URDF).display()))?,
     );
     let info: &'static ModelInfo = Box::leak(Box::new(robot.info(side)));
-    let guid = d.guid(info);
     let entry: &'static eka_fmi2::ModelEntry = Box::leak(Box::new(eka_fmi2::ModelEntry::loaded(
         info,
-        guid,
+        d.salt(),
         move || robot.model(side),
     )));
     CACHE
