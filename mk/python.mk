@@ -52,7 +52,7 @@ ssp: fmus $(VENV_STAMP)
 
 # ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12,
 # installed here unless present.
-pytest: fmus ssp chain-probe $(VENV_STAMP)
+pytest: fmus ssp chain-probe wheel $(VENV_STAMP)
 	@dpkg-query -W -f='$${Status}' libtbb12 2>/dev/null | grep -q 'install ok installed' || \
 	  { apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12; }

@@ -20,7 +20,7 @@ EKA_FMU_ENV = $(foreach p,$(PLATFORMS),EKA_FMU_LIB_DIR_$(p)=$(CURDIR)/$(LIB_$(p)
 # $(call arg,VAR): the value of make variable VAR as written, unexpanded, as one shell word.
 arg = '$(subst ','\'',$(value $(1)))'
 
-.PHONY: eka-fmu robot-fmus shipped-robot-fmus print-shipped-robots
+.PHONY: eka-fmu robot-fmus shipped-robot-fmus print-shipped-robots wheel
 
 # make exports command-line variables to every recipe's environment, expanding them to do so:
 # a `$(shell ...)` in one would run then, in any recipe. These four are read only through `arg`.
@@ -30,6 +30,13 @@ unexport URDF TIP TASK NAME FMI
 # changed).
 eka-fmu: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS))
 	$(EKA_FMU_ENV) $(CARGO) build --quiet --release -p eka-fmu
+
+# The Python wheel (src/generator/pyproject.toml): eka-fmu, linked by zig for glibc 2.17 as the
+# libraries it carries, and the package ekf_allocator (robot_fmus, simulate_pair), into
+# target/wheels. maturin is a build tool of requirements-build.txt.
+wheel: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS))
+	$(EKA_FMU_ENV) PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/maturin build --quiet --release \
+	  --zig --compatibility manylinux2014 -m src/generator/Cargo.toml --out target/wheels
 
 robot-fmus: eka-fmu
 	@if [ -z $(call arg,URDF) ] || [ -z $(call arg,TIP) ] || [ -z $(call arg,TASK) ] || \
