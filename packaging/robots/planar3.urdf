@@ -2,8 +2,9 @@
 <!-- The paper's planar 3-link arm (Evain et al., ACC 2016, Sec. IV-B): three uniform beams of
      0.4 m and 3.39 kg/m in the horizontal plane, joints about z, the tip at the end of the third
      beam. Mass m = rho l, inertia m l^2 / 12 about the beam's centre (the same text as
-     src/chain/tests/common/mod.rs planar_urdf() builds; written here, not copied). The default
-     robot of src/robots/build.rs and the planar check of tests/python/test_robot_fmus.py. -->
+     src/chain/tests/common/mod.rs planar_urdf() builds; written here, not copied). The robot of
+     the models' unit tests (src/models/src/robot.rs) and the planar check of
+     tests/python/test_robot_fmus.py. -->
 <robot name="planar3">
   <link name="base"/>
   <link name="link1">

@@ -241,16 +241,30 @@ impl Chain {
             parent_joint[c] = Some(k);
             children[p].push(k);
         }
-        // Every link reaches a parentless link within nl steps, or there is a cycle.
+        // Every link reaches a parentless link, or there is a cycle: each walk up the parents
+        // stops at a link already known to reach a root, so every link is visited once (linear
+        // in the links, where a walk from every link would be quadratic on a deep tree).
+        let parent_link: Vec<usize> = (robot.joints.iter())
+            .map(|j| link_index[j.parent.as_str()])
+            .collect();
+        // 0: not yet seen; 1: on the current walk; 2: reaches a root.
+        let mut state = vec![0u8; nl];
+        let mut walk = Vec::new();
         for start in 0..nl {
             let mut l = start;
-            let mut steps = 0;
-            while let Some(j) = parent_joint[l] {
-                l = link_index[robot.joints[j].parent.as_str()];
-                steps += 1;
-                if steps > nl {
-                    return Err(ChainError::Cycle(robot.links[start].name.clone()));
+            while state[l] == 0 {
+                state[l] = 1;
+                walk.push(l);
+                match parent_joint[l] {
+                    Some(j) => l = parent_link[j],
+                    None => break,
                 }
+            }
+            if state[l] == 1 && parent_joint[l].is_some() {
+                return Err(ChainError::Cycle(robot.links[l].name.clone()));
+            }
+            for k in walk.drain(..) {
+                state[k] = 2;
             }
         }
         let tip_idx = *link_index
@@ -344,6 +358,13 @@ impl Chain {
                 tip: tip.to_string(),
             });
         }
+        if n > MAX_JOINTS {
+            return Err(ChainError::TooManyJoints {
+                root: root_name,
+                tip: tip.to_string(),
+                n,
+            });
+        }
         // Side branches, depth first from every link of the path, joints at 0.
         let on_path: Vec<bool> = body_of.iter().map(Option::is_some).collect();
         let mut stack: Vec<usize> = (0..nl).filter(|&l| on_path[l]).collect();
@@ -432,6 +453,11 @@ impl Chain {
         self.joints.iter().map(|j| j.limits.midpoint()).collect()
     }
 }
+
+/// The most moving joints a chain may have: far above any arm's (the longest root-to-tip chain
+/// of example-robot-data's robots has a few dozen), and the n × n matrices of the dynamics and
+/// the allocator stay small (a chain of 20,000 joints asked for gigabytes).
+pub const MAX_JOINTS: usize = 256;
 
 fn limits_of(j: &urdf::UrdfJoint, kind: JointKind) -> Result<Limits, ChainError> {
     let bad = |rule: String| ChainError::BadLimit {

@@ -75,6 +75,11 @@ pub enum ChainError {
     },
     #[error("the links form a cycle through `{0}`")]
     Cycle(String),
+    #[error(
+        "the chain from `{root}` to `{tip}` has {n} moving joints, more than the {max} a chain may have",
+        max = crate::chain::MAX_JOINTS
+    )]
+    TooManyJoints { root: String, tip: String, n: usize },
     #[error("the URDF has several root links ({0}); name the root")]
     SeveralRoots(String),
     #[error("the URDF has no root link")]

@@ -158,6 +158,13 @@ fn structured_errors() {
         joint("j2", "revolute", "b", "a"),
     ];
     assert!(matches!(err(&b, "b"), ChainError::Cycle(_)));
+    // A cycle beside a valid tree: x → y → z → x, each link with one parent.
+    let mut b = two_link();
+    for (l, (p, c)) in [("x", ("z", "x")), ("y", ("x", "y")), ("z", ("y", "z"))] {
+        b.push(link(l));
+        b.push(joint(&format!("k{l}"), "fixed", p, c));
+    }
+    assert!(matches!(err(&b, "c"), ChainError::Cycle(_)));
 
     for kind in ["floating", "planar"] {
         let mut b = two_link();
@@ -253,4 +260,45 @@ fn structured_errors() {
 
     let e = Chain::from_urdf_file("/nonexistent/robot.urdf", "c").unwrap_err();
     assert!(e.to_string().contains("/nonexistent/robot.urdf"));
+}
+
+/// Issue 23: the tree checks are linear in the links. 100,000 fixed links in a line under one
+/// revolute joint read as a 1-joint chain (the former check walked up from every link: quadratic,
+/// past 300 s at this size); a chain of more than MAX_JOINTS moving joints is refused before its
+/// n × n matrices are made (20,000 joints used to run out of memory).
+#[test]
+fn deep_trees_read_in_linear_time_and_long_chains_are_refused() {
+    let n = 100_000;
+    let mut b = vec![
+        link("base"),
+        link("l0"),
+        joint("j", "revolute", "base", "l0"),
+    ];
+    for k in 1..=n {
+        b.push(format!(r#"<link name="l{k}"/>"#));
+        b.push(format!(
+            r#"<joint name="f{k}" type="fixed"><parent link="l{}"/><child link="l{k}"/></joint>"#,
+            k - 1
+        ));
+    }
+    let chain = Chain::from_urdf_str(&robot(&b), &format!("l{n}")).unwrap();
+    assert_eq!(chain.n(), 1);
+
+    let long = eka_chain::chain::MAX_JOINTS + 1;
+    let mut b = vec![link("l0")];
+    for k in 1..=long {
+        b.push(link(&format!("l{k}")));
+        b.push(joint(
+            &format!("j{k}"),
+            "revolute",
+            &format!("l{}", k - 1),
+            &format!("l{k}"),
+        ));
+    }
+    let e = err(&b, &format!("l{long}"));
+    assert!(
+        matches!(e, ChainError::TooManyJoints { n, .. } if n == long),
+        "{e}"
+    );
+    assert!(e.to_string().contains("257 moving joints"), "{e}");
 }

@@ -61,6 +61,88 @@ fn units() -> &'static [Unit] {
     })
 }
 
+/// The physical ranges a robot FMU accepts (docs/robots.md lists them): far outside every
+/// real arm's, and inside what keeps every product of the dynamics and the allocator finite.
+pub mod ranges {
+    /// A body's mass (kg): 0 (a massless link) or within [MIN_MASS, MAX_MASS].
+    pub const MIN_MASS: f64 = 1e-12;
+    pub const MAX_MASS: f64 = 1e6;
+    /// A body's rotational inertia about its frame's origin, each entry (kg·m²).
+    pub const MAX_INERTIA: f64 = 1e12;
+    /// Joint origins and the tip's offset, each coordinate (m).
+    pub const MAX_LENGTH: f64 = 1e3;
+    /// A joint's velocity limit (rad/s or m/s), when the URDF gives one.
+    pub const MIN_VELOCITY: f64 = 1e-6;
+    pub const MAX_VELOCITY: f64 = 1e7;
+    /// A joint's position limits (rad or m), each.
+    pub const MAX_POSITION: f64 = 1e6;
+    /// The narrowest range upper − lower of a limited joint: twice the default `limit_margin`,
+    /// inside which the EKF's limit rows keep it (narrower, ExitInitializationMode fails).
+    pub const MIN_RANGE: f64 = 2.0 * super::DEFAULT_LIMIT_MARGIN;
+}
+
+/// The chain within [`ranges`]; the error names the joint or the body and the rule.
+fn check_ranges(chain: &Chain) -> Result<(), String> {
+    use ranges::*;
+    let out = |x: f64, max: f64| x.abs() > max;
+    for j in chain.joints() {
+        let what = format!("joint `{}`", j.name);
+        if j.tree_translation.iter().any(|x| out(*x, MAX_LENGTH)) {
+            return Err(format!(
+                "{what} <origin>: xyz {:?} is farther than {MAX_LENGTH:e} m",
+                j.tree_translation.as_slice()
+            ));
+        }
+        let l = &j.limits;
+        if l.velocity.is_finite() && !(MIN_VELOCITY..=MAX_VELOCITY).contains(&l.velocity) {
+            return Err(format!(
+                "{what} <limit>: velocity {:e} is outside [{MIN_VELOCITY:e}, {MAX_VELOCITY:e}]",
+                l.velocity
+            ));
+        }
+        if l.lower.is_finite() || l.upper.is_finite() {
+            if out(l.lower, MAX_POSITION) || out(l.upper, MAX_POSITION) {
+                return Err(format!(
+                    "{what} <limit>: lower {:e} or upper {:e} is beyond {MAX_POSITION:e}",
+                    l.lower, l.upper
+                ));
+            }
+            if l.upper - l.lower < MIN_RANGE {
+                return Err(format!(
+                    "{what} <limit>: the range [{}, {}] is narrower than {MIN_RANGE} (twice the \
+                     margin the EKF's limit rows keep from each limit)",
+                    l.lower, l.upper
+                ));
+            }
+        }
+    }
+    for (j, b) in chain.joints().iter().zip(chain.bodies()) {
+        let what = format!(
+            "the body moved by joint `{}` (link `{}` and the links fixed to it)",
+            j.name, j.child_link
+        );
+        if b.mass != 0.0 && !(MIN_MASS..=MAX_MASS).contains(&b.mass) {
+            return Err(format!(
+                "{what}: mass {:e} kg is neither 0 nor within [{MIN_MASS:e}, {MAX_MASS:e}]",
+                b.mass
+            ));
+        }
+        if b.rotational.iter().any(|x| out(*x, MAX_INERTIA)) {
+            return Err(format!(
+                "{what}: an inertia entry beyond {MAX_INERTIA:e} kg·m²"
+            ));
+        }
+    }
+    if chain.tip_offset().1.iter().any(|x| out(*x, MAX_LENGTH)) {
+        return Err(format!(
+            "tip link `{}`: its offset {:?} is farther than {MAX_LENGTH:e} m",
+            chain.tip_link(),
+            chain.tip_offset().1.as_slice()
+        ));
+    }
+    Ok(())
+}
+
 /// The longest NAME: its FMUs' identifiers, file names and directories stay far inside every
 /// file system's 255-byte name limit (`<NAME>Allocator.fmu.new<pid>` included).
 pub const MAX_NAME_LEN: usize = 64;
@@ -93,6 +175,7 @@ impl Robot {
         let task = Task::from_name(task)
             .ok_or_else(|| format!("TASK `{task}`: not one of planar, position, pose"))?;
         let chain = Chain::from_urdf_str(xml, tip).map_err(|e| e.to_string())?;
+        check_ranges(&chain)?;
         Ok(Robot {
             name: name.to_string(),
             chain,
@@ -1233,6 +1316,82 @@ mod tests {
         assert!(e.contains("nowhere"), "{e}");
         let e = Robot::from_urdf_str(&u, "tip", "pose", "9P").unwrap_err();
         assert!(e.contains("NAME"), "{e}");
+    }
+
+    /// Issue 23: physically meaningless URDFs that used to be accepted (and fail later, or
+    /// never) are refused when the robot is read, each with the joint or body and the rule.
+    #[test]
+    fn urdfs_outside_the_physical_ranges_are_refused_with_the_rule() {
+        let u = planar_urdf();
+        let first = |s: &str, old: &str, new: &str| {
+            assert!(s.contains(old), "{old}");
+            s.replacen(old, new, 1)
+        };
+        let limited = |limit: &str| {
+            first(
+                &u,
+                r#"<joint name="q1" type="continuous"><parent link="base"/><child link="link1"/><origin xyz="0.0 0 0"/><axis xyz="0 0 1"/>"#,
+                &format!(
+                    r#"<joint name="q1" type="revolute"><parent link="base"/><child link="link1"/><origin xyz="0.0 0 0"/><axis xyz="0 0 1"/>{limit}"#
+                ),
+            )
+        };
+        let cases = [
+            (
+                first(&u, r#"<mass value="1.356"/>"#, r#"<mass value="1e-300"/>"#),
+                "mass 1e-300 kg",
+            ),
+            (
+                first(&u, r#"<mass value="1.356"/>"#, r#"<mass value="1e9"/>"#),
+                "mass 1e9 kg",
+            ),
+            (
+                // Every link's: one alone would leave the others' joints moving no inertia in
+                // comparison, which the chain refuses first.
+                u.replace(
+                    r#"iyy="0.018080000000000002" iyz="0" izz="0.018080000000000002""#,
+                    r#"iyy="1e14" iyz="0" izz="1e14""#,
+                ),
+                "inertia entry",
+            ),
+            (
+                first(
+                    &u,
+                    r#"<origin xyz="0.4 0 0"/></joint>
+</robot>"#,
+                    r#"<origin xyz="1e308 0 0"/></joint>
+</robot>"#,
+                ),
+                "tip link `tip`",
+            ),
+            (
+                first(
+                    &u,
+                    r#"<child link="link2"/><origin xyz="0.4 0 0"/>"#,
+                    r#"<child link="link2"/><origin xyz="5000 0 0"/>"#,
+                ),
+                "joint `q2` <origin>",
+            ),
+            (
+                limited(r#"<limit lower="-1" upper="1" effort="1" velocity="1e-300"/>"#),
+                "velocity 1e-300",
+            ),
+            (
+                limited(r#"<limit lower="0.5" upper="0.5" effort="1" velocity="1"/>"#),
+                "the range [0.5, 0.5]",
+            ),
+            (
+                limited(r#"<limit lower="-1e300" upper="1" effort="1" velocity="1"/>"#),
+                "lower -1e300",
+            ),
+        ];
+        for (urdf, wanted) in cases {
+            let e = Robot::from_urdf_str(&urdf, "tip", "planar", "P").unwrap_err();
+            assert!(e.contains(wanted), "{wanted}: {e}");
+        }
+        // Inside the ranges: read as before.
+        let ok = limited(r#"<limit lower="-1" upper="1" effort="1" velocity="1e-3"/>"#);
+        Robot::from_urdf_str(&ok, "tip", "planar", "P").unwrap();
     }
 
     /// Both tables are valid, named as the contract says, and a fresh model holds their starts.
