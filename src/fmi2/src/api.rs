@@ -1304,7 +1304,7 @@ pub unsafe fn de_serialize_fmu_state(
                 return Err("serializedState is NULL".into());
             }
             let data = std::slice::from_raw_parts(bytes as *const u8, size);
-            let snap = Snapshot::deserialize(data, inst.guid_hash, inst.entry.create())?;
+            let snap = Snapshot::deserialize(data, inst.guid_hash, inst.info, inst.entry.create())?;
             if (*state).is_null() {
                 *state = live_states().insert(inst, snap);
             } else {

@@ -553,6 +553,13 @@ pub trait Model: CloneModel + Send + 'static {
     /// Rebuild from bytes written by `save_state` of the same model (the envelope was checked).
     /// Must reject anything inconsistent with `Err`, leaving `self` unchanged or valid.
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
+    /// Whether a state restored from bytes is consistent with the FMU state's time `time`: a
+    /// model with a schedule of its own (a sample grid) checks that it is not ahead of or behind
+    /// the time it will step from. The default: nothing to check.
+    fn check_time(&self, time: f64) -> Result<(), String> {
+        let _ = time;
+        Ok(())
+    }
 }
 
 /// A model as the registry holds it: its table and its constructor.

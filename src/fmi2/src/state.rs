@@ -14,7 +14,7 @@
 //! Deserialization checks, in order: size, magic, version, length, checksum, model, payload; each
 //! failure has its own message, and nothing is built from bytes that fail any check.
 
-use super::model::Model;
+use super::model::{Kind, Model, ModelInfo};
 
 pub const MAGIC: &[u8; 8] = b"EKAFMUST";
 pub const FORMAT_VERSION: u32 = 1;
@@ -324,6 +324,7 @@ impl Snapshot {
     pub fn deserialize(
         bytes: &[u8],
         guid_hash: u128,
+        info: &ModelInfo,
         mut fresh: Box<dyn Model>,
     ) -> Result<Snapshot, String> {
         let mut r = ByteReader::new(open(bytes, guid_hash, "GUID")?);
@@ -357,6 +358,7 @@ impl Snapshot {
         fresh
             .load_state(model_bytes)
             .map_err(|e| format!("serialized FMU state rejected by the model: {e}"))?;
+        check_restored(info, &*fresh, time)?;
         Ok(Snapshot {
             guid_hash,
             phase,
@@ -399,4 +401,49 @@ fn check_times(
         ));
     }
     Ok(())
+}
+
+/// What a model restored from bytes must satisfy besides its own checks (its `load_state`): every
+/// Real and Integer of its table within the variable's declared range, as a setter would require
+/// (a forged state with `T_v = -1` is refused as fmi2SetReal refuses it), and its own schedule
+/// consistent with the FMU state's time ([`Model::check_time`]). Both standards' deserializers
+/// call it before a state is kept.
+pub fn check_restored(info: &ModelInfo, model: &dyn Model, time: f64) -> Result<(), String> {
+    for v in info.variables {
+        let vr = v.value_reference;
+        let bad = match v.kind {
+            Kind::Real { min, max, .. } => {
+                let x = model.get_real(vr);
+                (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi)).then(|| {
+                    (
+                        x.to_string(),
+                        min.map(|m| m.to_string()),
+                        max.map(|m| m.to_string()),
+                    )
+                })
+            }
+            Kind::Integer { min, max, .. } => {
+                let x = model.get_integer(vr);
+                (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi)).then(|| {
+                    (
+                        x.to_string(),
+                        min.map(|m| m.to_string()),
+                        max.map(|m| m.to_string()),
+                    )
+                })
+            }
+            _ => None,
+        };
+        if let Some((x, lo, hi)) = bad {
+            return Err(format!(
+                "serialized FMU state: {} = {x} is outside [{}, {}]",
+                v.name,
+                lo.unwrap_or("-inf".into()),
+                hi.unwrap_or("inf".into())
+            ));
+        }
+    }
+    model
+        .check_time(time)
+        .map_err(|e| format!("serialized FMU state rejected by the model: {e}"))
 }

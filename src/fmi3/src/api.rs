@@ -1461,7 +1461,12 @@ pub unsafe fn deserialize_fmu_state(
                 return Err("serializedState is NULL".into());
             }
             let data = std::slice::from_raw_parts(bytes, size);
-            let snap = Snapshot::deserialize(data, inst.compiled.token_hash, inst.entry.create())?;
+            let snap = Snapshot::deserialize(
+                data,
+                inst.compiled.token_hash,
+                inst.entry.info(),
+                inst.entry.create(),
+            )?;
             if snap.phase == SavedPhase::EventMode && !inst.event_mode_used {
                 return Err(
                     "serialized FMU state: Event Mode, which this instance does not use \

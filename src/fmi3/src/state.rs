@@ -55,6 +55,7 @@ impl Snapshot {
     pub fn deserialize(
         bytes: &[u8],
         token_hash: u128,
+        info: &eka_fmi2::ModelInfo,
         mut fresh: Box<dyn Model>,
     ) -> Result<Snapshot, String> {
         let mut r = ByteReader::new(open(bytes, token_hash, "instantiationToken")?);
@@ -85,6 +86,7 @@ impl Snapshot {
         fresh
             .load_state(model_bytes)
             .map_err(|e| format!("serialized FMU state rejected by the model: {e}"))?;
+        eka_fmi2::state::check_restored(info, &*fresh, time)?;
         Ok(Snapshot {
             token_hash,
             phase,

@@ -31,9 +31,9 @@ pub const SAMPLE_TOLERANCE: f64 = 1e-6;
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct SampleGrid {
     /// Start time of the grid (fmi2SetupExperiment's, at initialisation).
-    t0: f64,
+    pub(crate) t0: f64,
     /// k of the next grid instant not yet sampled.
-    next: u64,
+    pub(crate) next: u64,
 }
 
 impl SampleGrid {
@@ -57,6 +57,23 @@ impl SampleGrid {
 
     pub fn write(&self, w: &mut ByteWriter) {
         w.f64(self.t0).u64(self.next);
+    }
+
+    /// Whether the grid is one a run reaching `time` leaves: it starts no later than `time`
+    /// and its next instant is at most one sample ahead of it (a step to `time` takes every
+    /// instant before its end). A forged grid far ahead (k = 2^64 − 1, 10^15, t0 = 1e300) would
+    /// hold τ for ever with fmi2OK.
+    pub fn check(&self, time: f64, ts: f64, what: &str) -> Result<(), String> {
+        let tol = SAMPLE_TOLERANCE * ts + 1e-9 * time.abs();
+        let next = self.t0 + self.next as f64 * ts;
+        if self.t0 > time + tol || next.is_nan() || next > time + ts + tol {
+            return Err(format!(
+                "{what} state: the sample grid (start {:e} s, next instant {next:e} s) does not \
+                 belong to time {time:e} s",
+                self.t0
+            ));
+        }
+        Ok(())
     }
 
     /// The grid `write` wrote; a non-finite start time is refused.
@@ -409,6 +426,13 @@ impl Model for EkfAllocator {
         w.bool(self.controller.is_some());
         if let Some(c) = &self.controller {
             w.f64s(&c.state());
+        }
+    }
+
+    fn check_time(&self, time: f64) -> Result<(), String> {
+        match &self.controller {
+            Some(c) => self.grid.check(time, c.config().alloc.ts, "allocator"),
+            None => Ok(()), // the grid starts at fmi2ExitInitializationMode
         }
     }
 

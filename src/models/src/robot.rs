@@ -1250,6 +1250,15 @@ impl Model for RobotAllocator {
         }
     }
 
+    fn check_time(&self, time: f64) -> Result<(), String> {
+        match &self.controller {
+            Some(c) => self
+                .grid
+                .check(time, c.config().ts, &self.robot.allocator_id()),
+            None => Ok(()), // the grid starts at fmi2ExitInitializationMode
+        }
+    }
+
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let mut r = ByteReader::new(bytes);
         let mut m = RobotAllocator::new(self.robot.clone());
@@ -1696,6 +1705,68 @@ mod tests {
                 );
             }
             assert!(moved > 0.0, "{method:?}: the allocator no longer moves");
+        }
+    }
+
+    /// Issue 23: forged states that pass the envelope (a valid checksum) but hold what no run
+    /// reaches are refused: a parameter outside its declared range (T_v = -1, which
+    /// fmi2SetReal refuses), a sample grid far ahead of or behind the state's time (it held τ
+    /// for ever with fmi2OK), an EKF covariance of zeros or of -1e3 (not positive definite).
+    #[test]
+    fn forged_states_that_no_run_reaches_are_refused() {
+        use eka_fmi2::state::check_restored;
+        let (mut alloc, mut arm) = pair("pose", Method::Ekf2, &TARGET);
+        for k in 0..20 {
+            pair_step(&mut alloc, &mut arm, k);
+        }
+        let time = 0.02;
+        let info = alloc.robot.allocator_info();
+        let l = alloc.layout.clone();
+        let load = |bytes: &[u8]| -> Result<(), String> {
+            let mut m = RobotAllocator::new(alloc.robot.clone());
+            m.load_state(bytes)?;
+            check_restored(&info, &m, time)
+        };
+        let mut good = Vec::new();
+        alloc.save_state(&mut good);
+        load(&good).unwrap();
+        let forge = |edit: &dyn Fn(&mut RobotAllocator)| {
+            let mut m = alloc.clone();
+            edit(&mut m);
+            let mut b = Vec::new();
+            m.save_state(&mut b);
+            b
+        };
+        // The controller's state closes the bytes: v, P (d × d), the filter's Δq, then Δq, r, y.
+        let with_covariance = |p: f64| {
+            let ctl = alloc.controller.as_ref().unwrap();
+            let mut st = ctl.state();
+            let (n, m, o) = (l.n, 6, l.m);
+            let k = ctl.ekf().unwrap().state_len();
+            let d = ((1.0 + 4.0 * (k - n) as f64).sqrt() as usize - 1) / 2;
+            assert_eq!(d + d * d + n, k);
+            st[d..d + d * d].fill(p);
+            let mut b = good.clone();
+            let at = b.len() - 8 * (k + n + m + o);
+            for (i, x) in st.iter().enumerate() {
+                b[at + 8 * i..at + 8 * i + 8].copy_from_slice(&x.to_le_bytes());
+            }
+            b
+        };
+        let cases: Vec<(Vec<u8>, &str)> = vec![
+            (forge(&|m| m.reals[l.t_v.first as usize] = -1.0), "T_v = -1"),
+            (forge(&|m| m.grid.next = u64::MAX), "sample grid"),
+            (
+                forge(&|m| m.grid.next = 1_000_000_000_000_000),
+                "sample grid",
+            ),
+            (forge(&|m| m.grid.t0 = 1e300), "sample grid"),
+            (with_covariance(0.0), "covariance"),
+            (with_covariance(-1e3), "covariance"),
+        ];
+        for (bytes, wanted) in cases {
+            let e = load(&bytes).unwrap_err();
+            assert!(e.contains(wanted), "{wanted}: {e}");
         }
     }
 

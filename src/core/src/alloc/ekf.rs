@@ -612,6 +612,50 @@ pub(super) fn save_filter(v: &[f64], p: &[f64], last_dq: &[f64], out: &mut [f64]
     out[d + d * d..].copy_from_slice(last_dq);
 }
 
+/// Whether `p` (d × d, column-major) is a covariance a filter can hold: symmetric to rounding
+/// (|P_ab − P_ba| ≤ 1e-9 of the largest diagonal entry; [`save_filter`] writes it exactly
+/// symmetric) and positive definite (a Cholesky factorisation of it succeeds, every pivot above
+/// 1e-14 of that entry). Every covariance a run reaches is so (P0 > 0, Q added at every step); a
+/// forged P of zeros would freeze the filter's gain, one of −1e3 turn it around.
+fn check_covariance(p: &[f64], d: usize) -> Result<(), String> {
+    let scale = (0..d).map(|k| p[k * d + k]).fold(0.0, f64::max);
+    if scale <= 0.0 {
+        return Err("the covariance P has no positive diagonal entry".into());
+    }
+    for b in 0..d {
+        for a in 0..b {
+            if (p[b * d + a] - p[a * d + b]).abs() > 1e-9 * scale {
+                return Err(format!(
+                    "the covariance P is not symmetric (entries {a}, {b})"
+                ));
+            }
+        }
+    }
+    // Cholesky of the lower triangle, column by column.
+    let mut l = vec![0.0; d * d];
+    for j in 0..d {
+        let mut diag = p[j * d + j];
+        for k in 0..j {
+            diag -= l[k * d + j] * l[k * d + j];
+        }
+        if diag.is_nan() || diag <= 1e-14 * scale {
+            return Err(format!(
+                "the covariance P is not positive definite (pivot {j} is {diag:e})"
+            ));
+        }
+        let r = diag.sqrt();
+        l[j * d + j] = r;
+        for i in j + 1..d {
+            let mut x = p[j * d + i];
+            for k in 0..j {
+                x -= l[k * d + i] * l[k * d + j];
+            }
+            l[j * d + i] = x / r;
+        }
+    }
+    Ok(())
+}
+
 /// Restores a state written by [`save_filter`] (P is taken whole; only its lower triangle is
 /// read afterwards); a wrong length or a non-finite value is refused and changes nothing.
 pub(super) fn load_filter(
@@ -632,6 +676,7 @@ pub(super) fn load_filter(
     if s.iter().any(|x| !x.is_finite()) {
         return Err(ConfigError("state holds a non-finite value".into()));
     }
+    check_covariance(&s[d..d + d * d], d).map_err(|e| ConfigError(format!("{what} state: {e}")))?;
     v.copy_from_slice(&s[..d]);
     p.copy_from_slice(&s[d..d + d * d]);
     last_dq.copy_from_slice(&s[d + d * d..]);
