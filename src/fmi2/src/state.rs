@@ -409,38 +409,28 @@ fn check_times(
 /// consistent with the FMU state's time ([`Model::check_time`]). Both standards' deserializers
 /// call it before a state is kept.
 pub fn check_restored(info: &ModelInfo, model: &dyn Model, time: f64) -> Result<(), String> {
+    /// `x` and its range as text, when `x` is outside it.
+    fn outside<T: PartialOrd + std::fmt::Display>(
+        x: T,
+        min: Option<T>,
+        max: Option<T>,
+    ) -> Option<String> {
+        let out = min.as_ref().is_some_and(|lo| x < *lo) || max.as_ref().is_some_and(|hi| x > *hi);
+        out.then(|| {
+            let lo = min.map_or("-inf".to_string(), |m| m.to_string());
+            let hi = max.map_or("inf".to_string(), |m| m.to_string());
+            format!("{x} is outside [{lo}, {hi}]")
+        })
+    }
     for v in info.variables {
         let vr = v.value_reference;
         let bad = match v.kind {
-            Kind::Real { min, max, .. } => {
-                let x = model.get_real(vr);
-                (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi)).then(|| {
-                    (
-                        x.to_string(),
-                        min.map(|m| m.to_string()),
-                        max.map(|m| m.to_string()),
-                    )
-                })
-            }
-            Kind::Integer { min, max, .. } => {
-                let x = model.get_integer(vr);
-                (min.is_some_and(|lo| x < lo) || max.is_some_and(|hi| x > hi)).then(|| {
-                    (
-                        x.to_string(),
-                        min.map(|m| m.to_string()),
-                        max.map(|m| m.to_string()),
-                    )
-                })
-            }
+            Kind::Real { min, max, .. } => outside(model.get_real(vr), min, max),
+            Kind::Integer { min, max, .. } => outside(model.get_integer(vr), min, max),
             _ => None,
         };
-        if let Some((x, lo, hi)) = bad {
-            return Err(format!(
-                "serialized FMU state: {} = {x} is outside [{}, {}]",
-                v.name,
-                lo.unwrap_or("-inf".into()),
-                hi.unwrap_or("inf".into())
-            ));
+        if let Some(why) = bad {
+            return Err(format!("serialized FMU state: {} = {why}", v.name));
         }
     }
     model
