@@ -31,11 +31,11 @@ MODELS3  = $(shell $(CARGO) run --quiet --release -p eka-tools --bin fmu-package
 fmus: fmus3
 
 lib3-linux64: $(BUILD_STAMP)
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --release $(FMU3_CRATES) --target $(ZIG_TARGET)
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release $(FMU3_CRATES) --target $(ZIG_TARGET)
 
 lib3-win64: mingw
 	@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET)
-	$(CARGO) build --release $(FMU3_CRATES) --target $(WIN64_TARGET)
+	$(CARGO) build --quiet --release $(FMU3_CRATES) --target $(WIN64_TARGET)
 
 fmus3: $(addprefix lib3-,$(PLATFORMS))
 	$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --fmi3 $(PACKAGE_LIBS) --out $(FMU3_DIR)
