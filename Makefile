@@ -52,6 +52,10 @@ VENV_STAMP := $(VENV)/.requirements.stamp
 # made from them, which make expands as it reads each fragment.
 BUILD_STAMP := $(VENV)/.build-requirements.stamp
 PLATFORMS   ?= linux64 win64
+# FMI 3.0 FMUs also ship aarch64 Linux (`aarch64-linux`): FMI 2.0 has no folder for it beside
+# the x86-64 library in linux64 (docs/fmi3.md). AARCH64= (empty) leaves it out.
+AARCH64     ?= aarch64-linux
+PLATFORMS3   = $(PLATFORMS) $(AARCH64)
 # The FMI 2.0 standard's headers (fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h), as
 # the fmpy pinned in requirements.txt ships them in the venv. Every C file that speaks FMI
 # compiles against them there: they are never copied here.

@@ -22,7 +22,7 @@ FMU3_DIR    := target/fmu3
 # crates' libraries have in the same target directories; fmu-package --fmi3 renames them).
 FMU3_CRATES := -p 'fmu3-*' -p eka-robot-allocator-fmi3 -p eka-robot-arm-fmi3
 
-.PHONY: fmus3 lib3-linux64 lib3-win64 test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3
+.PHONY: fmus3 lib3-linux64 lib3-win64 lib3-aarch64-linux test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3
 
 DRIVER3 := target/c/fmi3_driver
 # The FMI 3.0 FMUs: the registered models, and the clocked forms fmu-package --fmi3 adds.
@@ -33,12 +33,19 @@ fmus: fmus3
 lib3-linux64: $(BUILD_STAMP)
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release $(FMU3_CRATES) --target $(ZIG_TARGET)
 
+# aarch64 Linux, for glibc 2.17 by cargo-zigbuild as linux64 (FMI 3.0 only).
+LIB_aarch64-linux := target/aarch64-unknown-linux-gnu/release
+lib3-aarch64-linux: $(BUILD_STAMP)
+	@rustup target list --installed | grep -qx aarch64-unknown-linux-gnu || rustup target add aarch64-unknown-linux-gnu
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
+
 lib3-win64: mingw
 	@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET)
 	$(CARGO) build --quiet --release $(FMU3_CRATES) --target $(WIN64_TARGET)
 
-fmus3: $(addprefix lib3-,$(PLATFORMS))
-	$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --fmi3 $(PACKAGE_LIBS) --out $(FMU3_DIR)
+fmus3: $(addprefix lib3-,$(PLATFORMS3))
+	$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --fmi3 \
+	  $(foreach p,$(PLATFORMS3),--lib-dir $(p)=$(LIB_$(p))) --out $(FMU3_DIR)
 
 # The signature check compiles tests/c/fmi3_signatures.c against the venv's fmpy headers.
 test-fmi3-headers: $(VENV_STAMP)
@@ -66,3 +73,33 @@ memcheck-fmi3: valgrind-installed
 	FMI3_FUZZ_SEQUENCES=2000 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$(VALGRIND)" $(CARGO) test -p eka-fmi3 --lib -- --test-threads=1
 
 test: test-fmi3 memcheck-fmi3 memcheck-c3
+
+# aarch64 Linux under Debian's qemu-user: tests/c/fmi3_driver.c cross-compiled by
+# gcc-aarch64-linux-gnu (both installed here when missing) runs every FMI 3.0 FMU's aarch64-linux
+# library (its refusals, a run, a rollback), and the run's outputs equal the x86-64 library's to
+# AARCH64_TOL (scripts/compare_runs.py). Part of `make test` when AARCH64 is set.
+DRIVER3_AARCH64 := target/c/aarch64/fmi3_driver
+AARCH64_SYSROOT := /usr/aarch64-linux-gnu
+AARCH64_TOL     ?= 1e-12
+AARCH64_OUT     := target/c/aarch64/runs
+
+.PHONY: aarch64-tools test-aarch64
+
+aarch64-tools:
+	@$(call need-apt,aarch64-linux-gnu-gcc,gcc-aarch64-linux-gnu)
+	@$(call need-apt,qemu-aarch64,qemu-user)
+
+$(DRIVER3_AARCH64): tests/c/fmi3_driver.c tests/c/check.h $(VENV_STAMP) | aarch64-tools
+	@mkdir -p $(dir $@)
+	aarch64-linux-gnu-gcc $(CFLAGS) -Wall -Wextra -Werror -pedantic -DFMI3_PLATFORM='"aarch64-linux"' \
+	  -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+
+test-aarch64: fmus $(DRIVER3) $(DRIVER3_AARCH64)
+	@mkdir -p $(AARCH64_OUT)
+	@set -e; for m in $(C_MODELS3); do \
+	  $(DRIVER3) $(FMU3_DIR)/$$m $$m $(AARCH64_OUT)/$$m.x86_64 > /dev/null; \
+	  qemu-aarch64 -L $(AARCH64_SYSROOT) $(DRIVER3_AARCH64) $(FMU3_DIR)/$$m $$m $(AARCH64_OUT)/$$m.aarch64; \
+	done
+	$(VENV_PY) scripts/compare_runs.py --tol $(AARCH64_TOL) $(foreach m,$(C_MODELS3),$(AARCH64_OUT)/$(m).x86_64 $(AARCH64_OUT)/$(m).aarch64)
+
+test: $(if $(AARCH64),test-aarch64)

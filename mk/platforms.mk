@@ -9,8 +9,9 @@
 #                        mingw-w64 (the recipe adds the target and the package when missing),
 #                        statically: it imports Windows system DLLs only
 #   make check-binaries  tests/platforms/test_binaries.py: the glibc symbol versions of every .so
-#                        and the imports of every .dll in every FMU, and that the check fails on
-#                        a plain `cargo build` and on a DLL linked to mingw's runtime
+#                        (x86-64 and aarch64) and the imports of every .dll in every FMU of both
+#                        standards, and that the check fails on a plain `cargo build` and on a
+#                        DLL linked to mingw's runtime
 #   make test-win64      tests/platforms/scenario.c, the paper's 62 s scenario through the fmi2*
 #                        exports: natively over the linux64 libraries, and built by mingw under
 #                        Debian's wine64 (installed when missing) over the win64 DLLs; the end
@@ -62,8 +63,9 @@ lib-win64: mingw
 	@rustup target list --installed | grep -qx $(WIN64_TARGET) || rustup target add $(WIN64_TARGET)
 	$(CARGO) build --quiet --release $(FMU_CRATES) --target $(WIN64_TARGET)
 
-check-binaries: fmus $(VENV_STAMP)
-	FMU_DIR=$(FMU_DIR) PLATFORMS="$(PLATFORMS)" $(VENV_PY) -m pytest tests/platforms -q -s
+check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
+	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS="$(PLATFORMS)" PLATFORMS3="$(PLATFORMS3)" \
+	  $(VENV_PY) -m pytest tests/platforms -q -s
 
 $(SCENARIO): tests/platforms/scenario.c $(VENV_STAMP)
 	@mkdir -p $(dir $@)

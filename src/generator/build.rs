@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 
 /// (platform, the target triple cargo builds it for, the libraries' file names: FMI 2.0
-/// allocator and arm, FMI 3.0 allocator and arm).
-const PLATFORMS: [(&str, &str, [&str; 4]); 2] = [
+/// allocator and arm, FMI 3.0 allocator and arm; "" where the platform has no FMI 2.0 library).
+const PLATFORMS: [(&str, &str, [&str; 4]); 3] = [
     (
         "linux64",
         "x86_64-unknown-linux-gnu",
@@ -29,6 +29,12 @@ const PLATFORMS: [(&str, &str, [&str; 4]); 2] = [
             "RobotArm_fmi3.dll",
         ],
     ),
+    // FMI 3.0 only: FMI 2.0 has no folder for aarch64 Linux beside linux64's x86-64 library.
+    (
+        "aarch64-linux",
+        "aarch64-unknown-linux-gnu",
+        ["", "", "libRobotAllocator_fmi3.so", "libRobotArm_fmi3.so"],
+    ),
 ];
 
 fn main() {
@@ -38,20 +44,34 @@ fn main() {
         .unwrap_or_else(|_| manifest.join("../../target"));
     let mut rows = String::new();
     for (platform, triple, files) in PLATFORMS {
-        let var = format!("EKA_FMU_LIB_DIR_{platform}");
+        let var = format!("EKA_FMU_LIB_DIR_{}", platform.replace('-', "_"));
         println!("cargo:rerun-if-env-changed={var}");
         let dir = std::env::var(&var)
             .map(PathBuf::from)
             .unwrap_or_else(|_| target.join(triple).join("release"));
-        let paths = files.map(|f| dir.join(f));
-        for p in &paths {
+        let paths: Vec<Option<PathBuf>> = files
+            .iter()
+            .map(|f| (!f.is_empty()).then(|| dir.join(f)))
+            .collect();
+        for p in paths.iter().flatten() {
             println!("cargo:rerun-if-changed={}", p.display());
         }
-        if paths.iter().all(|p| p.is_file()) {
-            let [a, m, a3, m3] = paths.map(|p| p.canonicalize().unwrap().display().to_string());
+        if paths.iter().flatten().all(|p| p.is_file()) {
+            let lit = |p: &Option<PathBuf>| match p {
+                Some(p) => format!(
+                    "Some(include_bytes!({:?}))",
+                    p.canonicalize().unwrap().display().to_string()
+                ),
+                None => "None".to_string(),
+            };
+            let (a, m, a3, m3) = (
+                lit(&paths[0]),
+                lit(&paths[1]),
+                lit(&paths[2]),
+                lit(&paths[3]),
+            );
             rows.push_str(&format!(
-                "    Library {{ platform: {platform:?}, allocator: include_bytes!({a:?}), arm: include_bytes!({m:?}), \
-                 allocator3: include_bytes!({a3:?}), arm3: include_bytes!({m3:?}) }},\n"
+                "    Library {{ platform: {platform:?}, allocator: {a}, arm: {m}, allocator3: {a3}, arm3: {m3} }},\n"
             ));
         }
     }

@@ -19,6 +19,12 @@
 #include <string.h>
 
 #include "fmi3FunctionTypes.h"
+
+/* The platform tuple of the library to load: this build's (make test-aarch64 builds the driver
+ * for aarch64-linux and runs it under qemu). */
+#ifndef FMI3_PLATFORM
+#define FMI3_PLATFORM "x86_64-linux"
+#endif
 #include "check.h"
 
 #define FMI3_FUNCTIONS(X)                                                                        \
@@ -228,11 +234,12 @@ int main(int argc, char **argv) {
     double h, t, *run1, *run2;
     int j, v;
     const int steps = 200, from = 100;
-    if (argc != 3) {
-        fprintf(stderr, "usage: %s <unpacked FMU dir> <modelIdentifier>\n", argv[0]);
+    if (argc != 3 && argc != 4) {
+        fprintf(stderr, "usage: %s <unpacked FMU dir> <modelIdentifier> [<outputs file>]\n",
+                argv[0]);
         return 2;
     }
-    snprintf(path, sizeof path, "%s/binaries/x86_64-linux/%s.so", argv[1], argv[2]);
+    snprintf(path, sizeof path, "%s/binaries/" FMI3_PLATFORM "/%s.so", argv[1], argv[2]);
     {
         char *abs = realpath(argv[1], NULL);
         CHECK(abs != NULL, "realpath %s", argv[1]);
@@ -332,6 +339,15 @@ int main(int argc, char **argv) {
               memcmp(run1 + (size_t)from * n_out_values, run2 + (size_t)from * n_out_values,
                      (size_t)(steps - from) * n_out_values * sizeof(double)) == 0,
           "the rollback repeats the run to the bit");
+    if (argc == 4 && run1) {
+        /* The run's outputs, steps x n_out_values doubles in this machine's byte order, for a
+         * comparison across platforms. */
+        FILE *out = fopen(argv[3], "wb");
+        CHECK(out && fwrite(run1, sizeof(double), (size_t)steps * n_out_values, out) ==
+                         (size_t)steps * n_out_values,
+              "write %s", argv[3]);
+        if (out) fclose(out);
+    }
     CHECK(F.FreeFMUState(c, &state) == fmi3OK && state == NULL, "fmi3FreeFMUState");
     CHECK(F.FreeFMUState(c, &copy) == fmi3OK && copy == NULL, "fmi3FreeFMUState (copy)");
     CHECK(F.Terminate(c) == fmi3OK, "fmi3Terminate: %s", last_error);

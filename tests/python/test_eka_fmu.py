@@ -382,9 +382,9 @@ def test_fmi3_pairs_validate_and_declare_arrays(fmi3_pairs):
             q = next(v for v in md.modelVariables if v.name == "q")
             assert len(q.dimensions) == 1, "q is one array variable"
             with zipfile.ZipFile(p) as z:
-                assert sorted(n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")) \
-                    == sorted({"linux64": "x86_64-linux", "win64": "x86_64-windows"}[x]
-                              for x in eka_fmu("platforms").stdout.split())
+                tuples = sorted(n.split("/")[1] for n in z.namelist() if n.startswith("binaries/"))
+            assert tuples == sorted(eka_fmu("platforms", "--fmi", "3").stdout.split())
+            assert "x86_64-linux" in tuples and "aarch64-linux" in tuples, tuples
 
 
 @pytest.mark.parametrize("name", ["P", "U"])

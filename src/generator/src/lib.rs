@@ -18,21 +18,23 @@ use eka_models::robot::{
 use eka_tools::package::{File, write_fmu};
 use std::path::{Path, PathBuf};
 
-/// The generic libraries of one platform.
+/// The generic libraries of one platform; `None` where the platform has none for a standard
+/// (aarch64 Linux in FMI 2.0, whose one 64-bit Linux folder holds the x86-64 library).
 pub struct Library {
-    /// The FMI 2.0 platform folder (`binaries/<platform>/`).
+    /// The FMI 2.0 platform folder (`binaries/<platform>/`), or the FMI 3.0 platform tuple of a
+    /// platform FMI 2.0 has no folder for.
     pub platform: &'static str,
     /// FMI 2.0.
-    pub allocator: &'static [u8],
-    pub arm: &'static [u8],
+    pub allocator: Option<&'static [u8]>,
+    pub arm: Option<&'static [u8]>,
     /// FMI 3.0.
-    pub allocator3: &'static [u8],
-    pub arm3: &'static [u8],
+    pub allocator3: Option<&'static [u8]>,
+    pub arm3: Option<&'static [u8]>,
 }
 
 impl Library {
-    /// The library of one side for one standard.
-    pub fn bytes(&self, side: Side, fmi: u8) -> &'static [u8] {
+    /// The library of one side for one standard, if the platform has one.
+    pub fn bytes(&self, side: Side, fmi: u8) -> Option<&'static [u8]> {
         match (side, fmi) {
             (Side::Allocator, 3) => self.allocator3,
             (Side::Arm, 3) => self.arm3,
@@ -42,11 +44,12 @@ impl Library {
     }
 }
 
-/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of an FMI 2.0 platform folder.
+/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of a platform.
 pub fn fmi3_platform(platform: &str) -> &'static str {
     match platform {
         "win64" => "x86_64-windows",
         "darwin64" => "x86_64-darwin",
+        "aarch64-linux" => "aarch64-linux",
         _ => "x86_64-linux",
     }
 }
@@ -84,8 +87,9 @@ pub const USAGE: &str = "usage:
       the FMU pair <Name>Allocator.fmu and <Name>Arm.fmu of the chain of <file> from its root
       to <link> (FMI 2.0 into target/fmu by default); --check reads and checks everything and
       writes nothing
-  eka-fmu platforms
-      the platforms whose libraries this executable carries";
+  eka-fmu platforms [--fmi 3]
+      the platforms whose libraries this executable carries for FMI 2.0 pairs (folder names),
+      or with --fmi 3 for FMI 3.0 pairs (platform tuples)";
 
 impl RobotRequest {
     /// The options after `robot`; every option once, every required one given.
@@ -221,13 +225,16 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
             ),
         ];
         for l in libs {
+            let Some(bytes) = l.bytes(side, req.fmi) else {
+                continue;
+            };
             let folder = if req.fmi == 3 {
                 fmi3_platform(l.platform)
             } else {
                 l.platform
             };
             let file = format!("binaries/{folder}/{id}.{}", extension(l.platform));
-            files.push((file, l.bytes(side, req.fmi).to_vec()));
+            files.push((file, bytes.to_vec()));
         }
         Fmu { id, guid, files }
     }))

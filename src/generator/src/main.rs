@@ -29,8 +29,16 @@ fn run(args: &[String]) -> Result<(), String> {
             Ok(())
         }
         Some("platforms") => {
+            // The platforms of FMI 2.0 pairs (their folder names); with --fmi 3, of FMI 3.0 pairs
+            // (their platform tuples).
+            let fmi3 = args.get(1).map(String::as_str) == Some("--fmi")
+                && args.get(2).map(String::as_str) == Some("3");
             for l in LIBRARIES {
-                println!("{}", l.platform);
+                match (fmi3, l.allocator.is_some(), l.allocator3.is_some()) {
+                    (false, true, _) => println!("{}", l.platform),
+                    (true, _, true) => println!("{}", eka_fmu::fmi3_platform(l.platform)),
+                    _ => {}
+                }
             }
             Ok(())
         }

@@ -70,6 +70,7 @@ pub struct Ekf {
     /// A dense m1 row of C.
     row: Vec<f64>,
     /// Whether the CPU has AVX (then the run-time-dimension step uses it).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     avx: bool,
 }
 

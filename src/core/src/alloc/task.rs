@@ -204,7 +204,8 @@ pub struct TaskEkf<K: TaskKinematics> {
     row: Vec<f64>,
     ff: Vec<f64>,
     proj: NullProjector,
-    /// Whether the CPU has AVX (then the filter's step is compiled for it).
+    /// Whether the CPU has AVX (then the filter's step is compiled for it; read on x86-64 only).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     avx: bool,
 }
 

@@ -144,6 +144,12 @@ fn run(args: Vec<String>) -> Result<(), String> {
         libs.push(("linux64", "target/release".into()));
     }
     let out = out.unwrap_or_else(|| if fmi3 { "target/fmu3" } else { "target/fmu" }.into());
+    if !fmi3 && let Some((p, _)) = libs.iter().find(|(p, _)| *p == "aarch64-linux") {
+        return Err(format!(
+            "--lib-dir {p}=...: an FMI 3.0 platform only (FMI 2.0 has no folder for it beside \
+             linux64's x86-64 library)"
+        ));
+    }
     let all = packages(fmi3);
     for p in &all {
         let id = p.id;
@@ -184,15 +190,24 @@ fn run(args: Vec<String>) -> Result<(), String> {
     Ok(())
 }
 
-/// The FMI 2.0 platform folders this packager knows, and the extension of a shared library there
-/// (FMI 2.0 §2.3: binaries/<platform>/<modelIdentifier>.<ext>).
-const PLATFORMS: [(&str, &str); 3] = [("linux64", "so"), ("win64", "dll"), ("darwin64", "dylib")];
+/// The platforms this packager knows, and the extension of a shared library there: the FMI 2.0
+/// platform folders (FMI 2.0 §2.3: binaries/<platform>/<modelIdentifier>.<ext>), and
+/// `aarch64-linux`, an FMI 3.0 platform tuple with no FMI 2.0 folder of its own (docs/fmi3.md:
+/// FMI 2.0.4 and fmpy give 64-bit Linux on any processor the one folder `linux64`, which the
+/// x86-64 library holds), so FMI 3.0 FMUs only.
+const PLATFORMS: [(&str, &str); 4] = [
+    ("linux64", "so"),
+    ("win64", "dll"),
+    ("darwin64", "dylib"),
+    ("aarch64-linux", "so"),
+];
 
-/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of an FMI 2.0 platform folder.
+/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of a platform.
 fn fmi3_platform(platform: &str) -> &'static str {
     match platform {
         "win64" => "x86_64-windows",
         "darwin64" => "x86_64-darwin",
+        "aarch64-linux" => "aarch64-linux",
         _ => "x86_64-linux",
     }
 }
@@ -256,5 +271,10 @@ mod tests {
         assert_eq!(fmi3_platform("linux64"), "x86_64-linux");
         assert_eq!(fmi3_platform("win64"), "x86_64-windows");
         assert_eq!(fmi3_platform("darwin64"), "x86_64-darwin");
+        assert_eq!(fmi3_platform("aarch64-linux"), "aarch64-linux");
+        assert_eq!(
+            library_file("aarch64-linux", "PlanarArm"),
+            "libPlanarArm.so"
+        );
     }
 }
