@@ -55,7 +55,7 @@ test-fmi3: fmus test-fmi3-headers
 	$(CARGO) test -p eka-fmi3
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(VENV_PY) -m pytest -q tests/python/test_fmi3.py
 
-$(DRIVER3): tests/c/fmi3_driver.c tests/c/check.h $(VENV_STAMP)
+$(DRIVER3): tests/c/fmi3_driver.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP)
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 
@@ -77,10 +77,16 @@ test: test-fmi3 memcheck-fmi3 memcheck-c3
 # aarch64 Linux under Debian's qemu-user: tests/c/fmi3_driver.c cross-compiled by
 # gcc-aarch64-linux-gnu (both installed here when missing) runs every FMI 3.0 FMU's aarch64-linux
 # library (its refusals, a run, a rollback), and the run's outputs equal the x86-64 library's to
-# AARCH64_TOL (scripts/compare_runs.py). Part of `make test` when AARCH64 is set.
+# AARCH64_TOL (scripts/compare_runs.py); so do two closed loops (tests/c/fmi3_loop.c), below.
+# Part of `make test` when AARCH64 is set.
 DRIVER3_AARCH64 := target/c/aarch64/fmi3_driver
 AARCH64_SYSROOT := /usr/aarch64-linux-gnu
-AARCH64_TOL     ?= 1e-12
+# The single FMUs' runs and the loops' tip paths (m) to 1e-12 of their largest value; every
+# value of the loops' rows (q, qd, y, tau) to AARCH64_LOOP_TOL: over the paper's 62 s from a
+# singular start the two processors' runs part in the last bit at step 17 (cause not traced) and
+# the difference grows to 1e-10 N.m in tau while the tip stays within 4.4e-13 m (docs/fmi3.md).
+AARCH64_TOL      ?= 1e-12
+AARCH64_LOOP_TOL ?= 1e-9
 AARCH64_OUT     := target/c/aarch64/runs
 
 .PHONY: aarch64-tools test-aarch64
@@ -89,17 +95,44 @@ aarch64-tools:
 	@$(call need-apt,aarch64-linux-gnu-gcc,gcc-aarch64-linux-gnu)
 	@$(call need-apt,qemu-aarch64,qemu-user)
 
-$(DRIVER3_AARCH64): tests/c/fmi3_driver.c tests/c/check.h $(VENV_STAMP) | aarch64-tools
+$(DRIVER3_AARCH64): tests/c/fmi3_driver.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools
 	@mkdir -p $(dir $@)
 	aarch64-linux-gnu-gcc $(CFLAGS) -Wall -Wextra -Werror -pedantic -DFMI3_PLATFORM='"aarch64-linux"' \
 	  -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 
-test-aarch64: fmus $(DRIVER3) $(DRIVER3_AARCH64)
+# Closed loops of FMI 3.0 pairs (tests/c/fmi3_loop.c), native and under qemu: the paper's
+# scenario (62 s from the folded start, the stretched target until 31 s, then (0, 0)) and the
+# shipped Panda to a pose target (2 s from its midpoints).
+LOOP3         := target/c/fmi3_loop
+LOOP3_AARCH64 := target/c/aarch64/fmi3_loop
+PAPER_LOOP3    = $(FMU3_DIR)/EkfAllocator EkfAllocator $(FMU3_DIR)/PlanarArm PlanarArm 62 \
+  $(AARCH64_OUT)/paper.$(1) 0,3.141592653589793,3.141592653589793 0:-1.2,0 31:0,0
+PANDA_LOOP3    = $(FMU3_DIR)/PandaAllocator PandaAllocator $(FMU3_DIR)/PandaArm PandaArm 2 \
+  $(AARCH64_OUT)/panda.$(1) - 0:0.4,0.1,0.5,0,1,0,0
+
+$(LOOP3): tests/c/fmi3_loop.c tests/c/xml_attr.h $(VENV_STAMP)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+
+$(LOOP3_AARCH64): tests/c/fmi3_loop.c tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools
+	@mkdir -p $(dir $@)
+	aarch64-linux-gnu-gcc $(CFLAGS) -Wall -Wextra -Werror -pedantic -DFMI3_PLATFORM='"aarch64-linux"' \
+	  -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+
+test-aarch64: fmus $(DRIVER3) $(DRIVER3_AARCH64) $(LOOP3) $(LOOP3_AARCH64)
 	@mkdir -p $(AARCH64_OUT)
 	@set -e; for m in $(C_MODELS3); do \
 	  $(DRIVER3) $(FMU3_DIR)/$$m $$m $(AARCH64_OUT)/$$m.x86_64 > /dev/null; \
 	  qemu-aarch64 -L $(AARCH64_SYSROOT) $(DRIVER3_AARCH64) $(FMU3_DIR)/$$m $$m $(AARCH64_OUT)/$$m.aarch64; \
 	done
-	$(VENV_PY) scripts/compare_runs.py --tol $(AARCH64_TOL) $(foreach m,$(C_MODELS3),$(AARCH64_OUT)/$(m).x86_64 $(AARCH64_OUT)/$(m).aarch64)
+	$(LOOP3) $(call PAPER_LOOP3,x86_64)
+	qemu-aarch64 -L $(AARCH64_SYSROOT) $(LOOP3_AARCH64) $(call PAPER_LOOP3,aarch64)
+	$(LOOP3) $(call PANDA_LOOP3,x86_64)
+	qemu-aarch64 -L $(AARCH64_SYSROOT) $(LOOP3_AARCH64) $(call PANDA_LOOP3,aarch64)
+	$(VENV_PY) scripts/compare_runs.py --tol $(AARCH64_TOL) \
+	  $(foreach m,$(C_MODELS3),$(AARCH64_OUT)/$(m).x86_64 $(AARCH64_OUT)/$(m).aarch64) \
+	  $(foreach m,paper panda,$(AARCH64_OUT)/$(m).x86_64.y $(AARCH64_OUT)/$(m).aarch64.y)
+	$(VENV_PY) scripts/compare_runs.py --tol $(AARCH64_LOOP_TOL) \
+	  $(foreach m,paper panda,$(AARCH64_OUT)/$(m).x86_64 $(AARCH64_OUT)/$(m).aarch64)
 
 test: $(if $(AARCH64),test-aarch64)

@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "fmi3FunctionTypes.h"
+#include "xml_attr.h"
 
 /* The platform tuple of the library to load: this build's (make test-aarch64 builds the driver
  * for aarch64-linux and runs it under qemu). */
@@ -88,23 +89,6 @@ typedef struct {
 static Port inputs[32], outputs[32];
 static int n_inputs, n_outputs;
 static size_t n_in_values, n_out_values;
-
-/* The value of attribute `key` in the element starting at `el` (up to its '>'), into out. */
-static int attr(const char *el, const char *key, char *out, size_t size) {
-    char pat[64];
-    const char *end = strchr(el, '>');
-    const char *p;
-    size_t len;
-    snprintf(pat, sizeof pat, " %s=\"", key);
-    p = strstr(el, pat);
-    if (!p || !end || p > end) return 0;
-    p += strlen(pat);
-    len = (size_t)(strchr(p, '"') - p);
-    if (len >= size) return 0;
-    memcpy(out, p, len);
-    out[len] = '\0';
-    return 1;
-}
 
 static int read_xml(const char *dir) {
     char path[1024], buf[256];
