@@ -1,7 +1,8 @@
 //! `<Name>Allocator` and `<Name>Arm`: the paper's loop and the rigid-body arm for any serial chain
 //! of a URDF (issue 10), as co-simulation slaves. Each is built at run time from a [`Robot`] (a
-//! [`Chain`], a [`Task`] and a name); a robot's FMU library embeds its URDF (src/robots/*) and
-//! serves that one robot's model, fmu-package builds the same tables from the same URDF.
+//! [`Chain`], a [`Task`] and a name). The generic libraries of src/robots/ read the robot from
+//! their FMU's resources ([`load_entry`], [`RobotDescription`]); eka-fmu builds the same tables
+//! from the same description to write the FMU.
 //!
 //! * `<Name>Arm`: [`ChainPlant`] (RK4 on Featherstone's ABA, gravity) with the torques held over
 //!   each step. No joint stop: the arm moves freely through its position limits, as Pinocchio's
