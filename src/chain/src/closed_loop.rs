@@ -284,16 +284,9 @@ pub struct ChainController {
 }
 
 /// Why [`ChainController::sample`] refused a sample; the controller is as before it.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
 pub struct SampleError(pub String);
-
-impl std::fmt::Display for SampleError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SampleError {}
 
 fn first_non_finite(name: &str, v: &[f64]) -> Option<String> {
     v.iter()
