@@ -47,8 +47,8 @@ venv-stale:
 	@echo "$(VENV) was made from another Python ($(or $(VENV_ID),none that runs)); making it again from $(PY_ID)"
 
 # The SSP wraps the FMUs, so it is rebuilt whenever `fmus` runs.
-ssp: fmus $(VENV_STAMP)
-	$(VENV_PY) packaging/make_ssp.py --fmu-dir target/fmu --out $(SSP)
+ssp: fmus
+	$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --ssp --fmu-dir target/fmu --out $(SSP)
 
 # ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12,
 # installed here unless present.

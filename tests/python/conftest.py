@@ -40,7 +40,5 @@ def paper_run(fmu_paths):
 @pytest.fixture(scope="session")
 def ssp_path(fmu_paths, tmp_path_factory):
     """The project's SSP, as `make ssp` writes it, around the FMUs under test."""
-    import make_ssp
-
-    return make_ssp.build(fmu_paths[cosim.ALLOCATOR].parent,
-                          tmp_path_factory.mktemp("ssp") / "PaperSystem.ssp")
+    return cosim.write_paper_ssp(fmu_paths[cosim.ALLOCATOR].parent,
+                                 tmp_path_factory.mktemp("ssp") / "PaperSystem.ssp")

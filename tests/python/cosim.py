@@ -76,6 +76,30 @@ CSV_COLUMNS = (
 )
 
 
+# The SSD's namespaces (SSP 1.0's three, then the importers' annotations), as src/tools/src/ssp.rs
+# declares them.
+SSP_NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "ecos": "http://github.com/Ecos-platform/libecos/resources/schema/ScenarioConfig",
+}
+PAPER_SYSTEM = "PaperSystem"
+
+
+def write_paper_ssp(fmu_directory, out) -> Path:
+    """PaperSystem.ssp around the FMUs of `fmu_directory`, as `make ssp` writes it
+    (`fmu-package --ssp`, which `make fmus` builds)."""
+    import subprocess
+
+    exe = REPO_ROOT / "target" / "release" / "fmu-package"
+    subprocess.run([str(exe), "--ssp", "--fmu-dir", str(fmu_directory), "--out", str(out)],
+                   check=True, capture_output=True, text=True)
+    return Path(out)
+
+
 def fmu_dir() -> Path:
     """Where `make fmus` puts the FMUs (override with $FMU_DIR)."""
     return Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu"))

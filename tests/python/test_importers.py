@@ -17,7 +17,6 @@ from lxml import etree
 
 import cosim
 import importers
-import make_ssp
 
 AGREE = 1e-9  # m, largest |Δy| from fmpy's run of the same master, at any step
 
@@ -77,16 +76,16 @@ def _ssd(path) -> bytes:
 
 
 def test_ssp_declares_the_step_in_each_importers_form(ssp_path, alloc_unit):
-    """The forms read in the importers' sources (packaging/make_ssp.py says where)."""
+    """The forms read in the importers' sources (src/tools/src/ssp.rs says where)."""
     raw = _ssd(ssp_path)
     root = etree.fromstring(raw)
     ts = alloc_unit.start("Ts")
-    system = root.find("ssd:System", make_ssp.NS)
+    system = root.find("ssd:System", cosim.SSP_NS)
     # OMSimulator: the system's last child; pugixml matches the prefixes, not the namespaces
     last = system[-1]
-    assert last.tag == f"{{{make_ssp.NS['ssd']}}}Annotations"
+    assert last.tag == f"{{{cosim.SSP_NS['ssd']}}}Annotations"
     fsm = last.find("ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
-                    "oms:SimulationInformation/oms:FixedStepMaster", make_ssp.NS)
+                    "oms:SimulationInformation/oms:FixedStepMaster", cosim.SSP_NS)
     assert fsm is not None and fsm.get("description") == "oms-ma"
     assert float(fsm.get("stepSize")) == ts
     for prefix in ("ssd:System", "ssd:Annotations", "ssc:Annotation", "oms:Annotations",
@@ -95,7 +94,7 @@ def test_ssp_declares_the_step_in_each_importers_form(ssp_path, alloc_unit):
     # libcosim
     alg = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation"
                     "[@type='com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm",
-                    make_ssp.NS)
+                    cosim.SSP_NS)
     assert float(alg.get("baseStepSize")) == ts
 
 
@@ -108,7 +107,7 @@ def test_ssp_bindings_reach_ecos_on_a_plain_init(ssp_path, segments, tmp_path):
     stripped = tmp_path / "no-ecos-scenario.ssp"
     root = etree.fromstring(_ssd(ssp_path))
     for a in root.iterfind(".//ssc:Annotation[@type='com.github.ecos-platform.scenario']",
-                           make_ssp.NS):
+                           cosim.SSP_NS):
         a.getparent().remove(a)
     with zipfile.ZipFile(ssp_path) as src, zipfile.ZipFile(stripped, "w") as dst:
         for item in src.namelist():
@@ -116,7 +115,7 @@ def test_ssp_bindings_reach_ecos_on_a_plain_init(ssp_path, segments, tmp_path):
             dst.writestr(item, data)
     seen = {}
     for name, path, pset in (("as made", ssp_path, None), ("stripped", stripped, None),
-                             ("stripped, set named", stripped, make_ssp.SYSTEM_NAME)):
+                             ("stripped, set named", stripped, cosim.PAPER_SYSTEM)):
         with EcosSimulation(ssp_path=str(path), step_size=importers.STEP) as sim:
             assert sim.init(parameter_set=pset)
             sim.step()

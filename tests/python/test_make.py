@@ -110,7 +110,7 @@ def test_clean_removes_what_the_build_made(tmp_path):
     kept = copy_tree(clone)
     made = ["target/release/libekf_allocator.so", "target/fmu/EkfAllocator.fmu",
             "out/results.csv", ".venv/bin/python", "tests/python/__pycache__/cosim.pyc",
-            "packaging/__pycache__/make_ssp.pyc"]
+            "scripts/__pycache__/study.pyc"]
     for f in made:
         (clone / f).parent.mkdir(parents=True, exist_ok=True)
         (clone / f).write_text("built\n")

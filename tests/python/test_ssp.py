@@ -17,7 +17,6 @@ from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
 from lxml import etree
 
 import cosim
-import make_ssp
 
 # Acceptance band for the Jacobi run at the first target, justified in test_ssp_jacobi_vs_gauss_seidel.
 SSP_TARGET_TOL = cosim.PAPER_TOL
@@ -35,10 +34,10 @@ def ssp_run_args(path):
                         Parameter(name=f"{comp.name}.{p.name}", type=p.type, value=p.value))
     with zipfile.ZipFile(path) as z:
         root = etree.fromstring(z.read("SystemStructure.ssd"))
-    de = root.find("ssd:DefaultExperiment", make_ssp.NS)
+    de = root.find("ssd:DefaultExperiment", cosim.SSP_NS)
     # the step as OMSimulator reads it: the system's oms:FixedStepMaster
     step = root.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/"
-                     "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", make_ssp.NS)
+                     "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", cosim.SSP_NS)
     return dict(start_time=float(de.get("startTime")), stop_time=float(de.get("stopTime")),
                 step_size=float(step.get("stepSize")), parameter_set=params)
 

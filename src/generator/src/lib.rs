@@ -16,6 +16,7 @@ use eka_models::robot::{
     MAX_URDF_BYTES, RESOURCE_DESCRIPTION, RESOURCE_URDF, RobotDescription, Side,
 };
 use eka_tools::package::{File, write_fmu};
+pub use eka_tools::package::{extension, fmi3_platform};
 use std::path::{Path, PathBuf};
 
 /// The generic libraries of one platform; `None` where the platform has none for a standard
@@ -44,26 +45,7 @@ impl Library {
     }
 }
 
-/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of a platform.
-pub fn fmi3_platform(platform: &str) -> &'static str {
-    match platform {
-        "win64" => "x86_64-windows",
-        "darwin64" => "x86_64-darwin",
-        "aarch64-linux" => "aarch64-linux",
-        _ => "x86_64-linux",
-    }
-}
-
 include!(concat!(env!("OUT_DIR"), "/libraries.rs"));
-
-/// The file extension of a shared library on an FMI 2.0 platform.
-pub fn extension(platform: &str) -> &'static str {
-    match platform {
-        "win64" | "win32" => "dll",
-        "darwin64" => "dylib",
-        _ => "so",
-    }
-}
 
 /// What `eka-fmu robot` was asked for.
 #[derive(Clone, Debug, PartialEq)]

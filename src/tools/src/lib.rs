@@ -18,6 +18,7 @@ pub fn machine() -> String {
 /// Generated blocks of Markdown files: the text between `<!-- NAME:begin -->` and
 /// `<!-- NAME:end -->` belongs to the tool that writes it.
 pub mod package;
+pub mod ssp;
 
 pub mod markdown {
     /// Replaces the block `name` of the file at `path` by `md` (the markers kept), or appends

@@ -130,6 +130,81 @@ pub fn zip_stored(files: &[(&str, &[u8])]) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// The bytes of the file `name` in a zip archive whose entries are "stored" (as [`zip_stored`]
+/// writes them): the FMUs a system is made of are read back this way, to check that they are the
+/// ones the tables describe. An entry compressed otherwise is refused, not inflated.
+pub fn read_stored<'z>(zip: &'z [u8], name: &str) -> Result<&'z [u8], String> {
+    let u16_at = |o: usize| {
+        zip.get(o..o + 2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]) as usize)
+    };
+    let u32_at = |o: usize| {
+        zip.get(o..o + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    };
+    let bad = || "not a zip archive (or a ZIP64 one)".to_string();
+    // The end of central directory record: the last signature within its 22 bytes and comment.
+    let eocd = (0..=zip.len().saturating_sub(22))
+        .rev()
+        .take(22 + 0xFFFF)
+        .find(|&o| u32_at(o) == Some(0x0605_4b50))
+        .ok_or_else(bad)?;
+    let count = u16_at(eocd + 10).ok_or_else(bad)?;
+    let mut at = u32_at(eocd + 16).ok_or_else(bad)?;
+    for _ in 0..count {
+        if u32_at(at) != Some(0x0201_4b50) {
+            return Err(bad());
+        }
+        let field = |o: usize| u16_at(at + o).ok_or_else(bad);
+        let (method, n, extra, comment) = (field(10)?, field(28)?, field(30)?, field(32)?);
+        let size = u32_at(at + 20).ok_or_else(bad)?;
+        let local = u32_at(at + 42).ok_or_else(bad)?;
+        let entry = zip.get(at + 46..at + 46 + n).ok_or_else(bad)?;
+        if entry == name.as_bytes() {
+            if method != 0 {
+                return Err(format!("{name}: compressed (method {method}), not stored"));
+            }
+            let data = local
+                + 30
+                + u16_at(local + 26).ok_or_else(bad)?
+                + u16_at(local + 28).ok_or_else(bad)?;
+            return zip.get(data..data + size).ok_or_else(bad);
+        }
+        at += 46 + n + extra + comment;
+    }
+    Err(format!("no {name} in the archive"))
+}
+
+/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of a platform.
+pub fn fmi3_platform(platform: &str) -> &'static str {
+    match platform {
+        "win64" => "x86_64-windows",
+        "darwin64" => "x86_64-darwin",
+        "aarch64-linux" => "aarch64-linux",
+        _ => "x86_64-linux",
+    }
+}
+
+/// The platforms the packagers know, and the extension of a shared library there: the FMI 2.0
+/// platform folders (FMI 2.0 §2.3: binaries/<platform>/<modelIdentifier>.<ext>), and
+/// `aarch64-linux`, an FMI 3.0 platform tuple with no FMI 2.0 folder of its own (docs/fmi3.md:
+/// FMI 2.0.4 and fmpy give 64-bit Linux on any processor the one folder `linux64`, which the
+/// x86-64 library holds), so FMI 3.0 FMUs only.
+pub const PLATFORMS: [(&str, &str); 4] = [
+    ("linux64", "so"),
+    ("win64", "dll"),
+    ("darwin64", "dylib"),
+    ("aarch64-linux", "so"),
+];
+
+/// The file extension of a shared library on a platform of [`PLATFORMS`] ("" for another).
+pub fn extension(platform: &str) -> &'static str {
+    PLATFORMS
+        .iter()
+        .find(|(p, _)| *p == platform)
+        .map_or("", |p| p.1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,5 +239,24 @@ mod tests {
         assert_eq!(found, ["a.xml", "binaries/linux64/M.so"]);
         assert_eq!(std::fs::read(out.join("M/a.xml")).unwrap(), b"4");
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn stored_files_read_back_and_others_are_refused() {
+        let zip = zip_stored(&[("a", b"one"), ("dir/b", b""), ("c", b"three")]).unwrap();
+        assert_eq!(read_stored(&zip, "a").unwrap(), b"one");
+        assert_eq!(read_stored(&zip, "dir/b").unwrap(), b"");
+        assert_eq!(read_stored(&zip, "c").unwrap(), b"three");
+        assert!(read_stored(&zip, "d").unwrap_err().contains("no d"));
+        assert!(read_stored(&zip[..zip.len() - 30], "a").is_err());
+        let mut deflated = zip.clone();
+        deflated[8] = 8; // the first local header's method, and the central directory's:
+        let cd = zip.len() - 22 - (3 * 46 + 1 + 5 + 1);
+        deflated[cd + 10] = 8;
+        assert!(
+            read_stored(&deflated, "a")
+                .unwrap_err()
+                .contains("not stored")
+        );
     }
 }

@@ -9,7 +9,14 @@
 //! fmu-package --markdown ID         # the variables of model ID as a Markdown table
 //! fmu-package --fmi3 [--lib-dir [PLATFORM=]DIR]... [--out target/fmu3] [ID...]
 //! fmu-package --fmi3 --list         # modelIdentifier and instantiationToken of each FMI 3.0 FMU
+//! fmu-package --ssp [--fmu-dir target/fmu] [--out <fmu-dir>/PaperSystem.ssp]
 //! ```
+//!
+//! With `--ssp`, the paper's closed loop as an SSP 1.0 system ([`eka_tools::ssp`]): the
+//! `EkfAllocator.fmu` and `PlanarArm.fmu` of `--fmu-dir`, each checked to hold the
+//! modelDescription.xml its table writes, connected by name, with the arm at the folded start
+//! and the allocator's target the first of [`Scenario::paper`], until the end of the first
+//! movement.
 //!
 //! With `--fmi3`, the same models as FMI 3.0 CS FMUs (eka_fmi3): the FMI 3.0
 //! modelDescription.xml, and each model's FMI 3.0 cdylib (src/fmus3/<id>, `[lib] name =
@@ -30,9 +37,12 @@
 //!
 //! A robot's pair is written by `eka-fmu robot` (src/generator), not here.
 
+use eka_core::alloc::Method;
+use eka_core::scenario::Scenario;
 use eka_fmi2::{validate_info, xml};
 use eka_models::{REGISTRY, TOP_LEVEL_MODEL, find};
-use eka_tools::package::write_fmu;
+use eka_tools::package::{PLATFORMS, extension, fmi3_platform, read_stored, write_fmu};
+use eka_tools::ssp::{Component, System};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -106,6 +116,7 @@ fn run(args: Vec<String>) -> Result<(), String> {
             }
             "--out" => out = Some(PathBuf::from(it.next().ok_or("--out needs a path")?)),
             "--fmi3" => fmi3 = true,
+            "--ssp" => return paper_system(it.collect()),
             "--write-top-level" => {
                 std::fs::write("modelDescription.xml", top_level_xml()?)
                     .map_err(|e| format!("writing modelDescription.xml: {e}"))?;
@@ -190,33 +201,65 @@ fn run(args: Vec<String>) -> Result<(), String> {
     Ok(())
 }
 
-/// The platforms this packager knows, and the extension of a shared library there: the FMI 2.0
-/// platform folders (FMI 2.0 §2.3: binaries/<platform>/<modelIdentifier>.<ext>), and
-/// `aarch64-linux`, an FMI 3.0 platform tuple with no FMI 2.0 folder of its own (docs/fmi3.md:
-/// FMI 2.0.4 and fmpy give 64-bit Linux on any processor the one folder `linux64`, which the
-/// x86-64 library holds), so FMI 3.0 FMUs only.
-const PLATFORMS: [(&str, &str); 4] = [
-    ("linux64", "so"),
-    ("win64", "dll"),
-    ("darwin64", "dylib"),
-    ("aarch64-linux", "so"),
-];
-
-/// The FMI 3.0 platform tuple (FMI 3.0 §2.5.1.1) of a platform.
-fn fmi3_platform(platform: &str) -> &'static str {
-    match platform {
-        "win64" => "x86_64-windows",
-        "darwin64" => "x86_64-darwin",
-        "aarch64-linux" => "aarch64-linux",
-        _ => "x86_64-linux",
+/// `--ssp [--fmu-dir DIR] [--out PATH]`: writes PaperSystem.ssp.
+fn paper_system(args: Vec<String>) -> Result<(), String> {
+    let (mut dir, mut out) = (PathBuf::from("target/fmu"), None);
+    let mut it = args.into_iter();
+    while let Some(a) = it.next() {
+        let mut value = || it.next().ok_or(format!("{a} needs a path"));
+        match a.as_str() {
+            "--fmu-dir" => dir = value()?.into(),
+            "--out" => out = Some(PathBuf::from(value()?)),
+            s => return Err(format!("--ssp: unknown option {s}")),
+        }
     }
-}
-
-fn extension(platform: &str) -> &'static str {
-    PLATFORMS
-        .iter()
-        .find(|(p, _)| *p == platform)
-        .map_or("", |p| p.1)
+    let out = out.unwrap_or_else(|| dir.join("PaperSystem.ssp"));
+    let scenario = Scenario::paper(Method::Ekf2);
+    let (end, target) = scenario.targets[0];
+    let read = |id: &str| -> Result<(&'static eka_fmi2::ModelInfo, Vec<u8>), String> {
+        let info = find(id)
+            .ok_or_else(|| format!("no registered model {id}"))?
+            .info();
+        let path = dir.join(format!("{id}.fmu"));
+        let fmu = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let held = read_stored(&fmu, "modelDescription.xml")
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        if held != xml::model_description(info).as_bytes() {
+            return Err(format!(
+                "{}: its modelDescription.xml is not the one the {id} table writes: run `make fmus`",
+                path.display()
+            ));
+        }
+        Ok((info, fmu))
+    };
+    let (arm, arm_fmu) = read("PlanarArm")?;
+    let (alloc, alloc_fmu) = read("EkfAllocator")?;
+    let system = System {
+        name: "PaperSystem",
+        description: "Evain et al. ACC 2016 §IV-B: EKF allocator driving the 3-link planar arm \
+                      from the folded start to the first target",
+        tool: "fmu-package --ssp (src/tools)",
+        components: [
+            Component {
+                name: arm.model_identifier,
+                info: arm,
+                fmu: &arm_fmu,
+                bound: (1..=3)
+                    .map(|i| (format!("q0[{i}]"), scenario.q0[i - 1]))
+                    .collect(),
+            },
+            Component {
+                name: alloc.model_identifier,
+                info: alloc,
+                fmu: &alloc_fmu,
+                bound: vec![("y_ref[1]".into(), target.x), ("y_ref[2]".into(), target.y)],
+            },
+        ],
+        stop_time: end,
+    };
+    let len = eka_tools::ssp::write(&system, &out)?;
+    println!("{} ({len} bytes)", out.display());
+    Ok(())
 }
 
 /// The file name cargo gives the cdylib of model `id` (its `[lib] name`) on `platform`.
