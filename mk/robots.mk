@@ -53,12 +53,12 @@ SHIPPED_ROBOTS := Panda packaging/robots/panda.urdf panda_hand_tcp pose \
                   UR5 packaging/robots/ur5.urdf tool0 position
 SHIPPED_ROBOT_NAMES := Panda UR5
 
-# Written on every `make fmus` (eka-fmu takes milliseconds), as FMI 2.0 into target/fmu and FMI
-# 3.0 into target/fmu3, so that a `make robot-fmus NAME=Panda` of someone's own Panda into
-# target/fmu is undone by the next `make fmus`.
+# Written on every `make fmus` (eka-fmu takes milliseconds), as FMI 2.0 into target/fmu with
+# their SSP systems (<Name>System.ssp) and FMI 3.0 into target/fmu3, so that a `make robot-fmus
+# NAME=Panda` of someone's own Panda into target/fmu is undone by the next `make fmus`.
 shipped-robot-fmus: eka-fmu
 	@set -e; set -- $(SHIPPED_ROBOTS); while [ $$# -gt 0 ]; do \
-	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --out $(FMU_DIR); \
+	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --out $(FMU_DIR) --ssp; \
 	  $(EKA_FMU) robot --name $$1 --urdf $$2 --tip $$3 --task $$4 --fmi 3 --out $(FMU3_DIR); \
 	  shift 4; done
 

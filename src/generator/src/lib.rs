@@ -67,8 +67,8 @@ pub const USAGE: &str = "usage:
   eka-fmu robot --urdf <file> --tip <link> --task <planar|position|pose> --name <Name>
                 [--fmi 2|3] [--out <dir>] [--ssp] [--check]
       the FMU pair <Name>Allocator.fmu and <Name>Arm.fmu of the chain of <file> from its root
-      to <link> (FMI 2.0 into target/fmu by default); --check reads and checks everything and
-      writes nothing
+      to <link> (FMI 2.0 into target/fmu by default); --ssp also <Name>System.ssp, the pair
+      connected (FMI 2.0 only); --check reads and checks everything and writes nothing
   eka-fmu platforms [--fmi 3]
       the platforms whose libraries this executable carries for FMI 2.0 pairs (folder names),
       or with --fmi 3 for FMI 3.0 pairs (platform tuples)";
@@ -134,15 +134,22 @@ impl RobotRequest {
     }
 }
 
-/// One FMU to write: its identifier and files.
+/// One FMU to write: its identifier, files and table.
 pub struct Fmu {
     pub id: String,
     pub guid: String,
     pub files: Vec<File>,
+    pub info: eka_fmi2::ModelInfo,
+}
+
+/// The pair of a request: the allocator's FMU, then the arm's, and the robot they are made of.
+pub struct Pair {
+    pub fmus: [Fmu; 2],
+    pub robot: std::sync::Arc<eka_models::robot::Robot>,
 }
 
 /// The pair of `req` with `libs`, every check made; nothing written.
-pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], String> {
+pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<Pair, String> {
     let path = req.urdf.display().to_string();
     let len = std::fs::metadata(&req.urdf)
         .map_err(|e| format!("{path}: {e}"))?
@@ -169,8 +176,12 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
             ));
         }
     }
-    if req.ssp {
-        return Err("--ssp: the robot pair's SSP is not made yet".into());
+    if req.ssp && req.fmi == 3 {
+        return Err(
+            "--ssp with --fmi 3: an SSP 1.0 system is of FMI 2.0 pairs (SSP 1.0's connectors \
+             are scalars, and fmpy's simulate_ssp loads FMI 1.0 and 2.0 components only)"
+                .into(),
+        );
     }
     if libs.is_empty() {
         return Err(
@@ -180,7 +191,7 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
         );
     }
     let salt = d.salt();
-    Ok([Side::Allocator, Side::Arm].map(|side| {
+    let fmus = [Side::Allocator, Side::Arm].map(|side| {
         let info = robot.info(side);
         if let Err(p) = eka_fmi2::validate_info(&info) {
             unreachable!("a robot's table is valid by construction: {}", p.join("; "));
@@ -218,14 +229,113 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<[Fmu; 2], Stri
             let file = format!("binaries/{folder}/{id}.{}", extension(l.platform));
             files.push((file, bytes.to_vec()));
         }
-        Fmu { id, guid, files }
-    }))
+        Fmu {
+            id,
+            guid,
+            files,
+            info,
+        }
+    });
+    Ok(Pair { fmus, robot })
 }
 
 /// Writes both FMUs of the pair into `out`; their paths, sizes and GUIDs.
-pub fn write_pair(pair: &[Fmu; 2], out: &Path) -> Result<Vec<(PathBuf, usize, String)>, String> {
+pub fn write_pair(pair: &Pair, out: &Path) -> Result<Vec<(PathBuf, usize, String)>, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    pair.iter()
+    pair.fmus
+        .iter()
         .map(|f| write_fmu(out, &f.id, &f.files).map(|(p, n)| (p, n, f.guid.clone())))
         .collect()
+}
+
+/// Communication steps per allocator sample in a robot's system: its step is Ts/4. SSP 1.0 names
+/// no master, and the importers' masters are Jacobi (libcosim, ecos, fmpy's simulate_ssp), which
+/// hand τ to the arm one communication step late. At a step of Ts the Panda's pose loop does not
+/// settle under that delay (a limit cycle 8 mm wide through fmpy and libcosim, as the UR10's pose
+/// loop: 4.9 mm), where the position loops of the UR5, UR10 and the 4-joint arm reach their
+/// targets; at Ts/2 the Panda still cycles (5 mm), at Ts/4 every one of them ends within 1e-13 m
+/// (docs/robots.md).
+pub const SYSTEM_STEPS_PER_SAMPLE: u32 = 4;
+
+/// The fraction of each joint's half range by which the system's target configuration lies
+/// above the midpoint, where the arm starts ([`system_target`]).
+pub const SYSTEM_TARGET_FRACTION: f64 = 0.25;
+
+/// The target of a robot's system: the task's value at the configuration q* that puts every
+/// joint a quarter of its half range above its midpoint (a continuous joint's range counted as
+/// [−π, π]). The arm starts at rest at the midpoints, so q* is reachable and inside the limits,
+/// away from them. Returns (q*, y*).
+pub fn system_target(robot: &eka_models::robot::Robot) -> (Vec<f64>, Vec<f64>) {
+    let q: Vec<f64> = robot
+        .chain
+        .joints()
+        .iter()
+        .map(|j| {
+            let l = &j.limits;
+            let half = if l.lower.is_finite() && l.upper.is_finite() {
+                0.5 * (l.upper - l.lower)
+            } else {
+                std::f64::consts::PI
+            };
+            l.midpoint() + SYSTEM_TARGET_FRACTION * half
+        })
+        .collect();
+    let mut kin = eka_chain::Kinematics::new(&robot.chain);
+    kin.update(&robot.chain, &q);
+    let mut y = vec![0.0; robot.task.output_dim()];
+    robot.task.output(&kin, &mut y);
+    (q, y)
+}
+
+/// Writes `<Name>System.ssp` into `out`: the pair as written by [`write_pair`] (read back from
+/// `out`), connected by name, the arm at rest at its start q0 and the allocator's target
+/// [`system_target`], for the allocator's DefaultExperiment; its path and size.
+pub fn write_system(pair: &Pair, name: &str, out: &Path) -> Result<(PathBuf, usize), String> {
+    let [alloc, arm] = &pair.fmus;
+    let read = |f: &Fmu| {
+        let path = out.join(format!("{}.fmu", f.id));
+        std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
+    };
+    let (alloc_fmu, arm_fmu) = (read(alloc)?, read(arm)?);
+    let (q, y) = system_target(&pair.robot);
+    let description = format!(
+        "EKF allocator (Evain et al., ACC 2016) driving {name} from rest at the midpoints of its \
+         joint limits to its {} target at q* = midpoints + {SYSTEM_TARGET_FRACTION} half ranges: \
+         q* = [{}]",
+        pair.robot.task.name(),
+        q.iter()
+            .map(|x| format!("{x:.6}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let y_ref = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (format!("y_ref[{}]", i + 1), *v))
+        .collect();
+    let system_name = format!("{name}System");
+    let system = eka_tools::ssp::System {
+        name: &system_name,
+        description: &description,
+        tool: "eka-fmu robot --ssp (src/generator)",
+        components: [
+            eka_tools::ssp::Component {
+                name: &arm.id,
+                info: &arm.info,
+                fmu: &arm_fmu,
+                bound: vec![],
+            },
+            eka_tools::ssp::Component {
+                name: &alloc.id,
+                info: &alloc.info,
+                fmu: &alloc_fmu,
+                bound: y_ref,
+            },
+        ],
+        stop_time: alloc.info.default_experiment.stop_time,
+        steps_per_sample: SYSTEM_STEPS_PER_SAMPLE,
+    };
+    let path = out.join(format!("{system_name}.ssp"));
+    let len = eka_tools::ssp::write(&system, &path)?;
+    Ok((path, len))
 }

@@ -1,6 +1,6 @@
 //! `eka-fmu`: see the library's documentation ([`eka_fmu`]) and `eka-fmu --help`.
 
-use eka_fmu::{LIBRARIES, RobotRequest, USAGE, robot_pair, write_pair};
+use eka_fmu::{LIBRARIES, RobotRequest, USAGE, robot_pair, write_pair, write_system};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -23,8 +23,13 @@ fn run(args: &[String]) -> Result<(), String> {
             if req.check {
                 return Ok(());
             }
-            for (path, len, guid) in write_pair(&pair, &req.out_dir())? {
+            let out = req.out_dir();
+            for (path, len, guid) in write_pair(&pair, &out)? {
                 println!("{} ({len} bytes, GUID {guid})", path.display());
+            }
+            if req.ssp {
+                let (path, len) = write_system(&pair, &req.name, &out)?;
+                println!("{} ({len} bytes)", path.display());
             }
             Ok(())
         }

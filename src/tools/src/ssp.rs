@@ -99,6 +99,10 @@ pub struct System<'a> {
     pub components: [Component<'a>; 2],
     /// The DefaultExperiment's stop time (s).
     pub stop_time: f64,
+    /// Communication steps per sample of the allocator: the system's step is Ts divided by it.
+    /// A Jacobi master (libcosim's, ecos's, fmpy's simulate_ssp) hands the allocator's τ to the
+    /// arm one communication step late; a smaller step makes that delay a fraction of Ts.
+    pub steps_per_sample: u32,
 }
 
 /// A parameter binding's value, as the FMU's start values are typed.
@@ -245,16 +249,22 @@ fn design<'c>(s: &'c System<'c>) -> Result<(Vec<Connection>, Vec<Design<'c>>), S
     Ok((connections, designs))
 }
 
-/// The step of the system: the allocator's (the component with a `Ts` parameter) sample time.
+/// The step of the system: the allocator's (the component with a `Ts` parameter) sample time,
+/// over [`System::steps_per_sample`].
 fn step(s: &System) -> Result<f64, String> {
-    s.components
+    if s.steps_per_sample == 0 {
+        return Err("steps_per_sample is 0".into());
+    }
+    let ts = s
+        .components
         .iter()
         .find_map(|c| find(c.info, "Ts").and_then(start))
         .and_then(|v| match v {
             Value::Real(ts) if ts > 0.0 && ts.is_finite() => Some(ts),
             _ => None,
         })
-        .ok_or_else(|| "no component has a positive Real parameter Ts".into())
+        .ok_or_else(|| "no component has a positive Real parameter Ts".to_string())?;
+    Ok(ts / f64::from(s.steps_per_sample))
 }
 
 fn annotations(o: &mut String, indent: &str, list: &[(&str, Vec<String>)]) {
@@ -453,6 +463,7 @@ mod tests {
                 },
             ],
             stop_time: 31.0,
+            steps_per_sample: 1,
         }
     }
 
@@ -469,6 +480,10 @@ mod tests {
         assert!(xml.contains("id=\"EkfAllocator::y_ref[1]\"><ecos:real value=\"-1.2\"/>"));
         assert!(xml.contains("<ssv:Parameter name=\"y_ref[1]\"><ssv:Real value=\"-1.2\"/>"));
         assert!(xml.contains("baseStepSize=\"0.001\""));
+        let mut quarter = paper(b"a", b"b");
+        quarter.steps_per_sample = 4;
+        let xml4 = ssd(&quarter).unwrap();
+        assert!(xml4.contains("baseStepSize=\"0.00025\"") && xml4.contains("stepSize=\"0.00025\""));
         // the method, an Enumeration, bound by its value as an integer
         assert!(xml.contains("<ssv:Parameter name=\"method\"><ssv:Integer value="));
     }

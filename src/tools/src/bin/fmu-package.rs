@@ -256,6 +256,7 @@ fn paper_system(args: Vec<String>) -> Result<(), String> {
             },
         ],
         stop_time: end,
+        steps_per_sample: 1,
     };
     let len = eka_tools::ssp::write(&system, &out)?;
     println!("{} ({len} bytes)", out.display());
