@@ -63,7 +63,7 @@ FMI_HEADERS = $$($(VENV_PY) -c 'import fmpy, os; print(os.path.dirname(fmpy.__fi
 # Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 
-.PHONY: help clean mutation-check fmus lib test-c memcheck-c test-c-native valgrind-installed validate header model-description check test
+.PHONY: help clean mutation-check fmus lib test-c memcheck-c test-c-native test-first-header valgrind-installed validate header model-description check test
 
 help:
 	@cat mk/help.txt
@@ -117,12 +117,45 @@ $(OLDER_DRIVER): tests/c/older_header_driver.c tests/c/check.h $(OLDER_HEADER) |
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(dir $(OLDER_HEADER)) -o $@ $< $(NATIVE_LDFLAGS)
 
+# A program built against the first header (0.1: eka_config_default without its size), linked
+# against a stand-in for the 0.1 library: it runs with the stand-in, and the loader refuses it
+# with the current library, whose soname changed with the ABI (tests/c/first_header_driver.c).
+FIRST_DIR    := target/c/first
+FIRST_HEADER := $(FIRST_DIR)/ekf_allocator.h
+FIRST_DRIVER := $(FIRST_DIR)/first_header_driver
+FIRST_DECL   := enum EkaStatus eka_config_default(struct EkaConfig *out
+$(FIRST_HEADER): include/ekf_allocator.h
+	@mkdir -p $(dir $@)
+	sed 's/^$(subst *,\*,$(FIRST_DECL)), size_t size);$$/$(FIRST_DECL));/' $< > $@
+	@test $$(diff $< $@ | grep -c '^>') -eq 1 || \
+	  { echo "$@: expected to change exactly the declaration of eka_config_default"; rm -f $@; exit 1; }
+
+$(FIRST_DRIVER): tests/c/first_header_driver.c tests/c/first_abi_stub.c $(FIRST_HEADER)
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(FIRST_DIR) -shared -fPIC \
+	  -Wl,-soname,libekf_allocator.so.0.1 -o $(FIRST_DIR)/libekf_allocator.so tests/c/first_abi_stub.c
+	ln -sf libekf_allocator.so $(FIRST_DIR)/libekf_allocator.so.0.1
+	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(FIRST_DIR) -o $@ $< -L$(FIRST_DIR) -lekf_allocator
+
+# With the stand-in it runs; with the current library the loader refuses it, naming the soname.
+test-first-header: $(FIRST_DRIVER) | lib
+	LD_LIBRARY_PATH=$(FIRST_DIR) $(FIRST_DRIVER)
+	@readelf -d $(FIRST_DRIVER) | grep -q 'NEEDED.*\[libekf_allocator.so.0.1\]'
+	@rm -rf $(FIRST_DIR)/current && mkdir -p $(FIRST_DIR)/current
+	cp target/release/libekf_allocator.so $(FIRST_DIR)/current/
+	@soname=$$(readelf -d target/release/libekf_allocator.so | sed -n 's/.*SONAME.*\[\(.*\)\]/\1/p'); \
+	  test -n "$$soname" && ln -s libekf_allocator.so $(FIRST_DIR)/current/$$soname && \
+	  echo "the current library, installed under its soname $$soname"
+	@if LD_LIBRARY_PATH=$(FIRST_DIR)/current $(FIRST_DRIVER) 2> $(FIRST_DIR)/refused.txt; then \
+	  echo "the 0.1 program ran against the 0.2 library"; exit 1; fi
+	@grep -q 'libekf_allocator.so.0.1: cannot open shared object file' $(FIRST_DIR)/refused.txt
+	@echo "the loader refuses the 0.1 program with the current library: $$(cat $(FIRST_DIR)/refused.txt)"
+
 VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9
 
 valgrind-installed:
 	@command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind; }
 
-test-c-native: $(NATIVE) $(NATIVE_CXX) $(QUICKSTART) $(OLDER_DRIVER) valgrind-installed
+test-c-native: $(NATIVE) $(NATIVE_CXX) $(QUICKSTART) $(OLDER_DRIVER) valgrind-installed test-first-header
 	$(NATIVE)
 	$(NATIVE_CXX)
 	$(QUICKSTART)

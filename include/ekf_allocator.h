@@ -337,8 +337,9 @@ void eka_allocator_free(struct EkaAllocator *a);
  * `dq_out`, `n` entries each. The outputs are written last, so they may alias the inputs.
  *
  * Returns `EKA_NULL_POINTER` if `a`, `q`, `qd` or `tau_out` is NULL; `EKA_INVALID_INPUT` if `n`
- * is not `eka_allocator_n_joints(a)` or an input is NaN or infinite. A refused step changes
- * nothing: neither the allocator's state nor the output buffers. A successful step allocates no
+ * is not `eka_allocator_n_joints(a)`, an input is NaN or infinite, or the sample would not be
+ * finite (a `qd` or a `kw` so large that tau = kw (dq/Ts - qd) overflows: the sample is undone).
+ * A refused step changes nothing: neither the allocator's state nor the output buffers. A successful step allocates no
  * memory.
  *
  * # Safety

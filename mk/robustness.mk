@@ -3,13 +3,13 @@
 # under stress; the exports' and the test's own signatures and types against the standard's FMI
 # 2.0 headers), and the same binaries under valgrind. Included by the top-level Makefile.
 #
-#   make test-robust      the ABI suite, 1e5 fuzzed sequences (FUZZ_SEQUENCES, FUZZ_SEED to change)
+#   make test-robust      the ABI suite, 4.4e5 fuzzed sequences (1e5 and more on each robot library) (FUZZ_SEQUENCES, FUZZ_SEED to change)
 #   make memcheck-robust  LEAK_CYCLES (1e4) full cycles + 2000 fuzzed sequences under valgrind:
 #                         zero bytes definitely/indirectly lost, no invalid access
 #   make robustness-totals  both, and the totals they print (docs/robustness.md quotes them)
 
 ABI_LOGGER     := target/c/libabi_logger.so
-FUZZ_SEQUENCES ?= 100000
+FUZZ_SEQUENCES ?= 440000
 FUZZ_SEED      ?= 1
 LEAK_CYCLES    ?= 10000
 MEMCHECK_FUZZ  ?= 2000

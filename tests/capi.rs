@@ -414,6 +414,52 @@ fn bad_step_inputs_are_refused_named_and_change_nothing() {
     }
 }
 
+/// Outputs finite, or an error (issue 23): with every method, a step whose torque would overflow
+/// (qd = 1e308, or kw = 1e308 with qd = 100) is refused with EKA_INVALID_INPUT and a message,
+/// writes no output, and is undone: the allocator then steps as a twin that never saw it.
+#[test]
+fn a_step_whose_torque_would_overflow_is_refused_and_undone() {
+    let (q, y) = ([0.1, 0.7, 0.9], [0.5, 0.2]);
+    for method in Method::ALL {
+        for (kw, qd) in [(3.0, [0.2, 1e308, 0.3]), (1e308, [100.0; 3])] {
+            let mut c = default_config();
+            c.method = method as i32;
+            c.kw = kw;
+            let (a, b) = (Handle::new(&c), Handle::new(&c));
+            let (mut t, mut d) = ([-7.0; 3], [-7.0; 3]);
+            let what = format!("{}, kw = {kw:e}, qd = {qd:?}", method.name());
+            assert_eq!(
+                a.step(&q, &qd, y, &mut t, &mut d),
+                EKA_INVALID_INPUT,
+                "{what}"
+            );
+            let msg = last_error();
+            assert!(
+                msg.contains("would not be finite") && msg.contains("tau["),
+                "{what}: {msg}"
+            );
+            assert!(
+                t.iter().chain(&d).all(|x| *x == -7.0),
+                "{what}: outputs written"
+            );
+            if kw > 1e300 {
+                continue; // every step of this configuration overflows
+            }
+            let (mut ta, mut da, mut tb, mut db) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
+            for k in 0..20 {
+                let qk = [0.1 + 1e-3 * k as f64, 0.7, 0.9];
+                assert_eq!(a.step(&qk, &[0.0; 3], y, &mut ta, &mut da), EKA_OK);
+                assert_eq!(b.step(&qk, &[0.0; 3], y, &mut tb, &mut db), EKA_OK);
+                assert_eq!(
+                    (bits(&ta), bits(&da)),
+                    (bits(&tb), bits(&db)),
+                    "{what}: at {k}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn api_equals_controller_sample_to_the_bit() {
     for method in Method::ALL {

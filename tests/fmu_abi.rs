@@ -420,8 +420,9 @@ fn instantiate_arguments() {
             let v = std::ffi::CStr::from_ptr((l.get_version)());
             ck.ok(v.to_bytes() == b"2.0", || format!("{id}: version {v:?}"));
         }
+        let resources = CString::new(f.resource_uri()).unwrap();
         let inst = |name: *const c_char, ty, g: *const c_char, cb: *const Callbacks| unsafe {
-            (l.instantiate)(name, ty, g, c"".as_ptr(), cb, 0, 0)
+            (l.instantiate)(name, ty, g, resources.as_ptr(), cb, 0, 0)
         };
         let cases: Vec<(&str, *const c_char, i32, *const c_char, &[&str])> = vec![
             (
@@ -483,21 +484,42 @@ fn instantiate_arguments() {
                 &["guid", "matches no model"],
             ));
         }
-        for (what, name, ty, g, needles) in cases {
-            let c = inst(name, ty, g, &cb);
+        // NULL, and an fmi2Error naming fmi2Instantiate and the reason.
+        let refused = |ck: &mut Checker, c: Comp, what: &str, needles: &[&str]| {
             ck.ok(c.is_null(), || format!("{id}: {what} was instantiated"));
             if !c.is_null() {
                 unsafe { (l.free_instance)(c) };
             }
             let msgs = log.take();
-            ck.status(
-                &format!("{id} {what}"),
-                ERROR,
-                ERROR,
-                &msgs,
-                "fmi2Instantiate",
-                needles,
-            );
+            let case = format!("{id} {what}");
+            ck.status(&case, ERROR, ERROR, &msgs, "fmi2Instantiate", needles);
+        };
+        for (what, name, ty, g, needles) in cases {
+            refused(&mut ck, inst(name, ty, g, &cb), what, needles);
+        }
+        // A robot's generic library reads its robot from fmuResourceLocation: one that is no
+        // file URI, or names a folder without the robot, is refused with the reason.
+        if f.dir.join("resources/robot.txt").is_file() {
+            let dir = std::path::absolute(&f.dir).unwrap();
+            let elsewhere = CString::new(format!("file://{}", dir.display())).unwrap();
+            for (what, loc, needle) in [
+                ("empty resource location", c"".as_ptr(), "not a file URI"),
+                (
+                    "NULL resource location",
+                    std::ptr::null(),
+                    "fmuResourceLocation",
+                ),
+                (
+                    "http resource location",
+                    c"http://x/resources".as_ptr(),
+                    "not a file URI",
+                ),
+                ("resources elsewhere", elsewhere.as_ptr(), "robot.txt"),
+            ] {
+                let c =
+                    unsafe { (l.instantiate)(c"x".as_ptr(), CS, guid.as_ptr(), loc, &cb, 0, 0) };
+                refused(&mut ck, c, what, &[needle]);
+            }
         }
         // NULL callbacks: nobody to tell, NULL returned.
         ck.ok(
@@ -1380,6 +1402,97 @@ fn sixteen_loops_in_eight_threads_match_one_alone() {
         });
     }
     ck.finish("sixteen_loops_in_eight_threads_match_one_alone");
+}
+
+/// Outputs finite, or an error (issue 23): every Real input and parameter of every model, set to
+/// each extreme value (±1e308, ±1e300, 1e154, the smallest normal and subnormal numbers), in
+/// initialization mode and, for inputs, in step mode after a few steps. The setter or
+/// fmi2ExitInitializationMode may refuse it; otherwise every step either returns fmi2Error with a
+/// message, or leaves every output finite. Nothing in between: no fmi2OK with an inf or a NaN.
+#[test]
+#[ignore = "drives the packaged FMUs: run `make test-robust`"]
+fn extreme_values_give_finite_outputs_or_an_error() {
+    const EXTREMES: [f64; 7] = [
+        1e308,
+        -1e308,
+        1e300,
+        -1e300,
+        1e154,
+        f64::MIN_POSITIVE,
+        5e-324,
+    ];
+    let mut ck = Checker::default();
+    let (mut refused, mut finite) = (0usize, 0usize);
+    for id in model_ids() {
+        let f = fmu(id);
+        let h = f.md.step;
+        let vars = f.md.vars.iter().filter(|v| {
+            v.ty == "Real"
+                && (v.causality == "input"
+                    || (v.causality == "parameter" && v.variability != "constant"))
+        });
+        for v in vars {
+            let modes: &[bool] = if v.causality == "input" {
+                &[false, true]
+            } else {
+                &[false]
+            };
+            for (&value, &in_step) in EXTREMES
+                .iter()
+                .flat_map(|x| modes.iter().map(move |m| (x, m)))
+            {
+                let what = format!(
+                    "{id}: {} = {value:e} in {}",
+                    v.name,
+                    if in_step {
+                        "step mode"
+                    } else {
+                        "initialization mode"
+                    }
+                );
+                let mut x = Inst::new(f, "extreme", false);
+                assert_eq!(x.setup(None), OK);
+                assert_eq!(x.enter(), OK);
+                let mut ok = true;
+                if in_step {
+                    assert_eq!(x.exit(), OK, "{what}: {:?}", x.log.take());
+                    for _ in 0..3 {
+                        assert!(x.step(h) <= WARNING, "{what}: {:?}", x.log.take());
+                    }
+                }
+                if x.set_reals(&[&v.name], &[value]) > WARNING || (!in_step && x.exit() > WARNING) {
+                    ok = false;
+                }
+                let mut steps = 0;
+                while ok && steps < 5 {
+                    if x.step(h) > WARNING {
+                        ok = false;
+                        break;
+                    }
+                    steps += 1;
+                    let out = x.outputs();
+                    if out.iter().any(|y| !y.is_finite()) {
+                        ck.ok(false, || format!("{what}: fmi2OK with outputs {out:?}"));
+                        break;
+                    }
+                }
+                let msgs = x.log.take();
+                if ok {
+                    finite += 1;
+                    ck.ok(true, String::new);
+                } else {
+                    refused += 1;
+                    ck.ok(
+                        msgs.iter().any(|m| m.status == ERROR && !m.text.is_empty()),
+                        || format!("{what}: refused without an fmi2Error message: {msgs:?}"),
+                    );
+                }
+            }
+        }
+    }
+    println!("extreme values: {refused} refused with a message, {finite} ran with finite outputs");
+    record_total("extreme_values_refused", refused);
+    ck.finish("extreme_values_give_finite_outputs_or_an_error");
 }
 
 #[test]

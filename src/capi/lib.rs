@@ -418,8 +418,9 @@ pub unsafe extern "C" fn eka_allocator_free(a: *mut EkaAllocator) {
 /// `dq_out`, `n` entries each. The outputs are written last, so they may alias the inputs.
 ///
 /// Returns `EKA_NULL_POINTER` if `a`, `q`, `qd` or `tau_out` is NULL; `EKA_INVALID_INPUT` if `n`
-/// is not `eka_allocator_n_joints(a)` or an input is NaN or infinite. A refused step changes
-/// nothing: neither the allocator's state nor the output buffers. A successful step allocates no
+/// is not `eka_allocator_n_joints(a)`, an input is NaN or infinite, or the sample would not be
+/// finite (a `qd` or a `kw` so large that tau = kw (dq/Ts - qd) overflows: the sample is undone).
+/// A refused step changes nothing: neither the allocator's state nor the output buffers. A successful step allocates no
 /// memory.
 ///
 /// # Safety
@@ -475,9 +476,12 @@ pub unsafe extern "C" fn eka_allocator_step(
             }
         }
         a.poisoned = true;
-        a.ctl
-            .sample(q, qd, &Vector2::new(y_ref_x, y_ref_y), &mut a.tau);
+        let sampled = a
+            .ctl
+            .try_sample(q, qd, &Vector2::new(y_ref_x, y_ref_y), &mut a.tau);
         a.poisoned = false;
+        // Refused and undone: the allocator is as it was, and the outputs are not written.
+        sampled.map_err(|e| invalid_input(format_args!("{e}")))?;
         // SAFETY: the caller provides n writable doubles at tau_out (and at dq_out unless
         // NULL); `ptr::copy` allows them to overlap the inputs, whose borrows have ended.
         unsafe {

@@ -307,6 +307,33 @@ pub fn root() -> PathBuf {
 pub struct Fmu {
     pub lib: Lib,
     pub md: ModelDescription,
+    /// The unpacked FMU's directory.
+    pub dir: PathBuf,
+}
+
+impl Fmu {
+    /// `fmuResourceLocation`: the file URI of the unpacked FMU's resources/, percent-encoded
+    /// (RFC 3986) but for the unreserved characters and `/`. The registered models read nothing
+    /// there; a robot's generic library reads its robot.
+    pub fn resource_uri(&self) -> String {
+        let path = std::path::absolute(self.dir.join("resources")).unwrap();
+        let mut uri = String::from("file://");
+        for b in path.to_string_lossy().bytes() {
+            if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) {
+                uri.push(b as char);
+            } else {
+                uri.push_str(&format!("%{b:02X}"));
+            }
+        }
+        uri
+    }
+}
+
+/// Where the packaged FMUs are: $FMU_DIR, else target/fmu.
+pub fn fmu_dir() -> PathBuf {
+    std::env::var_os("FMU_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target/fmu"))
 }
 
 /// The packaged FMU `id`, loaded once per process.
@@ -314,10 +341,7 @@ pub fn fmu(id: &str) -> &'static Fmu {
     static ALL: OnceLock<Mutex<HashMap<String, &'static Fmu>>> = OnceLock::new();
     let mut all = ALL.get_or_init(Default::default).lock().unwrap();
     all.entry(id.into()).or_insert_with(|| {
-        let dir = std::env::var_os("FMU_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| root().join("target/fmu"))
-            .join(id);
+        let dir = fmu_dir().join(id);
         let so = dir.join(format!("binaries/linux64/{id}.so"));
         let xml = dir.join("modelDescription.xml");
         assert!(
@@ -332,6 +356,7 @@ pub fn fmu(id: &str) -> &'static Fmu {
         Box::leak(Box::new(Fmu {
             lib: Lib::load(&so),
             md,
+            dir,
         }))
     })
 }

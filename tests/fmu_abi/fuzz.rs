@@ -34,7 +34,27 @@ struct O {
     /// Extreme values were set: a step may fail (arm) and the state may not serialise back.
     wild: bool,
     ts: f64,
-    qd_sat: f64,
+    /// The joint-rate bound: one value (the planar allocators' `qd_sat`) or one per joint (a
+    /// robot's `qd_sat[i]`).
+    qd_sat: Vec<f64>,
+    /// A pose-task allocator's target quaternion (`y_ref[4..7]`, their value references and
+    /// values): a sample refuses one whose norm is outside [1e-6, 1e6].
+    quat: Option<([u32; 4], [f64; 4])>,
+}
+
+impl O {
+    /// Whether a sample may refuse the target: a pose target whose quaternion is degenerate.
+    fn target_refusable(&self) -> bool {
+        self.quat.is_some_and(|(_, q)| {
+            let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+            !(1e-6..=1e6).contains(&n)
+        })
+    }
+
+    /// The rate bound of joint `i` (0-based).
+    fn qd_sat(&self, i: usize) -> f64 {
+        *self.qd_sat.get(i).or(self.qd_sat.first()).unwrap_or(&0.0)
+    }
 }
 
 struct Live {
@@ -95,7 +115,29 @@ fn fresh_o(f: &Fmu) -> O {
         dirty: false,
         wild: false,
         ts: start("Ts"),
-        qd_sat: start("qd_sat"),
+        quat: {
+            let by = |n: &str| f.md.vars.iter().find(|v| v.name == n);
+            let q: Vec<_> = (4..=7).filter_map(|i| by(&format!("y_ref[{i}]"))).collect();
+            // y = (x, y, z, qw, qx, qy, qz): the pose task's seven components.
+            let is_quat = q.len() == 4 && by("y_ref[8]").is_none();
+            is_quat.then(|| {
+                let vr = [q[0].vr, q[1].vr, q[2].vr, q[3].vr];
+                (
+                    vr,
+                    vr.map(|r| f.md.by_vr(r).and_then(|v| v.start).unwrap_or(0.0)),
+                )
+            })
+        },
+        qd_sat: if f.md.vars.iter().any(|v| v.name == "qd_sat") {
+            vec![start("qd_sat")]
+        } else {
+            (1..)
+                .map_while(|i| {
+                    let n = format!("qd_sat[{i}]");
+                    f.md.vars.iter().any(|v| v.name == n).then(|| start(&n))
+                })
+                .collect()
+        },
     }
 }
 
@@ -469,10 +511,21 @@ impl Run<'_> {
                         if v.abs() > 1e6 {
                             self.o.wild = true;
                         }
+                        if let Some((vrs, q)) = &mut self.o.quat
+                            && let Some(i) = vrs.iter().position(|x| x == r)
+                        {
+                            q[i] = *v;
+                        }
                         match var.name.as_str() {
                             "Ts" => self.o.ts = *v,
-                            "qd_sat" => self.o.qd_sat = *v,
-                            _ => {}
+                            "qd_sat" => self.o.qd_sat = vec![*v],
+                            n => {
+                                let joint =
+                                    n.strip_prefix("qd_sat[").and_then(|i| i.strip_suffix(']'));
+                                if let Some(i) = joint.and_then(|i| i.parse::<usize>().ok()) {
+                                    self.o.qd_sat[i - 1] = *v;
+                                }
+                            }
                         }
                     }
                 }
@@ -752,6 +805,8 @@ impl Run<'_> {
         }
         let want: Vec<Status> = if !ok {
             vec![ERROR]
+        } else if self.ekf && (o.wild || o.target_refusable()) {
+            vec![OK, ERROR] // a sample may refuse what would not be finite, or the target
         } else if self.ekf {
             vec![OK] // any h: a sample or a hold (README, Semantics)
         } else if h > 100.0 {
@@ -784,9 +839,13 @@ impl Run<'_> {
                 self.fail(format!("non-finite outputs after a step: {out:?}"));
             }
             if self.ekf {
-                let bound = self.o.qd_sat * self.o.ts * (1.0 + 1e-12);
                 for (v, x) in outs.iter().zip(&out) {
-                    if v.name.starts_with("dq[") && x.abs() > bound {
+                    let joint = v.name.strip_prefix("dq[").and_then(|i| i.strip_suffix(']'));
+                    let Some(i) = joint.and_then(|i| i.parse::<usize>().ok()) else {
+                        continue;
+                    };
+                    let bound = self.o.qd_sat(i - 1) * self.o.ts * (1.0 + 1e-12);
+                    if x.abs() > bound {
                         self.fail(format!("{} = {x} exceeds qd_sat Ts = {bound}", v.name));
                     }
                 }
@@ -847,12 +906,17 @@ impl Run<'_> {
     }
 }
 
-fn sequence(seed: u64, seq: usize, totals: &mut (usize, [usize; 5], usize)) {
+/// One sequence; returns the model it drove.
+fn sequence(seed: u64, seq: usize, totals: &mut (usize, [usize; 5], usize)) -> &'static str {
     let mut rng = Rng::new(seed, seq as u64);
     // Every registered model; the next one is the source of foreign states and GUIDs.
     let ids = super::host::model_ids();
     let k = rng.below(ids.len());
     let (f, other) = (fmu(ids[k]), fmu(ids[(k + 1) % ids.len()]));
+    let (res, other_res) = (
+        CString::new(f.resource_uri()).unwrap(),
+        CString::new(other.resource_uri()).unwrap(),
+    );
     let log = LogEnv::new();
     let cb = log.callbacks();
     let logging_on = rng.chance(0.5);
@@ -863,7 +927,7 @@ fn sequence(seed: u64, seq: usize, totals: &mut (usize, [usize; 5], usize)) {
                 c"bad".as_ptr(),
                 CS,
                 c"{nope}".as_ptr(),
-                c"".as_ptr(),
+                res.as_ptr(),
                 &cb,
                 0,
                 0,
@@ -883,7 +947,7 @@ fn sequence(seed: u64, seq: usize, totals: &mut (usize, [usize; 5], usize)) {
             c"fuzz".as_ptr(),
             CS,
             g.as_ptr(),
-            c"".as_ptr(),
+            res.as_ptr(),
             &cb,
             0,
             logging_on as i32,
@@ -919,7 +983,15 @@ fn sequence(seed: u64, seq: usize, totals: &mut (usize, [usize; 5], usize)) {
         let ocb = olog.callbacks();
         let og = CString::new(other.md.guid.as_str()).unwrap();
         let y = unsafe {
-            (other.lib.instantiate)(c"other".as_ptr(), CS, og.as_ptr(), c"".as_ptr(), &ocb, 0, 0)
+            (other.lib.instantiate)(
+                c"other".as_ptr(),
+                CS,
+                og.as_ptr(),
+                other_res.as_ptr(),
+                &ocb,
+                0,
+                0,
+            )
         };
         let mut p: State = std::ptr::null_mut();
         let mut n = 0usize;
@@ -973,6 +1045,7 @@ fn sequence(seed: u64, seq: usize, totals: &mut (usize, [usize; 5], usize)) {
     for i in 0..5 {
         totals.1[i] += r.statuses[i];
     }
+    ids[k]
 }
 
 pub fn run() {
@@ -988,8 +1061,11 @@ pub fn run() {
     // A progress line a second, in bench-quality's form, straight to stderr: libtest captures
     // eprintln! but not the stream itself, so it shows while `make test-robust` runs.
     let mut shown = t0;
+    let mut per_model = std::collections::BTreeMap::<&str, usize>::new();
     for seq in 0..n {
-        sequence(seed, seq, &mut totals);
+        *per_model
+            .entry(sequence(seed, seq, &mut totals))
+            .or_default() += 1;
         if shown.elapsed().as_secs_f64() >= 1.0 {
             shown = std::time::Instant::now();
             let el = t0.elapsed().as_secs_f64();
@@ -1021,4 +1097,24 @@ pub fn run() {
     );
     record_total("fuzz_sequences", n);
     record_total("fuzz_calls", calls);
+    // Per library: the robots' FMUs share one generic library per side (Panda and UR5 alike).
+    let mut per_library = std::collections::BTreeMap::<String, usize>::new();
+    for (id, count) in &per_model {
+        let f = fmu(id);
+        let library = if f.dir.join("resources/robot.txt").is_file() {
+            let side = if super::host::is_allocator(id) {
+                "allocator"
+            } else {
+                "arm"
+            };
+            format!("robot {side} library")
+        } else {
+            (*id).to_string()
+        };
+        *per_library.entry(library).or_default() += count;
+    }
+    for (library, count) in &per_library {
+        println!("fuzz: {count} sequences on {library}");
+        record_total(&format!("fuzz_sequences {library}"), *count);
+    }
 }

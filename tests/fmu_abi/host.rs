@@ -4,13 +4,38 @@
 
 use super::ffi::*;
 use std::ffi::{CString, c_char};
+use std::sync::OnceLock;
 
-/// The modelIdentifier of every shipped model, in the registry's order (`eka_models::REGISTRY`):
-/// a model added there is tested and fuzzed through its packaged FMU without editing the tests.
+/// The modelIdentifier of every shipped model: the registry's (`eka_models::REGISTRY`), in its
+/// order, then every robot FMU found in the FMU directory (one whose `resources/` holds a robot
+/// description: the shipped Panda and UR5 pairs that `make fmus` writes, and any pair `make
+/// robot-fmus` left there), sorted. A model added to either is tested and fuzzed through its
+/// packaged FMU without editing the tests.
 pub fn model_ids() -> Vec<&'static str> {
-    (eka_models::REGISTRY.iter())
-        .map(|e| e.info().model_identifier)
-        .collect()
+    static IDS: OnceLock<Vec<&'static str>> = OnceLock::new();
+    IDS.get_or_init(|| {
+        let mut ids: Vec<&'static str> = (eka_models::REGISTRY.iter())
+            .map(|e| e.info().model_identifier)
+            .collect();
+        let mut robots: Vec<String> = std::fs::read_dir(fmu_dir())
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .filter(|e| {
+                        let p = e
+                            .path()
+                            .join("resources")
+                            .join(eka_models::robot::RESOURCE_DESCRIPTION);
+                        p.is_file()
+                    })
+                    .filter_map(|e| e.file_name().into_string().ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        robots.sort();
+        ids.extend(robots.into_iter().map(|s| &*Box::leak(s.into_boxed_str())));
+        ids
+    })
+    .clone()
 }
 
 /// Whether model `id` is an allocator (a discrete controller that samples or holds over any
@@ -36,13 +61,14 @@ impl Inst {
         let cb = log.callbacks();
         let n = CString::new(name).unwrap();
         let g = CString::new(f.md.guid.as_str()).unwrap();
+        let r = CString::new(f.resource_uri()).unwrap();
         // SAFETY: valid strings and callbacks; the recorder outlives the instance (dropped after).
         let c = unsafe {
             (f.lib.instantiate)(
                 n.as_ptr(),
                 CS,
                 g.as_ptr(),
-                c"file:///tmp".as_ptr(),
+                r.as_ptr(),
                 &cb,
                 0,
                 logging_on as i32,

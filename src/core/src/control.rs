@@ -38,24 +38,35 @@ pub struct Controller {
     arm: PlanarArm,
     allocator: Box<dyn Allocator>,
     dq: Vec<f64>,
+    /// The allocator's state and Δq before the sample [`Controller::try_sample`] is taking,
+    /// allocated once.
+    undo: Vec<f64>,
 }
+
+/// Why [`Controller::try_sample`] refused a sample.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct SampleError(pub String);
 
 impl Controller {
     pub fn new(cfg: ControllerConfig) -> Result<Self, ConfigError> {
         let arm = PlanarArm::new(&cfg.lengths).ok_or_else(|| {
             ConfigError(format!(
-                "link lengths must be finite and > 0, got {:?}",
+                "link lengths must be > 0 and ≤ {:e} m, got {:?}",
+                crate::kinematics::MAX_LINK_LENGTH,
                 cfg.lengths
             ))
         })?;
         crate::params::validate(&cfg, false).map_err(ConfigError)?;
         let allocator = alloc::build(cfg.method, &arm, &cfg.alloc)?;
         let n = arm.n();
+        let undo = vec![0.0; allocator.state_len() + n];
         Ok(Self {
             cfg,
             arm,
             allocator,
             dq: vec![0.0; n],
+            undo,
         })
     }
 
@@ -109,6 +120,46 @@ impl Controller {
         SampleInfo { y, w }
     }
 
+    /// [`Controller::sample`], all or nothing: a sample whose τ or Δq would not be finite (a rate
+    /// or a gain so large that K_w (Δq/Ts − q̇) overflows) is undone, the controller left as it
+    /// was, `tau` unspecified, and refused with the reason. Allocates nothing.
+    pub fn try_sample(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+        y_ref: &Vector2<f64>,
+        tau: &mut [f64],
+    ) -> Result<SampleInfo, SampleError> {
+        let k = self.allocator.state_len();
+        self.allocator.save_state(&mut self.undo[..k]);
+        self.undo[k..].copy_from_slice(&self.dq);
+        let info = self.sample(q, qd, y_ref, tau);
+        let bad = |v: &[f64]| v.iter().position(|x| !x.is_finite());
+        let why = if let Some(i) = bad(tau) {
+            format!(
+                "tau[{}] = {} from Kw = {:e}, dq[{0}] = {:e} and qd[{0}] = {:e}",
+                i + 1,
+                tau[i],
+                self.cfg.kw,
+                self.dq[i],
+                qd[i]
+            )
+        } else if let Some(i) = bad(&self.dq) {
+            format!("dq[{}] = {}", i + 1, self.dq[i])
+        } else if !(info.w.iter().chain(info.y.iter()).all(|x| x.is_finite())) {
+            format!("y = {:?}, w = {:?}", info.y.as_slice(), info.w.as_slice())
+        } else {
+            return Ok(info);
+        };
+        self.allocator
+            .load_state(&self.undo[..k])
+            .expect("a state the allocator saved loads back");
+        self.dq.copy_from_slice(&self.undo[k..]);
+        Err(SampleError(format!(
+            "the sample is refused and undone: it would not be finite ({why})"
+        )))
+    }
+
     pub fn reset(&mut self) {
         self.allocator.reset();
         self.dq.fill(0.0);
@@ -151,5 +202,57 @@ impl Clone for Controller {
         c.set_state(&self.state())
             .expect("a state taken from a controller of the same configuration loads");
         c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sample whose τ would overflow (q̇ = 1e308, or K_w = 1e308) is refused for every method,
+    /// and undone: the controller then runs on exactly as a twin that never saw it.
+    #[test]
+    fn a_sample_that_would_not_be_finite_is_refused_and_undone() {
+        for method in Method::ALL {
+            for kw in [3.0, 1e308] {
+                let cfg = ControllerConfig {
+                    method,
+                    kw,
+                    ..ControllerConfig::default()
+                };
+                let (mut a, mut twin) = (
+                    Controller::new(cfg.clone()).unwrap(),
+                    Controller::new(cfg).unwrap(),
+                );
+                let (q, target) = ([0.3, 0.9, -0.4], Vector2::new(0.5, 0.6));
+                let mut tau = [0.0; 3];
+                let bad_qd = if kw > 1.0e300 {
+                    [100.0; 3]
+                } else {
+                    [0.0, 1e308, 0.0]
+                };
+                let e = a.try_sample(&q, &bad_qd, &target, &mut tau).unwrap_err();
+                assert!(
+                    e.0.contains("not be finite") && e.0.contains("tau["),
+                    "{method:?}: {e}"
+                );
+                if kw > 1.0e300 {
+                    continue; // every sample overflows: nothing to compare
+                }
+                let mut tau2 = [0.0; 3];
+                for k in 0..20 {
+                    let qd = [0.01 * k as f64; 3];
+                    a.try_sample(&q, &qd, &target, &mut tau).unwrap();
+                    twin.try_sample(&q, &qd, &target, &mut tau2).unwrap();
+                    assert_eq!(
+                        tau.map(f64::to_bits),
+                        tau2.map(f64::to_bits),
+                        "{method:?} {k}"
+                    );
+                    assert_eq!(a.last_dq(), twin.last_dq());
+                }
+                assert_eq!(a.state(), twin.state());
+            }
+        }
     }
 }

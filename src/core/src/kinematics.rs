@@ -34,10 +34,15 @@ impl KinematicsWorkspace {
     }
 }
 
+/// The longest link an arm may have (m): a kilometre, far beyond any arm, and far below the
+/// lengths whose sums and products overflow (a link of 1e308 m made y = inf − inf = NaN).
+pub const MAX_LINK_LENGTH: f64 = 1e3;
+
 impl PlanarArm {
-    /// Builds an arm; `None` when fewer than one link or a length is not finite and positive.
+    /// Builds an arm; `None` when fewer than one link or a length is not in
+    /// (0, [`MAX_LINK_LENGTH`]].
     pub fn new(lengths: &[f64]) -> Option<Self> {
-        if lengths.is_empty() || lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+        if lengths.is_empty() || lengths.iter().any(|l| !(*l > 0.0 && *l <= MAX_LINK_LENGTH)) {
             return None;
         }
         Some(Self {

@@ -400,13 +400,21 @@ impl Model for EkfAllocator {
             .controller
             .as_mut()
             .ok_or("the allocator is not initialised")?;
+        // A refused sample leaves the instance as it was before the step: the controller (undone
+        // by try_sample), the grid and the outputs.
+        let grid = self.grid;
         if !self.grid.take(t, h, ctl.config().alloc.ts) {
             return Ok(()); // no grid instant in this step: hold tau
         }
         let l = &*self.layout;
         let r = &self.reals;
         let y_ref = Vector2::new(r[l.y_ref.range()][0], r[l.y_ref.range()][1]);
-        let info = ctl.sample(&r[l.q.range()], &r[l.qd.range()], &y_ref, &mut self.tau);
+        let info = ctl
+            .try_sample(&r[l.q.range()], &r[l.qd.range()], &y_ref, &mut self.tau)
+            .map_err(|e| {
+                self.grid = grid;
+                e.to_string()
+            })?;
         self.reals[l.tau.range()].copy_from_slice(&self.tau);
         self.reals[l.dq.range()].copy_from_slice(ctl.last_dq());
         self.reals[l.w.range()].copy_from_slice(&[info.w.x, info.w.y]);

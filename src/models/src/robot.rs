@@ -70,8 +70,8 @@ pub mod ranges {
     pub const MAX_MASS: f64 = 1e6;
     /// A body's rotational inertia about its frame's origin, each entry (kg·m²).
     pub const MAX_INERTIA: f64 = 1e12;
-    /// Joint origins and the tip's offset, each coordinate (m).
-    pub const MAX_LENGTH: f64 = 1e3;
+    /// Joint origins and the tip's offset, each coordinate (m): the planar arms' longest link.
+    pub const MAX_LENGTH: f64 = eka_core::kinematics::MAX_LINK_LENGTH;
     /// A joint's velocity limit (rad/s or m/s), when the URDF gives one.
     pub const MIN_VELOCITY: f64 = 1e-6;
     pub const MAX_VELOCITY: f64 = 1e7;
