@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="EkfAllocator" guid="{33455b0e-b7d0-2574-e1c9-e80c88323a24}" description="Control allocator of Evain et al. (ACC 2016): an EKF inverting the second-order kinematics of a planar 3-joint arm" generationTool="ekf_allocator FMI layer" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="EkfAllocator" guid="{98deaca7-226d-fcf8-cd5f-9262bf791448}" description="Control allocator of Evain et al. (ACC 2016): an EKF inverting the second-order kinematics of a planar 3-joint arm" generationTool="ekf_allocator FMI layer" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="EkfAllocator" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -68,15 +68,15 @@
     </ScalarVariable>
     <!-- index 2 -->
     <ScalarVariable name="Kw" valueReference="1" description="Velocity-loop gain of u = Kw (dq/Ts - qd), every joint" causality="parameter" variability="fixed" initial="exact">
-      <Real start="3.0" unit="N.m.s/rad" min="0.0"/>
+      <Real start="3.0" unit="N.m.s/rad" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 3 -->
     <ScalarVariable name="qd_sat" valueReference="2" description="Largest joint rate: |dq_i| &lt;= qd_sat Ts" causality="parameter" variability="fixed" initial="exact">
-      <Real start="10.0" unit="rad/s" min="0.0"/>
+      <Real start="10.0" unit="rad/s" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 4 -->
     <ScalarVariable name="w_sat" valueReference="3" description="Bound on w = sat(y_ref - y) and w_max of eq. (23) (paper: 0.015 m; see docs/paper-notes.md)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.0075" unit="m" min="0.0"/>
+      <Real start="0.0075" unit="m" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 5 -->
     <ScalarVariable name="Q[1]" valueReference="4" description="EKF process noise, dq block" causality="parameter" variability="fixed" initial="exact">
@@ -92,31 +92,31 @@
     </ScalarVariable>
     <!-- index 8 -->
     <ScalarVariable name="P0" valueReference="7" description="EKF initial covariance P0 = P0 I" causality="parameter" variability="fixed" initial="exact">
-      <Real start="5e-5" min="0.0"/>
+      <Real start="5e-5" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 9 -->
     <ScalarVariable name="R_model" valueReference="8" description="EKF measurement noise of the Taylor model, m1 of eq. (21)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="1e-5" min="0.0"/>
+      <Real start="1e-5" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 10 -->
     <ScalarVariable name="R_square" valueReference="9" description="EKF measurement noise of dq^2 = dq*dq, m2 of eq. (21)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="1e-5" min="0.0"/>
+      <Real start="1e-5" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 11 -->
     <ScalarVariable name="R_sat" valueReference="10" description="EKF measurement noise of the saturation term k, m3 of eq. (21) (paper: 1.23e-5)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.0003" min="0.0"/>
+      <Real start="0.0003" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 12 -->
     <ScalarVariable name="F[1]" valueReference="11" description="Reference model F (eq. 20), dq block" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.6666666666666666" min="0.0" max="1.0"/>
+      <Real start="0.6666666666666666" min="2.2250738585072014e-308" max="1.0"/>
     </ScalarVariable>
     <!-- index 13 -->
     <ScalarVariable name="F[2]" valueReference="12" description="Reference model F (eq. 20), dq^2 block" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.4444444444444444" min="0.0" max="1.0"/>
+      <Real start="0.4444444444444444" min="2.2250738585072014e-308" max="1.0"/>
     </ScalarVariable>
     <!-- index 14 -->
     <ScalarVariable name="F[3]" valueReference="13" description="Reference model F (eq. 20), dy block" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.5" min="0.0" max="1.0"/>
+      <Real start="0.5" min="2.2250738585072014e-308" max="1.0"/>
     </ScalarVariable>
     <!-- index 15 -->
     <ScalarVariable name="k_scale" valueReference="14" description="Factor on k1 of eq. (23)" causality="parameter" variability="fixed" initial="exact">
@@ -124,15 +124,15 @@
     </ScalarVariable>
     <!-- index 16 -->
     <ScalarVariable name="dls_lambda" valueReference="15" description="Damping of the fixed DLS" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.05" unit="m" min="0.0"/>
+      <Real start="0.05" unit="m" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 17 -->
     <ScalarVariable name="dls_lambda_max" valueReference="16" description="Largest damping of the adaptive DLS" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.1" unit="m" min="0.0"/>
+      <Real start="0.1" unit="m" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 18 -->
     <ScalarVariable name="dls_sigma_eps" valueReference="17" description="Adaptive DLS: damping starts below this singular value" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.1" unit="m" min="0.0"/>
+      <Real start="0.1" unit="m" min="2.2250738585072014e-308"/>
     </ScalarVariable>
     <!-- index 19 -->
     <ScalarVariable name="gradient_gain" valueReference="18" description="Gain of the manipulability gradient (null-space method)" causality="parameter" variability="fixed" initial="exact">
@@ -140,15 +140,15 @@
     </ScalarVariable>
     <!-- index 20 -->
     <ScalarVariable name="l[1]" valueReference="19" description="Length of link 1" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.4" unit="m" min="0.0"/>
+      <Real start="0.4" unit="m" min="2.2250738585072014e-308" max="1000.0"/>
     </ScalarVariable>
     <!-- index 21 -->
     <ScalarVariable name="l[2]" valueReference="20" description="Length of link 2" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.4" unit="m" min="0.0"/>
+      <Real start="0.4" unit="m" min="2.2250738585072014e-308" max="1000.0"/>
     </ScalarVariable>
     <!-- index 22 -->
     <ScalarVariable name="l[3]" valueReference="21" description="Length of link 3" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.4" unit="m" min="0.0"/>
+      <Real start="0.4" unit="m" min="2.2250738585072014e-308" max="1000.0"/>
     </ScalarVariable>
     <!-- index 23 -->
     <ScalarVariable name="y_ref[1]" valueReference="22" description="Target end-effector position, u_r" causality="input" variability="continuous">

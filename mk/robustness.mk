@@ -40,6 +40,7 @@ memcheck-robust: fmus $(ABI_LOGGER)
 	for t in leak_cycles fuzz_call_sequences; do \
 	  $(ROBUST_ENV) LEAK_CYCLES=$(LEAK_CYCLES) FUZZ_SEQUENCES=$(MEMCHECK_FUZZ) \
 	  valgrind -q --leak-check=full --show-possibly-lost=no --errors-for-leak-kinds=definite,indirect --error-exitcode=9 \
+	    --suppressions=tests/valgrind/glibc-dlopen.supp \
 	    $$bin --ignored --exact $$t --test-threads=1; done
 
 robustness-totals:

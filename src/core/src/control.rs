@@ -151,9 +151,7 @@ impl Controller {
         } else {
             return Ok(info);
         };
-        self.allocator
-            .load_state(&self.undo[..k])
-            .expect("a state the allocator saved loads back");
+        self.allocator.restore_state(&self.undo[..k]);
         self.dq.copy_from_slice(&self.undo[k..]);
         Err(SampleError(format!(
             "the sample is refused and undone: it would not be finite ({why})"
@@ -252,6 +250,35 @@ mod tests {
                     assert_eq!(a.last_dq(), twin.last_dq());
                 }
                 assert_eq!(a.state(), twin.state());
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod covariance_tests {
+    use super::*;
+
+    /// A filter whose covariance spans many decades (R_square or P0 at the smallest normal
+    /// double, which the FMUs' min allows) saves a state that loads back: the clone that
+    /// fmi2GetFMUstate makes was refused ("pivot 3 is 0": the Δy variance collapses to 0 next to
+    /// variances of 4e-6) before each pivot was judged against its own entry. Found by the fuzzer.
+    #[test]
+    fn a_covariance_of_widely_spread_variances_loads_back() {
+        for method in [Method::Ekf2, Method::Ekf1] {
+            let mut cfg = ControllerConfig {
+                method,
+                ..ControllerConfig::default()
+            };
+            cfg.alloc.ekf.r_square = f64::MIN_POSITIVE;
+            let mut c = Controller::new(cfg).unwrap();
+            let mut tau = [0.0; 3];
+            for k in 0..20 {
+                let q = [0.3, 0.9 + 1e-3 * k as f64, -0.4];
+                c.try_sample(&q, &[0.0; 3], &Vector2::new(0.5, 0.6), &mut tau)
+                    .unwrap();
+                let copy = c.clone();
+                assert_eq!(copy.state(), c.state(), "{method:?} at {k}");
             }
         }
     }

@@ -1004,24 +1004,15 @@ getter!(
 
 /// `x` against a variable's optional inclusive range, with the message of a rejected set.
 #[inline]
-fn within<T: PartialOrd + std::fmt::Display>(
+fn within<T: PartialOrd + std::fmt::Debug>(
     x: T,
     min: Option<T>,
     max: Option<T>,
 ) -> Result<(), String> {
-    if min.as_ref().is_some_and(|lo| x < *lo) || max.as_ref().is_some_and(|hi| x > *hi) {
-        return Err(outside(x, min, max));
+    match crate::model::outside_range(x, min, max) {
+        Some(why) => Err(format!("value {why}")),
+        None => Ok(()),
     }
-    Ok(())
-}
-
-#[cold]
-fn outside<T: std::fmt::Display>(x: T, min: Option<T>, max: Option<T>) -> String {
-    format!(
-        "value {x} is outside [{}, {}]",
-        min.map_or("-inf".into(), |m| m.to_string()),
-        max.map_or("inf".into(), |m| m.to_string())
-    )
 }
 
 /// Checks every element before setting any: a rejected call changes nothing.

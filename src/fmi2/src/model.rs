@@ -836,3 +836,19 @@ fn range_problems<T: PartialOrd + Copy>(
         problems.push(format!("{at}: start outside [min, max]"));
     }
 }
+
+/// `x` against an optional inclusive range: the refusal's text when `x` is outside it, its
+/// numbers in their shortest form that reads back (`2.2250738585072014e-308`, not 300 digits).
+/// The one range check of fmi2Set*/fmi3Set* and of a restored state.
+pub fn outside_range<T: PartialOrd + std::fmt::Debug>(
+    x: T,
+    min: Option<T>,
+    max: Option<T>,
+) -> Option<String> {
+    let out = min.as_ref().is_some_and(|lo| x < *lo) || max.as_ref().is_some_and(|hi| x > *hi);
+    out.then(|| {
+        let lo = min.map_or("-inf".to_string(), |m| format!("{m:?}"));
+        let hi = max.map_or("inf".to_string(), |m| format!("{m:?}"));
+        format!("{x:?} is outside [{lo}, {hi}]")
+    })
+}

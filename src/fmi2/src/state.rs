@@ -409,19 +409,7 @@ fn check_times(
 /// consistent with the FMU state's time ([`Model::check_time`]). Both standards' deserializers
 /// call it before a state is kept.
 pub fn check_restored(info: &ModelInfo, model: &dyn Model, time: f64) -> Result<(), String> {
-    /// `x` and its range as text, when `x` is outside it.
-    fn outside<T: PartialOrd + std::fmt::Display>(
-        x: T,
-        min: Option<T>,
-        max: Option<T>,
-    ) -> Option<String> {
-        let out = min.as_ref().is_some_and(|lo| x < *lo) || max.as_ref().is_some_and(|hi| x > *hi);
-        out.then(|| {
-            let lo = min.map_or("-inf".to_string(), |m| m.to_string());
-            let hi = max.map_or("inf".to_string(), |m| m.to_string());
-            format!("{x} is outside [{lo}, {hi}]")
-        })
-    }
+    use crate::model::outside_range as outside;
     for v in info.variables {
         let vr = v.value_reference;
         let bad = match v.kind {

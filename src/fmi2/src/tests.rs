@@ -1044,7 +1044,7 @@ fn values_are_checked_and_a_rejected_set_changes_nothing() {
     assert_eq!(f.set_real(&[VR_T], &[0.0]), fmi2Error);
     assert!(
         f.expect_error("fmi2SetReal")
-            .contains("outside [0.000001, inf]")
+            .contains("outside [1e-6, inf]")
     );
     let f = in_phase(Phase::Instantiated);
     assert_eq!(f.set_integer(&[VR_N_SUB], &[0]), fmi2Error);

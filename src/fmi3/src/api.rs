@@ -1014,20 +1014,16 @@ pub trait Value: Copy {
     fn set(m: &mut dyn Model, vr: u32, x: Self) -> Result<(), String>;
 }
 
-/// `x` against an optional inclusive range.
-fn within<T: PartialOrd + std::fmt::Display>(
+/// `x` against an optional inclusive range (FMI 2.0's check: one text for both standards).
+fn within<T: PartialOrd + std::fmt::Debug>(
     x: T,
     min: Option<T>,
     max: Option<T>,
 ) -> Result<(), String> {
-    if min.as_ref().is_some_and(|lo| x < *lo) || max.as_ref().is_some_and(|hi| x > *hi) {
-        return Err(format!(
-            "value {x} is outside [{}, {}]",
-            min.map_or("-inf".into(), |m| m.to_string()),
-            max.map_or("inf".into(), |m| m.to_string())
-        ));
+    match eka_fmi2::model::outside_range(x, min, max) {
+        Some(why) => Err(format!("value {why}")),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 impl Value for f64 {

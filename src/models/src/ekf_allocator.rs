@@ -137,18 +137,6 @@ impl Layout {
     }
 }
 
-/// The FMI `min` of a tuning value: 0 for a value that must be > 0 or ≥ 0, so that a host may
-/// set 0 and hear of it at fmi2ExitInitializationMode, where the core checks the rule; but Ts,
-/// which every step divides by, is refused at fmi2SetReal already (FMI's min is inclusive: the
-/// bound is the smallest positive normal double).
-fn fmi_min(p: &params::RealParam) -> f64 {
-    if p.name == "Ts" {
-        f64::MIN_POSITIVE
-    } else {
-        0.0
-    }
-}
-
 /// The `<SimpleType>`s of the enumerations, made from the core's tables.
 fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
     let items: Vec<Item> = p
@@ -188,7 +176,7 @@ pub fn table(n: usize) -> (&'static [Variable], Layout) {
                 p.description,
                 start[i],
                 p.unit,
-                fmi_min(p),
+                p.rule.min(),
                 p.rule.max(),
             );
             if p.len() > 1 {
@@ -203,7 +191,14 @@ pub fn table(n: usize) -> (&'static [Variable], Layout) {
         };
         assert_eq!(&got, span, "{}", p.name);
     }
-    let length = fixed("l", "", 0.4, Some("m"), 0.0, None);
+    let length = fixed(
+        "l",
+        "",
+        0.4,
+        Some("m"),
+        f64::MIN_POSITIVE,
+        Some(eka_core::kinematics::MAX_LINK_LENGTH),
+    );
     assert_eq!(
         b.vector("l", n, length, |i| format!("Length of link {i}")),
         layout.l

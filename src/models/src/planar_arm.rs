@@ -82,12 +82,19 @@ pub fn table(n: usize) -> (&'static [Variable], Layout) {
     let param = |start: f64, unit| {
         Variable::real_parameter("", 0, "", Variability::Fixed, start, Some(unit))
     };
-    let positive = |start, unit| param(start, unit).with_real_range(Some(0.0), None);
+    // FMI's min is inclusive: "> 0" is the smallest positive normal double.
+    let positive = |start, unit| param(start, unit).with_real_range(Some(f64::MIN_POSITIVE), None);
     let output = |unit| Variable::real_output("", 0, "", Some(unit));
     let spans = [
-        b.vector("l", n, positive(0.4, "m"), |i| {
-            format!("Length of link {i}")
-        }),
+        b.vector(
+            "l",
+            n,
+            positive(0.4, "m").with_real_range(
+                Some(f64::MIN_POSITIVE),
+                Some(eka_core::kinematics::MAX_LINK_LENGTH),
+            ),
+            |i| format!("Length of link {i}"),
+        ),
         b.scalar(Variable {
             name: "rho",
             description: "Mass per unit length of the beams",

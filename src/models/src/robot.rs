@@ -916,13 +916,9 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
     for (p, span) in tuning_params().zip(&layout.tuning) {
         let start = (p.get)(&defaults);
         let first = b.next_vr();
-        let lo = if p.name == "Ts" {
-            f64::MIN_POSITIVE
-        } else {
-            0.0
-        };
         for i in 0..p.len() {
-            let mut e = fixed(p.name, p.description, start[i], p.unit, lo, p.rule.max());
+            let (lo, hi) = (p.rule.min(), p.rule.max());
+            let mut e = fixed(p.name, p.description, start[i], p.unit, lo, hi);
             if p.len() > 1 {
                 e.name = leak(p.element_name(i));
                 e.description = leak(p.element_description(i));

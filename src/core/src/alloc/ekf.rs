@@ -583,6 +583,13 @@ impl Allocator for Ekf {
         save_filter(self.v.as_slice(), self.p.as_slice(), &self.last_dq, out);
     }
 
+    fn restore_state(&mut self, s: &[f64]) {
+        let d = self.v.len();
+        self.v.as_mut_slice().copy_from_slice(&s[..d]);
+        self.p.as_mut_slice().copy_from_slice(&s[d..d + d * d]);
+        self.last_dq.copy_from_slice(&s[d + d * d..]);
+    }
+
     fn load_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
         let what = self.method().name();
         load_filter(
@@ -615,9 +622,13 @@ pub(super) fn save_filter(v: &[f64], p: &[f64], last_dq: &[f64], out: &mut [f64]
 
 /// Whether `p` (d × d, column-major) is a covariance a filter can hold: symmetric to rounding
 /// (|P_ab − P_ba| ≤ 1e-9 of the largest diagonal entry; [`save_filter`] writes it exactly
-/// symmetric) and positive definite (a Cholesky factorisation of it succeeds, every pivot above
-/// 1e-14 of that entry). Every covariance a run reaches is so (P0 > 0, Q added at every step); a
-/// forged P of zeros would freeze the filter's gain, one of −1e3 turn it around.
+/// symmetric), with a positive diagonal entry, and positive semi-definite to rounding: its
+/// smallest eigenvalue is at least −1e-9 of the largest diagonal entry. The tolerance is the
+/// matrix's scale, not each entry's: a filter holds variances of widely different sizes, and
+/// the update P − K H P leaves a collapsed direction (R_square at 1e-308) at the rounding of the
+/// largest ones (a pivot of −7e-40 beside variances of 4e-6). A forged P of zeros would freeze
+/// the filter's gain, one of −1e3 turn it around; both are refused. Allocates (a load, not a
+/// step).
 fn check_covariance(p: &[f64], d: usize) -> Result<(), String> {
     let scale = (0..d).map(|k| p[k * d + k]).fold(0.0, f64::max);
     if scale <= 0.0 {
@@ -632,27 +643,16 @@ fn check_covariance(p: &[f64], d: usize) -> Result<(), String> {
             }
         }
     }
-    // Cholesky of the lower triangle, column by column.
-    let mut l = vec![0.0; d * d];
-    for j in 0..d {
-        let mut diag = p[j * d + j];
-        for k in 0..j {
-            diag -= l[k * d + j] * l[k * d + j];
-        }
-        if diag.is_nan() || diag <= 1e-14 * scale {
-            return Err(format!(
-                "the covariance P is not positive definite (pivot {j} is {diag:e})"
-            ));
-        }
-        let r = diag.sqrt();
-        l[j * d + j] = r;
-        for i in j + 1..d {
-            let mut x = p[j * d + i];
-            for k in 0..j {
-                x -= l[k * d + i] * l[k * d + j];
-            }
-            l[j * d + i] = x / r;
-        }
+    let lowest = DMatrix::from_column_slice(d, d, p)
+        .symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    if lowest.is_nan() || lowest < -1e-9 * scale {
+        return Err(format!(
+            "the covariance P is not positive semi-definite (an eigenvalue of {lowest:e}, the \
+             largest variance {scale:e})"
+        ));
     }
     Ok(())
 }

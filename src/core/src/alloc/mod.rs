@@ -191,6 +191,12 @@ pub trait Allocator: Send {
         debug_assert!(out.is_empty());
     }
 
+    /// Puts back a state this allocator wrote itself with [`Allocator::save_state`], unchecked
+    /// (an undo: see `Controller::try_sample`); allocates nothing.
+    fn restore_state(&mut self, state: &[f64]) {
+        debug_assert_eq!(state.len(), self.state_len());
+    }
+
     /// Restores a state written by [`Allocator::save_state`] of an allocator of the same method
     /// and n; a wrong length or a non-finite entry is refused and changes nothing.
     fn load_state(&mut self, state: &[f64]) -> Result<(), ConfigError> {
