@@ -22,7 +22,7 @@ FMU3_DIR    := target/fmu3
 # crates' libraries have in the same target directories; fmu-package --fmi3 renames them).
 FMU3_CRATES := -p 'fmu3-*' -p eka-robot-allocator-fmi3 -p eka-robot-arm-fmi3
 
-.PHONY: fmus3 lib3-linux64 lib3-win64 lib3-aarch64-linux test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3
+.PHONY: fmus3 lib3-linux64 lib3-win64 lib3-aarch64-linux test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3
 
 DRIVER3 := target/c/fmi3_driver
 # The FMI 3.0 FMUs: the registered models, and the clocked forms fmu-package --fmi3 adds.
@@ -72,7 +72,13 @@ memcheck-c3: fmus $(DRIVER3) valgrind-installed
 memcheck-fmi3: valgrind-installed
 	FMI3_FUZZ_SEQUENCES=2000 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$(VALGRIND)" $(CARGO) test -p eka-fmi3 --lib -- --test-threads=1
 
-test: test-fmi3 memcheck-fmi3 memcheck-c3
+# The packaged FMI 3.0 libraries, the robots' generic ones among them, under the state-machine
+# fuzzer of tests/fmu3_fuzz.rs (FMI3_FUZZ_SEQUENCES, default 440,000: 1e5 and more on each robot
+# library; FMI3_FUZZ_SEED).
+test-fuzz3: fmus
+	FMU3_DIR=$(FMU3_DIR) $(CARGO) test --release --test fmu3_fuzz -- --ignored --nocapture
+
+test: test-fmi3 memcheck-fmi3 memcheck-c3 test-fuzz3
 
 # aarch64 Linux under Debian's qemu-user: tests/c/fmi3_driver.c cross-compiled by
 # gcc-aarch64-linux-gnu (both installed here when missing) runs every FMI 3.0 FMU's aarch64-linux

@@ -18,6 +18,7 @@
 
 pub mod api;
 pub mod clock;
+pub mod machine;
 pub use eka_fmi2::ModelEntry;
 mod export;
 pub mod state;

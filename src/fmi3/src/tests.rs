@@ -215,17 +215,8 @@ fn step(i: &Inst, t: f64, h: f64) -> StepOut {
     }
 }
 
-/// The states a test can drive an instance into (fatal has its own test).
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum S {
-    Inst,
-    Init,
-    Step,
-    Term,
-    Err,
-}
-use S::*;
-const STATES: [S; 5] = [Inst, Init, Step, Term, Err];
+// The states a test can drive an instance into (fatal has its own test).
+use crate::machine::{S, S::*, STATES, draw, next_state};
 
 fn drive(s: S) -> Inst {
     let i = alloc();
@@ -1144,17 +1135,6 @@ fn a_tick_is_a_step_of_the_plain_form_to_the_bit() {
 // ------------------------------------------------------------------------------------------------
 // Fuzzed call sequences.
 
-/// The state the standard's machine is in after a successful call of `name` in `s`.
-fn next_state(name: &str, s: S) -> S {
-    match name {
-        "fmi3EnterInitializationMode" => Init,
-        "fmi3ExitInitializationMode" => Step,
-        "fmi3Terminate" => Term,
-        "fmi3Reset" => Inst,
-        _ => s,
-    }
-}
-
 /// Random sequences of every function (seeded, so a failure is reproducible: FMI3_FUZZ_SEED and
 /// FMI3_FUZZ_SEQUENCES, default 1 and 25,000 sequences of 40 calls; half the
 /// calls are the life-cycle function that leads on from the current state, so that every state
@@ -1173,13 +1153,6 @@ fn fuzzed_call_sequences_follow_the_state_machine() {
     };
     let (seed, sequences) = (env("FMI3_FUZZ_SEED", 1), env("FMI3_FUZZ_SEQUENCES", 25_000));
     let index = |name: &str| table.iter().position(|t| t.0 == name).unwrap();
-    let onwards = |s: S, r: u64| match s {
-        Inst => index("fmi3EnterInitializationMode"),
-        Init => index("fmi3ExitInitializationMode"),
-        Step if r.is_multiple_of(4) => index("fmi3Terminate"),
-        Step => index("fmi3DoStep"),
-        Term | Err => index("fmi3Reset"),
-    };
     let mut calls = 0;
     let mut visits = [0usize; 5];
     for seq in 0..sequences {
@@ -1188,11 +1161,7 @@ fn fuzzed_call_sequences_follow_the_state_machine() {
         let mut s = Inst;
         for k in 0..40 {
             let r = rng.next_u64();
-            let pick = if r.is_multiple_of(2) {
-                onwards(s, r >> 8)
-            } else {
-                ((r >> 8) % table.len() as u64) as usize
-            };
+            let pick = draw(s, r, table.len(), index);
             let (name, allowed, probe) = &table[pick];
             visits[STATES.iter().position(|t| *t == s).unwrap()] += 1;
             let status = probe(&i);

@@ -1708,7 +1708,7 @@ mod tests {
     /// Issue 23: forged states that pass the envelope (a valid checksum) but hold what no run
     /// reaches are refused: a parameter outside its declared range (T_v = -1, which
     /// fmi2SetReal refuses), a sample grid far ahead of or behind the state's time (it held τ
-    /// for ever with fmi2OK), an EKF covariance of zeros or of -1e3 (not positive definite).
+    /// for ever with fmi2OK), an EKF covariance of zeros or of -1e3 (not positive semi-definite).
     #[test]
     fn forged_states_that_no_run_reaches_are_refused() {
         use eka_fmi2::state::check_restored;
