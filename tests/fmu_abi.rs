@@ -1495,6 +1495,59 @@ fn extreme_values_give_finite_outputs_or_an_error() {
     ck.finish("extreme_values_give_finite_outputs_or_an_error");
 }
 
+/// The ranges the XML declares are the ones checked (issue 23): every Real parameter of every
+/// model set alone to its declared min or max is accepted by fmi2SetReal and by
+/// fmi2ExitInitializationMode (a min="0.0" that initialisation then refused was declared for the
+/// values that must be > 0), and one below its min is refused at the setter with its numbers
+/// in their shortest form (5e-324, not 300 digits of 2.2e-308).
+#[test]
+#[ignore = "drives the packaged FMUs: run `make test-robust`"]
+fn declared_ranges_are_the_checked_ones() {
+    let mut ck = Checker::default();
+    for id in model_ids() {
+        let f = fmu(id);
+        let params = f.md.vars.iter().filter(|v| {
+            v.ty == "Real" && v.causality == "parameter" && v.variability != "constant"
+        });
+        for v in params {
+            for bound in [v.min, v.max].into_iter().flatten() {
+                let mut x = Inst::new(f, "bounds", false);
+                assert_eq!(x.setup(None), OK);
+                assert_eq!(x.enter(), OK);
+                let set = x.set_reals(&[&v.name], &[bound]);
+                let exit = x.exit();
+                let log = x.log.take();
+                ck.ok(set == OK && exit == OK, || {
+                    format!(
+                        "{id}: {} = {bound:e} (declared): set {set}, exit {exit}: {log:?}",
+                        v.name
+                    )
+                });
+            }
+            if let Some(min) = v.min.filter(|m| *m > 0.0) {
+                let below = if min > f64::MIN_POSITIVE {
+                    min / 2.0
+                } else {
+                    5e-324
+                };
+                let x = Inst::new(f, "below", false);
+                let st = x.set_reals(&[&v.name], &[below]);
+                let log = x.log.take();
+                let text = log
+                    .iter()
+                    .map(|m| m.text.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                ck.ok(
+                    st == ERROR && text.contains("is outside") && text.len() < 300,
+                    || format!("{id}: {} = {below:e} below its min: {st}, {text}", v.name),
+                );
+            }
+        }
+    }
+    ck.finish("declared_ranges_are_the_checked_ones");
+}
+
 #[test]
 #[ignore = "drives the packaged FMUs: run `make test-robust`"]
 fn fuzz_call_sequences() {
