@@ -8,7 +8,9 @@
 //! FMI 3.0 Co-Simulation state machine allows the call there (the table of
 //! src/fmi3/src/tests.rs's in-process fuzzer, which drives the planar allocator linked in), every
 //! refusal is logged with a message, and after every successful step every Float64 output is
-//! finite. Seeded (FMI3_FUZZ_SEED, default 1; FMI3_FUZZ_SEQUENCES, default 440,000 over the FMUs
+//! finite. One of the calls sets the first input to an extreme value (±1e308, 1e300, 1e154, the
+//! smallest normal, a negative subnormal): from then on a step may also refuse, with a message,
+//! but never return fmi3OK with a non-finite output. Seeded (FMI3_FUZZ_SEED, default 1; FMI3_FUZZ_SEQUENCES, default 440,000 over the FMUs
 //! found, so that each robot library, shared by the Panda's and the UR5's FMUs, gets 1e5 and
 //! more). `#[ignore]`d in a plain `cargo test`: `make test-fuzz3` (part of `make test`) packages
 //! the FMUs first.
@@ -227,7 +229,15 @@ struct Run<'a> {
     f: &'a Fmu,
     c: Inst,
     time: f64,
+    /// The draw of the current call (a probe that needs a choice takes it from here).
+    r: u64,
+    /// An extreme input was set since the last reset: a step may refuse what it would make of it
+    /// (fmi3Error with a message) rather than give a non-finite output.
+    wild: bool,
 }
+
+/// The extreme inputs a probe sets (every element the same): outputs finite, or an error.
+const EXTREMES: [f64; 6] = [1e308, -1e308, 1e300, 1e154, f64::MIN_POSITIVE, -5e-324];
 
 type Probe = fn(&mut Run) -> fmi3Status;
 
@@ -250,7 +260,7 @@ fn table() -> Table {
             (r.f.lib.terminate)(r.c)
         }),
         ("fmi3Reset", ALL, |r| {
-            r.time = 0.0;
+            (r.time, r.wild) = (0.0, false);
             unsafe { (r.f.lib.reset)(r.c) }
         }),
         ("fmi3GetFloat64", GET, |r| {
@@ -262,6 +272,15 @@ fn table() -> Table {
             let v = &r.f.input;
             let x: Vec<f64> = (0..v.len).map(|i| 0.01 * i as f64).collect();
             unsafe { (r.f.lib.set_f64)(r.c, &v.vr, 1, x.as_ptr(), v.len) }
+        }),
+        ("fmi3SetFloat64 extreme", SET_INPUT, |r| {
+            let v = &r.f.input;
+            let x = vec![EXTREMES[(r.r >> 20) as usize % EXTREMES.len()]; v.len];
+            let s = unsafe { (r.f.lib.set_f64)(r.c, &v.vr, 1, x.as_ptr(), v.len) };
+            if s == fmi3OK {
+                r.wild = true;
+            }
+            s
         }),
         ("fmi3GetFMUState+Free", ALL, |r| unsafe {
             let mut s = null_mut();
@@ -314,6 +333,8 @@ fn table() -> Table {
 struct Totals {
     calls: usize,
     refused: usize,
+    /// Steps refused after an extreme input.
+    wild_refused: usize,
     steps: usize,
     visits: [usize; 5],
     per_library: std::collections::BTreeMap<String, usize>,
@@ -350,7 +371,13 @@ fn sequence(fmus: &[Fmu], table: &Table, seed: u64, seq: u64, t: &mut Totals) {
         f.id,
         logbook.0.lock().unwrap()
     );
-    let mut run = Run { f, c, time: 0.0 };
+    let mut run = Run {
+        f,
+        c,
+        time: 0.0,
+        r: 0,
+        wild: false,
+    };
     let mut s = Inst;
     let mut trace = Vec::new();
     for k in 0..40 {
@@ -359,9 +386,16 @@ fn sequence(fmus: &[Fmu], table: &Table, seed: u64, seq: u64, t: &mut Totals) {
         let (name, allowed, probe) = &table[pick];
         t.visits[ALL.iter().position(|x| *x == s).unwrap()] += 1;
         logbook.0.lock().unwrap().clear();
+        run.r = r;
+        let wild = run.wild;
         let status = probe(&mut run);
         trace.push(format!("{name} in {s:?} -> {status:?}"));
-        let ok = allowed.contains(&s);
+        // After an extreme input, a step the machine allows may still refuse it (the instance
+        // then is in the error state, as after any fmi3Error).
+        let wild_refusal =
+            allowed.contains(&s) && wild && *name == "fmi3DoStep" && status == fmi3Error;
+        let ok = allowed.contains(&s) && !wild_refusal;
+        t.wild_refused += wild_refusal as usize;
         let what = || {
             format!(
                 "{} sequence {seq}, call {k}:\n  {}",
@@ -371,7 +405,7 @@ fn sequence(fmus: &[Fmu], table: &Table, seed: u64, seq: u64, t: &mut Totals) {
         };
         assert_eq!(status <= fmi3Warning, ok, "{}", what());
         if !ok {
-            t.refused += 1;
+            t.refused += !wild_refusal as usize;
             let l = logbook.0.lock().unwrap();
             assert!(
                 l.iter().any(|(st, m)| *st >= fmi3Error && !m.is_empty()),
@@ -451,6 +485,7 @@ fn packaged_fmi3_libraries_follow_the_state_machine() {
     for p in parts {
         all.calls += p.calls;
         all.refused += p.refused;
+        all.wild_refused += p.wild_refused;
         all.steps += p.steps;
         for (a, b) in all.visits.iter_mut().zip(p.visits) {
             *a += b;
@@ -462,13 +497,15 @@ fn packaged_fmi3_libraries_follow_the_state_machine() {
     let Totals {
         calls,
         refused,
+        wild_refused,
         steps,
         visits,
         per_library,
     } = all;
     println!(
         "fuzz3: {sequences} sequences, {calls} calls ({refused} refused as the state machine \
-         wants, {steps} steps with finite outputs) over {} FMUs in {:.1} s; 0 violations",
+         wants, {wild_refused} steps refused after an extreme input, {steps} steps with finite \
+         outputs) over {} FMUs in {:.1} s; 0 violations",
         fmus.len(),
         t0.elapsed().as_secs_f64()
     );
