@@ -64,12 +64,7 @@ fn main() {
                 ),
                 None => "None".to_string(),
             };
-            let (a, m, a3, m3) = (
-                lit(&paths[0]),
-                lit(&paths[1]),
-                lit(&paths[2]),
-                lit(&paths[3]),
-            );
+            let [a, m, a3, m3] = [0, 1, 2, 3].map(|i| lit(&paths[i]));
             rows.push_str(&format!(
                 "    Library {{ platform: {platform:?}, allocator: {a}, arm: {m}, allocator3: {a3}, arm3: {m3} }},\n"
             ));

@@ -1002,18 +1002,7 @@ getter!(
     |_m, _r| std::ptr::null() // never reached: no model has String variables
 );
 
-/// `x` against a variable's optional inclusive range, with the message of a rejected set.
-#[inline]
-fn within<T: PartialOrd + std::fmt::Debug>(
-    x: T,
-    min: Option<T>,
-    max: Option<T>,
-) -> Result<(), String> {
-    match crate::model::outside_range(x, min, max) {
-        Some(why) => Err(format!("value {why}")),
-        None => Ok(()),
-    }
-}
+use crate::model::check_range as within;
 
 /// Checks every element before setting any: a rejected call changes nothing.
 #[allow(clippy::too_many_arguments)]

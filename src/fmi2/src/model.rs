@@ -852,3 +852,15 @@ pub fn outside_range<T: PartialOrd + std::fmt::Debug>(
         format!("{x:?} is outside [{lo}, {hi}]")
     })
 }
+
+/// [`outside_range`] as the setters' check: the refusal's message, `value … is outside […]`.
+pub fn check_range<T: PartialOrd + std::fmt::Debug>(
+    x: T,
+    min: Option<T>,
+    max: Option<T>,
+) -> Result<(), String> {
+    match outside_range(x, min, max) {
+        Some(why) => Err(format!("value {why}")),
+        None => Ok(()),
+    }
+}

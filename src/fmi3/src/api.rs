@@ -1014,17 +1014,7 @@ pub trait Value: Copy {
     fn set(m: &mut dyn Model, vr: u32, x: Self) -> Result<(), String>;
 }
 
-/// `x` against an optional inclusive range (FMI 2.0's check: one text for both standards).
-fn within<T: PartialOrd + std::fmt::Debug>(
-    x: T,
-    min: Option<T>,
-    max: Option<T>,
-) -> Result<(), String> {
-    match eka_fmi2::model::outside_range(x, min, max) {
-        Some(why) => Err(format!("value {why}")),
-        None => Ok(()),
-    }
-}
+use eka_fmi2::model::check_range as within;
 
 impl Value for f64 {
     const TY: Ty = Ty::Float64;

@@ -584,10 +584,12 @@ impl Allocator for Ekf {
     }
 
     fn restore_state(&mut self, s: &[f64]) {
-        let d = self.v.len();
-        self.v.as_mut_slice().copy_from_slice(&s[..d]);
-        self.p.as_mut_slice().copy_from_slice(&s[d..d + d * d]);
-        self.last_dq.copy_from_slice(&s[d + d * d..]);
+        restore_filter(
+            s,
+            self.v.as_mut_slice(),
+            self.p.as_mut_slice(),
+            &mut self.last_dq,
+        );
     }
 
     fn load_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
@@ -678,10 +680,17 @@ pub(super) fn load_filter(
         return Err(ConfigError("state holds a non-finite value".into()));
     }
     check_covariance(&s[d..d + d * d], d).map_err(|e| ConfigError(format!("{what} state: {e}")))?;
-    v.copy_from_slice(&s[..d]);
-    p.copy_from_slice(&s[d..d + d * d]);
-    last_dq.copy_from_slice(&s[d + d * d..]);
+    restore_filter(s, v, p, last_dq);
     Ok(())
+}
+
+/// Copies a filter state (v, P whole, the last Δq) back, unchecked: the tail of [`load_filter`],
+/// and the undo of a sample, which puts back what the filter itself held.
+pub(super) fn restore_filter(s: &[f64], v: &mut [f64], p: &mut [f64], last_dq: &mut [f64]) {
+    let (d, pp) = (v.len(), p.len());
+    v.copy_from_slice(&s[..d]);
+    p.copy_from_slice(&s[d..d + pp]);
+    last_dq.copy_from_slice(&s[d + pp..]);
 }
 
 #[cfg(test)]

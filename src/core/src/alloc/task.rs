@@ -561,10 +561,12 @@ impl<K: TaskKinematics> TaskEkf<K> {
 
     /// Puts back what [`TaskEkf::copy_raw_state`] copied, bit for bit.
     pub fn restore_raw_state(&mut self, s: &[f64]) {
-        let (v, p) = (self.v.len(), self.p.len());
-        self.v.as_mut_slice().copy_from_slice(&s[..v]);
-        self.p.as_mut_slice().copy_from_slice(&s[v..v + p]);
-        self.last_dq.copy_from_slice(&s[v + p..]);
+        super::ekf::restore_filter(
+            s,
+            self.v.as_mut_slice(),
+            self.p.as_mut_slice(),
+            &mut self.last_dq,
+        );
     }
 
     /// Writes the state into `out` (exactly [`TaskEkf::state_len`] entries).
