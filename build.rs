@@ -19,10 +19,12 @@ fn main() {
     println!("cargo:rerun-if-changed=cbindgen.toml");
     // The C enums of the header are the core's (cbindgen.toml: parse_deps, include eka-core).
     println!("cargo:rerun-if-changed=src/core/src");
+    // EkaRobotConfig takes the chain allocator's tuning values (eka_chain::robot::TUNING).
+    println!("cargo:rerun-if-changed=src/chain/src");
     let config = cbindgen::Config::from_file(format!("{crate_dir}/cbindgen.toml"))
         .expect("cbindgen.toml is readable and valid");
     let config_rs = format!("{out_dir}/config.rs");
-    std::fs::write(&config_rs, config_struct()).expect("OUT_DIR is writable");
+    std::fs::write(&config_rs, config_structs()).expect("OUT_DIR is writable");
     cbindgen::Builder::new()
         .with_crate(&crate_dir)
         .with_src(&config_rs)
@@ -77,10 +79,138 @@ fn c_enum(type_name: &str) -> (&'static str, &'static str) {
     }
 }
 
-/// `EkaConfig` and its accessors by table index, written from `eka_core::params`: one field
-/// per tuning value (its core name in lower case), documented from its description, unit and
-/// rule. src/capi/lib.rs includes it; cbindgen reads it into the header.
-fn config_struct() -> String {
+/// The order of EkaRobotConfig's fields (new in 0.3: later values are appended, as for
+/// EkaConfig). Tuning names are `eka_core::params` values; `@` marks the robot's own fields.
+const ROBOT_FIELD_ORDER: [&str; 24] = [
+    "@n_joints",
+    "method",
+    "Ts",
+    "Kw",
+    "w_sat",
+    "Q",
+    "P0",
+    "R_model",
+    "R_square",
+    "R_sat",
+    "F",
+    "k_scale",
+    "dls_lambda",
+    "dls_lambda_max",
+    "dls_sigma_eps",
+    "gradient_gain",
+    "null_space",
+    "w_saturation",
+    "clamp_state",
+    "@qd_sat",
+    "@gravity",
+    "@t_v",
+    "@limit_margin",
+    "@joint_limits",
+];
+
+/// One C struct of tuning fields: its name and documentation, its fields' order, the C API's own
+/// fields (a name and its documented declaration), and which Real tuning values it has.
+struct StructSpec {
+    name: &'static str,
+    doc: &'static str,
+    order: &'static [&'static str],
+    own: &'static [(&'static str, &'static str)],
+    reals: fn(&str) -> bool,
+    /// How the defaults are filled in, for struct_size's documentation.
+    fill: &'static str,
+}
+
+const CONFIG: StructSpec = StructSpec {
+    name: "EkaConfig",
+    doc: "/// Everything that defines an allocator: the arm, the allocation method and its tuning, and the\n\
+          /// velocity-loop gain. Lengths in m, times in s, angles in rad.\n\
+          ///\n\
+          /// Fill it with `eka_config_default` and change what you need: the crate's defaults are the\n\
+          /// paper's arm (3 links of 0.4 m) and tuning. Plain data: copy it freely, it owns nothing.\n\
+          /// Each tuning field is the core's value of the same name (error messages use that name).\n",
+    order: &FIELD_ORDER,
+    own: &[
+        (
+            "n_joints",
+            "    /// The number of joints n, 1 to `EKA_MAX_JOINTS`.\n    pub n_joints: u32,\n",
+        ),
+        (
+            "lengths",
+            "    /// Link lengths (m), finite and > 0; only the first `n_joints` are read.\n\
+             \x20   pub lengths: [f64; EKA_MAX_JOINTS],\n",
+        ),
+    ],
+    reals: |_| true,
+    fill: "eka_config_default(&cfg, sizeof cfg)",
+};
+
+const ROBOT_CONFIG: StructSpec = StructSpec {
+    name: "EkaRobotConfig",
+    doc: "/// Everything that defines an allocator on an `EkaRobot`: the method and its tuning, the\n\
+          /// per-joint rate bounds, gravity, the velocity loop and the joint-limit rows: the parameters\n\
+          /// of the robot's `<Name>Allocator` FMU, under the same names.\n\
+          ///\n\
+          /// Fill it with `eka_robot_config_default(robot, &cfg, sizeof cfg)` (the robot FMU's\n\
+          /// defaults) and change what you need. Plain data: copy it freely, it owns nothing.\n",
+    order: &ROBOT_FIELD_ORDER,
+    own: &[
+        (
+            "n_joints",
+            "    /// The robot's number of joints n (`eka_robot_n_joints`), as `eka_robot_config_default`\n\
+             \x20   /// sets it: an allocator is refused for a robot of another n.\n\
+             \x20   pub n_joints: u32,\n",
+        ),
+        (
+            "qd_sat",
+            "    /// The rate bound of each joint (rad/s, m/s for a prismatic one), finite and > 0; only the\n\
+             \x20   /// first `n_joints` are read. The default is the joint's URDF velocity limit (the tuning\n\
+             \x20   /// tables' q̇_sat where the URDF gives none).\n\
+             \x20   pub qd_sat: [f64; EKA_ROBOT_MAX_JOINTS],\n",
+        ),
+        (
+            "gravity",
+            "    /// Gravity (m/s², in the chain's root frame) of the gravity compensation, finite; all zero:\n\
+             \x20   /// none. The default is (0, 0, -9.81).\n\
+             \x20   pub gravity: [f64; 3],\n",
+        ),
+        (
+            "t_v",
+            "    /// Time constant (s) of the mass-scaled velocity loop tau = M(q)(dq/Ts - qd)/T_v + g(q),\n\
+             \x20   /// finite and >= 0; 0: the diagonal gain tau_i = Kw (dq_i/Ts - qd_i) + g_i(q).\n\
+             \x20   pub t_v: f64,\n",
+        ),
+        (
+            "limit_margin",
+            "    /// Distance (rad or m) the EKF's joint-limit rows keep from each finite position limit,\n\
+             \x20   /// finite and >= 0.\n\
+             \x20   pub limit_margin: f64,\n",
+        ),
+        (
+            "joint_limits",
+            "    /// Joint position limits as rows of the EKF: 1 yes, 0 no (the baselines have none); any\n\
+             \x20   /// other value is refused.\n\
+             \x20   pub joint_limits: u8,\n",
+        ),
+    ],
+    reals: |name| eka_chain::robot::TUNING.contains(&name),
+    fill: "eka_robot_config_default(r, &cfg, sizeof cfg)",
+};
+
+/// `EkaConfig` and `EkaRobotConfig` with their accessors.
+fn config_structs() -> String {
+    let mut o = String::from(
+        "// Written by build.rs from eka_core::params (the tuning tables): do not edit.\n\n",
+    );
+    o.push_str(&config_struct(&CONFIG));
+    o.push('\n');
+    o.push_str(&config_struct(&ROBOT_CONFIG));
+    o
+}
+
+/// A struct of `spec` and its accessors by table index, written from `eka_core::params`: one
+/// field per tuning value (its core name in lower case), documented from its description, unit
+/// and rule. src/capi includes it; cbindgen reads it into the header.
+fn config_struct(spec: &StructSpec) -> String {
     use eka_core::params::{BOOLS, ENUMS, REAL};
     use std::fmt::Write;
     enum F {
@@ -91,27 +221,30 @@ fn config_struct() -> String {
     }
     let find = |name: &str| -> F {
         if let Some(own) = name.strip_prefix('@') {
-            return F::Own(match own {
-                "n_joints" => "n_joints",
-                _ => "lengths",
-            });
+            let decl = spec
+                .own
+                .iter()
+                .find(|(n, _)| *n == own)
+                .unwrap_or_else(|| panic!("build.rs: {} has no own field {own}", spec.name));
+            return F::Own(decl.1);
         }
         REAL.iter()
-            .position(|p| p.name == name)
+            .position(|p| p.name == name && (spec.reals)(name))
             .map(F::Real)
             .or_else(|| ENUMS.iter().position(|p| p.name == name).map(F::Enum))
             .or_else(|| BOOLS.iter().position(|p| p.name == name).map(F::Bool))
             .unwrap_or_else(|| {
                 panic!(
-                    "build.rs: FIELD_ORDER names {name}, which eka_core::params does not declare"
+                    "build.rs: the field order of {} names {name}, which it does not take",
+                    spec.name
                 )
             })
     };
-    let mut fields: Vec<F> = FIELD_ORDER.iter().map(|n| find(n)).collect();
-    let listed = |n: &str| FIELD_ORDER.contains(&n);
+    let mut fields: Vec<F> = spec.order.iter().map(|n| find(n)).collect();
+    let listed = |n: &str| spec.order.contains(&n);
     fields.extend(
         (0..REAL.len())
-            .filter(|&k| !listed(REAL[k].name))
+            .filter(|&k| !listed(REAL[k].name) && (spec.reals)(REAL[k].name))
             .map(F::Real),
     );
     fields.extend(
@@ -125,30 +258,19 @@ fn config_struct() -> String {
             .map(F::Bool),
     );
     let lower = |n: &str| n.to_lowercase();
-    let mut o = String::from(
-        "// Written by build.rs from eka_core::params (the tuning tables): do not edit.\n\n\
-         /// Everything that defines an allocator: the arm, the allocation method and its tuning, and the\n\
-         /// velocity-loop gain. Lengths in m, times in s, angles in rad.\n\
-         ///\n\
-         /// Fill it with `eka_config_default` and change what you need: the crate's defaults are the\n\
-         /// paper's arm (3 links of 0.4 m) and tuning. Plain data: copy it freely, it owns nothing.\n\
-         /// Each tuning field is the core's value of the same name (error messages use that name).\n\
-         #[repr(C)]\n#[derive(Clone, Copy, Debug, PartialEq)]\npub struct EkaConfig {\n\
-         \x20   /// `sizeof(EkaConfig)` as the caller was compiled. `eka_config_default(&cfg, sizeof cfg)`\n\
+    let name = spec.name;
+    let mut o = format!(
+        "{}#[repr(C)]\n#[derive(Clone, Copy, Debug, PartialEq)]\npub struct {name} {{\n\
+         \x20   /// `sizeof({name})` as the caller was compiled. `{}`\n\
          \x20   /// sets it from its size argument; a caller filling the struct by hand sets it itself. A\n\
          \x20   /// library whose struct has another size (a header from another version) refuses it with\n\
          \x20   /// `EKA_INVALID_CONFIG` instead of reading past or short of the caller's memory.\n\
          \x20   pub struct_size: u32,\n",
+        spec.doc, spec.fill
     );
     for f in &fields {
         match *f {
-            F::Own("n_joints") => o.push_str(
-                "    /// The number of joints n, 1 to `EKA_MAX_JOINTS`.\n    pub n_joints: u32,\n",
-            ),
-            F::Own(_) => o.push_str(
-                "    /// Link lengths (m), finite and > 0; only the first `n_joints` are read.\n\
-                 \x20   pub lengths: [f64; EKA_MAX_JOINTS],\n",
-            ),
+            F::Own(decl) => o.push_str(decl),
             F::Real(k) => {
                 let p = &REAL[k];
                 let unit = p.unit.map(|u| format!(" ({u})")).unwrap_or_default();
@@ -192,7 +314,10 @@ fn config_struct() -> String {
             }
         }
     }
-    o.push_str("}\n\n/// The fields of the tuning tables, by their index in `eka_core::params`.\nimpl EkaConfig {\n");
+    let _ = writeln!(
+        o,
+        "}}\n\n/// The fields of the tuning tables, by their index in `eka_core::params`.\nimpl {name} {{"
+    );
     let arms = |o: &mut String, sig: &str, items: Vec<String>, fallback: &str| {
         let _ = writeln!(o, "    {sig} {{\n        match k {{");
         for it in items {
@@ -200,12 +325,13 @@ fn config_struct() -> String {
         }
         let _ = writeln!(
             o,
-            "            _ => unreachable!(\"{fallback} {{k}}\"),\n        }}\n    }}"
+            "            _ => unreachable!(\"{fallback} {{k}} in {name}\"),\n        }}\n    }}"
         );
     };
     let real = |m: &str| -> Vec<String> {
         REAL.iter()
             .enumerate()
+            .filter(|(_, p)| (spec.reals)(p.name))
             .map(|(k, p)| {
                 let f = lower(p.name);
                 if p.len() > 1 {

@@ -15,6 +15,17 @@
 #define EKA_MAX_JOINTS 64
 
 /**
+ * The most joints an `EkaRobot` may have (the length of `EkaRobotConfig.qd_sat`): the chain
+ * library's limit, far above any arm's.
+ */
+#define EKA_ROBOT_MAX_JOINTS 256
+
+/**
+ * The longest step `eka_robot_integrate` takes (s), as the arm FMUs.
+ */
+#define EKA_ROBOT_MAX_STEP 100.0
+
+/**
  * What an `eka_*` function returned. On anything but `EKA_OK`, `eka_last_error` explains it.
  *
  * Functions taking a status (`eka_status_name`) take it as an `int`, so that any value a C
@@ -40,9 +51,21 @@ typedef enum EkaStatus {
   EKA_INVALID_INPUT = 3,
   /**
    * A bug inside the library (a Rust panic) was caught. A handle whose step panicked refuses
-   * further steps (also with `EKA_PANIC`) until `eka_allocator_reset` succeeds.
+   * further steps (also with `EKA_PANIC`) until `eka_allocator_reset` (or
+   * `eka_robot_allocator_reset`) succeeds.
    */
   EKA_PANIC = 4,
+  /**
+   * `eka_robot_from_urdf*`: the URDF cannot be read or breaks a rule, the tip is no link of
+   * it, or the task is not an `EKA_TASK_*` code; the message names the file, the element and
+   * the rule, as `make robot-fmus` does.
+   */
+  EKA_INVALID_ROBOT = 5,
+  /**
+   * An `eka_robot_*` function was given a handle that is not live (freed already, or of the
+   * other kind), or an allocator another thread is using at the same moment.
+   */
+  EKA_INVALID_HANDLE = 6,
 } EkaStatus;
 
 /**
@@ -146,6 +169,36 @@ typedef int32_t EkaWSaturation;
 #endif // __cplusplus
 
 /**
+ * The three tasks of issue 10. The codes are the C API's (`EkaTask`, whose header cbindgen
+ * writes from this enum).
+ */
+enum EkaTask
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : int32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * The tip's x and y in the root frame (m = 2).
+   */
+  EKA_TASK_PLANAR = 0,
+  /**
+   * The tip's position (m = 3).
+   */
+  EKA_TASK_POSITION = 1,
+  /**
+   * The tip's position and orientation: x y z qw qx qy qz (m = 7).
+   */
+  EKA_TASK_POSE = 2,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum EkaTask EkaTask;
+#else
+typedef int32_t EkaTask;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * An allocator: the allocation loop of one arm, with its state (the EKF's estimate and
  * covariance). Opaque; made by `eka_allocator_new`, freed by `eka_allocator_free`.
  *
@@ -154,6 +207,26 @@ typedef int32_t EkaWSaturation;
  * per-thread error message).
  */
 typedef struct EkaAllocator EkaAllocator;
+
+/**
+ * A robot: the serial chain of a URDF from its root to a tip, and a task on the tip. Opaque;
+ * made by `eka_robot_from_urdf` or `eka_robot_from_urdf_file`, freed by `eka_robot_free`.
+ *
+ * Thread safety: its computations (`eka_robot_pose`, `eka_robot_jacobian`, `eka_robot_rnea`,
+ * `eka_robot_gravity`, `eka_robot_mass_matrix`, `eka_robot_aba`, `eka_robot_integrate`) may be
+ * called from several threads at once on one robot; it must not be freed while one runs.
+ */
+typedef struct EkaRobot EkaRobot;
+
+/**
+ * An allocator on a robot: the EKF (or a baseline) with its state, the velocity loop and the
+ * gravity compensation. Opaque; made by `eka_robot_allocator_new`, freed by
+ * `eka_robot_allocator_free`. It keeps its own copy of the robot, which may be freed first.
+ *
+ * Thread safety: one thread at a time; a call while another thread is inside one on the same
+ * handle is refused with `EKA_INVALID_HANDLE`. Distinct handles are independent.
+ */
+typedef struct EkaRobotAllocator EkaRobotAllocator;
 
 /**
  * Everything that defines an allocator: the arm, the allocation method and its tuning, and the
@@ -260,6 +333,131 @@ typedef struct EkaConfig {
    */
   double gradient_gain;
 } EkaConfig;
+
+/**
+ * Everything that defines an allocator on an `EkaRobot`: the method and its tuning, the
+ * per-joint rate bounds, gravity, the velocity loop and the joint-limit rows: the parameters
+ * of the robot's `<Name>Allocator` FMU, under the same names.
+ *
+ * Fill it with `eka_robot_config_default(robot, &cfg, sizeof cfg)` (the robot FMU's
+ * defaults) and change what you need. Plain data: copy it freely, it owns nothing.
+ */
+typedef struct EkaRobotConfig {
+  /**
+   * `sizeof(EkaRobotConfig)` as the caller was compiled. `eka_robot_config_default(r, &cfg, sizeof cfg)`
+   * sets it from its size argument; a caller filling the struct by hand sets it itself. A
+   * library whose struct has another size (a header from another version) refuses it with
+   * `EKA_INVALID_CONFIG` instead of reading past or short of the caller's memory.
+   */
+  uint32_t struct_size;
+  /**
+   * The robot's number of joints n (`eka_robot_n_joints`), as `eka_robot_config_default`
+   * sets it: an allocator is refused for a robot of another n.
+   */
+  uint32_t n_joints;
+  /**
+   * Allocator: one of the `EKA_METHOD_*` codes of `EkaMethod` (anything else is refused).
+   */
+  EkaMethod method;
+  /**
+   * Sampling period of the allocator (s): finite and > 0.
+   */
+  double ts;
+  /**
+   * Velocity-loop gain of u = Kw (dq/Ts - qd), every joint (N.m.s/rad): finite and > 0.
+   */
+  double kw;
+  /**
+   * Bound on w = sat(y_ref - y) and w_max of eq. (23) (paper: 0.015 m; see docs/paper-notes.md) (m): finite and > 0.
+   */
+  double w_sat;
+  /**
+   * EKF process noise: finite and >= 0.
+   * One value per EKF state block (dq, dq^2, dy): Q[1], Q[2], Q[3].
+   */
+  double q[3];
+  /**
+   * EKF initial covariance P0 = P0 I: finite and > 0.
+   */
+  double p0;
+  /**
+   * EKF measurement noise of the Taylor model, m1 of eq. (21): finite and > 0.
+   */
+  double r_model;
+  /**
+   * EKF measurement noise of dq^2 = dq*dq, m2 of eq. (21): finite and > 0.
+   */
+  double r_square;
+  /**
+   * EKF measurement noise of the saturation term k, m3 of eq. (21) (paper: 1.23e-5): finite and > 0.
+   */
+  double r_sat;
+  /**
+   * Reference model F (eq. 20): in (0, 1] (F invertible and not expanding).
+   * One value per EKF state block (dq, dq^2, dy): F[1], F[2], F[3].
+   */
+  double f[3];
+  /**
+   * Factor on k1 of eq. (23): finite and >= 0.
+   */
+  double k_scale;
+  /**
+   * Damping of the fixed DLS (m): finite and > 0.
+   */
+  double dls_lambda;
+  /**
+   * Largest damping of the adaptive DLS (m): finite and > 0.
+   */
+  double dls_lambda_max;
+  /**
+   * Adaptive DLS: damping starts below this singular value (m): finite and > 0.
+   */
+  double dls_sigma_eps;
+  /**
+   * Gain of the manipulability gradient (null-space method): finite and >= 0.
+   */
+  double gradient_gain;
+  /**
+   * k of eq. (22): one of the `EKA_NULL_SPACE_*` codes of `EkaNullSpace` (anything else is refused).
+   */
+  EkaNullSpace null_space;
+  /**
+   * Saturation of w: one of the `EKA_W_SATURATION_*` codes of `EkaWSaturation` (anything else is refused).
+   */
+  EkaWSaturation w_saturation;
+  /**
+   * Write the rate-saturated dq back into the EKF estimate: 1 yes, 0 no.
+   * Any other value is refused: a byte rather than a C `bool`, so that no bit
+   * pattern is undefined behaviour.
+   */
+  uint8_t clamp_state;
+  /**
+   * The rate bound of each joint (rad/s, m/s for a prismatic one), finite and > 0; only the
+   * first `n_joints` are read. The default is the joint's URDF velocity limit (the tuning
+   * tables' q̇_sat where the URDF gives none).
+   */
+  double qd_sat[EKA_ROBOT_MAX_JOINTS];
+  /**
+   * Gravity (m/s², in the chain's root frame) of the gravity compensation, finite; all zero:
+   * none. The default is (0, 0, -9.81).
+   */
+  double gravity[3];
+  /**
+   * Time constant (s) of the mass-scaled velocity loop tau = M(q)(dq/Ts - qd)/T_v + g(q),
+   * finite and >= 0; 0: the diagonal gain tau_i = Kw (dq_i/Ts - qd_i) + g_i(q).
+   */
+  double t_v;
+  /**
+   * Distance (rad or m) the EKF's joint-limit rows keep from each finite position limit,
+   * finite and >= 0.
+   */
+  double limit_margin;
+  /**
+   * Joint position limits as rows of the EKF: 1 yes, 0 no (the baselines have none); any
+   * other value is refused.
+   */
+  uint8_t joint_limits;
+} EkaRobotConfig;
 
 #ifdef __cplusplus
 extern "C" {
@@ -375,6 +573,281 @@ enum EkaStatus eka_allocator_reset(struct EkaAllocator *a);
  * `a` is NULL or a live handle.
  */
 size_t eka_allocator_n_joints(const struct EkaAllocator *a);
+
+/**
+ * Reads a robot from the URDF file at `path` (NUL-terminated): the serial chain from the URDF's
+ * root link to the link `tip`, with the task `task` (`EKA_TASK_PLANAR`, `EKA_TASK_POSITION` or
+ * `EKA_TASK_POSE`) on the tip. The caller owns `*out` and frees it with `eka_robot_free`.
+ *
+ * The URDF is checked as `make robot-fmus` checks it: on `EKA_INVALID_ROBOT` the message names
+ * the file, the element and the rule (e.g. "panda.urdf: joint `j2` <limit>: velocity 0 is
+ * outside [1e-6, 1e7]"). `EKA_NULL_POINTER` if an argument is NULL. On failure `*out` is NULL
+ * (when `out` is not).
+ *
+ * # Safety
+ * `path` and `tip` are NULL or NUL-terminated strings; `out` is NULL or writable.
+ */
+enum EkaStatus eka_robot_from_urdf_file(const char *path,
+                                        const char *tip,
+                                        EkaTask task,
+                                        struct EkaRobot **out);
+
+/**
+ * Reads a robot from the URDF text of `len` bytes at `xml` (UTF-8; no NUL needed), as
+ * `eka_robot_from_urdf_file` does from a file. The text is not kept.
+ *
+ * # Safety
+ * `xml` is NULL or points to `len` readable bytes; `tip` is NULL or a NUL-terminated string;
+ * `out` is NULL or writable.
+ */
+enum EkaStatus eka_robot_from_urdf(const char *xml,
+                                   size_t len,
+                                   const char *tip,
+                                   EkaTask task,
+                                   struct EkaRobot **out);
+
+/**
+ * Frees a robot. NULL is harmless; a pointer that is not a live robot (freed already) is
+ * ignored, and `eka_last_error` says so. Allocators made on it keep working.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`.
+ */
+void eka_robot_free(struct EkaRobot *r);
+
+/**
+ * The robot's number of joints n (the moving joints from the root to the tip); 0 for NULL or a
+ * handle that is not live.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`.
+ */
+size_t eka_robot_n_joints(const struct EkaRobot *r);
+
+/**
+ * The task's number of values m: 2 (planar: x y), 3 (position: x y z) or 7 (pose: x y z qw
+ * qx qy qz); 0 for NULL or a handle that is not live.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`.
+ */
+size_t eka_robot_task_dim(const struct EkaRobot *r);
+
+/**
+ * The joints' limits from the URDF, `n` entries each: position limits `lower` and `upper` (rad
+ * or m; -inf and +inf for a continuous joint) and the velocity limit (rad/s or m/s; +inf where
+ * the URDF gives none). Any output may be NULL.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; each output is NULL or points to `n`
+ * writable doubles.
+ */
+enum EkaStatus eka_robot_limits(const struct EkaRobot *r,
+                                size_t n,
+                                double *lower,
+                                double *upper,
+                                double *velocity);
+
+/**
+ * The task output y at the joint positions `q` (n entries) into `y_out` (m =
+ * `eka_robot_task_dim` entries): the tip's x y (planar), x y z (position), or x y z qw qx qy qz
+ * (pose, a unit quaternion with qw >= 0), in m and the chain's root frame. Safe to call from
+ * several threads on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q` is NULL or points to `n` readable
+ * doubles; `y_out` is NULL or points to `m` writable doubles.
+ */
+enum EkaStatus eka_robot_pose(const struct EkaRobot *r,
+                              const double *q,
+                              size_t n,
+                              double *y_out,
+                              size_t m);
+
+/**
+ * The tip's geometric Jacobian at `q` into `j_out`, 6 × n column-major (`len` = 6 n entries;
+ * entry (i, j) at `j_out[6 j + i]`): rows 0-2 the tip point's linear velocity, rows 3-5 the
+ * angular velocity, both in the root frame (Pinocchio's LOCAL_WORLD_ALIGNED). Thread-safe on one
+ * robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q` is NULL or points to `n` readable
+ * doubles; `j_out` is NULL or points to `len` writable doubles.
+ */
+enum EkaStatus eka_robot_jacobian(const struct EkaRobot *r,
+                                  const double *q,
+                                  size_t n,
+                                  double *j_out,
+                                  size_t len);
+
+/**
+ * Inverse dynamics (RNEA): the joint torques `tau_out` (N·m, N for a prismatic joint) that give
+ * the accelerations `qdd` at (`q`, `qd`) under `gravity` (m/s², root frame, 3 values; NULL: no
+ * gravity). n entries each. Thread-safe on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q`, `qd`, `qdd` are NULL or point to
+ * `n` readable doubles; `gravity` is NULL or points to 3; `tau_out` is NULL or points to `n`
+ * writable doubles.
+ */
+enum EkaStatus eka_robot_rnea(const struct EkaRobot *r,
+                              const double *q,
+                              const double *qd,
+                              const double *qdd,
+                              size_t n,
+                              const double *gravity,
+                              double *tau_out);
+
+/**
+ * The gravity torques g(q) (the RNEA at rest) under `gravity` (3 values; NULL: none) into
+ * `tau_out` (n entries). Thread-safe on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q` is NULL or points to `n` readable
+ * doubles; `gravity` is NULL or points to 3; `tau_out` is NULL or points to `n` writable doubles.
+ */
+enum EkaStatus eka_robot_gravity(const struct EkaRobot *r,
+                                 const double *q,
+                                 size_t n,
+                                 const double *gravity,
+                                 double *tau_out);
+
+/**
+ * The joint-space mass matrix M(q) (CRBA) into `m_out`, n × n (`len` = n² entries; symmetric,
+ * so row- and column-major alike). Thread-safe on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q` is NULL or points to `n` readable
+ * doubles; `m_out` is NULL or points to `len` writable doubles.
+ */
+enum EkaStatus eka_robot_mass_matrix(const struct EkaRobot *r,
+                                     const double *q,
+                                     size_t n,
+                                     double *m_out,
+                                     size_t len);
+
+/**
+ * Forward dynamics (Featherstone's ABA): the accelerations `qdd_out` of the arm at (`q`, `qd`)
+ * under the torques `tau` and `gravity` (m/s², root frame, 3 values; NULL: none), n entries
+ * each. Thread-safe on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q`, `qd`, `tau` are NULL or point to
+ * `n` readable doubles; `gravity` is NULL or points to 3; `qdd_out` is NULL or points to `n`
+ * writable doubles.
+ */
+enum EkaStatus eka_robot_aba(const struct EkaRobot *r,
+                             const double *q,
+                             const double *qd,
+                             const double *tau,
+                             size_t n,
+                             const double *gravity,
+                             double *qdd_out);
+
+/**
+ * Advances the arm from (`q`, `qd`) by `h` seconds under the torques `tau` held and `gravity`
+ * (3 values; NULL: none) into `q_out`, `qd_out` (n entries each; they may be `q` and `qd`):
+ * RK4 on the ABA with the sub-steps of the robot FMUs' `<Name>Arm`, which this computes bit
+ * for bit. The plant of a closed loop in C.
+ *
+ * `EKA_INVALID_INPUT` (nothing written) if `h` is not within (0, `EKA_ROBOT_MAX_STEP`], the step
+ * needs more than the arm FMU's sub-step budget, or the state would not be finite.
+ * Thread-safe on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q`, `qd`, `tau` are NULL or point to
+ * `n` readable doubles; `gravity` is NULL or points to 3; `q_out` and `qd_out` are NULL or point
+ * to `n` writable doubles.
+ */
+enum EkaStatus eka_robot_integrate(const struct EkaRobot *r,
+                                   const double *q,
+                                   const double *qd,
+                                   const double *tau,
+                                   size_t n,
+                                   const double *gravity,
+                                   double h,
+                                   double *q_out,
+                                   double *qd_out);
+
+/**
+ * Fills `*cfg` with the defaults of an allocator on `r`, those of the robot's `<Name>Allocator`
+ * FMU: method `EKA_METHOD_EKF2` and the paper's tuning, each joint's URDF velocity limit as its
+ * rate bound, gravity (0, 0, -9.81), T_v = 0.002 s, the joint-limit rows on with a margin of
+ * 0.01. Call it as `eka_robot_config_default(r, &cfg, sizeof cfg)`.
+ *
+ * `EKA_NULL_POINTER` if `r` or `cfg` is NULL, `EKA_INVALID_HANDLE` if `r` is not a live robot,
+ * `EKA_INVALID_CONFIG` if `size` is not this library's `sizeof(EkaRobotConfig)`. On failure
+ * nothing is written.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `cfg` is NULL or points to `size`
+ * writable bytes.
+ */
+enum EkaStatus eka_robot_config_default(const struct EkaRobot *r,
+                                        struct EkaRobotConfig *cfg,
+                                        size_t size);
+
+/**
+ * Builds an allocator on `r` from `*cfg` (read, not kept) into `*out`, which the caller owns
+ * and frees with `eka_robot_allocator_free`. It starts in the state of a fresh reset, and keeps
+ * its own copy of the robot.
+ *
+ * `EKA_NULL_POINTER` if an argument is NULL, `EKA_INVALID_HANDLE` if `r` is not a live robot,
+ * `EKA_INVALID_CONFIG` (the message names the field) if a field is out of range. On failure
+ * `*out` is NULL (when `out` is not).
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `cfg` is NULL or points to an
+ * initialised `EkaRobotConfig`; `out` is NULL or writable.
+ */
+enum EkaStatus eka_robot_allocator_new(const struct EkaRobot *r,
+                                       const struct EkaRobotConfig *cfg,
+                                       struct EkaRobotAllocator **out);
+
+/**
+ * One control sample, to be called every Ts seconds: from the measured joint positions `q` and
+ * rates `qd` (n entries each) and the task reference `y_ref` (m = `eka_robot_task_dim` values;
+ * a pose as x y z qw qx qy qz, the quaternion of any norm within [1e-6, 1e6]), writes the joint
+ * efforts `tau_out` (n; gravity compensation included) and, unless `dq_out` is NULL, the
+ * allocated increments `dq_out` (n; |dq_i| <= qd_sat_i Ts). The same sample as the robot's
+ * `<Name>Allocator` FMU, bit for bit. The outputs are written last, so they may alias the
+ * inputs.
+ *
+ * `EKA_INVALID_INPUT` if `n` or `m` is not the robot's, an input is NaN or infinite, the target
+ * quaternion is degenerate, or the sample would not be finite (undone). A refused step changes
+ * nothing: neither the allocator's state nor the outputs. A successful step allocates no memory.
+ *
+ * # Safety
+ * `a` is NULL or a pointer from `eka_robot_allocator_new`; `q`, `qd` are NULL or point to `n`
+ * readable doubles, `y_ref` to `m`; `tau_out` and `dq_out` are NULL or point to `n` writable
+ * doubles.
+ */
+enum EkaStatus eka_robot_allocator_step(struct EkaRobotAllocator *a,
+                                        const double *q,
+                                        const double *qd,
+                                        size_t n,
+                                        const double *y_ref,
+                                        size_t m,
+                                        double *tau_out,
+                                        double *dq_out);
+
+/**
+ * Brings the allocator back to its state right after `eka_robot_allocator_new`; also clears the
+ * refusal that follows a panic.
+ *
+ * # Safety
+ * `a` is NULL or a pointer from `eka_robot_allocator_new`.
+ */
+enum EkaStatus eka_robot_allocator_reset(struct EkaRobotAllocator *a);
+
+/**
+ * Frees an allocator. NULL is harmless; a pointer that is not a live allocator (freed already)
+ * is ignored, and `eka_last_error` says so.
+ *
+ * # Safety
+ * `a` is NULL or a pointer from `eka_robot_allocator_new`, not in use by another thread.
+ */
+void eka_robot_allocator_free(struct EkaRobotAllocator *a);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -144,13 +144,15 @@ fn codes_and_names() {
         (EKA_INVALID_CONFIG, "EKA_INVALID_CONFIG"),
         (EKA_INVALID_INPUT, "EKA_INVALID_INPUT"),
         (EKA_PANIC, "EKA_PANIC"),
+        (EKA_INVALID_ROBOT, "EKA_INVALID_ROBOT"),
+        (EKA_INVALID_HANDLE, "EKA_INVALID_HANDLE"),
     ];
     for (i, (s, name)) in statuses.into_iter().enumerate() {
         assert_eq!(s as i32, i as i32, "explicit discriminants");
         let got = unsafe { CStr::from_ptr(eka_status_name(s as i32)) };
         assert_eq!(got.to_str().unwrap(), name);
     }
-    assert!(eka_status_name(5).is_null());
+    assert!(eka_status_name(7).is_null());
     assert!(eka_status_name(-1).is_null());
 }
 

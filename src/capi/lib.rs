@@ -11,6 +11,8 @@
 //!   never allocates on the step path (only the error path formats a message).
 //! * The allocation loop itself is [`Controller`], shared with the native closed loop and the
 //!   FMUs, so the three compute the same numbers.
+//! * The robot API (`eka_robot_*`, [`robot`]) is any URDF chain: its kinematics and dynamics,
+//!   and the allocator of the robot FMUs ([`eka_chain::closed_loop::ChainController`]).
 
 use eka_core::alloc::Method;
 use eka_core::control::{Controller, ControllerConfig};
@@ -55,23 +57,37 @@ pub enum EkaStatus {
     /// infinite; the message names it. Nothing was changed.
     EKA_INVALID_INPUT = 3,
     /// A bug inside the library (a Rust panic) was caught. A handle whose step panicked refuses
-    /// further steps (also with `EKA_PANIC`) until `eka_allocator_reset` succeeds.
+    /// further steps (also with `EKA_PANIC`) until `eka_allocator_reset` (or
+    /// `eka_robot_allocator_reset`) succeeds.
     EKA_PANIC = 4,
+    /// `eka_robot_from_urdf*`: the URDF cannot be read or breaks a rule, the tip is no link of
+    /// it, or the task is not an `EKA_TASK_*` code; the message names the file, the element and
+    /// the rule, as `make robot-fmus` does.
+    EKA_INVALID_ROBOT = 5,
+    /// An `eka_robot_*` function was given a handle that is not live (freed already, or of the
+    /// other kind), or an allocator another thread is using at the same moment.
+    EKA_INVALID_HANDLE = 6,
 }
 
 impl EkaStatus {
     /// Every status (private: cbindgen would emit a public one as a C macro).
-    const ALL: [EkaStatus; 5] = [
+    const ALL: [EkaStatus; 7] = [
         EkaStatus::EKA_OK,
         EkaStatus::EKA_NULL_POINTER,
         EkaStatus::EKA_INVALID_CONFIG,
         EkaStatus::EKA_INVALID_INPUT,
         EkaStatus::EKA_PANIC,
+        EkaStatus::EKA_INVALID_ROBOT,
+        EkaStatus::EKA_INVALID_HANDLE,
     ];
 }
 
-// EkaConfig: one field per tuning value of eka_core::params, written by build.rs.
+// EkaConfig and EkaRobotConfig: one field per tuning value of eka_core::params, written by
+// build.rs.
 include!(concat!(env!("OUT_DIR"), "/config.rs"));
+
+mod robot;
+pub use robot::*;
 
 impl EkaConfig {
     /// The C mirror of `c`; `None` when it has more than [`EKA_MAX_JOINTS`] joints.
@@ -157,7 +173,9 @@ fn every_variant_listed(s: EkaStatus) {
         | EkaStatus::EKA_NULL_POINTER
         | EkaStatus::EKA_INVALID_CONFIG
         | EkaStatus::EKA_INVALID_INPUT
-        | EkaStatus::EKA_PANIC => {}
+        | EkaStatus::EKA_PANIC
+        | EkaStatus::EKA_INVALID_ROBOT
+        | EkaStatus::EKA_INVALID_HANDLE => {}
     }
 }
 
@@ -207,6 +225,21 @@ fn guard(func: &str, body: impl FnOnce() -> Result<(), Fail>) -> EkaStatus {
                 panic_text(payload.as_ref())
             ));
             EkaStatus::EKA_PANIC
+        }
+    }
+}
+
+/// A step's outputs: `tau` to `tau_out` and, unless it is NULL, `dq` to `dq_out`.
+///
+/// # Safety
+/// `tau_out` points to `tau.len()` writable doubles, `dq_out` is NULL or points to `dq.len()`;
+/// `ptr::copy` allows them to overlap the step's inputs, whose borrows have ended.
+unsafe fn write_step(tau: &[f64], dq: &[f64], tau_out: *mut f64, dq_out: *mut f64) {
+    // SAFETY: the caller's promise.
+    unsafe {
+        std::ptr::copy(tau.as_ptr(), tau_out, tau.len());
+        if !dq_out.is_null() {
+            std::ptr::copy(dq.as_ptr(), dq_out, dq.len());
         }
     }
 }
@@ -482,14 +515,8 @@ pub unsafe extern "C" fn eka_allocator_step(
         a.poisoned = false;
         // Refused and undone: the allocator is as it was, and the outputs are not written.
         sampled.map_err(|e| invalid_input(format_args!("{e}")))?;
-        // SAFETY: the caller provides n writable doubles at tau_out (and at dq_out unless
-        // NULL); `ptr::copy` allows them to overlap the inputs, whose borrows have ended.
-        unsafe {
-            std::ptr::copy(a.tau.as_ptr(), tau_out, n);
-            if !dq_out.is_null() {
-                std::ptr::copy(a.ctl.last_dq().as_ptr(), dq_out, n);
-            }
-        }
+        // SAFETY: the caller provides n writable doubles at tau_out (and at dq_out unless NULL).
+        unsafe { write_step(&a.tau, a.ctl.last_dq(), tau_out, dq_out) };
         Ok(())
     })
 }

@@ -666,6 +666,11 @@ impl ChainPlant {
         }
     }
 
+    /// The gravity of the arm (m/s², root frame).
+    pub fn set_gravity(&mut self, g: Vector3<f64>) {
+        self.dynamics.set_gravity(g);
+    }
+
     /// Advances (q, q̇) by `h` under the torques `tau` held; returns the number of sub-steps.
     /// Sub-steps: dt = h / ⌈h / dt*⌉ with dt* = clamp(1e-2 / ω, 1e-7, 1e-4),
     /// ω = ‖q̇‖₁ + √‖q̈‖₁ (as [`eka_core::dynamics::ArmDynamics::integrate`]).

@@ -27,6 +27,7 @@ pub mod chain;
 pub mod closed_loop;
 pub mod dynamics;
 pub mod kinematics;
+pub mod robot;
 pub mod spatial;
 pub mod targets;
 pub mod task;

@@ -43,16 +43,26 @@ pub const MIN_QUATERNION_NORM: f64 = 1e-6;
 /// The largest: far below the overflow of its squares (1.3e154).
 pub const MAX_QUATERNION_NORM: f64 = 1e6;
 
-/// The three tasks of issue 10.
+/// The three tasks of issue 10. The codes are the C API's (`EkaTask`, whose header cbindgen
+/// writes from this enum).
+#[repr(i32)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Task {
-    Planar,
-    Position,
-    Pose,
+    /// The tip's x and y in the root frame (m = 2).
+    Planar = 0,
+    /// The tip's position (m = 3).
+    Position = 1,
+    /// The tip's position and orientation: x y z qw qx qy qz (m = 7).
+    Pose = 2,
 }
 
 impl Task {
     pub const ALL: [Task; 3] = [Task::Planar, Task::Position, Task::Pose];
+
+    /// The task of code `code` (`Task::Pose as i32`), if any.
+    pub fn from_i32(code: i32) -> Option<Task> {
+        Self::ALL.into_iter().find(|t| *t as i32 == code)
+    }
 
     pub fn name(self) -> &'static str {
         match self {

@@ -226,6 +226,10 @@ fn cholesky_solve(l: &DMatrix<f64>, b: &[f64], x: &mut [f64]) {
 /// this budget rather than left to stall the host (the PlanarArm FMU and the study use it).
 pub const MAX_SUBSTEPS: usize = 2_000_000;
 
+/// The longest communication step a host-facing arm integrates (10⁶ RK4 sub-steps at the usual
+/// 10⁻⁴ s): the arm FMUs and `eka_robot_integrate` refuse a longer one.
+pub const MAX_STEP: f64 = 100.0;
+
 /// The dynamics of a planar arm of uniform beams, with the integrator's workspaces.
 #[derive(Clone, Debug)]
 pub struct ArmDynamics {

@@ -18,7 +18,7 @@ use std::f64::consts::PI;
 pub const N: usize = 3;
 
 /// The longest communication step integrated (10⁶ RK4 sub-steps at the usual 10⁻⁴ s).
-pub const MAX_STEP: f64 = 100.0;
+pub use eka_core::dynamics::MAX_STEP;
 
 /// The most RK4 sub-steps one communication step may take: the core's host-facing budget.
 pub use eka_core::dynamics::MAX_SUBSTEPS;

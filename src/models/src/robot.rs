@@ -19,8 +19,10 @@
 use crate::ekf_allocator::{SampleGrid, slot};
 use crate::planar_arm::step_state;
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant};
+pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, ranges};
+use eka_chain::robot::{RobotSettings, advance, check_ranges, tuning_params};
 use eka_chain::{Chain, JointKind, Kinematics, Task};
-use eka_core::alloc::{EkfOrder, Method};
+use eka_core::alloc::Method;
 use eka_core::params;
 use eka_fmi2::state::{ByteReader, ByteWriter};
 use eka_fmi2::{
@@ -35,19 +37,6 @@ pub const MAX_STEP: f64 = crate::planar_arm::MAX_STEP;
 /// The most RK4 sub-steps one communication step may take (as `PlanarArm`).
 pub use eka_core::dynamics::MAX_SUBSTEPS;
 
-/// The arm integrates a long step in pieces of at most this (s), so that the sub-step budget is
-/// checked as it goes; a step of up to this is one call of [`ChainPlant::integrate`], exactly
-/// as the native loop does it.
-const PIECE: f64 = 0.01;
-
-/// The tuning values of `EkfAllocator` that apply to a chain: all but the scalar q̇_sat (per
-/// joint here).
-#[rustfmt::skip]
-const TUNING: &[&str] = &[
-    "Ts", "Kw", "w_sat", "Q", "P0", "R_model", "R_square", "R_sat", "F", "k_scale", "dls_lambda",
-    "dls_lambda_max", "dls_sigma_eps", "gradient_gain",
-];
-
 /// The units the robot models use: the other models' and those of prismatic joints and gravity.
 fn units() -> &'static [Unit] {
     static UNITS: std::sync::OnceLock<Vec<Unit>> = std::sync::OnceLock::new();
@@ -60,88 +49,6 @@ fn units() -> &'static [Unit] {
         ]);
         u
     })
-}
-
-/// The physical ranges a robot FMU accepts (docs/robots.md lists them): far outside every
-/// real arm's, and inside what keeps every product of the dynamics and the allocator finite.
-pub mod ranges {
-    /// A body's mass (kg): 0 (a massless link) or within [MIN_MASS, MAX_MASS].
-    pub const MIN_MASS: f64 = 1e-12;
-    pub const MAX_MASS: f64 = 1e6;
-    /// A body's rotational inertia about its frame's origin, each entry (kg·m²).
-    pub const MAX_INERTIA: f64 = 1e12;
-    /// Joint origins and the tip's offset, each coordinate (m): the planar arms' longest link.
-    pub const MAX_LENGTH: f64 = eka_core::kinematics::MAX_LINK_LENGTH;
-    /// A joint's velocity limit (rad/s or m/s), when the URDF gives one.
-    pub const MIN_VELOCITY: f64 = 1e-6;
-    pub const MAX_VELOCITY: f64 = 1e7;
-    /// A joint's position limits (rad or m), each.
-    pub const MAX_POSITION: f64 = 1e6;
-    /// The narrowest range upper − lower of a limited joint: twice the default `limit_margin`,
-    /// inside which the EKF's limit rows keep it (narrower, ExitInitializationMode fails).
-    pub const MIN_RANGE: f64 = 2.0 * super::DEFAULT_LIMIT_MARGIN;
-}
-
-/// The chain within [`ranges`]; the error names the joint or the body and the rule.
-fn check_ranges(chain: &Chain) -> Result<(), String> {
-    use ranges::*;
-    let out = |x: f64, max: f64| x.abs() > max;
-    for j in chain.joints() {
-        let what = format!("joint `{}`", j.name);
-        if j.tree_translation.iter().any(|x| out(*x, MAX_LENGTH)) {
-            return Err(format!(
-                "{what} <origin>: xyz {:?} is farther than {MAX_LENGTH:e} m",
-                j.tree_translation.as_slice()
-            ));
-        }
-        let l = &j.limits;
-        if l.velocity.is_finite() && !(MIN_VELOCITY..=MAX_VELOCITY).contains(&l.velocity) {
-            return Err(format!(
-                "{what} <limit>: velocity {:e} is outside [{MIN_VELOCITY:e}, {MAX_VELOCITY:e}]",
-                l.velocity
-            ));
-        }
-        if l.lower.is_finite() || l.upper.is_finite() {
-            if out(l.lower, MAX_POSITION) || out(l.upper, MAX_POSITION) {
-                return Err(format!(
-                    "{what} <limit>: lower {:e} or upper {:e} is beyond {MAX_POSITION:e}",
-                    l.lower, l.upper
-                ));
-            }
-            if l.upper - l.lower < MIN_RANGE {
-                return Err(format!(
-                    "{what} <limit>: the range [{}, {}] is narrower than {MIN_RANGE} (twice the \
-                     margin the EKF's limit rows keep from each limit)",
-                    l.lower, l.upper
-                ));
-            }
-        }
-    }
-    for (j, b) in chain.joints().iter().zip(chain.bodies()) {
-        let what = format!(
-            "the body moved by joint `{}` (link `{}` and the links fixed to it)",
-            j.name, j.child_link
-        );
-        if b.mass != 0.0 && !(MIN_MASS..=MAX_MASS).contains(&b.mass) {
-            return Err(format!(
-                "{what}: mass {:e} kg is neither 0 nor within [{MIN_MASS:e}, {MAX_MASS:e}]",
-                b.mass
-            ));
-        }
-        if b.rotational.iter().any(|x| out(*x, MAX_INERTIA)) {
-            return Err(format!(
-                "{what}: an inertia entry beyond {MAX_INERTIA:e} kg·m²"
-            ));
-        }
-    }
-    if chain.tip_offset().1.iter().any(|x| out(*x, MAX_LENGTH)) {
-        return Err(format!(
-            "tip link `{}`: its offset {:?} is farther than {MAX_LENGTH:e} m",
-            chain.tip_link(),
-            chain.tip_offset().1.as_slice()
-        ));
-    }
-    Ok(())
 }
 
 /// The longest NAME: its FMUs' identifiers, file names and directories stay far inside every
@@ -467,7 +374,7 @@ fn per_joint(
 }
 
 fn gravity_vector(b: &mut TableBuilder) -> Span {
-    let g = [0.0, 0.0, -9.81];
+    let g = eka_chain::robot::DEFAULT_GRAVITY;
     let first = b.next_vr();
     for (i, axis) in ["x", "y", "z"].iter().enumerate() {
         b.scalar(Variable::real_parameter(
@@ -730,23 +637,12 @@ impl Model for RobotArm {
     fn do_step(&mut self, _t: f64, h: f64, _w: &mut Warnings) -> Result<(), String> {
         let l = self.layout;
         let built = self.built.as_mut().ok_or("the arm is not initialised")?;
-        let pieces = (h / PIECE).ceil().max(1.0);
-        let piece = if pieces <= 1.0 { h } else { h / pieces };
         step_state(
             &mut self.values,
             &mut self.scratch,
             [l.q, l.qd, l.tau],
             h,
-            |q, qd, tau| {
-                let mut taken = 0;
-                for _ in 0..pieces as usize {
-                    taken += built.plant.integrate(q, qd, tau, piece);
-                    if taken > MAX_SUBSTEPS {
-                        return false;
-                    }
-                }
-                true
-            },
+            |q, qd, tau| advance(&mut built.plant, q, qd, tau, h),
         )?;
         self.update_y();
         Ok(())
@@ -815,12 +711,6 @@ fn enumeration_as(
     }))
 }
 
-fn tuning_params() -> impl Iterator<Item = &'static params::RealParam> {
-    TUNING
-        .iter()
-        .map(|name| params::REAL.iter().find(|p| p.name == *name).unwrap())
-}
-
 /// Where each variable of a robot allocator is: the Reals first (a Real's value reference is
 /// its index), then `method` and the other enumerations, then the Booleans.
 #[derive(Clone, Debug, PartialEq)]
@@ -874,35 +764,6 @@ impl AllocatorLayout {
     }
 }
 
-/// The default velocity-loop time constant T_v (s) of the mass-scaled gain (0: the diagonal
-/// K_w of `EkfAllocator`): a real arm's mass matrix is too spread for one diagonal gain
-/// ([`ChainControlConfig::mass_scaled`]). Two samples of the default Ts: the allocator asks for
-/// the whole correction Δq within one sample, so the velocity loop must follow within a few;
-/// through fmpy on the shipped Panda (pose) and UR5 (position), T_v = 2 ms reaches 5 of 5
-/// random targets each to 1e-11 m, while 4 ms leaves 2 of the Panda's 5 circling at 0.2–3 mm
-/// and 10 or 50 ms all 5 at 2–7 mm (docs/robots.md).
-pub const DEFAULT_T_V: f64 = 0.002;
-/// The default distance kept from each finite position limit by the EKF's limit rows.
-pub const DEFAULT_LIMIT_MARGIN: f64 = 0.01;
-
-/// The default q̇_sat of each joint: its URDF velocity limit, the core's q̇_sat where none.
-fn default_qd_sat(robot: &Robot) -> Vec<f64> {
-    let d = params::defaults(params::DEFAULT_LENGTHS.to_vec());
-    robot
-        .chain
-        .joints()
-        .iter()
-        .map(|j| {
-            let v = j.limits.velocity;
-            if v.is_finite() && v > 0.0 {
-                v
-            } else {
-                d.alloc.qd_sat
-            }
-        })
-        .collect()
-}
-
 /// The allocator's table.
 pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) {
     let (n, m) = (robot.n(), robot.m());
@@ -933,7 +794,7 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
             *span
         );
     }
-    let qd_sat = default_qd_sat(robot);
+    let qd_sat = RobotSettings::defaults(&robot.chain).qd_sat;
     let positive =
         |unit: &'static str, start: f64| fixed("", "", start, Some(unit), f64::MIN_POSITIVE, None);
     let input = |unit, start| Variable::real_input("", 0, "", start, Some(unit));
@@ -1086,23 +947,23 @@ impl RobotAllocator {
     pub fn new(robot: Arc<Robot>) -> Self {
         let (n, m) = (robot.n(), robot.m());
         let layout = AllocatorLayout::new(n, m);
-        let d = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+        let d = RobotSettings::defaults(&robot.chain);
         let mut reals = vec![0.0; layout.n_real as usize];
         for (p, span) in tuning_params().zip(&layout.tuning) {
-            reals[span.range()].copy_from_slice((p.get)(&d));
+            reals[span.range()].copy_from_slice((p.get)(&d.tuning));
         }
-        reals[layout.qd_sat.range()].copy_from_slice(&default_qd_sat(&robot));
-        reals[layout.gravity.range()].copy_from_slice(&[0.0, 0.0, -9.81]);
-        reals[layout.t_v.first as usize] = DEFAULT_T_V;
-        reals[layout.limit_margin.first as usize] = DEFAULT_LIMIT_MARGIN;
+        reals[layout.qd_sat.range()].copy_from_slice(&d.qd_sat);
+        reals[layout.gravity.range()].copy_from_slice(&d.gravity);
+        reals[layout.t_v.first as usize] = d.t_v;
+        reals[layout.limit_margin.first as usize] = d.limit_margin;
         if robot.task == Task::Pose {
             reals[layout.y_ref.vr(3) as usize] = 1.0;
         }
         let method = params::ENUMS.iter().find(|p| p.name == "method").unwrap();
-        let mut enums = vec![(method.get)(&d)];
-        enums.extend(other_enums().map(|p| (p.get)(&d)));
-        let mut bools: Vec<bool> = params::BOOLS.iter().map(|p| (p.get)(&d)).collect();
-        bools.push(true);
+        let mut enums = vec![(method.get)(&d.tuning)];
+        enums.extend(other_enums().map(|p| (p.get)(&d.tuning)));
+        let mut bools: Vec<bool> = params::BOOLS.iter().map(|p| (p.get)(&d.tuning)).collect();
+        bools.push(d.joint_limits);
         RobotAllocator {
             robot,
             layout: Arc::new(layout),
@@ -1115,23 +976,16 @@ impl RobotAllocator {
         }
     }
 
-    /// The chain loop's configuration the parameters describe; the core validates the tuning.
+    /// The chain loop's configuration the parameters describe ([`RobotSettings::to_config`]).
     pub fn to_config(&self) -> Result<ChainControlConfig, String> {
         let l = &*self.layout;
-        let n = l.n;
         let mut c = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         for (p, span) in tuning_params().zip(&l.tuning) {
             (p.get_mut)(&mut c).copy_from_slice(&self.reals[span.range()]);
         }
         let code = self.enums[0];
-        let method = Method::from_i32(code)
+        c.method = Method::from_i32(code)
             .ok_or_else(|| format!("method = {code} is no item of ChainMethod"))?;
-        // A baseline reads the rest of the configuration; `order` is then unused.
-        let (order, baseline) = match method {
-            Method::Ekf2 => (EkfOrder::Second, None),
-            Method::Ekf1 => (EkfOrder::First, None),
-            b => (EkfOrder::Second, Some(b)),
-        };
         for (p, v) in other_enums().zip(&self.enums[1..]) {
             if !(p.set)(&mut c, *v) {
                 return Err(format!("{} = {v} is no item of {}", p.name, p.type_name));
@@ -1140,26 +994,16 @@ impl RobotAllocator {
         for (p, v) in params::BOOLS.iter().zip(&self.bools) {
             (p.set)(&mut c, *v);
         }
-        params::validate(&c, true)?;
-        let qd_sat = self.reals[l.qd_sat.range()].to_vec();
-        if let Some(i) = qd_sat.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(format!("qd_sat[{}] must be finite and > 0", i + 1));
-        }
         let g = &self.reals[l.gravity.range()];
-        let t_v = self.reals[l.t_v.first as usize];
-        let margin = self.reals[l.limit_margin.first as usize];
-        let joint_limits = self.bools[params::BOOLS.len()];
-        Ok(ChainControlConfig {
-            alloc: c.alloc,
-            order,
-            baseline,
-            kw: vec![c.kw; n],
-            mass_scaled: (t_v > 0.0).then_some(t_v),
-            qd_sat: Some(qd_sat),
-            limit_margin: joint_limits.then_some(margin),
-            limit_gain: None,
-            gravity: Vector3::new(g[0], g[1], g[2]),
-        })
+        RobotSettings {
+            tuning: c,
+            qd_sat: self.reals[l.qd_sat.range()].to_vec(),
+            gravity: [g[0], g[1], g[2]],
+            t_v: self.reals[l.t_v.first as usize],
+            limit_margin: self.reals[l.limit_margin.first as usize],
+            joint_limits: self.bools[params::BOOLS.len()],
+        }
+        .to_config(l.n)
     }
 }
 

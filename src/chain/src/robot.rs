@@ -1,0 +1,240 @@
+//! A robot as its users configure it: a chain within physical ranges, and the settings of its
+//! allocator (the paper's loop, [`ChainController`]) with their defaults. The robot FMUs
+//! (`eka_models::robot`) and the C API (`eka_robot_*`) both read these, so a robot allocator has
+//! one set of defaults and one translation into a [`ChainControlConfig`] whichever way it is used.
+
+use crate::Chain;
+use crate::closed_loop::{ChainControlConfig, ChainPlant};
+use eka_core::alloc::{EkfOrder, Method};
+use eka_core::control::ControllerConfig;
+use eka_core::dynamics::MAX_SUBSTEPS;
+use eka_core::params;
+use nalgebra::Vector3;
+
+/// The tuning values of `EkfAllocator` that apply to a chain: all but the scalar q̇_sat (per
+/// joint here, [`RobotSettings::qd_sat`]).
+#[rustfmt::skip]
+pub const TUNING: &[&str] = &[
+    "Ts", "Kw", "w_sat", "Q", "P0", "R_model", "R_square", "R_sat", "F", "k_scale", "dls_lambda",
+    "dls_lambda_max", "dls_sigma_eps", "gradient_gain",
+];
+
+/// The tuning tables' entries of [`TUNING`], in its order.
+pub fn tuning_params() -> impl Iterator<Item = &'static params::RealParam> {
+    TUNING
+        .iter()
+        .map(|name| params::REAL.iter().find(|p| p.name == *name).unwrap())
+}
+
+/// The default velocity-loop time constant T_v (s) of the mass-scaled gain (0: the diagonal
+/// K_w of `EkfAllocator`): a real arm's mass matrix is too spread for one diagonal gain
+/// ([`ChainControlConfig::mass_scaled`]). Two samples of the default Ts: the allocator asks for
+/// the whole correction Δq within one sample, so the velocity loop must follow within a few;
+/// through fmpy on the shipped Panda (pose) and UR5 (position), T_v = 2 ms reaches 5 of 5
+/// random targets each to 1e-11 m, while 4 ms leaves 2 of the Panda's 5 circling at 0.2–3 mm
+/// and 10 or 50 ms all 5 at 2–7 mm (docs/robots.md).
+pub const DEFAULT_T_V: f64 = 0.002;
+/// The default distance kept from each finite position limit by the EKF's limit rows.
+pub const DEFAULT_LIMIT_MARGIN: f64 = 0.01;
+/// The default gravity (m/s², root frame) of the compensation and of the arm.
+pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
+
+/// Everything a robot allocator takes besides its chain and task: the robot FMU's parameters
+/// and the C API's `EkaRobotConfig`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotSettings {
+    /// The method, the [`TUNING`] values, the other enumerations and the Booleans of the tuning
+    /// tables (its `lengths` and scalar `qd_sat` are not used).
+    pub tuning: ControllerConfig,
+    /// q̇_sat per joint (rad/s or m/s).
+    pub qd_sat: Vec<f64>,
+    /// Gravity of the compensation (m/s², root frame); zero: none.
+    pub gravity: [f64; 3],
+    /// [`DEFAULT_T_V`]; 0 for the diagonal gain.
+    pub t_v: f64,
+    pub limit_margin: f64,
+    /// The EKF's joint-limit rows on (the baselines have none).
+    pub joint_limits: bool,
+}
+
+impl RobotSettings {
+    /// The defaults: the tuning tables' (the paper's), each joint's URDF velocity limit as its
+    /// q̇_sat (the tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`],
+    /// [`DEFAULT_T_V`], [`DEFAULT_LIMIT_MARGIN`] and the limit rows on.
+    pub fn defaults(chain: &Chain) -> Self {
+        let tuning = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+        let qd_sat = chain
+            .joints()
+            .iter()
+            .map(|j| {
+                let v = j.limits.velocity;
+                if v.is_finite() && v > 0.0 {
+                    v
+                } else {
+                    tuning.alloc.qd_sat
+                }
+            })
+            .collect();
+        RobotSettings {
+            tuning,
+            qd_sat,
+            gravity: DEFAULT_GRAVITY,
+            t_v: DEFAULT_T_V,
+            limit_margin: DEFAULT_LIMIT_MARGIN,
+            joint_limits: true,
+        }
+    }
+
+    /// The chain loop's configuration for `n` joints; the tuning is checked by the tables'
+    /// rules, q̇_sat and the rest here (the controller checks what depends on the chain).
+    pub fn to_config(&self, n: usize) -> Result<ChainControlConfig, String> {
+        let c = &self.tuning;
+        params::validate(c, true)?;
+        if self.qd_sat.len() != n {
+            return Err(format!(
+                "qd_sat has {} values for {n} joints",
+                self.qd_sat.len()
+            ));
+        }
+        if let Some(i) = self
+            .qd_sat
+            .iter()
+            .position(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err(format!("qd_sat[{}] must be finite and > 0", i + 1));
+        }
+        if let Some(i) = self.gravity.iter().position(|v| !v.is_finite()) {
+            return Err(format!("gravity[{}] must be finite", i + 1));
+        }
+        if !(self.t_v.is_finite() && self.t_v >= 0.0) {
+            return Err(format!("T_v = {} must be finite and >= 0", self.t_v));
+        }
+        if !(self.limit_margin.is_finite() && self.limit_margin >= 0.0) {
+            return Err(format!(
+                "limit_margin = {} must be finite and >= 0",
+                self.limit_margin
+            ));
+        }
+        // A baseline reads the rest of the configuration; `order` is then unused.
+        let (order, baseline) = match c.method {
+            Method::Ekf2 => (EkfOrder::Second, None),
+            Method::Ekf1 => (EkfOrder::First, None),
+            b => (EkfOrder::Second, Some(b)),
+        };
+        let g = &self.gravity;
+        Ok(ChainControlConfig {
+            alloc: c.alloc,
+            order,
+            baseline,
+            kw: vec![c.kw; n],
+            mass_scaled: (self.t_v > 0.0).then_some(self.t_v),
+            qd_sat: Some(self.qd_sat.clone()),
+            limit_margin: self.joint_limits.then_some(self.limit_margin),
+            limit_gain: None,
+            gravity: Vector3::new(g[0], g[1], g[2]),
+        })
+    }
+}
+
+/// The arm integrates a long step in pieces of at most this (s), so that the sub-step budget is
+/// checked as it goes; a step of up to this is one call of [`ChainPlant::integrate`], exactly
+/// as the native loop does it.
+pub const PIECE: f64 = 0.01;
+
+/// Advances the arm (q, q̇) by `h` under the torques `tau` held, as the robot arm FMU steps: in
+/// pieces of at most [`PIECE`]. `false` when it needed more than [`MAX_SUBSTEPS`] RK4 sub-steps
+/// (q and q̇ are then partly advanced: the caller keeps its own copy).
+pub fn advance(plant: &mut ChainPlant, q: &mut [f64], qd: &mut [f64], tau: &[f64], h: f64) -> bool {
+    let pieces = (h / PIECE).ceil().max(1.0);
+    let piece = if pieces <= 1.0 { h } else { h / pieces };
+    let mut taken = 0;
+    for _ in 0..pieces as usize {
+        taken += plant.integrate(q, qd, tau, piece);
+        if taken > MAX_SUBSTEPS {
+            return false;
+        }
+    }
+    true
+}
+
+/// The physical ranges a robot accepts, in its FMUs and in the C API (docs/robots.md lists them): far outside every
+/// real arm's, and inside what keeps every product of the dynamics and the allocator finite.
+pub mod ranges {
+    /// A body's mass (kg): 0 (a massless link) or within [MIN_MASS, MAX_MASS].
+    pub const MIN_MASS: f64 = 1e-12;
+    pub const MAX_MASS: f64 = 1e6;
+    /// A body's rotational inertia about its frame's origin, each entry (kg·m²).
+    pub const MAX_INERTIA: f64 = 1e12;
+    /// Joint origins and the tip's offset, each coordinate (m): the planar arms' longest link.
+    pub const MAX_LENGTH: f64 = eka_core::kinematics::MAX_LINK_LENGTH;
+    /// A joint's velocity limit (rad/s or m/s), when the URDF gives one.
+    pub const MIN_VELOCITY: f64 = 1e-6;
+    pub const MAX_VELOCITY: f64 = 1e7;
+    /// A joint's position limits (rad or m), each.
+    pub const MAX_POSITION: f64 = 1e6;
+    /// The narrowest range upper − lower of a limited joint: twice the default `limit_margin`,
+    /// inside which the EKF's limit rows keep it (narrower, ExitInitializationMode fails).
+    pub const MIN_RANGE: f64 = 2.0 * super::DEFAULT_LIMIT_MARGIN;
+}
+
+/// The chain within [`ranges`]; the error names the joint or the body and the rule.
+pub fn check_ranges(chain: &Chain) -> Result<(), String> {
+    use ranges::*;
+    let out = |x: f64, max: f64| x.abs() > max;
+    for j in chain.joints() {
+        let what = format!("joint `{}`", j.name);
+        if j.tree_translation.iter().any(|x| out(*x, MAX_LENGTH)) {
+            return Err(format!(
+                "{what} <origin>: xyz {:?} is farther than {MAX_LENGTH:e} m",
+                j.tree_translation.as_slice()
+            ));
+        }
+        let l = &j.limits;
+        if l.velocity.is_finite() && !(MIN_VELOCITY..=MAX_VELOCITY).contains(&l.velocity) {
+            return Err(format!(
+                "{what} <limit>: velocity {:e} is outside [{MIN_VELOCITY:e}, {MAX_VELOCITY:e}]",
+                l.velocity
+            ));
+        }
+        if l.lower.is_finite() || l.upper.is_finite() {
+            if out(l.lower, MAX_POSITION) || out(l.upper, MAX_POSITION) {
+                return Err(format!(
+                    "{what} <limit>: lower {:e} or upper {:e} is beyond {MAX_POSITION:e}",
+                    l.lower, l.upper
+                ));
+            }
+            if l.upper - l.lower < MIN_RANGE {
+                return Err(format!(
+                    "{what} <limit>: the range [{}, {}] is narrower than {MIN_RANGE} (twice the \
+                     margin the EKF's limit rows keep from each limit)",
+                    l.lower, l.upper
+                ));
+            }
+        }
+    }
+    for (j, b) in chain.joints().iter().zip(chain.bodies()) {
+        let what = format!(
+            "the body moved by joint `{}` (link `{}` and the links fixed to it)",
+            j.name, j.child_link
+        );
+        if b.mass != 0.0 && !(MIN_MASS..=MAX_MASS).contains(&b.mass) {
+            return Err(format!(
+                "{what}: mass {:e} kg is neither 0 nor within [{MIN_MASS:e}, {MAX_MASS:e}]",
+                b.mass
+            ));
+        }
+        if b.rotational.iter().any(|x| out(*x, MAX_INERTIA)) {
+            return Err(format!(
+                "{what}: an inertia entry beyond {MAX_INERTIA:e} kg·m²"
+            ));
+        }
+    }
+    if chain.tip_offset().1.iter().any(|x| out(*x, MAX_LENGTH)) {
+        return Err(format!(
+            "tip link `{}`: its offset {:?} is farther than {MAX_LENGTH:e} m",
+            chain.tip_link(),
+            chain.tip_offset().1.as_slice()
+        ));
+    }
+    Ok(())
+}
