@@ -79,7 +79,7 @@ fn c_enum(type_name: &str) -> (&'static str, &'static str) {
     }
 }
 
-/// The order of EkaRobotConfig's fields (new in 0.3: later values are appended, as for
+/// The order of EkaRobotConfig's fields (new in 0.2.1: later values are appended, as for
 /// EkaConfig). Tuning names are `eka_core::params` values; `@` marks the robot's own fields.
 const ROBOT_FIELD_ORDER: [&str; 24] = [
     "@n_joints",

@@ -110,6 +110,11 @@ fn unregister<T>(p: *mut T, kind: Kind) -> bool {
         return false;
     }
     table.remove(&(p as usize));
+    if table.is_empty() {
+        // Its storage goes with the last handle: a program that frees what it made holds nothing
+        // of the library's at exit (valgrind sees no block).
+        *table = HashMap::new();
+    }
     // SAFETY: a live handle of this kind came from Box::into_raw in `register`, and no call
     // holds it: each holds the table's read lock, which this write lock excludes.
     drop(unsafe { Box::from_raw(p) });
