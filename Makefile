@@ -87,12 +87,12 @@ test-c: fmus $(DRIVER)
 
 # The drivers of the native API link to the library, which `lib` (order-only) builds first; a
 # rebuilt .so needs no relink.
-$(NATIVE): tests/c/native_driver.c tests/c/check.h include/ekf_allocator.h | lib
+$(NATIVE): tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
 
 # The same source as C++: the header must be C++-clean.
-$(NATIVE_CXX): tests/c/native_driver.c tests/c/check.h include/ekf_allocator.h | lib
+$(NATIVE_CXX): tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
 	@mkdir -p $(dir $@)
 	$(CXX) -x c++ $(CXXFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
 
@@ -103,13 +103,13 @@ $(QUICKSTART): examples/c/quickstart.c include/ekf_allocator.h | lib
 	$(CC) -std=c99 -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
 
 # A program built against an older header, whose EkaConfig lacks the struct's last field: the
-# header is derived from the current one (exactly one line deleted, or the recipe fails), so the
-# test follows the struct as it changes. Run under valgrind: no access past the caller's struct.
+# header is derived from the current one (exactly one line of EkaConfig deleted, or the recipe
+# fails), so the test follows the struct as it changes. Run under valgrind: no access past the caller's struct.
 OLDER_HEADER := target/c/older/ekf_allocator.h
 OLDER_DRIVER := target/c/older_header_driver
 $(OLDER_HEADER): include/ekf_allocator.h
 	@mkdir -p $(dir $@)
-	sed '/^  double gradient_gain;$$/d' $< > $@
+	sed '/^typedef struct EkaConfig {$$/,/^} EkaConfig;$$/{/^  double gradient_gain;$$/d}' $< > $@
 	@test $$(( $$(wc -l < $<) - $$(wc -l < $@) )) -eq 1 || \
 	  { echo "$@: expected to delete exactly the line 'double gradient_gain;'"; rm -f $@; exit 1; }
 

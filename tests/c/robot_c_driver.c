@@ -21,30 +21,9 @@
 #include <string.h>
 
 #include "ekf_allocator.h"
-#include "check.h"
+#include "eka_check.h"
 
 #define MAXN 16
-
-static const char *last_error(void) {
-    static char buf[512];
-    eka_last_error(buf, sizeof buf);
-    return buf;
-}
-
-#define CHECK_OK(call)                                                                           \
-    do {                                                                                         \
-        EkaStatus st_ = (call);                                                                  \
-        CHECK(st_ == EKA_OK, "%s: %s", eka_status_name(st_), last_error());                      \
-    } while (0)
-
-/* A refusal with `status` whose message contains `part`. */
-#define CHECK_REFUSED(call, status, part)                                                        \
-    do {                                                                                         \
-        EkaStatus st_ = (call);                                                                  \
-        CHECK(st_ == (status), "got %s: %s", eka_status_name(st_), last_error());                \
-        CHECK(strstr(last_error(), (part)) != NULL, "message \"%s\" lacks \"%s\"", last_error(), \
-              (part));                                                                           \
-    } while (0)
 
 static char *read_file(const char *path, size_t *len) {
     FILE *f = fopen(path, "rb");
@@ -82,28 +61,28 @@ static char *replaced(const char *xml, const char *old, const char *new_text) {
 static void bad_urdfs(const char *xml, size_t len, const char *tip) {
     EkaRobot *r = (EkaRobot *)&r;
     char *bad;
-    CHECK_REFUSED(eka_robot_from_urdf(xml, 10, tip, EKA_TASK_POSE, &r), EKA_INVALID_ROBOT,
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf(xml, 10, tip, EKA_TASK_POSE, &r), EKA_INVALID_ROBOT,
                   "malformed XML");
     CHECK(r == NULL, "out is NULL after a refusal");
-    CHECK_REFUSED(eka_robot_from_urdf(xml, len, "no_such_link", EKA_TASK_POSE, &r),
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf(xml, len, "no_such_link", EKA_TASK_POSE, &r),
                   EKA_INVALID_ROBOT, "no_such_link");
-    CHECK_REFUSED(eka_robot_from_urdf(xml, len, tip, (EkaTask)7, &r), EKA_INVALID_ROBOT,
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf(xml, len, tip, (EkaTask)7, &r), EKA_INVALID_ROBOT,
                   "task = 7 is not an EKA_TASK_* code");
-    CHECK_REFUSED(eka_robot_from_urdf(NULL, len, tip, EKA_TASK_POSE, &r), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf(NULL, len, tip, EKA_TASK_POSE, &r), EKA_NULL_POINTER,
                   "eka_robot_from_urdf: xml is NULL");
-    CHECK_REFUSED(eka_robot_from_urdf(xml, len, NULL, EKA_TASK_POSE, &r), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf(xml, len, NULL, EKA_TASK_POSE, &r), EKA_NULL_POINTER,
                   "tip is NULL");
-    CHECK_REFUSED(eka_robot_from_urdf(xml, len, tip, EKA_TASK_POSE, NULL), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf(xml, len, tip, EKA_TASK_POSE, NULL), EKA_NULL_POINTER,
                   "out is NULL");
-    CHECK_REFUSED(eka_robot_from_urdf_file("/nonexistent/robot.urdf", tip, EKA_TASK_POSE, &r),
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf_file("/nonexistent/robot.urdf", tip, EKA_TASK_POSE, &r),
                   EKA_INVALID_ROBOT, "/nonexistent/robot.urdf: ");
-    CHECK_REFUSED(eka_robot_from_urdf_file(NULL, tip, EKA_TASK_POSE, &r), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_from_urdf_file(NULL, tip, EKA_TASK_POSE, &r), EKA_NULL_POINTER,
                   "path is NULL");
     /* A rule of the physical ranges: named with the element and the rule. */
     bad = replaced(xml, "<mass value=\"", "<mass value=\"1e9\" was=\"");
     CHECK(bad != NULL, "the URDF has a <mass>");
     if (bad) {
-        CHECK_REFUSED(eka_robot_from_urdf(bad, strlen(bad), tip, EKA_TASK_POSE, &r),
+        CHECK_REFUSED_NAMING(eka_robot_from_urdf(bad, strlen(bad), tip, EKA_TASK_POSE, &r),
                       EKA_INVALID_ROBOT, "mass 1e9 kg is neither 0 nor within");
         free(bad);
     }
@@ -118,84 +97,84 @@ static void refusals(EkaRobot *r) {
     size_t i;
     CHECK(n >= 1 && n <= MAXN && m == 7, "n = %zu, m = %zu", n, m);
     CHECK(eka_robot_n_joints(NULL) == 0 && eka_robot_task_dim(NULL) == 0, "NULL counts 0");
-    CHECK_REFUSED(eka_robot_pose(NULL, q, n, out, m), EKA_NULL_POINTER, "r is NULL");
-    CHECK_REFUSED(eka_robot_pose(r, NULL, n, out, m), EKA_NULL_POINTER, "q is NULL");
-    CHECK_REFUSED(eka_robot_pose(r, q, n, NULL, m), EKA_NULL_POINTER, "y_out is NULL");
-    CHECK_REFUSED(eka_robot_pose(r, q, n + 1, out, m), EKA_INVALID_INPUT, "but the robot has");
-    CHECK_REFUSED(eka_robot_pose(r, q, n, out, 3), EKA_INVALID_INPUT, "m = 3");
-    CHECK_REFUSED(eka_robot_jacobian(r, q, n, out, 6 * n - 1), EKA_INVALID_INPUT, "len = ");
-    CHECK_REFUSED(eka_robot_jacobian(r, q, n, NULL, 6 * n), EKA_NULL_POINTER, "j_out is NULL");
-    CHECK_REFUSED(eka_robot_mass_matrix(r, q, n, out, n), EKA_INVALID_INPUT, "mass matrix");
-    CHECK_REFUSED(eka_robot_rnea(r, q, qd, NULL, n, g, out), EKA_NULL_POINTER, "qdd is NULL");
-    CHECK_REFUSED(eka_robot_gravity(r, q, n - 1, g, out), EKA_INVALID_INPUT, "n = ");
-    CHECK_REFUSED(eka_robot_aba(r, q, qd, NULL, n, g, out), EKA_NULL_POINTER, "tau is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_pose(NULL, q, n, out, m), EKA_NULL_POINTER, "r is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_pose(r, NULL, n, out, m), EKA_NULL_POINTER, "q is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_pose(r, q, n, NULL, m), EKA_NULL_POINTER, "y_out is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_pose(r, q, n + 1, out, m), EKA_INVALID_INPUT, "but the robot has");
+    CHECK_REFUSED_NAMING(eka_robot_pose(r, q, n, out, 3), EKA_INVALID_INPUT, "m = 3");
+    CHECK_REFUSED_NAMING(eka_robot_jacobian(r, q, n, out, 6 * n - 1), EKA_INVALID_INPUT, "len = ");
+    CHECK_REFUSED_NAMING(eka_robot_jacobian(r, q, n, NULL, 6 * n), EKA_NULL_POINTER, "j_out is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_mass_matrix(r, q, n, out, n), EKA_INVALID_INPUT, "mass matrix");
+    CHECK_REFUSED_NAMING(eka_robot_rnea(r, q, qd, NULL, n, g, out), EKA_NULL_POINTER, "qdd is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_gravity(r, q, n - 1, g, out), EKA_INVALID_INPUT, "n = ");
+    CHECK_REFUSED_NAMING(eka_robot_aba(r, q, qd, NULL, n, g, out), EKA_NULL_POINTER, "tau is NULL");
     q[1] = inf;
-    CHECK_REFUSED(eka_robot_aba(r, q, qd, qd, n, g, out), EKA_INVALID_INPUT, "q[1] is inf");
+    CHECK_REFUSED_NAMING(eka_robot_aba(r, q, qd, qd, n, g, out), EKA_INVALID_INPUT, "q[1] is inf");
     q[1] = 0;
     g[2] = nan("");
-    CHECK_REFUSED(eka_robot_gravity(r, q, n, g, out), EKA_INVALID_INPUT, "gravity[2] is NaN");
+    CHECK_REFUSED_NAMING(eka_robot_gravity(r, q, n, g, out), EKA_INVALID_INPUT, "gravity[2] is NaN");
     g[2] = -9.81;
-    CHECK_REFUSED(eka_robot_integrate(r, q, qd, qd, n, g, 0.0, q, qd), EKA_INVALID_INPUT,
+    CHECK_REFUSED_NAMING(eka_robot_integrate(r, q, qd, qd, n, g, 0.0, q, qd), EKA_INVALID_INPUT,
                   "h = 0 is not within");
-    CHECK_REFUSED(eka_robot_integrate(r, q, qd, qd, n, g, 1e-3, NULL, qd), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_integrate(r, q, qd, qd, n, g, 1e-3, NULL, qd), EKA_NULL_POINTER,
                   "q_out is NULL");
-    CHECK_REFUSED(eka_robot_limits(r, n + 2, out, NULL, NULL), EKA_INVALID_INPUT, "n = ");
+    CHECK_REFUSED_NAMING(eka_robot_limits(r, n + 2, out, NULL, NULL), EKA_INVALID_INPUT, "n = ");
     CHECK_OK(eka_robot_limits(r, n, out, out + n, NULL));
     CHECK(out[0] < out[n], "lower < upper");
     /* Configs. */
-    CHECK_REFUSED(eka_robot_config_default(r, &cfg, sizeof cfg - 1), EKA_INVALID_CONFIG,
+    CHECK_REFUSED_NAMING(eka_robot_config_default(r, &cfg, sizeof cfg - 1), EKA_INVALID_CONFIG,
                   "this library's has");
-    CHECK_REFUSED(eka_robot_config_default(r, NULL, sizeof cfg), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_config_default(r, NULL, sizeof cfg), EKA_NULL_POINTER,
                   "cfg is NULL");
-    CHECK_REFUSED(eka_robot_config_default(NULL, &cfg, sizeof cfg), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_config_default(NULL, &cfg, sizeof cfg), EKA_NULL_POINTER,
                   "r is NULL");
     CHECK_OK(eka_robot_config_default(r, &cfg, sizeof cfg));
     CHECK(cfg.struct_size == sizeof cfg && cfg.n_joints == n, "struct_size, n_joints");
     CHECK(cfg.method == EKA_METHOD_EKF2 && cfg.t_v == 0.002 && cfg.joint_limits == 1,
           "the robot FMU's defaults");
     cfg.qd_sat[2] = -1;
-    CHECK_REFUSED(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG,
                   "qd_sat[3] must be finite and > 0");
     CHECK(a == NULL, "out is NULL after a refusal");
     CHECK_OK(eka_robot_config_default(r, &cfg, sizeof cfg));
     cfg.method = (EkaMethod)42;
-    CHECK_REFUSED(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG, "method = 42");
+    CHECK_REFUSED_NAMING(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG, "method = 42");
     CHECK_OK(eka_robot_config_default(r, &cfg, sizeof cfg));
     cfg.struct_size = 8;
-    CHECK_REFUSED(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG, "struct_size");
-    CHECK_REFUSED(eka_robot_allocator_new(r, NULL, &a), EKA_NULL_POINTER, "cfg is NULL");
-    CHECK_REFUSED(eka_robot_allocator_new(r, &cfg, NULL), EKA_NULL_POINTER, "out is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG, "struct_size");
+    CHECK_REFUSED_NAMING(eka_robot_allocator_new(r, NULL, &a), EKA_NULL_POINTER, "cfg is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_allocator_new(r, &cfg, NULL), EKA_NULL_POINTER, "out is NULL");
     CHECK_OK(eka_robot_config_default(r, &cfg, sizeof cfg));
     CHECK_OK(eka_robot_allocator_new(r, &cfg, &a));
     /* Steps: NULLs and sizes refused, outputs untouched. */
     for (i = 0; i < n; i++) out[i] = -5;
-    CHECK_REFUSED(eka_robot_allocator_step(NULL, q, qd, n, y, m, out, NULL), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step(NULL, q, qd, n, y, m, out, NULL), EKA_NULL_POINTER,
                   "a is NULL");
-    CHECK_REFUSED(eka_robot_allocator_step(a, q, qd, n, y, m, NULL, NULL), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step(a, q, qd, n, y, m, NULL, NULL), EKA_NULL_POINTER,
                   "tau_out is NULL");
-    CHECK_REFUSED(eka_robot_allocator_step(a, q, NULL, n, y, m, out, NULL), EKA_NULL_POINTER,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step(a, q, NULL, n, y, m, out, NULL), EKA_NULL_POINTER,
                   "qd is NULL");
-    CHECK_REFUSED(eka_robot_allocator_step(a, q, qd, n, y, 3, out, NULL), EKA_INVALID_INPUT,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step(a, q, qd, n, y, 3, out, NULL), EKA_INVALID_INPUT,
                   "m = 3");
     y[3] = 0;
-    CHECK_REFUSED(eka_robot_allocator_step(a, q, qd, n, y, m, out, NULL), EKA_INVALID_INPUT,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step(a, q, qd, n, y, m, out, NULL), EKA_INVALID_INPUT,
                   "quaternion");
     y[3] = 1;
     CHECK(out[0] == -5 && out[n - 1] == -5, "a refused step writes nothing");
     CHECK_OK(eka_robot_allocator_step(a, q, qd, n, y, m, out, NULL));
     CHECK_OK(eka_robot_allocator_reset(a));
-    CHECK_REFUSED(eka_robot_allocator_reset(NULL), EKA_NULL_POINTER, "a is NULL");
+    CHECK_REFUSED_NAMING(eka_robot_allocator_reset(NULL), EKA_NULL_POINTER, "a is NULL");
     /* After free: caught. */
     eka_robot_allocator_free(a);
-    CHECK_REFUSED(eka_robot_allocator_step(a, q, qd, n, y, m, out, NULL), EKA_INVALID_HANDLE,
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step(a, q, qd, n, y, m, out, NULL), EKA_INVALID_HANDLE,
                   "a is not a live EkaRobotAllocator");
-    CHECK_REFUSED(eka_robot_allocator_reset(a), EKA_INVALID_HANDLE, "freed already");
+    CHECK_REFUSED_NAMING(eka_robot_allocator_reset(a), EKA_INVALID_HANDLE, "freed already");
     eka_robot_allocator_free(a); /* twice: ignored, said */
     CHECK(strstr(last_error(), "eka_robot_allocator_free: a is not a live") != NULL, "%s",
           last_error());
     eka_robot_allocator_free(NULL);
     /* A handle of the other kind. */
-    CHECK_REFUSED(eka_robot_allocator_step((EkaRobotAllocator *)r, q, qd, n, y, m, out, NULL),
+    CHECK_REFUSED_NAMING(eka_robot_allocator_step((EkaRobotAllocator *)r, q, qd, n, y, m, out, NULL),
                   EKA_INVALID_HANDLE, "not a live EkaRobotAllocator");
 }
 
@@ -312,7 +291,7 @@ int main(int argc, char **argv) {
         }
         eka_robot_free(r);
         /* After free: caught. */
-        CHECK_REFUSED(eka_robot_pose(r, q, 7, y, 7), EKA_INVALID_HANDLE,
+        CHECK_REFUSED_NAMING(eka_robot_pose(r, q, 7, y, 7), EKA_INVALID_HANDLE,
                       "r is not a live EkaRobot");
         CHECK(eka_robot_n_joints(r) == 0, "a freed robot counts 0 joints");
         eka_robot_free(r);
