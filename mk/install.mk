@@ -3,6 +3,7 @@
 #
 #   make install   PREFIX=<dir>  (default /usr/local; DESTDIR stages as usual)
 #     $(INCLUDEDIR)/ekf_allocator.h
+#     $(INCLUDEDIR)/ekf_allocator.hpp          the header-only C++17 wrapper (docs/robot-api.md)
 #     $(LIBDIR)/libekf_allocator.so.<version>, with the soname link libekf_allocator.so.0.<minor>
 #                                              (set by build.rs) and libekf_allocator.so for -l
 #     $(LIBDIR)/pkgconfig/ekf_allocator.pc     pkg-config --cflags --libs ekf_allocator
@@ -20,7 +21,8 @@ REALNAME   := libekf_allocator.so.$(VERSION)
 CMAKE_PKG  := $(LIBDIR)/cmake/ekf_allocator
 INSTALL_TEMPLATES := packaging/install
 # Every file install writes; uninstall removes this list.
-INSTALLED = $(INCLUDEDIR)/ekf_allocator.h $(LIBDIR)/$(REALNAME) $(LIBDIR)/libekf_allocator.so \
+INSTALLED = $(INCLUDEDIR)/ekf_allocator.h $(INCLUDEDIR)/ekf_allocator.hpp \
+  $(LIBDIR)/$(REALNAME) $(LIBDIR)/libekf_allocator.so \
   $(LIBDIR)/$(call soname) $(LIBDIR)/pkgconfig/ekf_allocator.pc \
   $(CMAKE_PKG)/ekf_allocatorConfig.cmake $(CMAKE_PKG)/ekf_allocatorConfigVersion.cmake
 # The soname the library carries (build.rs sets it), read from the built file.
@@ -34,6 +36,7 @@ install: lib
 	@test -n "$(call soname)" || { echo "$(LIB) has no soname (build.rs sets it on Linux)" >&2; exit 1; }
 	install -d $(DESTDIR)$(INCLUDEDIR) $(DESTDIR)$(LIBDIR)/pkgconfig $(DESTDIR)$(CMAKE_PKG)
 	install -m 644 include/ekf_allocator.h $(DESTDIR)$(INCLUDEDIR)/ekf_allocator.h
+	install -m 644 include/ekf_allocator.hpp $(DESTDIR)$(INCLUDEDIR)/ekf_allocator.hpp
 	install -m 755 $(LIB) $(DESTDIR)$(LIBDIR)/$(REALNAME)
 	ln -sfn $(REALNAME) $(DESTDIR)$(LIBDIR)/$(call soname)
 	ln -sfn $(call soname) $(DESTDIR)$(LIBDIR)/libekf_allocator.so

@@ -52,8 +52,9 @@ def prefix(tmp_path_factory):
 
 def test_installed_files(prefix):
     lib = prefix / "lib"
-    assert (prefix / "include" / "ekf_allocator.h").read_text() == \
-        (ROOT / "include" / "ekf_allocator.h").read_text()
+    for header in ("ekf_allocator.h", "ekf_allocator.hpp"):  # the C API and its C++ wrapper
+        assert (prefix / "include" / header).read_text() == \
+            (ROOT / "include" / header).read_text(), header
     real = [p for p in lib.glob("libekf_allocator.so.*") if not p.is_symlink()]
     assert len(real) == 1, sorted(p.name for p in lib.iterdir())
     dynamic = run(["readelf", "-d", str(real[0])])
