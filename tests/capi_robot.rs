@@ -872,3 +872,147 @@ fn a_step_and_the_computations_allocate_nothing() {
         "the robot API allocated {count} times in 200 samples"
     );
 }
+
+/// Every input of every computation and of the step, set alone to an extreme, gives `EKA_OK`
+/// with finite outputs, or a refusal that writes nothing (as the FMUs' extreme-value property).
+#[test]
+fn extreme_inputs_give_finite_outputs_or_a_refusal_that_writes_nothing() {
+    const EXTREMES: [f64; 7] = [1e308, -1e308, 1e154, -1e-310, 1e-300, 1e6, -1e6];
+    let r = R::new(PANDA, "panda_hand_tcp", Task::Pose);
+    let n = 7;
+    let a = r.allocator(&r.config());
+    let base = [state(n, 3), state(n, 4), state(n, 5)];
+    let y = [0.5, 0.1, 0.5, 1.0, 0.0, 0.0, 0.0];
+    let g = [0.0, 0.0, -9.81];
+    let (mut ok, mut refused) = (0, 0);
+    // (inputs: q, qd, x (qdd, tau) as the function reads them), the call, the output length.
+    type Call<'a> = dyn Fn(&[Vec<f64>; 3], &[f64; 3], &[f64], &mut [f64]) -> EkaStatus + 'a;
+    let p = r.0;
+    let calls: Vec<(&str, usize, Box<Call>)> = vec![
+        (
+            "pose",
+            7,
+            Box::new(move |i, _, _, o| unsafe {
+                eka_robot_pose(p, i[0].as_ptr(), n, o.as_mut_ptr(), 7)
+            }),
+        ),
+        (
+            "jacobian",
+            42,
+            Box::new(move |i, _, _, o| unsafe {
+                eka_robot_jacobian(p, i[0].as_ptr(), n, o.as_mut_ptr(), 42)
+            }),
+        ),
+        (
+            "mass_matrix",
+            49,
+            Box::new(move |i, _, _, o| unsafe {
+                eka_robot_mass_matrix(p, i[0].as_ptr(), n, o.as_mut_ptr(), 49)
+            }),
+        ),
+        (
+            "rnea",
+            7,
+            Box::new(move |i, g, _, o| unsafe {
+                eka_robot_rnea(
+                    p,
+                    i[0].as_ptr(),
+                    i[1].as_ptr(),
+                    i[2].as_ptr(),
+                    n,
+                    g.as_ptr(),
+                    o.as_mut_ptr(),
+                )
+            }),
+        ),
+        (
+            "gravity",
+            7,
+            Box::new(move |i, g, _, o| unsafe {
+                eka_robot_gravity(p, i[0].as_ptr(), n, g.as_ptr(), o.as_mut_ptr())
+            }),
+        ),
+        (
+            "aba",
+            7,
+            Box::new(move |i, g, _, o| unsafe {
+                eka_robot_aba(
+                    p,
+                    i[0].as_ptr(),
+                    i[1].as_ptr(),
+                    i[2].as_ptr(),
+                    n,
+                    g.as_ptr(),
+                    o.as_mut_ptr(),
+                )
+            }),
+        ),
+        (
+            "integrate",
+            14,
+            Box::new(move |i, g, _, o| unsafe {
+                let (oq, oqd) = o.split_at_mut(7);
+                eka_robot_integrate(
+                    p,
+                    i[0].as_ptr(),
+                    i[1].as_ptr(),
+                    i[2].as_ptr(),
+                    n,
+                    g.as_ptr(),
+                    1e-3,
+                    oq.as_mut_ptr(),
+                    oqd.as_mut_ptr(),
+                )
+            }),
+        ),
+        (
+            "step",
+            14,
+            Box::new(|i, _, y, o| {
+                let (t, d) = o.split_at_mut(7);
+                a.step(&i[0], &i[1], y, t, d)
+            }),
+        ),
+    ];
+    for (name, len, call) in &calls {
+        // Each entry of q, qd, x, gravity and y_ref in turn.
+        for slot in 0..(3 * n + 3 + 7) {
+            for v in EXTREMES {
+                let (mut ins, mut gg, mut yy) = (base.clone(), g, y);
+                match slot {
+                    s if s < 3 * n => ins[s / n][s % n] = v,
+                    s if s < 3 * n + 3 => gg[s - 3 * n] = v,
+                    s => yy[s - 3 * n - 3] = v,
+                }
+                let mut out = vec![-4.25; *len];
+                let st = call(&ins, &gg, &yy, &mut out);
+                if st == EKA_OK {
+                    ok += 1;
+                    assert!(
+                        out.iter().all(|x| x.is_finite()),
+                        "{name}, input {slot} = {v:e}: {out:?}"
+                    );
+                } else {
+                    refused += 1;
+                    assert_eq!(
+                        st,
+                        EKA_INVALID_INPUT,
+                        "{name}, input {slot} = {v:e}: {}",
+                        last_error()
+                    );
+                    assert!(
+                        out.iter().all(|x| *x == -4.25),
+                        "{name}, input {slot} = {v:e}: written"
+                    );
+                    assert!(!last_error().is_empty());
+                }
+            }
+        }
+    }
+    eprintln!("{ok} accepted with finite outputs, {refused} refused, nothing written");
+    assert!(ok > 0 && refused > 0, "{ok} accepted, {refused} refused");
+    // And the allocator is still sound after all of it.
+    let (mut t, mut d) = (vec![0.0; n], vec![0.0; n]);
+    assert_eq!(a.step(&base[0], &base[1], &y, &mut t, &mut d), EKA_OK);
+    assert!(t.iter().chain(&d).all(|x| x.is_finite()));
+}
