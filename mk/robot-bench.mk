@@ -5,8 +5,10 @@
 #   make bench-robots         speed, in one run: RNEA and ABA on the Panda (n = 7) of eka-chain,
 #                             KDL (ChainIdSolver_RNE, ChainFdSolver_RNE) and Pinocchio's C++
 #                             (rnea, aba), and the EKF step of the Panda pose task with and without
-#                             its joint-limit rows; medians of ROBOT_BATCHES batches of
-#                             ROBOT_CALLS calls in thread CPU time. The table goes into
+#                             its joint-limit rows; ROBOT_BATCHES rounds of ROBOT_CALLS calls,
+#                             each a batch of ours next to one of each peer (the machine's
+#                             speed swings within minutes: a ratio is taken of two adjacent
+#                             batches), medians in thread CPU time. The table goes into
 #                             docs/benchmarks.md ("Real robots", block bench-robots-speed).
 #   make bench-robot-quality  ROBOT_TARGETS random reachable targets per robot (Panda pose, UR5
 #                             position), the same closed loop for every method of the chain
@@ -82,7 +84,7 @@ robot-bench-peers: $(KDL_PEER) $(PIN_PEER)
 
 bench-robots: $(KDL_PEER) $(PIN_PEER)
 	$(BENCH_ROBOTS) --speed $(ROBOT_LIST) --kdl-peer $(KDL_PEER) --pin-peer $(PIN_PEER) \
-	  --calls $(ROBOT_CALLS) --batches $(ROBOT_BATCHES) --markdown docs/benchmarks.md --markdown README.md $(ROBOT_BENCH_ARGS)
+	  --peer-cxxflags '$(ROBOT_CXXFLAGS)' --calls $(ROBOT_CALLS) --batches $(ROBOT_BATCHES) --markdown docs/benchmarks.md --markdown README.md $(ROBOT_BENCH_ARGS)
 
 bench-robot-quality: $(KDL_PEER)
 	$(BENCH_ROBOTS) --quality $(ROBOT_LIST) --kdl-peer $(KDL_PEER) --targets $(ROBOT_TARGETS) \

@@ -130,8 +130,9 @@ int main(int argc, char** argv) {
       int batches;
       in >> what >> calls >> batches;
       auto q = jnt(peer::read(in, n)), qd = jnt(peer::read(in, n)), x = jnt(peer::read(in, n));
+      const bool rnea = what == "rnea";  // not a string compare per timed call
       double ns = peer::median_ns(calls, batches, [&] {
-        if (what == "rnea")
+        if (rnea)
           id.CartToJnt(q, qd, x, none, out);
         else
           fd.CartToJnt(q, qd, x, none, out);

@@ -7,7 +7,8 @@
 //   fd q[n] qd[n] tau[n]     -> qdd[n]
 //   bench rnea|fd N R q[n] qd[n] x[n]
 //                            -> the median over R batches of N calls of the batch's thread CPU
-//                               time / N, in ns (x = qdd for rnea, tau for fd)
+//                               time / N, in ns (x = qdd for rnea, tau for fd); the harness asks
+//                               R = 1 per round, alternating a batch of ours with one of a peer
 //   quit
 //
 // Every answer starts with "ok" (or "err <message>"). The KDL peer has `ik` too (kdl_peer.cpp).

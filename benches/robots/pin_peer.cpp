@@ -72,8 +72,9 @@ int main(int argc, char** argv) {
       int batches;
       in >> what >> calls >> batches;
       Eigen::VectorXd q = vec(in), qd = vec(in), x = vec(in);
+      const bool rnea = what == "rnea";  // not a string compare per timed call
       double ns = peer::median_ns(calls, batches, [&] {
-        if (what == "rnea") return pinocchio::rnea(model, data, q, qd, x)(0);
+        if (rnea) return pinocchio::rnea(model, data, q, qd, x)(0);
         return pinocchio::aba(model, data, q, qd, x)(0);
       });
       peer::answer({ns});

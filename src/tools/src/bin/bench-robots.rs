@@ -2,18 +2,20 @@
 //! "Real robots" has the protocol and the tables).
 //!
 //! bench-robots --robot NAME=URDF:TIP:TASK [--robot ...] [--kdl-peer PATH] [--pin-peer PATH]
-//!              [--speed] [--quality] [--targets K] [--seed S] [--horizon T] [--threads N]
-//!              [--calls N] [--batches R] [--tv T_v] [--headroom h] [--markdown PATH]...
-//!              [--out DIR]
+//!              [--peer-cxxflags FLAGS] [--speed] [--quality] [--targets K] [--seed S]
+//!              [--horizon T] [--threads N] [--calls N] [--batches R] [--tv T_v] [--headroom h]
+//!              [--markdown PATH]... [--out DIR]
 //! bench-robots --export-kdl URDF TIP FILE
 //!
 //! * Agreement, always first: FK, RNEA and forward dynamics of eka-chain against each peer given
 //!   (KDL on every robot, Pinocchio on the first) at a few random configurations; the largest
 //!   differences are printed, and a difference above 1e-9 stops the run before anything is timed.
 //! * `--speed` (first robot): RNEA and ABA of eka-chain, KDL's ChainIdSolver_RNE /
-//!   ChainFdSolver_RNE and Pinocchio's C++ rnea / aba on the same inputs, and the EKF step of the
-//!   robot's task with and without its joint-limit rows; medians over R batches of N calls in
-//!   each program's thread CPU time.
+//!   ChainFdSolver_RNE and Pinocchio's C++ rnea / aba on the same inputs, alternated: R rounds,
+//!   each a batch of N calls of ours next to one of each peer, so that every ratio comes from two
+//!   adjacent batches (this machine's speed swings within minutes); and the EKF step of the
+//!   robot's task with and without its joint-limit rows; medians of the batches in each
+//!   program's thread CPU time. `--peer-cxxflags` names the peers' compiler flags in the table.
 //! * `--quality` (every robot): K random reachable targets (eka_chain::targets, the generator of
 //!   examples/reach.rs), the same closed loop for every method of the chain allocator's `method`
 //!   (read from its model description) and for KDL's ChainIkSolverVel_pinv and _wdls.
@@ -165,6 +167,8 @@ struct Options {
     robots: Vec<RobotSpec>,
     kdl: Option<String>,
     pin: Option<String>,
+    /// The compiler flags the peers were built with, for the speed table's text.
+    peer_flags: Option<String>,
     speed: bool,
     quality: bool,
     targets: usize,
@@ -199,6 +203,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
         robots: Vec::new(),
         kdl: None,
         pin: None,
+        peer_flags: None,
         speed: false,
         quality: false,
         targets: 50,
@@ -223,6 +228,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "--robot" => o.robots.push(parse_robot(&val()?)?),
             "--kdl-peer" => o.kdl = Some(val()?),
             "--pin-peer" => o.pin = Some(val()?),
+            "--peer-cxxflags" => o.peer_flags = Some(val()?),
             "--speed" => o.speed = true,
             "--quality" => o.quality = true,
             "--targets" => o.targets = num(val()?)? as usize,
@@ -319,24 +325,88 @@ fn thread_seconds() -> f64 {
 }
 
 /// The median over `batches` batches of `calls` calls of `f`, ns per call, in the thread's CPU
-/// time (benches/robots/peer.hpp's rule, so that the three programs are timed alike).
+/// time, after a warm-up of `calls / 10 + 1` calls (benches/robots/peer.hpp's rule, so that the
+/// three programs are timed alike). For the rows that have no peer.
 fn median_ns(calls: usize, batches: usize, mut f: impl FnMut() -> f64) -> f64 {
+    warm_up(calls, &mut f);
+    median((0..batches).map(|_| batch_ns(calls, &mut f)).collect())
+}
+
+/// `calls / 10 + 1` untimed calls of `f`.
+fn warm_up(calls: usize, f: &mut impl FnMut() -> f64) {
     let mut sink = 0.0;
     for _ in 0..calls / 10 + 1 {
         sink += f();
     }
-    let mut per: Vec<f64> = (0..batches)
-        .map(|_| {
-            let t0 = thread_seconds();
-            for _ in 0..calls {
-                sink += f();
-            }
-            (thread_seconds() - t0) / calls as f64 * 1e9
-        })
-        .collect();
     std::hint::black_box(sink);
-    per.sort_by(f64::total_cmp);
-    per[per.len() / 2]
+}
+
+/// One timed batch of `calls` calls of `f`, ns per call in the thread's CPU time.
+fn batch_ns(calls: usize, f: &mut impl FnMut() -> f64) -> f64 {
+    let mut sink = 0.0;
+    let t0 = thread_seconds();
+    for _ in 0..calls {
+        sink += f();
+    }
+    let t = thread_seconds() - t0;
+    std::hint::black_box(sink);
+    t / calls as f64 * 1e9
+}
+
+/// One computation timed in ours and in each peer, alternated: `batches` rounds, each a batch of
+/// ours next to a batch of every peer in turn (ours, KDL, ours, Pinocchio), every batch after its
+/// own warm-up (the peers': `bench <what> N 1`, one batch of peer.hpp's rule), the order within a
+/// pair swapped every other round. The speed of a shared machine swings within minutes; two
+/// adjacent batches see nearly the same machine, so each pair gives one ratio.
+struct Paired {
+    /// Every batch of ours, ns per call.
+    ours: Vec<f64>,
+    /// Per peer (in the order given), its batches and the ratios ours / peer of each pair.
+    peers: Vec<Option<(Vec<f64>, Vec<f64>)>>,
+}
+
+fn paired(
+    calls: usize,
+    batches: usize,
+    mut ours: impl FnMut() -> f64,
+    peers: &mut [Option<&mut Peer>],
+    what: &str,
+    args: &[&[f64]],
+) -> Result<Paired, String> {
+    let mut out = Paired {
+        ours: Vec::new(),
+        peers: peers
+            .iter()
+            .map(|p| p.as_ref().map(|_| (Vec::new(), Vec::new())))
+            .collect(),
+    };
+    let ask = format!("bench {what} {calls} 1");
+    for round in 0..batches {
+        for (p, slot) in peers.iter_mut().zip(&mut out.peers) {
+            let (Some(p), Some((theirs, ratios))) = (p, slot) else {
+                continue;
+            };
+            let mut mine = || {
+                warm_up(calls, &mut ours);
+                batch_ns(calls, &mut ours)
+            };
+            let (a, t) = if round % 2 == 0 {
+                let a = mine();
+                (a, p.ask(&ask, args)?[0])
+            } else {
+                let t = p.ask(&ask, args)?[0];
+                (mine(), t)
+            };
+            out.ours.push(a);
+            theirs.push(t);
+            ratios.push(a / t);
+        }
+    }
+    if out.ours.is_empty() {
+        warm_up(calls, &mut ours);
+        out.ours = (0..batches).map(|_| batch_ns(calls, &mut ours)).collect();
+    }
+    Ok(out)
 }
 
 /// The loop's settings shared by every method: T_v of the velocity loop and q̇_sat as a share
@@ -368,11 +438,13 @@ fn allocator_config(robot: &Arc<Robot>, s: LoopSettings) -> ChainControlConfig {
         .expect("the allocator's settings are valid")
 }
 
+/// A row of the speed table: the medians of our batches and, per peer, of its batches with the
+/// ratios ours / peer of each pair of adjacent batches.
 struct SpeedRow {
     what: String,
     ours: f64,
-    kdl: Option<f64>,
-    pin: Option<f64>,
+    kdl: Option<(f64, Vec<f64>)>,
+    pin: Option<(f64, Vec<f64>)>,
 }
 
 fn speed(
@@ -394,39 +466,30 @@ fn speed(
     dynamics.rnea(chain, &q, &qd, &acc, &mut tau);
     let (c, b) = (o.calls, o.batches);
     let mut out = vec![0.0; n];
-    let ours_rnea = median_ns(c, b, || {
-        dynamics.rnea(chain, &q, &qd, &acc, &mut out);
-        out[0]
-    });
-    let ours_aba = median_ns(c, b, || {
-        dynamics.aba(chain, &q, &qd, &tau, &mut out);
-        out[0]
-    });
-    let peer_times = |p: Option<&mut Peer>| -> Result<(Option<f64>, Option<f64>), String> {
-        match p {
-            None => Ok((None, None)),
-            Some(p) => Ok((
-                Some(p.ask(&format!("bench rnea {c} {b}"), &[&q, &qd, &acc])?[0]),
-                Some(p.ask(&format!("bench fd {c} {b}"), &[&q, &qd, &tau])?[0]),
-            )),
-        }
-    };
-    let (kdl_rnea, kdl_fd) = peer_times(kdl)?;
-    let (pin_rnea, pin_aba) = peer_times(pin)?;
-    let mut rows = vec![
-        SpeedRow {
-            what: "RNEA (inverse dynamics)".into(),
-            ours: ours_rnea,
-            kdl: kdl_rnea,
-            pin: pin_rnea,
-        },
-        SpeedRow {
-            what: "ABA (forward dynamics; KDL: ChainFdSolver_RNE)".into(),
-            ours: ours_aba,
-            kdl: kdl_fd,
-            pin: pin_aba,
-        },
-    ];
+    let mut peers = [kdl, pin];
+    let mut rows = Vec::new();
+    for (what, cmd, x) in [
+        ("RNEA (inverse dynamics)", "rnea", &acc),
+        ("ABA (forward dynamics; KDL: ChainFdSolver_RNE)", "fd", &tau),
+    ] {
+        let rnea = cmd == "rnea";
+        let ours = || {
+            if rnea {
+                dynamics.rnea(chain, &q, &qd, x, &mut out);
+            } else {
+                dynamics.aba(chain, &q, &qd, x, &mut out);
+            }
+            out[0]
+        };
+        let p = paired(c, b, ours, &mut peers, cmd, &[&q, &qd, x])?;
+        let [kdl, pin] = [0, 1].map(|i| p.peers[i].clone().map(|(t, r)| (median(t), r)));
+        rows.push(SpeedRow {
+            what: what.into(),
+            ours: median(p.ours),
+            kdl,
+            pin,
+        });
+    }
     // The EKF step of the task, as the allocator runs it: a kinematic loop q ← q + Δq towards
     // the first reachable target, each timed call one sample (residual, w = sat(r), allocate).
     // Three cases: the limit rows configured (active only where a joint nears its limit), every
@@ -514,12 +577,28 @@ fn speed(
             format!("{ns:.0} ns")
         }
     };
-    let opt = |x: Option<f64>| x.map_or("—".into(), fmt);
-    let ratio = |a: f64, p: Option<f64>| p.map_or("—".into(), |p| format!("{:.2}", a / p));
+    let opt = |x: &Option<(f64, Vec<f64>)>| x.as_ref().map_or("—".into(), |(t, _)| fmt(*t));
+    // The median of the pairs' ratios and, in brackets, their quartiles.
+    let ratio = |x: &Option<(f64, Vec<f64>)>| {
+        x.as_ref().map_or("—".into(), |(_, r)| {
+            let mut v = r.clone();
+            v.sort_by(f64::total_cmp);
+            let k = v.len() - 1;
+            format!(
+                "{:.2} ({:.2}–{:.2})",
+                median(v.clone()),
+                v[k / 4],
+                v[k - k / 4]
+            )
+        })
+    };
     let mut md = format!(
-        "{} (`{}`, tip `{}`, n = {n}), {}, load average {} at the start; medians of {b} batches \
-         of {c} calls (the EKF step: {} samples a batch) in each program's thread CPU time, the \
-         same inputs for all.\n\n\
+        "{} (`{}`, tip `{}`, n = {n}), {}, load average {} at the start; each program's thread \
+         CPU time, the same inputs for all. RNEA and ABA: {b} rounds, each a batch of {c} calls \
+         of ours next to one of each peer in turn (ours, KDL, ours, Pinocchio; which of a pair \
+         goes first swaps every round), the medians of the batches; ours / peer is the median of the \
+         ratios of the {b} adjacent pairs, their quartiles in brackets. The EKF rows: medians of \
+         {b} batches of {} samples.{}\n\n\
          | what | eka-chain (Rust) | KDL | Pinocchio C++ | ours / Pinocchio | ours / KDL |\n\
          |---|---|---|---|---|---|\n",
         spec.name,
@@ -530,17 +609,20 @@ fn speed(
             .ok()
             .and_then(|l| l.split_whitespace().next().map(String::from))
             .unwrap_or_else(|| "?".into()),
-        c / 10
+        c / 10,
+        o.peer_flags.as_ref().map_or(String::new(), |f| format!(
+            " The C++ peers built with `{f}`."
+        ))
     );
     for r in &rows {
         md += &format!(
             "| {} | {} | {} | {} | {} | {} |\n",
             r.what,
             fmt(r.ours),
-            opt(r.kdl),
-            opt(r.pin),
-            ratio(r.ours, r.pin),
-            ratio(r.ours, r.kdl)
+            opt(&r.kdl),
+            opt(&r.pin),
+            ratio(&r.pin),
+            ratio(&r.kdl)
         );
     }
     Ok(md)
