@@ -29,6 +29,10 @@
 # PANDA_TIP=panda_hand).
 #
 # The Debian packages they need are installed when missing (KDL, Eigen, urdfdom's headers).
+# Both peers are built as CMake's `Release` build type builds them (-O3 -DNDEBUG), the build
+# their users run: without NDEBUG Eigen's and Pinocchio's assertions stay on, and Pinocchio's ABA
+# (compiled into the peer from the headers; its RNEA is the wheel's precompiled one) took twice
+# as long at -O2. A change of ROBOT_CXXFLAGS rebuilds them (the stamp $(ROBOT_BENCH_DIR)/cxxflags).
 # Pinocchio compiles against the wheel's own headers and libraries (cmeel.prefix in the venv)
 # with the compile definitions its CMake config exports, read from that file here, and without
 # -march=native: Eigen's alignment must match the wheel's build.
@@ -37,7 +41,8 @@ ROBOT_BENCH_DIR  := target/robot-bench
 KDL_PEER         := $(ROBOT_BENCH_DIR)/kdl_peer
 PIN_PEER         := $(ROBOT_BENCH_DIR)/pin_peer
 ROBOT_DEBS       := liborocos-kdl-dev libeigen3-dev liburdfdom-headers-dev
-ROBOT_CXXFLAGS   ?= -std=c++17 -O2 -Wall -Wextra
+ROBOT_CXXFLAGS   ?= -std=c++17 -O3 -DNDEBUG -Wall -Wextra
+ROBOT_FLAGS_STAMP := $(ROBOT_BENCH_DIR)/cxxflags
 CMEEL             = $$($(VENV_PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/cmeel.prefix
 ROBOTS_DIR        = $(CMEEL)/share/example-robot-data/robots
 PANDA_URDF       ?= packaging/robots/panda.urdf
@@ -52,7 +57,12 @@ BENCH_ROBOTS     := $(CARGO) run --quiet --release -p eka-tools --bin bench-robo
 ROBOT_LIST        = --robot "Panda=$(PANDA_URDF):$(PANDA_TIP):pose" \
                     --robot "UR5=$(UR5_URDF):$(UR5_TIP):position"
 
-.PHONY: bench-robots bench-robot-quality robot-bench-peers robot-bench-debs
+.PHONY: bench-robots bench-robot-quality robot-bench-peers robot-bench-debs robot-bench-flags
+
+# The flags of the last build, rewritten (and so the peers rebuilt) only when they change.
+$(ROBOT_FLAGS_STAMP): robot-bench-flags
+	@mkdir -p $(dir $@)
+	@echo '$(ROBOT_CXXFLAGS)' | cmp -s - $@ || echo '$(ROBOT_CXXFLAGS)' > $@
 
 robot-bench-debs:
 	@missing=; for p in $(ROBOT_DEBS); do \
@@ -63,13 +73,13 @@ robot-bench-debs:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	fi
 
-$(KDL_PEER): benches/robots/kdl_peer.cpp benches/robots/peer.hpp | robot-bench-debs
+$(KDL_PEER): benches/robots/kdl_peer.cpp benches/robots/peer.hpp $(ROBOT_FLAGS_STAMP) | robot-bench-debs
 	@mkdir -p $(dir $@)
 	$(CXX) $(ROBOT_CXXFLAGS) -I/usr/include/eigen3 -o $@ $< -lorocos-kdl
 
 # The definitions of the targets pinocchio_headers, pinocchio_default and pinocchio_parsers in the
 # wheel's pinocchioTargets.cmake (generator expressions dropped). About 3 minutes to compile.
-$(PIN_PEER): benches/robots/pin_peer.cpp benches/robots/peer.hpp $(VENV_STAMP) | robot-bench-debs
+$(PIN_PEER): benches/robots/pin_peer.cpp benches/robots/peer.hpp $(ROBOT_FLAGS_STAMP) $(VENV_STAMP) | robot-bench-debs
 	@mkdir -p $(dir $@)
 	@prefix=$(CMEEL); cfg=$$prefix/lib/cmake/pinocchio/pinocchioTargets.cmake; \
 	  test -f $$cfg || { echo "$$cfg: no Pinocchio CMake config (the pin wheel of requirements.txt)" >&2; exit 1; }; \
