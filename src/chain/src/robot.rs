@@ -136,6 +136,58 @@ impl RobotSettings {
     }
 }
 
+/// ρ = √(Σ_i R_i²), R_i the longest reach from joint i to the tip (the sum of the lengths of
+/// the links after it, `suffix` given from the tip back): an upper bound of the position
+/// Jacobian's largest singular value, and exactly it for the paper's arm stretched
+/// (√(1.2² + 0.8² + 0.4²), paper-notes §2).
+fn reach(suffix: impl Iterator<Item = f64>) -> f64 {
+    let (mut r, mut sum) = (0.0, 0.0);
+    for l in suffix {
+        r += l;
+        sum += r * r;
+    }
+    sum.sqrt()
+}
+
+impl RobotSettings {
+    /// The paper's tuning made dimensionless and applied at this robot's scale: Δq in units
+    /// of d_q = Ts · mean q̇_sat,i, Δy in units of d_y = ρ d_q ([`reach`]), as on the paper's
+    /// arm (d_q = 10⁻² rad, ρ = 1.497 m). Each value of the tables is multiplied by the power
+    /// of s_q = d_q / d_q⁰ or s_y = d_y / d_y⁰ its unit has: w_sat and R_model, Q of the Δy
+    /// block by s_y and s_y², Q of the Δq and Δq² blocks by s_q² and s_q⁴, R_square by s_q⁴,
+    /// R_sat and P0 by s_q². The filter then sees the same dimensionless problem as on the paper's
+    /// arm; the paper's arm itself gets the paper's values (s_q = s_y = 1 exactly).
+    pub fn scale_tuning(&mut self, chain: &Chain) {
+        let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+        let d_q0 = paper.alloc.ts * paper.alloc.qd_sat;
+        let rho0 = reach(params::DEFAULT_LENGTHS.iter().rev().copied());
+        let ts = self.tuning.alloc.ts;
+        let n = self.qd_sat.len() as f64;
+        let d_q = ts * self.qd_sat.iter().sum::<f64>() / n;
+        // Link lengths from the tip back: the tip's offset, then each joint's origin.
+        let lengths = std::iter::once(chain.tip_offset().1.norm()).chain(
+            chain
+                .joints()
+                .iter()
+                .skip(1)
+                .rev()
+                .map(|j| j.tree_translation.norm()),
+        );
+        let rho = reach(lengths);
+        let (s_q, s_y) = (d_q / d_q0, d_q * rho / (d_q0 * rho0));
+        let t = &mut self.tuning.alloc;
+        t.w_sat *= s_y;
+        let e = &mut t.ekf;
+        e.q[0] *= s_q * s_q;
+        e.q[1] *= s_q.powi(4);
+        e.q[2] *= s_y * s_y;
+        e.p0 *= s_q * s_q;
+        e.r_model *= s_y * s_y;
+        e.r_square *= s_q.powi(4);
+        e.r_sat *= s_q * s_q;
+    }
+}
+
 /// The arm integrates a long step in pieces of at most this (s), so that the sub-step budget is
 /// checked as it goes; a step of up to this is one call of [`ChainPlant::integrate`], exactly
 /// as the native loop does it.

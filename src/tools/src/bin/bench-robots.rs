@@ -216,6 +216,8 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
         settings: LoopSettings {
             tv: 0.002,
             headroom: 0.95,
+            w_saturation: None,
+            scaled: false,
         },
         markdown: Vec::new(),
         out: "out".into(),
@@ -239,6 +241,18 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "--batches" => o.batches = (num(val()?)? as usize).max(1),
             "--tv" => o.settings.tv = num(val()?)?,
             "--headroom" => o.settings.headroom = num(val()?)?,
+            "--scaled-tuning" => o.settings.scaled = true,
+            "--w-saturation" => {
+                let name = val()?;
+                let p = eka_core::params::ENUMS
+                    .iter()
+                    .find(|p| p.name == "w_saturation");
+                let item = p.and_then(|p| p.items.iter().find(|i| i.name == name));
+                o.settings.w_saturation = Some(
+                    item.ok_or(format!("--w-saturation {name}: not an item"))?
+                        .value,
+                );
+            }
             "--markdown" => o.markdown.push(val()?),
             "--out" => o.out = val()?,
             _ => return Err(format!("unknown argument {a}")),
@@ -415,13 +429,37 @@ fn paired(
 struct LoopSettings {
     tv: f64,
     headroom: f64,
+    /// `w_saturation` (a code of the core's WSaturation); `None`: the allocator's default.
+    w_saturation: Option<i32>,
+    /// The tuning at the robot's scale ([`RobotSettings::scale_tuning`]).
+    scaled: bool,
 }
 
 /// A robot allocator with its defaults but for the settings of `s`.
 fn configured_allocator(robot: &Arc<Robot>, s: LoopSettings) -> RobotAllocator {
     let mut a = RobotAllocator::new(robot.clone());
-    let (_, l) = allocator_table(robot);
+    let (vars, l) = allocator_table(robot);
     a.set_real(l.t_v.first, s.tv).expect("T_v");
+    if s.scaled {
+        let mut rs = eka_chain::robot::RobotSettings::defaults(&robot.chain);
+        for (vr, j) in l.qd_sat.range().zip(0..) {
+            rs.qd_sat[j] = a.get_real(vr as u32);
+        }
+        rs.scale_tuning(&robot.chain);
+        for (p, span) in eka_chain::robot::tuning_params().zip(&l.tuning) {
+            for (vr, v) in span.range().zip((p.get)(&rs.tuning)) {
+                a.set_real(vr as u32, *v).expect("scaled tuning");
+            }
+        }
+    }
+    if let Some(code) = s.w_saturation {
+        let vr = vars
+            .iter()
+            .find(|v| v.name == "w_saturation")
+            .expect("w_saturation");
+        a.set_integer(vr.value_reference, code)
+            .expect("w_saturation");
+    }
     for (vr, j) in l.qd_sat.range().zip(robot.chain.joints()) {
         let v = j.limits.velocity;
         if v.is_finite() && v > 0.0 {
@@ -1129,12 +1167,20 @@ fn run(o: &Options, progress: bool) -> Result<(Option<String>, Option<String>), 
         let tables = quality(o, &robots, progress)?;
         let mut md = format!(
             "{} targets per robot (seed {}, horizon {} s, T_v = {} s, q̇_sat = {} × the URDF \
-             velocity limits), {} threads on {}: {:.0} s wall.\n\n",
+             velocity limits{}), {} threads on {}: {:.0} s wall.\n\n",
             o.targets,
             o.seed,
             o.horizon,
             o.settings.tv,
             o.settings.headroom,
+            match o.settings.w_saturation {
+                None => String::new(),
+                Some(code) => format!(", w_saturation code {code}"),
+            } + if o.settings.scaled {
+                ", tuning at the robot's scale"
+            } else {
+                ""
+            },
             o.threads,
             eka_tools::machine(),
             wall.elapsed().as_secs_f64()
