@@ -10,6 +10,12 @@
 #                             speed swings within minutes: a ratio is taken of two adjacent
 #                             batches), medians in thread CPU time. The table goes into
 #                             docs/benchmarks.md ("Real robots", block bench-robots-speed).
+#                             In the same run, through the C API: our libekf_allocator.so in
+#                             each peer's process, its batches alternated there with the
+#                             peer's (FK with the Jacobian, RNEA, ABA; beside the allocator's
+#                             step, KDL's wdls velocity IK), and the same computations in Rust
+#                             next to C-API batches: block bench-robots-capi, docs/benchmarks.md
+#                             only.
 #   make bench-robot-quality  ROBOT_TARGETS random reachable targets per robot (Panda pose, UR5
 #                             position), the same closed loop for every method of the chain
 #                             allocator and for KDL's ChainIkSolverVel_pinv and _wdls; the tables
@@ -17,7 +23,8 @@
 #   make robot-bench-peers    only build the two C++ peers into target/robot-bench/
 #
 # Both first check that each peer computes our chain: FK, RNEA and forward dynamics at random
-# states, the largest differences printed, the run stopped above 1e-9. KDL has no URDF reader
+# states, the largest differences printed, the run stopped above 1e-9 (bench-robots also checks
+# our C API in each peer's process: FK, Jacobian, RNEA, forward dynamics, and a step). KDL has no URDF reader
 # without ROS: bench-robots writes the chain it read (out/kdl-chain-<Name>.txt, KDL's segment
 # convention; benches/robots/kdl_peer.cpp says how) and the KDL peer builds its KDL::Chain from
 # that. The Pinocchio peer reads the URDF itself (the wheel's urdfdom) and locks the joints
@@ -73,22 +80,27 @@ robot-bench-debs:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	fi
 
-$(KDL_PEER): benches/robots/kdl_peer.cpp benches/robots/peer.hpp $(ROBOT_FLAGS_STAMP) | robot-bench-debs
+# Both peers hold our library too (benches/robots/capi.hpp: the timings through the C API, in the
+# peer's own process), linked as a C program links it (NATIVE_LDFLAGS: -lekf_allocator, the
+# rpath to target/release); `lib` (order-only) builds it first, and a rebuilt .so needs no relink.
+PEER_DEPS := benches/robots/peer.hpp benches/robots/capi.hpp include/ekf_allocator.h $(ROBOT_FLAGS_STAMP)
+
+$(KDL_PEER): benches/robots/kdl_peer.cpp $(PEER_DEPS) | robot-bench-debs lib
 	@mkdir -p $(dir $@)
-	$(CXX) $(ROBOT_CXXFLAGS) -I/usr/include/eigen3 -o $@ $< -lorocos-kdl
+	$(CXX) $(ROBOT_CXXFLAGS) -Iinclude -I/usr/include/eigen3 -o $@ $< -lorocos-kdl $(NATIVE_LDFLAGS)
 
 # The definitions of the targets pinocchio_headers, pinocchio_default and pinocchio_parsers in the
 # wheel's pinocchioTargets.cmake (generator expressions dropped). About 3 minutes to compile.
-$(PIN_PEER): benches/robots/pin_peer.cpp benches/robots/peer.hpp $(ROBOT_FLAGS_STAMP) $(VENV_STAMP) | robot-bench-debs
+$(PIN_PEER): benches/robots/pin_peer.cpp $(PEER_DEPS) $(VENV_STAMP) | robot-bench-debs lib
 	@mkdir -p $(dir $@)
 	@prefix=$(CMEEL); cfg=$$prefix/lib/cmake/pinocchio/pinocchioTargets.cmake; \
 	  test -f $$cfg || { echo "$$cfg: no Pinocchio CMake config (the pin wheel of requirements.txt)" >&2; exit 1; }; \
 	  defs=$$(sed -n '/^add_library(pinocchio::pinocchio_\(headers\|default\|parsers\) /,/^)/s/.*INTERFACE_COMPILE_DEFINITIONS "\(.*\)"/\1/p' $$cfg \
 	    | tr ';' '\n' | grep -v '^\\\?\$$<' | grep . | sort -u | sed 's/^/-D/' | tr '\n' ' '); \
 	  echo "$(CXX) $(ROBOT_CXXFLAGS) $$defs -I$$prefix/include ... -o $@"; \
-	  $(CXX) $(ROBOT_CXXFLAGS) $$defs -isystem $$prefix/include -I/usr/include/eigen3 -o $@ $< \
+	  $(CXX) $(ROBOT_CXXFLAGS) $$defs -Iinclude -isystem $$prefix/include -I/usr/include/eigen3 -o $@ $< \
 	    -L$$prefix/lib -Wl,-rpath,$$(realpath $$prefix/lib) \
-	    -lpinocchio_parsers -lpinocchio_default -lboost_filesystem -lboost_serialization
+	    -lpinocchio_parsers -lpinocchio_default -lboost_filesystem -lboost_serialization $(NATIVE_LDFLAGS)
 
 robot-bench-peers: $(KDL_PEER) $(PIN_PEER)
 

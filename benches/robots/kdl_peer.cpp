@@ -23,16 +23,25 @@
 //   ikset lambda eps wx[6]  -> wdls: setLambda(lambda), setEps(eps), setWeightTS(diag(wx)); and
 //                              pinv is then wdls with these weights and lambda 1e-12 when any
 //                              wx is 0 (ChainIkSolverVel_pinv has no task weighting)
+//   jac q[n]                -> p[3] R[9] J[6n] of ChainFkSolverPos_recursive and
+//                              ChainJntToJacSolver (J column-major, linear rows first, root frame,
+//                              reference point the tip), the `fkj` that `pair` times
+// and capi.hpp's: our robot API in this process, `pair` timing it against KDL's fkj (JntToCart +
+// JntToJac), jac (JntToJac), rnea (ChainIdSolver_RNE), fd (ChainFdSolver_RNE) and, for `step`,
+// one ChainIkSolverVel_wdls::CartToJnt of the twist v at q0 (KDL's defaults: no damping, unit
+// weights), a different computation than the EKF step it is timed next to.
 #include <kdl/chain.hpp>
 #include <kdl/chainfdsolver_recursive_newton_euler.hpp>
 #include <kdl/chainfksolverpos_recursive.hpp>
 #include <kdl/chainidsolver_recursive_newton_euler.hpp>
 #include <kdl/chainiksolvervel_pinv.hpp>
 #include <kdl/chainiksolvervel_wdls.hpp>
+#include <kdl/chainjnttojacsolver.hpp>
 
 #include <fstream>
 #include <memory>
 
+#include "capi.hpp"
 #include "peer.hpp"
 
 namespace {
@@ -86,6 +95,14 @@ KDL::JntArray jnt(const std::vector<double>& v) {
   return a;
 }
 
+// p[3] R[9] (row-major) of a frame, as the answer of `fk` gives them.
+std::vector<double> pose(const KDL::Frame& f) {
+  std::vector<double> v{f.p.x(), f.p.y(), f.p.z()};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) v.push_back(f.M(r, c));
+  return v;
+}
+
 std::vector<double> vals(const KDL::JntArray& a) {
   return std::vector<double>(a.data.data(), a.data.data() + a.rows());
 }
@@ -107,15 +124,64 @@ int main(int argc, char** argv) {
   KDL::ChainIkSolverVel_wdls wdls(chain);
   auto weighted_pinv = std::make_unique<KDL::ChainIkSolverVel_wdls>(chain);
   bool weighted = false;
+  KDL::ChainJntToJacSolver jac(chain);
+  KDL::ChainIkSolverVel_wdls wdls_speed(chain);  // never changed by ikset
   KDL::Wrenches none(chain.getNrOfSegments(), KDL::Wrench::Zero());
   KDL::JntArray out(n);
+  KDL::Jacobian J(n);
+  KDL::Frame f;
+  capi::Ours ours({gravity.x(), gravity.y(), gravity.z()});
+  // KDL's side of capi.hpp's `pair`: the arrays converted once, before the timed calls.
+  KDL::JntArray a0, a1, a2;
+  KDL::Twist twist;
+  capi::Theirs theirs = [&](const std::string& what, const capi::Args& a) {
+    std::function<double()> f0;
+    a0 = jnt(a[0]);
+    if (what == "fkj")
+      f0 = [&] {
+        fk.JntToCart(a0, f);
+        jac.JntToJac(a0, J);
+        return f.p.x() + J(0, 0);
+      };
+    else if (what == "jac")
+      f0 = [&] {
+        jac.JntToJac(a0, J);
+        return J(0, 0);
+      };
+    else if (what == "rnea" || what == "fd") {
+      a1 = jnt(a[1]);
+      a2 = jnt(a[2]);
+      if (what == "rnea")
+        f0 = [&] {
+          id.CartToJnt(a0, a1, a2, none, out);
+          return out(0);
+        };
+      else
+        f0 = [&] {
+          fd.CartToJnt(a0, a1, a2, none, out);
+          return out(0);
+        };
+    } else if (what == "step") {
+      const auto& v = a[2];
+      twist = KDL::Twist(KDL::Vector(v[0], v[1], v[2]), KDL::Vector(v[3], v[4], v[5]));
+      f0 = [&] {
+        wdls_speed.CartToJnt(a0, twist, out);
+        return out(0);
+      };
+    }
+    return f0;
+  };
   peer::serve([&](const std::string& cmd, std::istringstream& in) {
+    if (ours.handle(cmd, in, theirs)) return true;
     if (cmd == "fk") {
-      KDL::Frame f;
       fk.JntToCart(jnt(peer::read(in, n)), f);
-      std::vector<double> v{f.p.x(), f.p.y(), f.p.z()};
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) v.push_back(f.M(r, c));
+      peer::answer(pose(f));
+    } else if (cmd == "jac") {
+      auto q = jnt(peer::read(in, n));
+      fk.JntToCart(q, f);
+      jac.JntToJac(q, J);
+      std::vector<double> v = pose(f);
+      v.insert(v.end(), J.data.data(), J.data.data() + 6 * n);
       peer::answer(v);
     } else if (cmd == "rnea" || cmd == "fd") {
       auto q = jnt(peer::read(in, n)), qd = jnt(peer::read(in, n)), x = jnt(peer::read(in, n));
