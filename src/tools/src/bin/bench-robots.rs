@@ -16,14 +16,23 @@
 //!   adjacent batches (this machine's speed swings within minutes); and the EKF step of the
 //!   robot's task with and without its joint-limit rows; medians of the batches in each
 //!   program's thread CPU time. `--peer-cxxflags` names the peers' compiler flags in the table.
+//! * Through the C API (with `--speed` and a peer): each peer holds our `libekf_allocator.so`
+//!   too (benches/robots/capi.hpp) and, in its own process, alternates batches of our
+//!   `eka_robot_*` calls with its own: FK with the Jacobian, the Jacobian alone, RNEA, ABA, and
+//!   beside the allocator's step (`eka_robot_allocator_step`, its defaults) KDL's
+//!   ChainIkSolverVel_wdls, a different computation; the same computations in Rust here, batch
+//!   next to C-API batch, show what the C API adds. Checked first in each process: our C API
+//!   against the peer (FK, Jacobian, RNEA, forward dynamics) and one step against Rust.
 //! * `--quality` (every robot): K random reachable targets (eka_chain::targets, the generator of
 //!   examples/reach.rs), the same closed loop for every method of the chain allocator's `method`
 //!   (read from its model description) and for KDL's ChainIkSolverVel_pinv and _wdls.
 //!
 //! Without --speed or --quality, both. `--markdown` writes the blocks `bench-robots-speed` and
-//! `bench-robots-quality` into each PATH (eka_tools::markdown).
+//! `bench-robots-quality` into each PATH (eka_tools::markdown), and `bench-robots-capi` into each
+//! PATH that has its markers.
 
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant, ChainTask};
+use eka_chain::robot::RobotSettings;
 use eka_chain::targets::{Rng, random_configuration, reachable_target};
 use eka_chain::task::orientation_error;
 use eka_chain::{Chain, Dynamics, JointKind, Kinematics, Task};
@@ -281,6 +290,25 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A random state: q from the targets' generator, q̇ and q̈ uniform in [−1, 1].
+fn random_state(chain: &Chain, rng: &mut Rng) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let q = random_configuration(chain, rng);
+    let qd = (0..chain.n()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let acc = (0..chain.n()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    (q, qd, acc)
+}
+
+/// The inputs of both speed tables: the first random state of `seed` and τ = our RNEA of it,
+/// with the dynamics that computed it (gravity (0, 0, −9.81)).
+fn speed_inputs(chain: &Chain, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Dynamics) {
+    let (q, qd, acc) = random_state(chain, &mut Rng::from_state(seed));
+    let mut dynamics = Dynamics::new(chain);
+    dynamics.set_gravity(Vector3::new(0.0, 0.0, -9.81));
+    let mut tau = vec![0.0; chain.n()];
+    dynamics.rnea(chain, &q, &qd, &acc, &mut tau);
+    (q, qd, acc, tau, dynamics)
+}
+
 fn agreement(chain: &Chain, peer: &mut Peer, k: usize, seed: u64) -> Result<Agreement, String> {
     let n = chain.n();
     let mut kin = Kinematics::new(chain);
@@ -290,9 +318,7 @@ fn agreement(chain: &Chain, peer: &mut Peer, k: usize, seed: u64) -> Result<Agre
     let mut a = Agreement::default();
     let (mut tau, mut qdd) = (vec![0.0; n], vec![0.0; n]);
     for _ in 0..k {
-        let q = random_configuration(chain, &mut rng);
-        let qd: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
-        let acc: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let (q, qd, acc) = random_state(chain, &mut rng);
         kin.update(chain, &q);
         let fk = peer.ask("fk", &[&q])?;
         a.fk_p = a
@@ -438,13 +464,17 @@ fn allocator_config(robot: &Arc<Robot>, s: LoopSettings) -> ChainControlConfig {
         .expect("the allocator's settings are valid")
 }
 
+/// The median time (ns per call) of a side's batches and the ratios of its pairs of adjacent
+/// batches.
+type Timed = (f64, Vec<f64>);
+
 /// A row of the speed table: the medians of our batches and, per peer, of its batches with the
 /// ratios ours / peer of each pair of adjacent batches.
 struct SpeedRow {
     what: String,
     ours: f64,
-    kdl: Option<(f64, Vec<f64>)>,
-    pin: Option<(f64, Vec<f64>)>,
+    kdl: Option<Timed>,
+    pin: Option<Timed>,
 }
 
 fn speed(
@@ -456,14 +486,7 @@ fn speed(
 ) -> Result<String, String> {
     let chain = &robot.chain;
     let n = chain.n();
-    let mut rng = Rng::from_state(o.seed);
-    let q = random_configuration(chain, &mut rng);
-    let qd: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
-    let acc: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
-    let mut dynamics = Dynamics::new(chain);
-    dynamics.set_gravity(Vector3::new(0.0, 0.0, -9.81));
-    let mut tau = vec![0.0; n];
-    dynamics.rnea(chain, &q, &qd, &acc, &mut tau);
+    let (q, qd, acc, tau, mut dynamics) = speed_inputs(chain, o.seed);
     let (c, b) = (o.calls, o.batches);
     let mut out = vec![0.0; n];
     let mut peers = [kdl, pin];
@@ -570,28 +593,6 @@ fn speed(
             pin: None,
         });
     }
-    let fmt = |ns: f64| {
-        if ns >= 1000.0 {
-            format!("{:.2} µs", ns / 1000.0)
-        } else {
-            format!("{ns:.0} ns")
-        }
-    };
-    let opt = |x: &Option<(f64, Vec<f64>)>| x.as_ref().map_or("—".into(), |(t, _)| fmt(*t));
-    // The median of the pairs' ratios and, in brackets, their quartiles.
-    let ratio = |x: &Option<(f64, Vec<f64>)>| {
-        x.as_ref().map_or("—".into(), |(_, r)| {
-            let mut v = r.clone();
-            v.sort_by(f64::total_cmp);
-            let k = v.len() - 1;
-            format!(
-                "{:.2} ({:.2}–{:.2})",
-                median(v.clone()),
-                v[k / 4],
-                v[k - k / 4]
-            )
-        })
-    };
     let mut md = format!(
         "{} (`{}`, tip `{}`, n = {n}), {}, load average {} at the start; each program's thread \
          CPU time, the same inputs for all. RNEA and ABA: {b} rounds, each a batch of {c} calls \
@@ -618,11 +619,328 @@ fn speed(
         md += &format!(
             "| {} | {} | {} | {} | {} | {} |\n",
             r.what,
-            fmt(r.ours),
-            opt(&r.kdl),
-            opt(&r.pin),
-            ratio(&r.pin),
-            ratio(&r.kdl)
+            fmt_ns(r.ours),
+            opt_ns(&r.kdl),
+            opt_ns(&r.pin),
+            ratio_text(&r.pin),
+            ratio_text(&r.kdl)
+        );
+    }
+    Ok(md)
+}
+
+/// A time per call as the tables give it.
+fn fmt_ns(ns: f64) -> String {
+    if ns >= 1000.0 {
+        format!("{:.2} µs", ns / 1000.0)
+    } else {
+        format!("{ns:.0} ns")
+    }
+}
+
+/// The median time of a peer's batches, "—" without that peer.
+fn opt_ns(x: &Option<Timed>) -> String {
+    x.as_ref().map_or("—".into(), |(t, _)| fmt_ns(*t))
+}
+
+/// The median of the pairs' ratios and, in brackets, their quartiles; "—" without them.
+fn ratio_text(x: &Option<Timed>) -> String {
+    x.as_ref().map_or("—".into(), |(_, r)| {
+        let mut v = r.clone();
+        v.sort_by(f64::total_cmp);
+        let k = v.len() - 1;
+        format!(
+            "{:.2} ({:.2}–{:.2})",
+            median(v.clone()),
+            v[k / 4],
+            v[k - k / 4]
+        )
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Speed through the C API
+// ---------------------------------------------------------------------------------------------
+
+/// Loads our robot through the C API into a peer's process (benches/robots/capi.hpp), with the
+/// allocator of eka_robot_config_default's defaults.
+fn load_ours(peer: &mut Peer, spec: &RobotSpec) -> Result<(), String> {
+    let cmd = format!("ours {} {} {}", spec.task as i32, spec.tip, spec.urdf);
+    peer.ask(&cmd, &[])?;
+    Ok(())
+}
+
+/// The controller the C API's allocator runs, built in Rust: eka_robot_config_default's
+/// settings (the robot FMU's defaults).
+fn default_controller(chain: &Chain, task: Task) -> Result<ChainController, String> {
+    let cfg = RobotSettings::defaults(chain).to_config(chain.n())?;
+    ChainController::new(chain.clone(), task, &cfg).map_err(|e| e.to_string())
+}
+
+/// The inputs of the EKF step rows: q0 (the chain's default configuration), the first reachable
+/// target of the seed, and the twist that KDL's velocity IK gets (that target's residual at q0).
+fn step_inputs(chain: &Chain, task: Task, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut kin = Kinematics::new(chain);
+    let (_, y_ref) = reachable_target(chain, task, &mut kin, &mut Rng::from_state(seed));
+    let q0 = chain.default_configuration();
+    let mut t = ChainTask::new(chain.clone(), task);
+    let (mut r, mut y) = (vec![0.0; task.error_dim()], vec![0.0; task.output_dim()]);
+    t.set_reference(&y_ref);
+    t.residual(&q0, &mut r, &mut y);
+    let mut v = [0.0; 6];
+    v[..r.len()].copy_from_slice(&r);
+    (q0, y_ref, v.to_vec())
+}
+
+/// The largest differences between our C API, called in a peer's process, and that peer's own
+/// computations there (FK position m and rotation entries, the Jacobian, RNEA N·m, forward
+/// dynamics rad/s²) over `k` random states; and between one step of the C API's allocator and
+/// of the same controller in Rust (τ and Δq).
+#[derive(Clone, Copy, Debug, Default)]
+struct CapiAgreement {
+    fk_p: f64,
+    fk_r: f64,
+    jac: f64,
+    rnea: f64,
+    fd: f64,
+    step: f64,
+}
+
+impl CapiAgreement {
+    fn max(&self) -> f64 {
+        [self.fk_r, self.jac, self.rnea, self.fd, self.step]
+            .into_iter()
+            .fold(self.fk_p, f64::max)
+    }
+}
+
+fn capi_agreement(
+    chain: &Chain,
+    task: Task,
+    peer: &mut Peer,
+    k: usize,
+    seed: u64,
+) -> Result<CapiAgreement, String> {
+    let (n, m) = (chain.n(), task.output_dim());
+    let mut dynamics = Dynamics::new(chain);
+    dynamics.set_gravity(Vector3::new(0.0, 0.0, -9.81));
+    let mut rng = Rng::from_state(seed);
+    let mut a = CapiAgreement::default();
+    let mut tau = vec![0.0; n];
+    for _ in 0..k {
+        let (q, qd, acc) = random_state(chain, &mut rng);
+        // Ours: y[m] J[6n]; the peer's: p[3] R[9] (row-major) J[6n].
+        let (ours, theirs) = (peer.ask("capi fk", &[&q])?, peer.ask("jac", &[&q])?);
+        a.fk_p = a.fk_p.max(max_diff(&ours[..3], &theirs[..3]));
+        if task == Task::Pose {
+            let r = UnitQuaternion::from_quaternion(Quaternion::new(
+                ours[3], ours[4], ours[5], ours[6],
+            ))
+            .to_rotation_matrix()
+            .into_inner()
+            .transpose();
+            a.fk_r = a.fk_r.max(max_diff(r.as_slice(), &theirs[3..12]));
+        }
+        a.jac = a.jac.max(max_diff(&ours[m..], &theirs[12..]));
+        let x: [&[f64]; 3] = [&q, &qd, &acc];
+        a.rnea = a.rnea.max(max_diff(
+            &peer.ask("capi rnea", &x)?,
+            &peer.ask("rnea", &x)?,
+        ));
+        dynamics.rnea(chain, &q, &qd, &acc, &mut tau);
+        let x: [&[f64]; 3] = [&q, &qd, &tau];
+        a.fd =
+            a.fd.max(max_diff(&peer.ask("capi fd", &x)?, &peer.ask("fd", &x)?));
+    }
+    let (q0, y_ref, _) = step_inputs(chain, task, seed);
+    let zero = vec![0.0; n];
+    let mut ctl = default_controller(chain, task)?;
+    ctl.sample(&q0, &zero, &y_ref, &mut tau)
+        .map_err(|e| e.to_string())?;
+    let ours = peer.ask("capi step", &[&q0, &zero, &y_ref])?;
+    a.step = max_diff(&ours[..n], &tau).max(max_diff(&ours[n..], ctl.last_dq()));
+    Ok(a)
+}
+
+/// A row of the table through the C API: our C-API batches (from every peer's process), the
+/// Rust-level batches paired with C-API ones (their median, and the ratios C API / Rust), and
+/// per peer its batches' median with the ratios ours (C API) / peer of the in-process pairs.
+struct CapiRow {
+    what: String,
+    ours: Vec<f64>,
+    rust: Option<Timed>,
+    kdl: Option<Timed>,
+    pin: Option<Timed>,
+}
+
+/// `pair <what> N R args` of capi.hpp: R rounds in the peer's process, ours through the C API
+/// next to the peer's own call; (our batches, the peer's median and the ratios ours / peer).
+fn in_process(
+    peer: &mut Peer,
+    what: &str,
+    calls: usize,
+    rounds: usize,
+    args: &[&[f64]],
+) -> Result<(Vec<f64>, Timed), String> {
+    let t = peer.ask(&format!("pair {what} {calls} {rounds}"), args)?;
+    if t.len() != 2 * rounds {
+        return Err(format!("{}: pair {what}: {} values", peer.name, t.len()));
+    }
+    let (ours, theirs) = t.split_at(rounds);
+    let ratios = ours.iter().zip(theirs).map(|(a, b)| a / b).collect();
+    Ok((ours.to_vec(), (median(theirs.to_vec()), ratios)))
+}
+
+fn capi_speed(
+    o: &Options,
+    spec: &RobotSpec,
+    robot: &Arc<Robot>,
+    mut kdl: Option<&mut Peer>,
+    mut pin: Option<&mut Peer>,
+) -> Result<String, String> {
+    let chain = &robot.chain;
+    let (n, task) = (chain.n(), spec.task);
+    let (q, qd, acc, tau, mut dynamics) = speed_inputs(chain, o.seed);
+    let mut kin = Kinematics::new(chain);
+    let (mut out, mut y) = (vec![0.0; n], vec![0.0; task.output_dim()]);
+    let (q0, y_ref, v) = step_inputs(chain, task, o.seed);
+    let mut ctl = default_controller(chain, task)?;
+    let (mut qk, zero, mut tau_k) = (q0.clone(), vec![0.0; n], vec![0.0; n]);
+    let (c, b) = (o.calls, o.batches);
+    let mut rows = Vec::new();
+    for (k, what, label, args) in [
+        (
+            0,
+            "fkj",
+            "FK + Jacobian (the tip's pose and J)",
+            vec![&q[..]],
+        ),
+        (1, "jac", "Jacobian alone", vec![&q[..]]),
+        (
+            2,
+            "rnea",
+            "RNEA (inverse dynamics)",
+            vec![&q[..], &qd[..], &acc[..]],
+        ),
+        (
+            3,
+            "fd",
+            "ABA (forward dynamics; KDL: ChainFdSolver_RNE)",
+            vec![&q[..], &qd[..], &tau[..]],
+        ),
+        (
+            4,
+            "step",
+            "EKF step, eka_robot_allocator_step with the defaults (KDL: one ChainIkSolverVel_wdls \
+             solve, not the same computation)",
+            vec![&q0[..], &y_ref[..], &v[..]],
+        ),
+    ] {
+        let calls = if what == "step" { c / 10 } else { c };
+        // Our Rust-level call of the same computation (chosen by number: no string compare per
+        // timed call).
+        let rust = || match k {
+            0 => {
+                kin.update(chain, &q);
+                task.output(&kin, &mut y);
+                y[0] + kin.jacobian()[(0, 0)]
+            }
+            1 => {
+                kin.update(chain, &q);
+                kin.jacobian()[(0, 0)]
+            }
+            2 => {
+                dynamics.rnea(chain, &q, &qd, &acc, &mut out);
+                out[0]
+            }
+            3 => {
+                dynamics.aba(chain, &q, &qd, &tau, &mut out);
+                out[0]
+            }
+            _ => {
+                ctl.sample(&qk, &zero, &y_ref, &mut tau_k)
+                    .expect("a step of the default controller");
+                for (x, d) in qk.iter_mut().zip(ctl.last_dq()) {
+                    *x += d;
+                }
+                ctl.last_dq()[0]
+            }
+        };
+        let mut ours = Vec::new();
+        let mut row = |peer: &mut Option<&mut Peer>| -> Result<_, String> {
+            let has = what != "step" || peer.as_ref().is_some_and(|p| p.name == "kdl_peer");
+            match peer {
+                Some(p) if has => {
+                    let (mine, theirs) = in_process(p, what, calls, b, &args)?;
+                    ours.extend(mine);
+                    Ok(Some(theirs))
+                }
+                _ => Ok(None),
+            }
+        };
+        let (kdl_t, pin_t) = (row(&mut kdl)?, row(&mut pin)?);
+        // The C API's cost over the same computation in Rust: a Rust batch here next to a C-API
+        // batch in a peer's process (the first peer's), as the Rust-level table pairs programs.
+        let host = kdl.as_deref_mut().or(pin.as_deref_mut());
+        let rust = match host {
+            Some(h) => {
+                let p = paired(
+                    calls,
+                    b,
+                    rust,
+                    &mut [Some(h)],
+                    &format!("capi-{what}"),
+                    &args,
+                )?;
+                // paired's ratios are Rust / C API.
+                let (_, r) = p.peers[0].clone().expect("a host");
+                Some((median(p.ours), r.iter().map(|x| 1.0 / x).collect()))
+            }
+            None => None,
+        };
+        rows.push(CapiRow {
+            what: label.into(),
+            ours,
+            rust,
+            kdl: kdl_t,
+            pin: pin_t,
+        });
+    }
+    let mut md = format!(
+        "The same run, through the C API: `libekf_allocator.so` (`eka_robot_*`, include/\
+         ekf_allocator.h) called from each peer's own process, {b} rounds there, each a batch of \
+         {c} calls of ours next to one of the peer's (which goes first swaps every round; the \
+         EKF step: {} calls), the same inputs as above. Ours, C API: the median of our batches in \
+         both processes; ours / peer: the median of the {b} in-process pairs' ratios, quartiles \
+         in brackets. Ours, Rust: the same computation in Rust (bench-robots), each batch next to \
+         a C-API batch in the first peer's process; C API / Rust: the median of those {b} pairs' \
+         ratios. FK + Jacobian: ours `eka_robot_pose` + `eka_robot_jacobian` (each runs the \
+         chain's FK: two passes), in Rust one `Kinematics::update` + the pose, KDL \
+         `ChainFkSolverPos_recursive` + `ChainJntToJacSolver`, Pinocchio \
+         `computeFrameJacobian(LOCAL_WORLD_ALIGNED)` (one pass that also sets the tip frame's \
+         placement). Jacobian alone: `eka_robot_jacobian` (its FK pass included), \
+         `Kinematics::update`, `ChainJntToJacSolver`, Pinocchio's same call. RNEA and ABA under \
+         the same gravity (0, 0, −9.81) on both sides. EKF step: `eka_robot_allocator_step` of \
+         the Panda's pose task with `eka_robot_config_default`'s defaults (limit rows on), in a \
+         kinematic loop q ← q + Δq (q̇ = 0) from the default configuration towards the first \
+         target, in Rust `ChainController::sample` with the same settings; KDL's figure beside \
+         it is one `ChainIkSolverVel_wdls::CartToJnt` (KDL's defaults, the first sample's \
+         residual as the twist), a velocity-IK solve and not an EKF step.\n\n\
+         | what | ours, C API | ours, Rust | C API / Rust | KDL | Pinocchio C++ | ours (C API) / \
+         Pinocchio | ours (C API) / KDL |\n|---|---|---|---|---|---|---|---|\n",
+        c / 10
+    );
+    for r in &rows {
+        md += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            r.what,
+            fmt_ns(median(r.ours.clone())),
+            opt_ns(&r.rust),
+            ratio_text(&r.rust),
+            opt_ns(&r.kdl),
+            opt_ns(&r.pin),
+            ratio_text(&r.pin),
+            ratio_text(&r.kdl)
         );
     }
     Ok(md)
@@ -1071,7 +1389,15 @@ fn quality_table(t: &QualityTable, task: Task) -> String {
 
 // ---------------------------------------------------------------------------------------------
 
-fn run(o: &Options, progress: bool) -> Result<(Option<String>, Option<String>), String> {
+/// The markdown blocks of a run: `bench-robots-speed`, `bench-robots-capi` (the speed through the
+/// C API; with --speed and a peer) and `bench-robots-quality`.
+struct Tables {
+    speed: Option<String>,
+    capi: Option<String>,
+    quality: Option<String>,
+}
+
+fn run(o: &Options, progress: bool) -> Result<Tables, String> {
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out))?;
     let mut robots = Vec::new();
     for spec in &o.robots {
@@ -1114,14 +1440,42 @@ fn run(o: &Options, progress: bool) -> Result<(Option<String>, Option<String>), 
             }
         }
     }
-    let speed_md = if o.speed {
+    // Our C API in each peer's process (the speed robot's peers), checked against the peer's own
+    // computations there and against our Rust before anything is timed.
+    let mut capi_agree_md = String::new();
+    if o.speed {
         let (spec, robot, _) = &robots[0];
-        let md = speed(o, spec, robot, kdl_first.as_mut(), pin.as_mut())?;
-        Some(format!(
-            "{md}\nAgreement checked before timing:\n\n{agree_md}"
-        ))
+        for peer in [kdl_first.as_mut(), pin.as_mut()].into_iter().flatten() {
+            load_ours(peer, spec)?;
+            let a = capi_agreement(&robot.chain, spec.task, peer, 5, o.seed + 17)?;
+            let line = format!(
+                "{}, our C API in {}'s process against it, 5 random states: FK position {:.1e} \
+                 m, rotation {:.1e}, Jacobian {:.1e}, RNEA {:.1e} N·m, forward dynamics {:.1e} \
+                 rad/s²; one EKF step against ours in Rust: τ and Δq {:.1e}",
+                spec.name, peer.name, a.fk_p, a.fk_r, a.jac, a.rnea, a.fd, a.step
+            );
+            eprintln!("bench-robots: {line}");
+            capi_agree_md += &format!("- {line}\n");
+            if a.max().is_nan() || a.max() > AGREE {
+                return Err(format!("{line}: above {AGREE:e}, nothing timed"));
+            }
+        }
+    }
+    let (speed_md, capi_md) = if o.speed {
+        let (spec, robot, _) = &robots[0];
+        let (mut kdl, mut pin) = (kdl_first.as_mut(), pin.as_mut());
+        let checked = "Agreement checked before timing:";
+        let md = speed(o, spec, robot, kdl.as_deref_mut(), pin.as_deref_mut())?;
+        let capi = match (kdl, pin) {
+            (None, None) => None,
+            (kdl, pin) => Some(format!(
+                "{}\n{checked}\n\n{capi_agree_md}",
+                capi_speed(o, spec, robot, kdl, pin)?
+            )),
+        };
+        (Some(format!("{md}\n{checked}\n\n{agree_md}")), capi)
     } else {
-        None
+        (None, None)
     };
     drop((kdl_first, pin));
     let quality_md = if o.quality {
@@ -1147,7 +1501,11 @@ fn run(o: &Options, progress: bool) -> Result<(Option<String>, Option<String>), 
     } else {
         None
     };
-    Ok((speed_md, quality_md))
+    Ok(Tables {
+        speed: speed_md,
+        capi: capi_md,
+        quality: quality_md,
+    })
 }
 
 fn main() {
@@ -1178,7 +1536,7 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let (speed_md, quality_md) = match run(&o, true) {
+    let tables = match run(&o, true) {
         Ok(x) => x,
         Err(e) => {
             eprintln!("bench-robots: {e}");
@@ -1186,12 +1544,20 @@ fn main() {
         }
     };
     for (name, md) in [
-        ("bench-robots-speed", speed_md),
-        ("bench-robots-quality", quality_md),
+        ("bench-robots-speed", tables.speed),
+        ("bench-robots-capi", tables.capi),
+        ("bench-robots-quality", tables.quality),
     ] {
         let Some(md) = md else { continue };
         print!("{md}");
         for path in &o.markdown {
+            // The table through the C API goes only where its markers are (docs/benchmarks.md,
+            // not the README's short speed block).
+            let marked = std::fs::read_to_string(path)
+                .is_ok_and(|t| t.contains(&format!("<!-- {name}:begin -->")));
+            if name == "bench-robots-capi" && !marked {
+                continue;
+            }
             eka_tools::markdown::write_block(path, name, &md)
                 .unwrap_or_else(|e| panic!("{path}: {e}"));
             eprintln!("bench-robots: {name} written into {path}");
@@ -1225,9 +1591,9 @@ mod tests {
         ];
         let mut o = parse_args(args.iter().map(|s| s.to_string())).unwrap();
         o.out = out.to_str().unwrap().into();
-        let (speed, quality) = run(&o, false).unwrap();
-        assert!(speed.is_none());
-        let md = quality.unwrap();
+        let t = run(&o, false).unwrap();
+        assert!(t.speed.is_none() && t.capi.is_none());
+        let md = t.quality.unwrap();
         let r = Robot::from_urdf_file(PLANAR, "tip", "planar", "Planar3").unwrap();
         let methods = allocator_methods(&r);
         assert!(methods.len() >= 3, "{methods:?}");
