@@ -2,8 +2,9 @@
 that the harness cannot rot: the KDL peer built as `make bench-robot-quality` builds it (its Debian
 packages installed when missing), both robots of example-robot-data, one target each with a short
 horizon, a few timed calls. Structure and sanity only, no times: KDL computes our chain (FK, RNEA,
-forward dynamics within 1e-9), every table has its rows, and the blocks land between their
-markers. Pinocchio's C++ peer (about 3 minutes to compile) is left to `make bench-robots`; its
+forward dynamics within 1e-9), our C API in the KDL peer's process computes KDL's FK, Jacobian,
+RNEA and forward dynamics and our Rust's EKF step, every table (the one through the C API too)
+has its rows, and the blocks land between their markers. Pinocchio's C++ peer (about 3 minutes to compile) is left to `make bench-robots`; its
 agreement with eka-chain is checked there before anything is timed, and from Python by
 test_chain_pinocchio.py.
 """
@@ -24,6 +25,7 @@ ROBOTS = {
     "UR5": (ROBOTS_DIR / "ur_description/urdf/ur5_robot.urdf", "tool0", "position"),
 }
 MARKED = ("before\n<!-- bench-robots-speed:begin -->\nold\n<!-- bench-robots-speed:end -->\n"
+          "<!-- bench-robots-capi:begin -->\nold\n<!-- bench-robots-capi:end -->\n"
           "<!-- bench-robots-quality:begin -->\nold\n<!-- bench-robots-quality:end -->\nafter\n")
 
 
@@ -39,13 +41,18 @@ def run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bench-robots")
     md = tmp / "bench.md"
     md.write_text(MARKED)
+    # A file without the C-API block's markers (as README.md) gets the other blocks only.
+    short = tmp / "short.md"
+    short.write_text(MARKED.replace("<!-- bench-robots-capi:begin -->\nold\n<!-- bench-robots-capi:end -->\n", ""))
     args = [str(BINARY), "--kdl-peer", str(KDL_PEER), "--targets", "1", "--horizon", "0.5",
             "--threads", "1", "--calls", "200", "--batches", "3", "--markdown", str(md),
-            "--out", str(tmp)]
+            "--markdown", str(short), "--out", str(tmp)]
     for name, (urdf, tip, task) in ROBOTS.items():
         args += ["--robot", f"{name}={urdf}:{tip}:{task}"]
     p = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
+    assert "bench-robots-capi" not in short.read_text()
+    assert block(short.read_text(), "bench-robots-speed") == block(md.read_text(), "bench-robots-speed")
     return md.read_text(), p.stderr
 
 
@@ -91,3 +98,28 @@ def test_every_method_and_both_kdl_solvers_have_a_quality_row(run):
             assert re.search(r"^\| [^|]+ \| [01]/1 \| [01]/1 \| [01] / [01] \|", l), l
             assert "NaN" not in l and "inf" not in l, l
     assert text.startswith("before\n") and text.endswith("after\n")
+
+
+def test_our_c_api_computes_kdls_chain_in_its_process(run):
+    text, _ = run
+    lines = [l for l in block(text, "bench-robots-capi").splitlines() if "our C API in kdl_peer" in l]
+    assert len(lines) == 1 and lines[0].startswith("- Panda, "), lines
+    diffs = [float(x) for x in re.findall(r"(\d\.\de[-+]?\d+)", lines[0])]
+    assert len(diffs) == 6, lines[0]  # FK position, rotation, Jacobian, RNEA, forward dynamics, step
+    assert max(diffs) < 1e-9, lines[0]
+    assert diffs[-1] == 0.0, lines[0]  # the step: the same code, bit for bit
+
+
+def test_the_c_api_table_has_its_rows(run):
+    text, _ = run
+    rows = [l for l in block(text, "bench-robots-capi").splitlines() if l.startswith("| ")]
+    assert rows[0].startswith("| what | ours, C API | ours, Rust | C API / Rust | KDL | Pinocchio C++ |"), rows
+    body = rows[1:]
+    assert [r.split("|")[1].split()[0] for r in body] == ["FK", "Jacobian", "RNEA", "ABA", "EKF"], rows
+    time, ratio = r"[\d.]+ (ns|µs)", r"[\d.]+ \([\d.]+–[\d.]+\)"
+    for r in body:
+        cells = [c.strip() for c in r.split("|")[2:-1]]
+        for c in (cells[0], cells[1], cells[3]):
+            assert re.fullmatch(time, c), r
+        assert re.fullmatch(ratio, cells[2]) and re.fullmatch(ratio, cells[6]), r
+        assert cells[4] == "—" and cells[5] == "—", r  # no Pinocchio peer in this run
