@@ -121,5 +121,5 @@ def test_the_c_api_table_has_its_rows(run):
         cells = [c.strip() for c in r.split("|")[2:-1]]
         for c in (cells[0], cells[1], cells[3]):
             assert re.fullmatch(time, c), r
-        assert re.fullmatch(ratio, cells[2]) and re.fullmatch(ratio, cells[6]), r
+        assert re.fullmatch(ratio + r", [+-]\d+ ns", cells[2]) and re.fullmatch(ratio, cells[6]), r
         assert cells[4] == "—" and cells[5] == "—", r  # no Pinocchio peer in this run

@@ -763,12 +763,13 @@ fn capi_agreement(
 }
 
 /// A row of the table through the C API: our C-API batches (from every peer's process), the
-/// Rust-level batches paired with C-API ones (their median, and the ratios C API / Rust), and
+/// Rust-level batches paired with C-API ones (their median, the ratios C API / Rust), and
 /// per peer its batches' median with the ratios ours (C API) / peer of the in-process pairs.
 struct CapiRow {
     what: String,
     ours: Vec<f64>,
-    rust: Option<Timed>,
+    /// The Rust-level median and ratios, and the median of the pairs' differences C API − Rust.
+    rust: Option<(Timed, f64)>,
     kdl: Option<Timed>,
     pin: Option<Timed>,
 }
@@ -892,9 +893,10 @@ fn capi_speed(
                     &format!("capi-{what}"),
                     &args,
                 )?;
-                // paired's ratios are Rust / C API.
-                let (_, r) = p.peers[0].clone().expect("a host");
-                Some((median(p.ours), r.iter().map(|x| 1.0 / x).collect()))
+                // paired's ratios are Rust / C API; its batches are in pair order on both sides.
+                let (capi, r) = p.peers[0].clone().expect("a host");
+                let extra = median(capi.iter().zip(&p.ours).map(|(a, b)| a - b).collect());
+                Some(((median(p.ours), r.iter().map(|x| 1.0 / x).collect()), extra))
             }
             None => None,
         };
@@ -914,7 +916,8 @@ fn capi_speed(
          both processes; ours / peer: the median of the {b} in-process pairs' ratios, quartiles \
          in brackets. Ours, Rust: the same computation in Rust (bench-robots), each batch next to \
          a C-API batch in the first peer's process; C API / Rust: the median of those {b} pairs' \
-         ratios. FK + Jacobian: ours `eka_robot_pose` + `eka_robot_jacobian` (each runs the \
+         ratios, quartiles in brackets, and the median of their differences per call (the \
+         columns' medians come from other batches, so their quotient is not this ratio). FK + Jacobian: ours `eka_robot_pose` + `eka_robot_jacobian` (each runs the \
          chain's FK: two passes), in Rust one `Kinematics::update` + the pose, KDL \
          `ChainFkSolverPos_recursive` + `ChainJntToJacSolver`, Pinocchio \
          `computeFrameJacobian(LOCAL_WORLD_ALIGNED)` (one pass that also sets the tip frame's \
@@ -935,8 +938,11 @@ fn capi_speed(
             "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
             r.what,
             fmt_ns(median(r.ours.clone())),
-            opt_ns(&r.rust),
-            ratio_text(&r.rust),
+            opt_ns(&r.rust.as_ref().map(|(t, _)| t.clone())),
+            r.rust.as_ref().map_or("—".into(), |(t, d)| format!(
+                "{}, {d:+.0} ns",
+                ratio_text(&Some(t.clone()))
+            )),
             opt_ns(&r.kdl),
             opt_ns(&r.pin),
             ratio_text(&r.pin),
