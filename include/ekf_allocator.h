@@ -681,6 +681,23 @@ enum EkaStatus eka_robot_jacobian(const struct EkaRobot *r,
                                   size_t len);
 
 /**
+ * The task output y and the tip's geometric Jacobian at `q` in one forward-kinematics pass:
+ * `y_out` as `eka_robot_pose` gives it (m values), `j_out` as `eka_robot_jacobian` (6 n
+ * entries, `len`), the same bits as the two calls for half the work. Thread-safe on one robot.
+ *
+ * # Safety
+ * `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q` is NULL or points to `n` readable
+ * doubles; `y_out` is NULL or points to `m` writable doubles, `j_out` to `len`.
+ */
+enum EkaStatus eka_robot_kinematics(const struct EkaRobot *r,
+                                    const double *q,
+                                    size_t n,
+                                    double *y_out,
+                                    size_t m,
+                                    double *j_out,
+                                    size_t len);
+
+/**
  * Inverse dynamics (RNEA): the joint torques `tau_out` (N·m, N for a prismatic joint) that give
  * the accelerations `qdd` at (`q`, `qd`) under `gravity` (m/s², root frame, 3 values; NULL: no
  * gravity). n entries each. Thread-safe on one robot.

@@ -275,6 +275,12 @@ public:
         detail::check(eka_robot_jacobian(get(), q.data(), q.size(), j_out.data(), j_out.size()));
     }
 
+    /* pose and jacobian in one forward-kinematics pass: the same values for half the work. */
+    void kinematics(ConstView q, MutView y_out, MutView j_out) const {
+        detail::check(eka_robot_kinematics(get(), q.data(), q.size(), y_out.data(), y_out.size(),
+                                           j_out.data(), j_out.size()));
+    }
+
     /* Inverse dynamics: tau (n) for qdd at (q, qd) under gravity (3 values, or empty: none). */
     void rnea(ConstView q, ConstView qd, ConstView qdd, ConstView gravity, MutView tau_out) const {
         static const char fn[] = "eka::Robot::rnea";

@@ -162,6 +162,20 @@ fn computations_are_the_chain_librarys_to_the_bit() {
                 EKA_OK
             );
             assert_eq!(j, kin.jacobian().as_slice(), "{name} J");
+            // Both in one pass: the same bits.
+            let (mut y2, mut j2) = (vec![0.0; m], vec![0.0; 6 * n]);
+            let st = unsafe {
+                eka_robot_kinematics(
+                    r.0,
+                    q.as_ptr(),
+                    n,
+                    y2.as_mut_ptr(),
+                    m,
+                    j2.as_mut_ptr(),
+                    6 * n,
+                )
+            };
+            assert_eq!((st, &y2, &j2), (EKA_OK, &y, &j), "{name} kinematics");
             let (mut want, mut got) = (vec![0.0; n], vec![0.0; n]);
             dynamics.rnea(&chain, &q, &qd, &x, &mut want);
             let st = unsafe {
@@ -507,6 +521,22 @@ fn nulls_sizes_and_bad_inputs_are_refused_and_change_nothing() {
             EKA_INVALID_INPUT,
             "len = 41",
         );
+        let j = out[7..].as_mut_ptr();
+        check(
+            eka_robot_kinematics(p, q.as_ptr(), n, o, 6, j, 42),
+            EKA_INVALID_INPUT,
+            "m = 6",
+        );
+        check(
+            eka_robot_kinematics(p, q.as_ptr(), n, o, 7, j, 41),
+            EKA_INVALID_INPUT,
+            "len = 41",
+        );
+        check(
+            eka_robot_kinematics(p, q.as_ptr(), n, o, 7, ptr::null_mut(), 42),
+            EKA_NULL_POINTER,
+            "j_out is NULL",
+        );
         check(
             eka_robot_mass_matrix(p, q.as_ptr(), n, o, 48),
             EKA_INVALID_INPUT,
@@ -843,6 +873,10 @@ fn a_step_and_the_computations_allocate_nothing() {
             let o = out.as_mut_ptr();
             assert_eq!(eka_robot_pose(r.0, q.as_ptr(), 7, o, 7), EKA_OK);
             assert_eq!(eka_robot_jacobian(r.0, q.as_ptr(), 7, o, 42), EKA_OK);
+            assert_eq!(
+                eka_robot_kinematics(r.0, q.as_ptr(), 7, o, 7, o.add(7), 42),
+                EKA_OK
+            );
             assert_eq!(eka_robot_mass_matrix(r.0, q.as_ptr(), 7, o, 49), EKA_OK);
             assert_eq!(
                 eka_robot_rnea(r.0, q.as_ptr(), qd.as_ptr(), dq.as_ptr(), 7, g.as_ptr(), o),
@@ -901,6 +935,14 @@ fn extreme_inputs_give_finite_outputs_or_a_refusal_that_writes_nothing() {
             42,
             Box::new(move |i, _, _, o| unsafe {
                 eka_robot_jacobian(p, i[0].as_ptr(), n, o.as_mut_ptr(), 42)
+            }),
+        ),
+        (
+            "kinematics",
+            49,
+            Box::new(move |i, _, _, o| unsafe {
+                let (y, j) = o.split_at_mut(7);
+                eka_robot_kinematics(p, i[0].as_ptr(), n, y.as_mut_ptr(), 7, j.as_mut_ptr(), 42)
             }),
         ),
         (

@@ -7,7 +7,7 @@
 //   ours <task> <tip> <urdf>     loads the robot (task: an EKA_TASK_* code; the URDF's path is the
 //                                rest of the line) and an allocator on it with the defaults of
 //                                eka_robot_config_default -> n m
-//   capi fk q[n]                 -> y[m] J[6n] (eka_robot_pose; eka_robot_jacobian, column-major)
+//   capi fk q[n]                 -> y[m] J[6n] (eka_robot_kinematics: one pass; J column-major)
 //   capi rnea q qd qdd           -> tau (eka_robot_rnea under the peer's own gravity)
 //   capi fd q qd tau             -> qdd (eka_robot_aba under the peer's own gravity)
 //   capi step q qd y_ref         -> tau[n] dq[n] of one step of the allocator, reset first
@@ -15,7 +15,7 @@
 //   pair <what> N R args         -> ours[R] theirs[R], ns per call: R rounds in this process, each
 //                                   a batch of ours next to one of the peer's (peer::alternate)
 //
-// <what> and its args: `fkj q` (the tip's pose and Jacobian: eka_robot_pose + eka_robot_jacobian),
+// <what> and its args: `fkj q` (the tip's pose and Jacobian in one pass: eka_robot_kinematics),
 // `jac q` (eka_robot_jacobian alone, whose FK pass gives the pose it does not return), `rnea q qd
 // qdd`, `fd q qd tau`, `step q0 y_ref v[6]` (ours: eka_robot_allocator_step in a kinematic loop
 // q <- q + dq from q0 towards y_ref with qd = 0, the loop going on across batches; the peer's:
@@ -152,8 +152,8 @@ class Ours {
     const double* g = g_.data();
     if (what == "fkj")
       return [this, &a, &bad] {
-        bad += eka_robot_pose(robot_, a[0].data(), n_, y_.data(), m_) != EKA_OK;
-        bad += eka_robot_jacobian(robot_, a[0].data(), n_, j_.data(), j_.size()) != EKA_OK;
+        bad += eka_robot_kinematics(robot_, a[0].data(), n_, y_.data(), m_, j_.data(),
+                                    j_.size()) != EKA_OK;
         return y_[0] + j_[0];
       };
     if (what == "jac")
@@ -194,8 +194,7 @@ class Ours {
     EkaStatus s;
     std::vector<double> v;
     if (what == "fk") {
-      s = eka_robot_pose(robot_, q.data(), n_, y_.data(), m_);
-      if (s == EKA_OK) s = eka_robot_jacobian(robot_, q.data(), n_, j_.data(), j_.size());
+      s = eka_robot_kinematics(robot_, q.data(), n_, y_.data(), m_, j_.data(), j_.size());
       v = y_;
       v.insert(v.end(), j_.begin(), j_.end());
     } else if (what == "rnea" || what == "fd") {

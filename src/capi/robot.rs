@@ -516,6 +516,19 @@ unsafe fn compute<const K: usize>(
     })
 }
 
+/// Refuses `m` unless it is the task's number of values.
+fn check_task_dim(r: &EkaRobot, m: usize) -> Result<(), Fail> {
+    let dim = r.task.output_dim();
+    if m == dim {
+        Ok(())
+    } else {
+        Err(invalid_input(format_args!(
+            "m = {m}, but the {} task has {dim} values",
+            r.task.name()
+        )))
+    }
+}
+
 /// Refuses an output length other than `want` ("the 6 x n Jacobian has 6n entries").
 fn check_len(len: usize, want: usize, what: std::fmt::Arguments) -> Result<(), Fail> {
     if len == want {
@@ -543,17 +556,6 @@ pub unsafe extern "C" fn eka_robot_pose(
     y_out: *mut f64,
     m: usize,
 ) -> EkaStatus {
-    let expected = |r: &EkaRobot| {
-        let dim = r.task.output_dim();
-        if m == dim {
-            Ok(())
-        } else {
-            Err(invalid_input(format_args!(
-                "m = {m}, but the {} task has {dim} values",
-                r.task.name()
-            )))
-        }
-    };
     guard("eka_robot_pose", || unsafe {
         compute(
             r,
@@ -561,7 +563,7 @@ pub unsafe extern "C" fn eka_robot_pose(
             [(q, "q")],
             std::ptr::null(),
             (y_out, "y_out", m),
-            expected,
+            |r| check_task_dim(r, m),
             |chain, task, w, [q], _| {
                 w.kin.update(chain, q);
                 task.output(&w.kin, &mut w.y);
@@ -598,6 +600,48 @@ pub unsafe extern "C" fn eka_robot_jacobian(
             |chain, _, w, [q], _| w.kin.update(chain, q),
             |w| (w.kin.jacobian().as_slice(), "J"),
         )
+    })
+}
+
+/// The task output y and the tip's geometric Jacobian at `q` in one forward-kinematics pass:
+/// `y_out` as `eka_robot_pose` gives it (m values), `j_out` as `eka_robot_jacobian` (6 n
+/// entries, `len`), the same bits as the two calls for half the work. Thread-safe on one robot.
+///
+/// # Safety
+/// `r` is NULL or a pointer from `eka_robot_from_urdf*`; `q` is NULL or points to `n` readable
+/// doubles; `y_out` is NULL or points to `m` writable doubles, `j_out` to `len`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn eka_robot_kinematics(
+    r: *const EkaRobot,
+    q: *const f64,
+    n: usize,
+    y_out: *mut f64,
+    m: usize,
+    j_out: *mut f64,
+    len: usize,
+) -> EkaStatus {
+    guard("eka_robot_kinematics", || {
+        with_robot(r, |r| {
+            r.check_n(n)?;
+            // SAFETY: the caller provides n readable doubles at q.
+            let q = unsafe { doubles(q, n, "q") }?;
+            out_ptr(y_out, "y_out")?;
+            out_ptr(j_out, "j_out")?;
+            check_task_dim(r, m)?;
+            check_len(len, 6 * n, format_args!("the 6 x {n} Jacobian"))?;
+            r.with_work(|chain, w| {
+                w.kin.update(chain, q);
+                r.task.output(&w.kin, &mut w.y);
+                let j = w.kin.jacobian().as_slice();
+                if let Some(i) = w.y.iter().chain(j).position(|x| !x.is_finite()) {
+                    return Err(invalid_input(format_args!(
+                        "entry {i} of y and J would not be finite: nothing is written"
+                    )));
+                }
+                // SAFETY: m writable doubles at y_out, 6 n at j_out.
+                unsafe { write_finite(&w.y, y_out, "y").and_then(|()| write_finite(j, j_out, "J")) }
+            })
+        })
     })
 }
 

@@ -227,6 +227,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             headroom: 0.95,
             w_saturation: None,
             scaled: false,
+            overrides: &[],
         },
         markdown: Vec::new(),
         out: "out".into(),
@@ -251,6 +252,16 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "--tv" => o.settings.tv = num(val()?)?,
             "--headroom" => o.settings.headroom = num(val()?)?,
             "--scaled-tuning" => o.settings.scaled = true,
+            "--set" => {
+                let v = val()?;
+                let (name, x) = v
+                    .split_once('=')
+                    .ok_or(format!("--set {v}: give NAME=VALUE"))?;
+                let mut all = o.settings.overrides.to_vec();
+                all.push((name.to_string(), num(x.to_string())?));
+                // The settings are Copy and live for the whole run.
+                o.settings.overrides = Box::leak(all.into_boxed_slice());
+            }
             "--w-saturation" => {
                 let name = val()?;
                 let p = eka_core::params::ENUMS
@@ -459,6 +470,8 @@ struct LoopSettings {
     w_saturation: Option<i32>,
     /// The tuning at the robot's scale ([`RobotSettings::scale_tuning`]).
     scaled: bool,
+    /// Real parameters of the allocator set by name after the rest (`--set NAME=VALUE`).
+    overrides: &'static [(String, f64)],
 }
 
 /// A robot allocator with its defaults but for the settings of `s`.
@@ -955,8 +968,8 @@ fn capi_speed(
          in brackets. Ours, Rust: the same computation in Rust (bench-robots), each batch next to \
          a C-API batch in the first peer's process; C API / Rust: the median of those {b} pairs' \
          ratios, quartiles in brackets, and the median of their differences per call (the \
-         columns' medians come from other batches, so their quotient is not this ratio). FK + Jacobian: ours `eka_robot_pose` + `eka_robot_jacobian` (each runs the \
-         chain's FK: two passes), in Rust one `Kinematics::update` + the pose, KDL \
+         columns' medians come from other batches, so their quotient is not this ratio). FK + Jacobian: ours `eka_robot_kinematics` (one FK pass \
+         for both), in Rust one `Kinematics::update` + the pose, KDL \
          `ChainFkSolverPos_recursive` + `ChainJntToJacSolver`, Pinocchio \
          `computeFrameJacobian(LOCAL_WORLD_ALIGNED)` (one pass that also sets the tip frame's \
          placement). Jacobian alone: `eka_robot_jacobian` (its FK pass included), \
