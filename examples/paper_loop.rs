@@ -30,6 +30,7 @@ usage: cargo run --release --example paper_loop -- [OPTIONS]
                        methods one file each, PATH-<method>.csv
   --kinematic          the arm follows q̇ = Δq/Ts exactly (no dynamics)
   --w-sat-norm         saturate w by its norm instead of per component
+  --w-sat X            the bound on w in m (default 0.0075; the paper's: 0.015)
 EKF tuning (see docs/paper-notes.md):
   --null-space MODE    k of eq. (22): literal (null space of M), project-j (default), zero
   --r-sat X, --r-model X, --r-square X, --p0 X
@@ -80,6 +81,7 @@ fn real_main() -> Result<(), String> {
             }
             "--kinematic" => scen.plant = Plant::Kinematic,
             "--w-sat-norm" => scen.controller.alloc.w_saturation = WSaturation::Norm,
+            "--w-sat" => scen.controller.alloc.w_sat = num(args.next(), &a)?,
             "--r-sat" => t.r_sat = num(args.next(), &a)?,
             "--r-model" => t.r_model = num(args.next(), &a)?,
             "--r-square" => t.r_square = num(args.next(), &a)?,

@@ -1,10 +1,26 @@
 //! The paper's own results (§IV-B), from the native closed loop with the default formulation.
 
 use eka_core::alloc::{Method, NullSpaceMode, WSaturation};
-use eka_core::scenario::{self, Scenario, Summary};
+use eka_core::scenario::{self, Plant, Scenario, Summary};
 
 fn run(s: &Scenario) -> Summary {
     scenario::run(s, |_| {}).expect("the run completes")
+}
+
+/// The paper's numbers (§IV-B): within 3e-4 m of both targets, within 1 cm of the v_r-axis.
+fn assert_meets_the_paper(m: &Summary) {
+    assert_eq!(m.final_errors.len(), 2);
+    assert!(
+        m.final_errors[0] < 3e-4,
+        "error at 31 s: {:e} m",
+        m.final_errors[0]
+    );
+    assert!(
+        m.final_errors[1] < 3e-4,
+        "error at 62 s: {:e} m",
+        m.final_errors[1]
+    );
+    assert!(m.max_vr < 0.01, "largest v_r excursion {} m", m.max_vr);
 }
 
 #[test]
@@ -19,18 +35,7 @@ fn ekf2_reaches_both_singular_targets_from_the_folded_start() {
     })
     .unwrap();
     println!("ekf2: {m:?}, error below 1 m from t = {first_escape:?} s");
-    assert_eq!(m.final_errors.len(), 2);
-    assert!(
-        m.final_errors[0] < 3e-4,
-        "error at 31 s: {:e} m",
-        m.final_errors[0]
-    );
-    assert!(
-        m.final_errors[1] < 3e-4,
-        "error at 62 s: {:e} m",
-        m.final_errors[1]
-    );
-    assert!(m.max_vr < 0.01, "largest v_r excursion {} m", m.max_vr);
+    assert_meets_the_paper(&m);
     let bound = s.controller.alloc.qd_sat;
     assert!(
         m.max_commanded_rate <= bound * (1.0 + 1e-12),
@@ -121,4 +126,23 @@ fn literal_reading_does_not_settle() {
         "error at 31 s {:e}",
         m.final_errors[0]
     );
+}
+
+/// The paper's own tuning (w_sat = 0.015 m, R_sat = 1.23e-5; per-component clamp, k on null(J))
+/// meets the paper's numbers with an ideal velocity loop (q ← q + Δq) and not on the arm of
+/// §IV-B with K_w = 3, where the lag of the slow joints takes the end effector off the line
+/// (docs/paper-notes.md §13; `examples/paper_tuning.rs` runs every other reading).
+#[test]
+fn paper_tuning_meets_the_paper_only_with_an_ideal_velocity_loop() {
+    let mut s = Scenario::paper(Method::Ekf2);
+    s.controller.alloc.w_sat = 0.015;
+    s.controller.alloc.ekf.r_sat = 1.23e-5;
+    s.plant = Plant::Kinematic;
+    let m = run(&s);
+    println!("paper's tuning, ideal velocity loop: {m:?}");
+    assert_meets_the_paper(&m);
+    s.plant = Plant::Dynamic;
+    let m = run(&s);
+    println!("paper's tuning, the arm: {m:?}");
+    assert!(m.max_vr > 0.05, "largest v_r excursion {} m", m.max_vr);
 }
