@@ -478,8 +478,20 @@ struct LoopSettings {
 fn configured_allocator(robot: &Arc<Robot>, s: LoopSettings) -> RobotAllocator {
     let mut a = RobotAllocator::new(robot.clone());
     let (vars, l) = allocator_table(robot);
+    let vr_of = |name: &str| {
+        let v = vars.iter().find(|v| v.name == name);
+        v.unwrap_or_else(|| panic!("the allocator has no parameter {name}"))
+            .value_reference
+    };
     a.set_real(l.t_v.first, s.tv).expect("T_v");
+    for (vr, j) in l.qd_sat.range().zip(robot.chain.joints()) {
+        let v = j.limits.velocity;
+        if v.is_finite() && v > 0.0 {
+            a.set_real(vr as u32, s.headroom * v).expect("qd_sat");
+        }
+    }
     if s.scaled {
+        // At the rate bounds just set.
         let mut rs = eka_chain::robot::RobotSettings::defaults(&robot.chain);
         for (vr, j) in l.qd_sat.range().zip(0..) {
             rs.qd_sat[j] = a.get_real(vr as u32);
@@ -492,18 +504,11 @@ fn configured_allocator(robot: &Arc<Robot>, s: LoopSettings) -> RobotAllocator {
         }
     }
     if let Some(code) = s.w_saturation {
-        let vr = vars
-            .iter()
-            .find(|v| v.name == "w_saturation")
-            .expect("w_saturation");
-        a.set_integer(vr.value_reference, code)
+        a.set_integer(vr_of("w_saturation"), code)
             .expect("w_saturation");
     }
-    for (vr, j) in l.qd_sat.range().zip(robot.chain.joints()) {
-        let v = j.limits.velocity;
-        if v.is_finite() && v > 0.0 {
-            a.set_real(vr as u32, s.headroom * v).expect("qd_sat");
-        }
+    for (name, v) in s.overrides {
+        a.set_real(vr_of(name), *v).expect("--set value");
     }
     a
 }
@@ -1677,6 +1682,43 @@ mod tests {
         );
         assert!(text.lines().last().unwrap().starts_with("tip "));
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    /// The experiment options reach the allocator: `--set` by name, `--w-saturation` by item,
+    /// `--scaled-tuning` through RobotSettings::scale_tuning (the paper's arm keeps the paper's
+    /// values); bad ones are refused.
+    #[test]
+    fn experiment_options_reach_the_allocator() {
+        let robot = format!("Planar3={PLANAR}:tip:planar");
+        let parse = |extra: &[&str]| {
+            let mut a = vec!["--robot".to_string(), robot.clone()];
+            a.extend(extra.iter().map(|s| s.to_string()));
+            parse_args(a.into_iter())
+        };
+        let o = parse(&[
+            "--set",
+            "k_scale=0.5",
+            "--set",
+            "R_sat=1e-3",
+            "--w-saturation",
+            "norm",
+        ])
+        .unwrap();
+        let r = Arc::new(Robot::from_urdf_file(PLANAR, "tip", "planar", "Planar3").unwrap());
+        let c = allocator_config(&r, o.settings);
+        assert_eq!((c.alloc.ekf.k_scale, c.alloc.ekf.r_sat), (0.5, 1e-3));
+        assert_eq!(c.alloc.w_saturation, eka_core::alloc::WSaturation::Norm);
+        let d = allocator_config(&r, parse(&[]).unwrap().settings);
+        assert_eq!(
+            d.alloc.w_saturation,
+            eka_core::alloc::WSaturation::Componentwise
+        );
+        // The paper's arm (its URDF gives no velocity limits: q̇_sat stays the tables' 10 rad/s)
+        // keeps the paper's tuning exactly under --scaled-tuning.
+        let s = allocator_config(&r, parse(&["--scaled-tuning"]).unwrap().settings);
+        assert_eq!((s.alloc, &s.kw), (d.alloc, &d.kw));
+        assert!(parse(&["--set", "nonsense"]).is_err());
+        assert!(parse(&["--w-saturation", "diagonal"]).is_err());
     }
 
     #[test]
