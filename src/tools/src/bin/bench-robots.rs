@@ -1558,7 +1558,12 @@ fn run(o: &Options, progress: bool) -> Result<Tables, String> {
                 ", tuning at the robot's scale"
             } else {
                 ""
-            },
+            } + &o
+                .settings
+                .overrides
+                .iter()
+                .map(|(k, v)| format!(", {k} = {v}"))
+                .collect::<String>(),
             o.threads,
             eka_tools::machine(),
             wall.elapsed().as_secs_f64()
