@@ -1619,3 +1619,25 @@ fn run_one(f: &Fmu, i: usize) -> Vec<u64> {
 fn crc32_matches_the_standard_check_value() {
     assert_eq!(super::state::crc32(b"123456789"), 0xCBF4_3926);
 }
+
+/// A pointer that is not an instance of this library (a zeroed buffer larger than an instance)
+/// is refused by its magic number, never used as one: every call returns fmi2Error and
+/// fmi2FreeInstance leaves the buffer alone (without the check, the calls read a model pointer of
+/// zeros and fmi2FreeInstance frees memory the library never allocated).
+#[test]
+fn a_foreign_handle_is_refused_by_its_magic() {
+    let mut buf = vec![0u64; 4096];
+    let c = buf.as_mut_ptr() as fmi2Component;
+    unsafe {
+        assert_eq!(api::do_step(c, 0.0, 1e-3, 0), fmi2Error);
+        assert_eq!(api::terminate(c), fmi2Error);
+        assert_eq!(api::reset(c), fmi2Error);
+        let mut x = 0.0;
+        assert_eq!(api::get_real(c, &0, 1, &mut x), fmi2Error);
+        api::free_instance(c);
+    }
+    assert!(
+        buf.iter().all(|w| *w == 0),
+        "the foreign buffer was written"
+    );
+}

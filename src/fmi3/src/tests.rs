@@ -1223,3 +1223,26 @@ fn instances_in_threads_are_independent() {
         assert_eq!(t.join().unwrap(), alone);
     }
 }
+
+/// A pointer that is not an instance of this library (a zeroed buffer larger than an instance)
+/// is refused by its magic number, never used as one: every call returns fmi3Error and
+/// fmi3FreeInstance leaves the buffer alone.
+#[test]
+fn a_foreign_handle_is_refused_by_its_magic() {
+    let mut buf = vec![0u64; 4096];
+    let c = buf.as_mut_ptr() as fmi3Instance;
+    let (mut e, mut term, mut early, mut last) = (false, false, false, 0.0);
+    unsafe {
+        let st = fmi3DoStep(c, 0.0, 1e-3, true, &mut e, &mut term, &mut early, &mut last);
+        assert_eq!(st, fmi3Error);
+        assert_eq!(fmi3Terminate(c), fmi3Error);
+        assert_eq!(fmi3Reset(c), fmi3Error);
+        let mut x = 0.0;
+        assert_eq!(fmi3GetFloat64(c, &0, 1, &mut x, 1), fmi3Error);
+        fmi3FreeInstance(c);
+    }
+    assert!(
+        buf.iter().all(|w| *w == 0),
+        "the foreign buffer was written"
+    );
+}
