@@ -26,6 +26,7 @@
 pub mod chain;
 pub mod closed_loop;
 pub mod dynamics;
+pub mod ik;
 pub mod kinematics;
 pub mod robot;
 pub mod spatial;

@@ -13,13 +13,24 @@ pub use eka_core::rng::Rng;
 
 /// q*: each joint uniform in the middle 80 % of its limits, or in [−π, π) without limits.
 pub fn random_configuration(chain: &Chain, rng: &mut Rng) -> Vec<f64> {
+    configuration_within(chain, rng, 0.1)
+}
+
+/// q* of TRAC-IK's protocol (crate::ik, `make bench-ik`): each joint uniform within its full
+/// limits, or in [−π, π) without limits.
+pub fn uniform_configuration(chain: &Chain, rng: &mut Rng) -> Vec<f64> {
+    configuration_within(chain, rng, 0.0)
+}
+
+/// Each joint uniform in its limits less `cut` of their span at either end, joint 1 first.
+fn configuration_within(chain: &Chain, rng: &mut Rng, cut: f64) -> Vec<f64> {
     chain
         .joints()
         .iter()
         .map(|j| {
             let (lo, hi) = (j.limits.lower, j.limits.upper);
             if lo.is_finite() && hi.is_finite() {
-                let c = 0.1 * (hi - lo);
+                let c = cut * (hi - lo);
                 rng.uniform(lo + c, hi - c)
             } else {
                 rng.uniform(-std::f64::consts::PI, std::f64::consts::PI)
