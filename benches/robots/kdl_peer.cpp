@@ -23,6 +23,14 @@
 //   ikset lambda eps wx[6]  -> wdls: setLambda(lambda), setEps(eps), setWeightTS(diag(wx)); and
 //                              pinv is then wdls with these weights and lambda 1e-12 when any
 //                              wx is 0 (ChainIkSolverVel_pinv has no task weighting)
+//   iklimits lo[n] hi[n]    -> ChainIkSolverPos_NR_JL with these limits, ChainIkSolverVel_pinv,
+//                              maxiter 1 and eps 0: one Newton step a call (TRAC-IK's test
+//                              calls it so too, the caller holding the budget)
+//   iksolve tol budget q0[n] p[3] R[9]
+//                           -> found seconds steps q[n]: from q0 towards the frame (p, R
+//                              row-major), an NR_JL call at a time until |Δp| < tol (m) and the
+//                              angle of diff's rotation < tol (rad), checked before each call by
+//                              ChainFkSolverPos_recursive, or `budget` s of steady_clock passed
 //   jac q[n]                -> p[3] R[9] J[6n] of ChainFkSolverPos_recursive and
 //                              ChainJntToJacSolver (J column-major, linear rows first, root frame,
 //                              reference point the tip), the `fkj` that `pair` times
@@ -34,10 +42,12 @@
 #include <kdl/chainfdsolver_recursive_newton_euler.hpp>
 #include <kdl/chainfksolverpos_recursive.hpp>
 #include <kdl/chainidsolver_recursive_newton_euler.hpp>
+#include <kdl/chainiksolverpos_nr_jl.hpp>
 #include <kdl/chainiksolvervel_pinv.hpp>
 #include <kdl/chainiksolvervel_wdls.hpp>
 #include <kdl/chainjnttojacsolver.hpp>
 
+#include <chrono>
 #include <fstream>
 #include <memory>
 
@@ -125,6 +135,8 @@ int main(int argc, char** argv) {
   auto weighted_pinv = std::make_unique<KDL::ChainIkSolverVel_wdls>(chain);
   bool weighted = false;
   KDL::ChainJntToJacSolver jac(chain);
+  KDL::ChainIkSolverVel_pinv nr_vel(chain);  // NR_JL's, never changed by ikset
+  std::unique_ptr<KDL::ChainIkSolverPos_NR_JL> nr_jl;
   KDL::ChainIkSolverVel_wdls wdls_speed(chain);  // never changed by ikset
   KDL::Wrenches none(chain.getNrOfSegments(), KDL::Wrench::Zero());
   KDL::JntArray out(n);
@@ -221,6 +233,33 @@ int main(int argc, char** argv) {
       weighted_pinv->setLambda(1e-12);
       weighted_pinv->setWeightTS(wx);
       peer::answer({});
+    } else if (cmd == "iklimits") {
+      auto lo = jnt(peer::read(in, n)), hi = jnt(peer::read(in, n));
+      nr_jl = std::make_unique<KDL::ChainIkSolverPos_NR_JL>(chain, lo, hi, fk, nr_vel, 1, 0.0);
+      peer::answer({});
+    } else if (cmd == "iksolve") {
+      if (!nr_jl) return false;
+      double tol, budget;
+      in >> tol >> budget;
+      KDL::JntArray q = jnt(peer::read(in, n)), next(n);
+      KDL::Vector p = vec(in);
+      KDL::Frame target(rotation(in), p);
+      auto t0 = std::chrono::steady_clock::now();
+      double found = 0, seconds = 0, steps = 0;
+      for (;;) {
+        fk.JntToCart(q, f);
+        KDL::Twist d = KDL::diff(f, target);
+        found = d.vel.Norm() < tol && d.rot.Norm() < tol;
+        seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (found || seconds >= budget) break;
+        nr_jl->CartToJnt(q, target, next);
+        q = next;
+        ++steps;
+      }
+      std::vector<double> r{found, seconds, steps};
+      auto v = vals(q);
+      r.insert(r.end(), v.begin(), v.end());
+      peer::answer(r);
     } else if (cmd == "ik") {
       std::string which;
       in >> which;
