@@ -20,6 +20,12 @@
 #                             position), the same closed loop for every method of the chain
 #                             allocator and for KDL's ChainIkSolverVel_pinv and _wdls; the tables
 #                             into docs/benchmarks.md (block bench-robots-quality). ~7 min.
+#   make bench-ik             position IK on TRAC-IK's protocol: IK_POSES random poses per robot
+#                             (FK of q* uniform in the limits), pose task on both robots, seeds
+#                             at the limits' midpoints, tolerance 1e-5, 5 ms wall clock per pose:
+#                             our allocator iterated kinematically (eka_chain::ik) and KDL's
+#                             ChainIkSolverPos_NR_JL in the KDL peer, alternated in batches; the
+#                             table into docs/benchmarks.md (block bench-ik). ~3 min.
 #   make robot-bench-peers    only build the two C++ peers into target/robot-bench/
 #
 # Both first check that each peer computes our chain: FK, RNEA and forward dynamics at random
@@ -57,6 +63,7 @@ PANDA_TIP        ?= panda_hand_tcp
 UR5_URDF         ?= packaging/robots/ur5.urdf
 UR5_TIP          ?= tool0
 ROBOT_TARGETS    ?= 50
+IK_POSES         ?= 10000
 ROBOT_CALLS      ?= 20000
 ROBOT_BATCHES    ?= 15
 ROBOT_BENCH_ARGS ?=
@@ -64,7 +71,7 @@ BENCH_ROBOTS     := $(CARGO) run --quiet --release -p eka-tools --bin bench-robo
 ROBOT_LIST        = --robot "Panda=$(PANDA_URDF):$(PANDA_TIP):pose" \
                     --robot "UR5=$(UR5_URDF):$(UR5_TIP):position"
 
-.PHONY: bench-robots bench-robot-quality robot-bench-peers robot-bench-debs robot-bench-flags
+.PHONY: bench-robots bench-robot-quality bench-ik robot-bench-peers robot-bench-debs robot-bench-flags
 
 # The flags of the last build, rewritten (and so the peers rebuilt) only when they change.
 $(ROBOT_FLAGS_STAMP): robot-bench-flags
@@ -111,3 +118,10 @@ bench-robots: $(KDL_PEER) $(PIN_PEER)
 bench-robot-quality: $(KDL_PEER)
 	$(BENCH_ROBOTS) --quality $(ROBOT_LIST) --kdl-peer $(KDL_PEER) --targets $(ROBOT_TARGETS) \
 	  --markdown docs/benchmarks.md --markdown README.md $(ROBOT_BENCH_ARGS)
+
+# TRAC-IK's UR5 test is a pose task: both robots take the pose here (the shipped UR5 FMU and
+# bench-robot-quality use the position task).
+bench-ik: $(KDL_PEER)
+	$(BENCH_ROBOTS) --ik --robot "Panda=$(PANDA_URDF):$(PANDA_TIP):pose" \
+	  --robot "UR5=$(UR5_URDF):$(UR5_TIP):pose" --kdl-peer $(KDL_PEER) --poses $(IK_POSES) \
+	  --markdown docs/benchmarks.md $(ROBOT_BENCH_ARGS)

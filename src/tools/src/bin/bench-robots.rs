@@ -2,8 +2,9 @@
 //! "Real robots" has the protocol and the tables).
 //!
 //! bench-robots --robot NAME=URDF:TIP:TASK [--robot ...] [--kdl-peer PATH] [--pin-peer PATH]
-//!              [--peer-cxxflags FLAGS] [--speed] [--quality] [--targets K] [--seed S]
-//!              [--horizon T] [--threads N] [--calls N] [--batches R] [--tv T_v] [--headroom h]
+//!              [--peer-cxxflags FLAGS] [--speed] [--quality] [--ik] [--poses P] [--targets K]
+//!              [--seed S] [--horizon T] [--threads N] [--calls N] [--batches R] [--tv T_v]
+//!              [--headroom h]
 //!              [--markdown PATH]... [--out DIR]
 //! bench-robots --export-kdl URDF TIP FILE
 //!
@@ -27,7 +28,12 @@
 //!   examples/reach.rs), the same closed loop for every method of the chain allocator's `method`
 //!   (read from its model description) and for KDL's ChainIkSolverVel_pinv and _wdls.
 //!
-//! Without --speed or --quality, both. `--markdown` writes the blocks `bench-robots-speed` and
+//! * `--ik` (every robot, its pose task): position IK on TRAC-IK's protocol, P random poses
+//!   (FK of q* uniform in the limits), seeds at the limits' midpoints, 1e-5, 5 ms: our allocator
+//!   iterated kinematically (eka_chain::ik) against KDL's ChainIkSolverPos_NR_JL in the KDL
+//!   peer, alternated in batches; block `bench-ik`, written only where its markers are.
+//!
+//! Without --speed, --quality or --ik, speed and quality. `--markdown` writes the blocks `bench-robots-speed` and
 //! `bench-robots-quality` into each PATH (eka_tools::markdown), and `bench-robots-capi` into each
 //! PATH that has its markers.
 
@@ -180,6 +186,9 @@ struct Options {
     peer_flags: Option<String>,
     speed: bool,
     quality: bool,
+    /// TRAC-IK's protocol (`--ik`): `poses` random poses per robot.
+    ik: bool,
+    poses: usize,
     targets: usize,
     seed: u64,
     horizon: f64,
@@ -215,6 +224,8 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
         peer_flags: None,
         speed: false,
         quality: false,
+        ik: false,
+        poses: 10_000,
         targets: 50,
         seed: 1,
         horizon: 10.0,
@@ -243,6 +254,8 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             "--peer-cxxflags" => o.peer_flags = Some(val()?),
             "--speed" => o.speed = true,
             "--quality" => o.quality = true,
+            "--ik" => o.ik = true,
+            "--poses" => o.poses = (num(val()?)? as usize).max(1),
             "--targets" => o.targets = num(val()?)? as usize,
             "--seed" => o.seed = num(val()?)? as u64,
             "--horizon" => o.horizon = num(val()?)?,
@@ -278,7 +291,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             _ => return Err(format!("unknown argument {a}")),
         }
     }
-    if !o.speed && !o.quality {
+    if !o.speed && !o.quality && !o.ik {
         (o.speed, o.quality) = (true, true);
     }
     if o.robots.is_empty() {
@@ -1454,6 +1467,7 @@ fn quality_table(t: &QualityTable, task: Task) -> String {
 /// The markdown blocks of a run: `bench-robots-speed`, `bench-robots-capi` (the speed through the
 /// C API; with --speed and a peer) and `bench-robots-quality`.
 struct Tables {
+    ik: Option<String>,
     speed: Option<String>,
     capi: Option<String>,
     quality: Option<String>,
@@ -1576,11 +1590,222 @@ fn run(o: &Options, progress: bool) -> Result<Tables, String> {
     } else {
         None
     };
+    let ik_md = if o.ik {
+        Some(ik_bench(o, &robots, &agree_md)?)
+    } else {
+        None
+    };
     Ok(Tables {
+        ik: ik_md,
         speed: speed_md,
         capi: capi_md,
         quality: quality_md,
     })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Position IK on TRAC-IK's protocol (--ik)
+// ---------------------------------------------------------------------------------------------
+
+/// TRAC-IK's protocol (its README, v1.5.1): tolerance (here |Δp| in m and the angle in rad),
+/// wall-clock budget per pose (s), poses per alternated batch.
+const IK_TOL: f64 = 1e-5;
+const IK_BUDGET: f64 = 0.005;
+const IK_BATCH: usize = 100;
+/// Outside the protocol: ours again with this budget (s) on the first IK_LONG_POSES poses.
+const IK_LONG_BUDGET: f64 = 0.1;
+const IK_LONG_POSES: usize = 200;
+
+/// One solver's results on one robot: the solve times of the successes (s), the poses tried, and
+/// the successes whose solution lies outside the URDF limits (beyond 1e-9).
+#[derive(Default)]
+struct IkTally {
+    times: Vec<f64>,
+    tried: usize,
+    outside: usize,
+}
+
+impl IkTally {
+    fn add(&mut self, chain: &Chain, found: bool, seconds: f64, q: &[f64]) {
+        self.tried += 1;
+        if found {
+            self.times.push(seconds);
+            let out = chain
+                .joints()
+                .iter()
+                .zip(q)
+                .any(|(j, x)| *x < j.limits.lower - 1e-9 || *x > j.limits.upper + 1e-9);
+            self.outside += out as usize;
+        }
+    }
+
+    fn row(&self, solver: &str, robot: &str) -> String {
+        let mean = self.times.iter().sum::<f64>() / self.times.len().max(1) as f64;
+        let ms = |x: f64| {
+            if x.is_nan() {
+                "–".into()
+            } else {
+                format!("{:.3}", 1e3 * x)
+            }
+        };
+        format!(
+            "| {solver} | {robot} | {:.2} | {} | {} | {} |\n",
+            100.0 * self.times.len() as f64 / self.tried as f64,
+            if self.times.is_empty() {
+                "–".into()
+            } else {
+                ms(mean)
+            },
+            ms(median(self.times.clone())),
+            self.outside
+        )
+    }
+}
+
+/// The error (|Δp| m, angle rad) of the tip at `q` against the target (p, R).
+fn pose_error(
+    chain: &Chain,
+    kin: &mut Kinematics,
+    q: &[f64],
+    p: &Vector3<f64>,
+    r: &nalgebra::Matrix3<f64>,
+) -> (f64, f64) {
+    kin.update(chain, q);
+    let dr = r.transpose() * kin.tip_rotation();
+    let c = (0.5 * (dr.trace() - 1.0)).clamp(-1.0, 1.0);
+    ((kin.tip_position() - p).norm(), c.acos())
+}
+
+/// `--ik`: on every robot, `poses` targets FK(q*) with q* uniform in the joint limits, solved from
+/// the limits' midpoints by our allocator iterated kinematically (eka_chain::ik) and by KDL's
+/// ChainIkSolverPos_NR_JL in the KDL peer, in alternated batches of IK_BATCH poses. Every success
+/// of either is checked here: the FK of its solution within IK_TOL of the target.
+fn ik_bench(
+    o: &Options,
+    robots: &[(RobotSpec, Arc<Robot>, String)],
+    agree_md: &str,
+) -> Result<String, String> {
+    let budget = std::time::Duration::from_secs_f64(IK_BUDGET);
+    let mut rows = String::new();
+    let wall = std::time::Instant::now();
+    for (spec, robot, file) in robots {
+        let chain = &robot.chain;
+        let task = Task::Pose;
+        let mut ours = eka_chain::ik::PositionIk::new(chain, task)?;
+        let mut kdl = match &o.kdl {
+            Some(k) => {
+                let mut p = Peer::spawn("kdl_peer", k, std::slice::from_ref(file))?;
+                let big = |x: f64, s: f64| if x.is_finite() { x } else { s * 1e300 };
+                let lo: Vec<f64> = chain
+                    .joints()
+                    .iter()
+                    .map(|j| big(j.limits.lower, -1.0))
+                    .collect();
+                let hi: Vec<f64> = chain
+                    .joints()
+                    .iter()
+                    .map(|j| big(j.limits.upper, 1.0))
+                    .collect();
+                p.ask("iklimits", &[&lo, &hi])?;
+                Some(p)
+            }
+            None => None,
+        };
+        let mut kin = Kinematics::new(chain);
+        let mut rng = Rng::from_state(o.seed);
+        let targets: Vec<(Vec<f64>, Vector3<f64>, nalgebra::Matrix3<f64>)> = (0..o.poses)
+            .map(|_| {
+                let q_star = eka_chain::targets::uniform_configuration(chain, &mut rng);
+                kin.update(chain, &q_star);
+                let mut y = vec![0.0; task.output_dim()];
+                task.output(&kin, &mut y);
+                (y, *kin.tip_position(), *kin.tip_rotation())
+            })
+            .collect();
+        let seed = chain.default_configuration();
+        let (mut t_ours, mut t_kdl) = (IkTally::default(), IkTally::default());
+        let mut fake = 0;
+        for (b, batch) in targets.chunks(IK_BATCH).enumerate() {
+            for side in [b % 2, 1 - b % 2] {
+                for (y, p, r) in batch {
+                    if side == 0 {
+                        let s = ours.solve(y, &seed, IK_TOL, budget);
+                        let e = pose_error(chain, &mut kin, &s.q, p, r);
+                        fake += (s.success && !(e.0 < IK_TOL && e.1 < IK_TOL)) as usize;
+                        t_ours.add(chain, s.success, s.seconds, &s.q);
+                    } else if let Some(peer) = kdl.as_mut() {
+                        let rm: Vec<f64> = (0..9).map(|k| r[(k / 3, k % 3)]).collect();
+                        let a =
+                            peer.ask("iksolve", &[&[IK_TOL, IK_BUDGET], &seed, p.as_slice(), &rm])?;
+                        let (found, q) = (a[0] != 0.0, &a[3..]);
+                        let e = pose_error(chain, &mut kin, q, p, r);
+                        // KDL's FK agrees with ours to 1e-9: a margin for the rounding.
+                        fake += (found && !(e.0 < 1.01 * IK_TOL && e.1 < 1.01 * IK_TOL)) as usize;
+                        t_kdl.add(chain, found, a[1], q);
+                    }
+                }
+            }
+            if b % 10 == 9 {
+                eprintln!(
+                    "bench-robots: ik {} {}/{} poses: ours {}, KDL {} found",
+                    spec.name,
+                    (b + 1) * IK_BATCH,
+                    o.poses,
+                    t_ours.times.len(),
+                    t_kdl.times.len()
+                );
+            }
+        }
+        // Outside the protocol: how far our solver is from converging at 5 ms.
+        let mut t_long = IkTally::default();
+        let long = std::time::Duration::from_secs_f64(IK_LONG_BUDGET);
+        for (y, p, r) in targets.iter().take(IK_LONG_POSES) {
+            let s = ours.solve(y, &seed, IK_TOL, long);
+            let e = pose_error(chain, &mut kin, &s.q, p, r);
+            fake += (s.success && !(e.0 < IK_TOL && e.1 < IK_TOL)) as usize;
+            t_long.add(chain, s.success, s.seconds, &s.q);
+        }
+        if fake > 0 {
+            return Err(format!(
+                "{}: {fake} claimed successes whose FK is not within {IK_TOL:e} of the target",
+                spec.name
+            ));
+        }
+        rows += &t_ours.row("ours (EKF allocator, kinematic)", &spec.name);
+        if kdl.is_some() {
+            rows += &t_kdl.row("KDL ChainIkSolverPos_NR_JL", &spec.name);
+        }
+        let label = format!(
+            "ours, {} ms budget, first {} poses (not the protocol)",
+            1e3 * IK_LONG_BUDGET,
+            t_long.tried
+        );
+        rows += &t_long.row(&label, &spec.name);
+    }
+    let published = [
+        ("TRAC-IK 1.5.1 (published)", "Panda", "99.88", "0.37"),
+        ("TRAC-IK 1.5.1 (published)", "UR5", "99.17", "0.37"),
+        ("KDL NR_JL (published by TRAC-IK)", "Panda", "62.0", "–"),
+        ("KDL NR_JL (published by TRAC-IK)", "UR5", "16.5", "–"),
+    ];
+    for (s, r, pct, t) in published {
+        rows += &format!("| {s} | {r} | {pct} | {t} | – | – |\n");
+    }
+    Ok(format!(
+        "{} random poses per robot (seed {}; FK of q* uniform in the joint limits), seed the \
+         limits' midpoints, tolerance {IK_TOL:e} (|Δp| in m and the rotation angle in rad), \
+         budget {} ms wall clock per pose; ours and KDL's alternated in batches of {IK_BATCH} \
+         poses, on {} while another job used the cores (timings noisy): {:.0} s wall. Times are \
+         those of the successes. The published rows are TRAC-IK's README (v1.5.1), measured \
+         on another machine with its own URDFs: a reference, not a measurement here.\n\n\
+         | solver | robot | success % | mean (ms) | median (ms) | successes outside the limits |\n\
+         |---|---|---|---|---|---|\n{rows}\nAgreement checked first:\n\n{agree_md}",
+        o.poses,
+        o.seed,
+        1e3 * IK_BUDGET,
+        eka_tools::machine(),
+        wall.elapsed().as_secs_f64()
+    ))
 }
 
 fn main() {
@@ -1619,6 +1844,7 @@ fn main() {
         }
     };
     for (name, md) in [
+        ("bench-ik", tables.ik),
         ("bench-robots-speed", tables.speed),
         ("bench-robots-capi", tables.capi),
         ("bench-robots-quality", tables.quality),
@@ -1630,7 +1856,7 @@ fn main() {
             // not the README's short speed block).
             let marked = std::fs::read_to_string(path)
                 .is_ok_and(|t| t.contains(&format!("<!-- {name}:begin -->")));
-            if name == "bench-robots-capi" && !marked {
+            if (name == "bench-robots-capi" || name == "bench-ik") && !marked {
                 continue;
             }
             eka_tools::markdown::write_block(path, name, &md)
