@@ -33,9 +33,11 @@ CXXFLAGS ?= -std=c++17 -O1 -g
 FMU_DIR  := target/fmu
 LIB      := target/release/libekf_allocator.so
 MODELS    = $(shell $(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --list | cut -d' ' -f1)
-# The FMUs' own libraries, one cdylib crate per model (src/fmus/<id>, packages fmu-*), and the
-# two generic robot libraries (src/robots, which eka-fmu carries: mk/robots.mk).
-FMU_CRATES := -p 'fmu-*' -p eka-robot-allocator -p eka-robot-arm
+# The FMUs' own libraries, one cdylib crate per model (src/fmus/<id>: each package's name read
+# from its Cargo.toml), and the two generic robot libraries (src/robots, which eka-fmu carries:
+# mk/robots.mk).
+FMU_CRATES := $(shell sed -n '/^\[package\]/,/^$$/s/^name = "\(.*\)"$$/-p \1/p' src/fmus/*/Cargo.toml) \
+              -p eka-robot-allocator -p eka-robot-arm
 # The C driver runs on every registered model and on the shipped robot pairs (mk/robots.mk).
 C_MODELS ?= $(MODELS) $(foreach n,$(SHIPPED_ROBOT_NAMES),$(n)Allocator $(n)Arm)
 DRIVER   := target/c/fmu_driver

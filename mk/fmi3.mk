@@ -18,9 +18,10 @@
 #                       states, threads) under valgrind: no invalid access, no byte lost
 
 FMU3_DIR    := target/fmu3
-# The FMI 3.0 libraries (packages fmu3-*, lib names <Id>_fmi3: not <Id>, which the FMI 2.0
-# crates' libraries have in the same target directories; fmu-package --fmi3 renames them).
-FMU3_CRATES := -p 'fmu3-*' -p eka-robot-allocator-fmi3 -p eka-robot-arm-fmi3
+# The FMI 3.0 libraries: the packages eka-*-fmi3, those of src/fmus3/<Id> and the two robot ones
+# (lib names <Id>_fmi3: not <Id>, which the FMI 2.0 crates' libraries have in the same target
+# directories; fmu-package --fmi3 renames them).
+FMU3_CRATES := -p 'eka-*-fmi3'
 
 .PHONY: fmus3 lib3-linux64 lib3-win64 lib3-aarch64-linux test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3
 
