@@ -14,13 +14,15 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import study  # noqa: E402
 import study_case as sc  # noqa: E402
 
 
 def paths(n_cases: int, horizon: float) -> tuple[float, float]:
     geo = sc.geometry(n_cases, 1)
+    methods, _ranges = study.describe(sc.BINARY)
     lines = [sc.case_line(f"{m}:noise:0.0001:{i}", m, "noise", 1e-4, 1, i, q0, tgt)
-             for m in sc.METHOD_INDEX for i, _s, q0, tgt in geo]
+             for m in methods for i, _s, q0, tgt in geo]
     t = time.perf_counter()
     native = sc.run_native(lines, horizon)
     tn = time.perf_counter() - t

@@ -5,8 +5,9 @@
 * `run_fmu(line)`: a thin Gauss–Seidel master over `EkfAllocator.fmu` and `PlanarArm.fmu`
   (tests/python/cosim.py's `Unit` and prepared ctypes ports), doing what src/core/src/study.rs does: the
   true arm is the FMU PlanarArm with its default lengths, the allocator FMU gets the perturbed
-  lengths or Ts, and this master adds the measurement noise (the same SplitMix64 and Box–Muller
-  as the Rust, `Rng` below) and the delay before it hands q, q̇ to the allocator.
+  lengths or Ts, and this master adds the measurement noise (the normals of the case's stream, which
+  `study-case --noise` draws: `noise` below) and the delay before it hands q, q̇ to the allocator.
+  The `method` codes are the allocator FMU's, read from its modelDescription.xml.
 
 A case line: `key method uncertainty level seed index q0_1 … q0_n target_x target_y` (n the arm's
 links: 3 for the paper's pair, 5 for PlanarAllocator5/PlanarArm5; any planar pair of the FMUs).
@@ -32,35 +33,22 @@ import cosim  # noqa: E402
 BINARY = Path(os.environ.get("STUDY_BINARY", REPO_ROOT / "target" / "release" / "study-case"))
 TOL = 1e-4
 HORIZON = 10.0
-MASK = (1 << 64) - 1
-# The allocator FMU's `method` values, in the order of Method::ALL (src/core/src/alloc/mod.rs).
-METHOD_INDEX = {name: i for i, name in enumerate(
-    ["ekf2", "ekf1", "pinv", "transpose", "dls", "dls-adaptive", "nullspace-gradient"])}
 
 
-class Rng:
-    """SplitMix64, exactly src/core/src/rng.rs's `Rng` (its documentation gives the definition)."""
+def noise(seed: int, index: int, pairs: int, binary: Path | str = BINARY) -> list[tuple[float, float]]:
+    """The first `pairs` normal pairs of the noise of case `index` of the study seeded `seed`, from
+    the Rust (src/core/src/study.rs noise_rng, through `study-case --noise`)."""
+    p = subprocess.run([str(binary), "--noise", str(pairs), "--seed", str(seed), "--index", str(index)],
+                       capture_output=True, text=True, timeout=600, check=True)
+    out = [(float(a), float(b)) for a, b in (r.split() for r in p.stdout.splitlines())]
+    if len(out) != pairs:
+        raise RuntimeError(f"{binary}: {len(out)} noise pairs for {pairs}")
+    return out
 
-    def __init__(self, seed: int, stream: int):
-        self.s = (seed ^ (stream * 0xD1B54A32D192ED03)) & MASK
-        self.next_u64()
 
-    def next_u64(self) -> int:
-        self.s = (self.s + 0x9E3779B97F4A7C15) & MASK
-        z = self.s
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
-        return z ^ (z >> 31)
-
-    def unit(self) -> float:
-        return (self.next_u64() >> 11) / float(1 << 53)
-
-    def normal_pair(self) -> tuple[float, float]:
-        u1 = 1.0 - self.unit()
-        u2 = self.unit()
-        r = math.sqrt(-2.0 * math.log(u1))
-        a = 2.0 * math.pi * u2
-        return r * math.cos(a), r * math.sin(a)
+def method_codes(alloc_u) -> dict[str, int]:
+    """The allocator FMU's `method` values by name: the items of its Enumeration type."""
+    return {it.name: int(it.value) for it in alloc_u.var("method").declaredType.items}
 
 
 def parse_result(line: str) -> tuple:
@@ -125,7 +113,7 @@ def run_fmu(line: str, horizon: float = HORIZON, fmu_dir=None, pair=DEFAULT_PAIR
     alloc_u, arm_u = _unit(pair[0], fmu_dir), _unit(pair[1], fmu_dir)
     lengths = [arm_u.start(v) for v in cosim.arr("l", n)]
     ts = alloc_u.start("Ts")
-    aparams = {"method": METHOD_INDEX[method]}
+    aparams = {"method": method_codes(alloc_u)[method]}
     sigma, delay = 0.0, 0
     if unc == "mismatch":
         aparams.update({v: l * (1.0 + level) for v, l in zip(cosim.arr("l", n), lengths)})
@@ -138,9 +126,10 @@ def run_fmu(line: str, horizon: float = HORIZON, fmu_dir=None, pair=DEFAULT_PAIR
         aparams["Ts"] = ts
     else:
         raise ValueError(f"unknown uncertainty {unc!r}")
-    noise = Rng(~seed & MASK, index)
     steps = int(round(horizon / ts))
     settle = int(round(0.5 / ts))
+    # One pair per two measured values per sample, for at most `steps` samples.
+    draws = iter(noise(seed, index, steps * n) if sigma > 0.0 else ())
 
     meas = np.zeros(2 * n + 2)  # the allocator's inputs: q, qd (measured), y_ref
     meas[2 * n:] = (tx, ty)
@@ -196,7 +185,7 @@ def run_fmu(line: str, horizon: float = HORIZON, fmu_dir=None, pair=DEFAULT_PAIR
                 break
             if sigma > 0.0:
                 for i in range(0, 2 * n, 2):
-                    z0, z1 = noise.normal_pair()
+                    z0, z1 = next(draws)
                     m[i] += sigma * z0
                     m[i + 1] += sigma * z1
             if not queue:

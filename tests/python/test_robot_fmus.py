@@ -285,7 +285,10 @@ def test_the_fmu_state_of_an_initialised_pair_is_exact(pairs, name):
     amd, rmd = (read_model_description(str(p)) for p in paths)
     n, m = count(rmd, "q"), count(rmd, "y")
     codes = method_codes(amd)
-    assert set(codes) == {"ekf2", "ekf1", "pinv", "transpose", "dls", "dls-adaptive", "nullspace-gradient"}
+    # Every method of the core (eka_core::params::METHODS), as the committed modelDescription.xml
+    # of EkfAllocator lists them (cargo test checks that file against the tables).
+    core = read_model_description(str(cosim.REPO_ROOT / "modelDescription.xml"))
+    assert set(codes) == {i.name for t in core.typeDefinitions if t.name == "Method" for i in t.items}
     q, qd = cosim.arr("q", n), cosim.arr("qd", n)
     for method, code in codes.items():
         alloc, arm = slave(paths[0], amd), slave(paths[1], rmd)

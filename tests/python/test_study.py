@@ -80,18 +80,18 @@ def test_a_pair_that_is_no_planar_pair_is_refused():
         sc.pair_links(("PlanarAllocator5", "PlanarArm"))
 
 
-def test_rng_is_reproducible_and_standard():
-    a, b = sc.Rng(7, 3), sc.Rng(7, 3)
-    z = [a.normal_pair() for _ in range(5000)]
-    assert z == [b.normal_pair() for _ in range(5000)]
+def test_noise_is_reproducible_and_standard():
+    """The noise the FMU master adds is drawn by the Rust (`study-case --noise`, the stream
+    eka_core::study::noise_rng that run_case adds): the same for the same case, another for
+    another index, standard normals. That the generator is SplitMix64 is checked against its
+    reference outputs in src/core/src/rng.rs."""
+    z = sc.noise(7, 3, 5000)
+    assert z == sc.noise(7, 3, 5000)
+    assert z[:100] != sc.noise(7, 4, 100)
     flat = [v for p in z for v in p]
     mean = sum(flat) / len(flat)
     var = sum((v - mean) ** 2 for v in flat) / len(flat)
     assert abs(mean) < 0.05 and abs(var - 1) < 0.05
-    # SplitMix64's first output from state 0 (as src/core/src/rng.rs checks).
-    r = sc.Rng(0, 0)
-    r.s = 0
-    assert r.next_u64() == 0xE220A8397B1DCDAF
 
 
 @pytest.mark.parametrize("args, message", [

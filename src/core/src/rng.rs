@@ -3,8 +3,8 @@
 //! and the FMU fuzzer (tests/fmu_abi/fuzz.rs) all draw from it. No extra crate, and every run
 //! with a seed draws the same numbers on every platform.
 //!
-//! # The definition, exactly (scripts/study_case.py mirrors it operation for operation, so a
-//! Python master reproduces the study's cases bit for bit)
+//! # The definition, exactly (written once, here: Python takes the study's cases from
+//! `study-case --geometry` and their noise from `study-case --noise`, never from a copy)
 //! * **SplitMix64**: state s; `next_u64()`: s ← s + 0x9E3779B97F4A7C15 (mod 2⁶⁴); z ← s;
 //!   z ← (z ⊕ (z ≫ 30)) · 0xBF58476D1CE4E5B9; z ← (z ⊕ (z ≫ 27)) · 0x94D049BB133111EB;
 //!   return z ⊕ (z ≫ 31). A stream (seed, k) starts from s = seed ⊕ (k · 0xD1B54A32D192ED03)
@@ -16,7 +16,7 @@
 //!   `log`, `sqrt`, `cos`, `sin` (what Rust's f64 methods and Python's `math` call).
 //!
 //! The integer and choice helpers ([`Rng::below`], [`Rng::pick`], [`Rng::chance`]) are for the
-//! tests and the fuzzer; the study does not use them, and the Python mirror need not have them.
+//! tests and the fuzzer; the study does not use them.
 
 use std::f64::consts::PI;
 

@@ -4,8 +4,9 @@
 //! the random cases and the distance to the straight segment.
 //!
 //! # The RNG
-//! [`crate::rng::Rng`], SplitMix64; its documentation gives the exact definition that
-//! scripts/study_case.py mirrors bit for bit.
+//! [`crate::rng::Rng`], SplitMix64; its documentation gives the exact definition. A case's noise
+//! is the stream [`noise_rng`]; scripts/study_case.py's FMU master does not draw it again but reads
+//! it from `study-case --noise` (src/tools/src/bin/study-case.rs).
 //!
 //! # A case
 //! The arm's true lengths are the paper's beams (0.4 m each, ρ = 3.39 kg/m; three links, or as many
@@ -209,6 +210,12 @@ impl Uncertainty {
     }
 }
 
+/// The noise stream of case `index` of the study seeded `seed`: the stream (!seed, index), of
+/// which each sample draws one [`Rng::normal_pair`] per two measured values.
+pub fn noise_rng(seed: u64, index: u64) -> Rng {
+    Rng::new(!seed, index)
+}
+
 /// One case to run.
 #[derive(Clone, Debug)]
 pub struct Spec {
@@ -272,7 +279,7 @@ pub fn run_case(spec: &Spec, horizon: f64) -> Result<Outcome, String> {
     let mut scenario = Scenario::reach(cfg, RHO, spec.q0.clone(), spec.target, horizon);
     scenario.true_lengths = Some(lengths);
     scenario.max_substeps = MAX_SUBSTEPS;
-    let mut noise = Rng::new(!spec.seed, spec.index);
+    let mut noise = noise_rng(spec.seed, spec.index);
     // The last `delay` measurements, oldest first (filled with the first one at sample 0).
     let mut past: VecDeque<Vec<f64>> = VecDeque::with_capacity(delay);
     let sensor = |m: &mut [f64]| {

@@ -6,6 +6,9 @@
 //! study-case --geometry N [--seed S] [--links L]   the start and target of cases 0..N for an
 //!                                 arm of L links (default 3; eka_core::study)
 //! study-case --describe           the methods and the uncertainties with their ranges
+//! study-case --noise N [--seed S] --index I   the first N normal pairs `z0 z1` of the noise of
+//!                                 case I (eka_core::study::noise_rng), which a master outside
+//!                                 Rust (scripts/study_case.py) adds as run_case does
 //! ```
 //!
 //! A case: `key method uncertainty level seed index q0_1 … q0_n target_x target_y`, n the arm's
@@ -81,29 +84,35 @@ fn run(horizon: f64) -> Result<(), String> {
     out.flush().map_err(|e| e.to_string())
 }
 
+/// The value of the option `flag`, parsed: `flag: <why not>` if it is missing or does not parse.
+fn value<T: std::str::FromStr>(flag: &str, v: Option<String>) -> Result<T, String>
+where
+    T::Err: std::fmt::Display,
+{
+    v.ok_or(format!("{flag} needs a value"))?
+        .parse()
+        .map_err(|e| format!("{flag}: {e}"))
+}
+
 fn main() {
     let mut args = std::env::args().skip(1);
     let (mut horizon, mut seed, mut geometry, mut describe) = (10.0f64, 1u64, None, false);
     let mut links = 3usize;
+    let (mut noise, mut index): (Option<usize>, Option<u64>) = (None, None);
     let result = (|| {
         while let Some(a) = args.next() {
-            let mut val = || args.next().ok_or(format!("{a} needs a value"));
             match a.as_str() {
-                "--horizon" => horizon = val()?.parse().map_err(|e| format!("--horizon: {e}"))?,
-                "--seed" => seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
-                "--geometry" => {
-                    geometry = Some(
-                        val()?
-                            .parse::<usize>()
-                            .map_err(|e| format!("--geometry: {e}"))?,
-                    )
-                }
+                "--horizon" => horizon = value(&a, args.next())?,
+                "--seed" => seed = value(&a, args.next())?,
+                "--geometry" => geometry = Some(value(&a, args.next())?),
                 "--links" => {
-                    links = val()?.parse().map_err(|e| format!("--links: {e}"))?;
+                    links = value(&a, args.next())?;
                     if links == 0 {
                         return Err("--links must be >= 1".into());
                     }
                 }
+                "--noise" => noise = Some(value(&a, args.next())?),
+                "--index" => index = Some(value(&a, args.next())?),
                 "--describe" => describe = true,
                 "-h" | "--help" => {
                     return Err("see the header of src/tools/src/bin/study-case.rs".into());
@@ -122,6 +131,15 @@ fn main() {
                 println!("uncertainty {} {lo:?} {hi:?} {}", u.name(), u8::from(int));
             }
             return Ok(());
+        }
+        if let Some(n) = noise {
+            let mut rng = study::noise_rng(seed, index.ok_or("--noise needs --index")?);
+            let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+            for _ in 0..n {
+                let (z0, z1) = rng.normal_pair();
+                writeln!(out, "{z0:?} {z1:?}").map_err(|e| e.to_string())?;
+            }
+            return out.flush().map_err(|e| e.to_string());
         }
         if let Some(n) = geometry {
             let arm = PlanarArm::new(&study::true_lengths(links)).ok_or("bad arm")?;
