@@ -80,10 +80,14 @@ $(SHIM_DLL): tests/platforms/bcryptprimitives.c | mingw
 	@mkdir -p $(dir $@)
 	$(MINGW_CC) $(MINGW_CFLAGS) -shared -o $@ $< -ladvapi32
 
+# The paper's scenario as the Rust has it (Scenario::paper), for the driver: it writes it nowhere.
+PAPER_SCENARIO := target/c/paper-scenario.txt
+
 test-win64: fmus $(SCENARIO) $(SCENARIO_EXE) $(SHIM_DLL)
 	@$(call need-apt,$(WINE),wine64)
-	$(SCENARIO) run $(FMU_DIR) linux64 target/c/scenario-linux64.bin
-	$(WINE_ENV) $(WINE) $(SCENARIO_EXE) run $(FMU_DIR) win64 target/c/scenario-win64.bin
+	target/release/fmu-package --scenario > $(PAPER_SCENARIO)
+	$(SCENARIO) run $(FMU_DIR) linux64 target/c/scenario-linux64.bin $(PAPER_SCENARIO)
+	$(WINE_ENV) $(WINE) $(SCENARIO_EXE) run $(FMU_DIR) win64 target/c/scenario-win64.bin $(PAPER_SCENARIO)
 	$(SCENARIO) compare target/c/scenario-linux64.bin target/c/scenario-win64.bin $(SCENARIO_TOL)
 
 test-platforms: check-binaries $(if $(filter win64,$(PLATFORMS)),test-win64)

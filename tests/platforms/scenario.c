@@ -5,12 +5,16 @@
  * runs natively over binaries/linux64/<id>.so and, built with mingw, under wine over
  * binaries/win64/<id>.dll.
  *
- *   scenario run <fmu dir> <platform> <out>  62 s from the folded start q = (0, pi, pi), target
- *                                            (-(l1 + l2 + l3), 0) until 31 s, then (0, 0); writes
- *                                            every sample's row (ROW doubles, below) to <out> as
- *                                            raw little-endian doubles; prints the errors at 31 s
- *                                            and 62 s; exit 1 if either is >= 3e-4 m (the paper's
- *                                            claim) or a call fails
+ *   scenario run <fmu dir> <platform> <out> <scenario>
+ *                                            the scenario of the file <scenario>, which
+ *                                            `fmu-package --scenario` writes from the Rust's
+ *                                            (Scenario::paper: the folded start q = (0, pi, pi),
+ *                                            the target (-(l1 + l2 + l3), 0) until 31 s, then
+ *                                            (0, 0) until 62 s); writes every sample's row (ROW
+ *                                            doubles, below) to <out> as raw little-endian
+ *                                            doubles; prints the error at the end of each
+ *                                            movement; exit 1 if either is >= 3e-4 m (the
+ *                                            paper's claim) or a call fails
  *   scenario compare <a> <b> <tol>           the largest |y_a - y_b| (m) over every sample, and of
  *                                            q and tau; exit 1 if the y difference exceeds tol
  *
@@ -192,15 +196,35 @@ static size_t vrs(const Fmu *m, const char *prefix, int n, fmi2ValueReference *o
  * allocator's output for [t, t + h] (that of the last step in the final row). */
 enum { T, Q = 1, QD = 4, Y = 7, TAU = 9, ROW = 12 };
 
-static int run(const char *dir, const char *platform, const char *out_path) {
+/* The scenario as `fmu-package --scenario` writes it: "q0 a b c", then "target end x y" for each
+ * of the two movements. */
+typedef struct {
+    double q0[3], end[2], target[2][2];
+} Scenario;
+
+static int read_scenario(const char *path, Scenario *s) {
+    FILE *f = fopen(path, "r");
+    int ok = f && fscanf(f, " q0 %lf %lf %lf", &s->q0[0], &s->q0[1], &s->q0[2]) == 3 &&
+             fscanf(f, " target %lf %lf %lf", &s->end[0], &s->target[0][0], &s->target[0][1]) == 3 &&
+             fscanf(f, " target %lf %lf %lf", &s->end[1], &s->target[1][0], &s->target[1][1]) == 3;
+    if (f) fclose(f);
+    if (!ok) fprintf(stderr, "%s: not a scenario of two movements (fmu-package --scenario)\n", path);
+    return ok;
+}
+
+static int run(const char *dir, const char *platform, const char *out_path, const char *scenario) {
     Fmu alloc = {.id = "EkfAllocator"}, arm = {.id = "PlanarArm"};
-    fmi2ValueReference alloc_in[8], alloc_tau[3], arm_tau[3], arm_out[8], arm_l[3], ts_vr;
+    fmi2ValueReference alloc_in[8], alloc_tau[3], arm_tau[3], arm_out[8], ts_vr;
     fmi2ValueReference q0_vr[3];
-    const double q0[3] = {0, 3.14159265358979323846, 3.14159265358979323846};
-    double l[3], h, reach, row[ROW], in[8], err31 = NAN, err62 = NAN;
+    Scenario sc;
+    double h, row[ROW], in[8], err1 = NAN, err2 = NAN;
+    const double *goal1, *goal2;
     long k, n, k_switch;
     size_t i;
     FILE *out;
+    if (!read_scenario(scenario, &sc)) return 2;
+    goal1 = sc.target[0];
+    goal2 = sc.target[1];
     if (!load(&arm, dir, platform) || !load(&alloc, dir, platform)) return 2;
     /* allocator inputs: q, qd, y_ref; arm outputs: q, qd, y */
     i = vrs(&alloc, "q", 3, alloc_in);
@@ -211,28 +235,25 @@ static int run(const char *dir, const char *platform, const char *out_path) {
     vrs(&arm, "y", 2, arm_out + i);
     vrs(&alloc, "tau", 3, alloc_tau);
     vrs(&arm, "tau", 3, arm_tau);
-    vrs(&arm, "l", 3, arm_l);
     vrs(&arm, "q0", 3, q0_vr);
     ts_vr = vr(&alloc, "Ts");
 
-    CALL(&arm, arm.SetupExperiment(arm.c, fmi2False, 0, 0, fmi2True, 62.0));
-    CALL(&alloc, alloc.SetupExperiment(alloc.c, fmi2False, 0, 0, fmi2True, 62.0));
-    CALL(&arm, arm.SetReal(arm.c, q0_vr, 3, q0));
+    CALL(&arm, arm.SetupExperiment(arm.c, fmi2False, 0, 0, fmi2True, sc.end[1]));
+    CALL(&alloc, alloc.SetupExperiment(alloc.c, fmi2False, 0, 0, fmi2True, sc.end[1]));
+    CALL(&arm, arm.SetReal(arm.c, q0_vr, 3, sc.q0));
     CALL(&arm, arm.EnterInitializationMode(arm.c));
-    CALL(&arm, arm.GetReal(arm.c, arm_l, 3, l));
     CALL(&arm, arm.ExitInitializationMode(arm.c));
-    reach = l[0] + l[1] + l[2]; /* as the core sums it: 1.2000000000000002 for 3 x 0.4 */
     CALL(&arm, arm.GetReal(arm.c, arm_out, 6, in));
-    in[6] = -reach;
-    in[7] = 0;
+    in[6] = goal1[0];
+    in[7] = goal1[1];
     CALL(&alloc, alloc.EnterInitializationMode(alloc.c));
     CALL(&alloc, alloc.GetReal(alloc.c, &ts_vr, 1, &h));
     CALL(&alloc, alloc.SetReal(alloc.c, alloc_in, 8, in));
     CALL(&alloc, alloc.ExitInitializationMode(alloc.c));
     if (failures) return 1;
 
-    n = lround(62.0 / h);
-    k_switch = lround(31.0 / h);
+    n = lround(sc.end[1] / h);
+    k_switch = lround(sc.end[0] / h);
     if (!(out = fopen(out_path, "wb"))) {
         perror(out_path);
         return 2;
@@ -242,13 +263,13 @@ static int run(const char *dir, const char *platform, const char *out_path) {
     for (k = 0; k <= n && !failures; k++) {
         double t = (double)k * h;
         row[T] = t;
-        if (k == k_switch) err31 = hypot(row[Y] + reach, row[Y + 1]);
+        if (k == k_switch) err1 = hypot(row[Y] - goal1[0], row[Y + 1] - goal1[1]);
         if (k == n) {
-            err62 = hypot(row[Y], row[Y + 1]);
+            err2 = hypot(row[Y] - goal2[0], row[Y + 1] - goal2[1]);
         } else {
             memcpy(in, row + Q, 6 * sizeof *in);
-            in[6] = k < k_switch ? -reach : 0;
-            in[7] = 0;
+            in[6] = k < k_switch ? goal1[0] : goal2[0];
+            in[7] = k < k_switch ? goal1[1] : goal2[1];
             CALL(&alloc, alloc.SetReal(alloc.c, alloc_in, 8, in));
             CALL(&alloc, alloc.DoStep(alloc.c, t, h, fmi2True));
             CALL(&alloc, alloc.GetReal(alloc.c, alloc_tau, 3, row + TAU));
@@ -265,9 +286,9 @@ static int run(const char *dir, const char *platform, const char *out_path) {
     arm.FreeInstance(arm.c);
     free(alloc.xml);
     free(arm.xml);
-    printf("%s: %ld samples of %g s; error at 31 s %.3g m, at 62 s %.3g m (paper: < 3e-4 m)\n",
-           platform, n, h, err31, err62);
-    if (!(err31 < 3e-4 && err62 < 3e-4)) fail("the paper's accuracy", platform);
+    printf("%s: %ld samples of %g s; error at %g s %.3g m, at %g s %.3g m (paper: < 3e-4 m)\n",
+           platform, n, h, sc.end[0], err1, sc.end[1], err2);
+    if (!(err1 < 3e-4 && err2 < 3e-4)) fail("the paper's accuracy", platform);
     return failures ? 1 : 0;
 }
 
@@ -311,10 +332,10 @@ static int compare(const char *pa, const char *pb, double tol) {
 }
 
 int main(int argc, char **argv) {
-    if (argc == 5 && !strcmp(argv[1], "run")) return run(argv[2], argv[3], argv[4]);
+    if (argc == 6 && !strcmp(argv[1], "run")) return run(argv[2], argv[3], argv[4], argv[5]);
     if (argc == 5 && !strcmp(argv[1], "compare")) return compare(argv[2], argv[3], atof(argv[4]));
     fprintf(stderr,
-            "usage: %s run <fmu dir> <platform> <out>\n"
+            "usage: %s run <fmu dir> <platform> <out> <scenario (fmu-package --scenario)>\n"
             "       %s compare <a> <b> <tolerance in m>\n",
             argv[0], argv[0]);
     return 2;

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import math
 import os
 import shutil
+import subprocess
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -37,10 +37,25 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 ALLOCATOR = "EkfAllocator"
 ARM = "PlanarArm"
 
-# The paper's scenario (§IV-B): folded singular start, then two singular targets.
-Q0 = (0.0, math.pi, math.pi)
-# End times (s) of the two movements; each target holds from the previous end time.
-SEGMENT_ENDS = (31.0, 62.0)
+# `fmu-package`, which `make fmus` builds: it writes the FMUs, the SSP and the paper's scenario.
+FMU_PACKAGE = REPO_ROOT / "target" / "release" / "fmu-package"
+
+
+def _paper_scenario() -> tuple[tuple, tuple]:
+    """(q0, end times of the movements) of the paper's scenario, from the Rust
+    (`fmu-package --scenario`: eka_core::scenario::Scenario::paper), never written here."""
+    if not FMU_PACKAGE.is_file():
+        raise FileNotFoundError(f"{FMU_PACKAGE} missing: `make fmus` builds it")
+    out = subprocess.run([str(FMU_PACKAGE), "--scenario"], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    rows = [line.split() for line in out.splitlines()]
+    q0 = tuple(float(v) for f in rows if f[0] == "q0" for v in f[1:])
+    return q0, tuple(float(f[1]) for f in rows if f[0] == "target")
+
+
+# The paper's scenario (§IV-B): folded singular start, then two singular targets; the end times
+# (s) of the two movements (31 s, 62 s), each target holding from the previous end time.
+Q0, SEGMENT_ENDS = _paper_scenario()
 STOP_TIME = SEGMENT_ENDS[-1]
 
 
@@ -92,10 +107,7 @@ PAPER_SYSTEM = "PaperSystem"
 def write_paper_ssp(fmu_directory, out) -> Path:
     """PaperSystem.ssp around the FMUs of `fmu_directory`, as `make ssp` writes it
     (`fmu-package --ssp`, which `make fmus` builds)."""
-    import subprocess
-
-    exe = REPO_ROOT / "target" / "release" / "fmu-package"
-    subprocess.run([str(exe), "--ssp", "--fmu-dir", str(fmu_directory), "--out", str(out)],
+    subprocess.run([str(FMU_PACKAGE), "--ssp", "--fmu-dir", str(fmu_directory), "--out", str(out)],
                    check=True, capture_output=True, text=True)
     return Path(out)
 

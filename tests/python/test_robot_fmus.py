@@ -19,7 +19,6 @@ The pairs are built once per module, under names of their own and into a directo
 """
 
 import json
-import math
 import subprocess
 import sysconfig
 from pathlib import Path
@@ -194,10 +193,9 @@ def test_the_arm_follows_pinocchios_aba(pairs, name):
 
 def test_planar_urdf_pair_gives_the_papers_end_errors(pairs):
     paper = cosim.run(progress=False).summary()
-    reach = sum([0.4, 0.4, 0.4])
-    segments = ((31.0, (-reach, 0.0)), (62.0, (0.0, 0.0)))
+    segments = cosim.paper_segments([0.4, 0.4, 0.4])  # the planar URDF's beams
     got = {}
-    q0 = {"q0[1]": 0.0, "q0[2]": math.pi, "q0[3]": math.pi}
+    q0 = {f"q0[{i + 1}]": v for i, v in enumerate(cosim.Q0)}
     paths = pairs["PaperPlanar"]
     ys, qds = close_loop_segments(paths, segments, q0)
     for t_end, target in segments:
@@ -212,7 +210,7 @@ def test_planar_urdf_pair_gives_the_papers_end_errors(pairs):
         print(f"planar URDF pair: error at {t_end:g} s {got[t_end]:.6e} m, "
               f"EkfAllocator/PlanarArm {want:.6e} m, difference {abs(got[t_end] - want):.2e}")
         assert abs(got[t_end] - want) < 1e-9
-    assert abs(got[31.0] - 9.8626e-5) < 1e-8
+    assert abs(got[cosim.SEGMENT_ENDS[0]] - 9.8626e-5) < 1e-8
 
 
 def close_loop_segments(paths, segments, q0):

@@ -1,5 +1,7 @@
 //! The units the models' variables use, as `<UnitDefinitions>` declares them.
 
+use eka_core::alloc::Method;
+use eka_core::scenario::Scenario;
 use eka_fmi2::{DefaultExperiment, ModelInfo, Unit, Variable};
 
 /// Exponents of kg, m, s, A, K, mol, cd, rad.
@@ -14,7 +16,8 @@ pub static ALL: &[Unit] = &[
     Unit::new("J", [1, 2, -2, 0, 0, 0, 0, 0]),
 ];
 
-/// The model description of a model of the paper's experiment (62 s at 1 ms, these units).
+/// The model description of a model of the paper's experiment (until the end of its scenario,
+/// 62 s: [`Scenario::paper`], at 1 ms, these units).
 pub fn info(id: &'static str, description: String, variables: &'static [Variable]) -> ModelInfo {
     ModelInfo {
         model_identifier: id,
@@ -23,7 +26,11 @@ pub fn info(id: &'static str, description: String, variables: &'static [Variable
         units: ALL,
         default_experiment: DefaultExperiment {
             start_time: 0.0,
-            stop_time: 62.0,
+            stop_time: Scenario::paper(Method::Ekf2)
+                .targets
+                .last()
+                .expect("the paper's scenario has a target")
+                .0,
             step_size: 1.0e-3,
         },
         variables,

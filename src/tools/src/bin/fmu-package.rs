@@ -10,7 +10,13 @@
 //! fmu-package --fmi3 [--lib-dir [PLATFORM=]DIR]... [--out target/fmu3] [ID...]
 //! fmu-package --fmi3 --list         # modelIdentifier and instantiationToken of each FMI 3.0 FMU
 //! fmu-package --ssp [--fmu-dir target/fmu] [--out <fmu-dir>/PaperSystem.ssp]
+//! fmu-package --scenario            # the paper's scenario (Scenario::paper), for the masters
 //! ```
+//!
+//! With `--scenario`, the scenario of §IV-B as the Python and C masters of the packaged FMUs read
+//! it (tests/python/cosim.py, tests/platforms/scenario.c), so that they write it nowhere:
+//! `q0 <q0_1> <q0_2> <q0_3>`, then one line `target <end time> <x> <y>` per movement (each target
+//! holds from the previous end time), the floats as Rust prints them, which read back exactly.
 //!
 //! With `--ssp`, the paper's closed loop as an SSP 1.0 system ([`eka_tools::ssp`]): the
 //! `EkfAllocator.fmu` and `PlanarArm.fmu` of `--fmu-dir`, each checked to hold the
@@ -117,6 +123,15 @@ fn run(args: Vec<String>) -> Result<(), String> {
             "--out" => out = Some(PathBuf::from(it.next().ok_or("--out needs a path")?)),
             "--fmi3" => fmi3 = true,
             "--ssp" => return paper_system(it.collect()),
+            "--scenario" => {
+                let s = Scenario::paper(Method::Ekf2);
+                let q0: Vec<String> = s.q0.iter().map(|v| format!("{v:?}")).collect();
+                println!("q0 {}", q0.join(" "));
+                for (end, y) in &s.targets {
+                    println!("target {end:?} {:?} {:?}", y.x, y.y);
+                }
+                return Ok(());
+            }
             "--write-top-level" => {
                 std::fs::write("modelDescription.xml", top_level_xml()?)
                     .map_err(|e| format!("writing modelDescription.xml: {e}"))?;
