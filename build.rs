@@ -409,12 +409,9 @@ fn config_struct(spec: &StructSpec) -> String {
     o
 }
 
-include!("src/fmi2/build_support.rs");
-
-/// The prototypes of `export_fmi2!`'s functions (src/fmi2/build_support.rs says how).
+/// The prototypes of `export_fmi2!`'s functions (eka_build_support::export_prototypes says how).
 fn fmi2_exports(crate_dir: &str, out_dir: &str) {
-    println!("cargo:rerun-if-changed={crate_dir}/src/fmi2/build_support.rs");
-    export_prototypes(
+    eka_build_support::export_prototypes(
         &format!("{crate_dir}/src/fmi2/src/export.rs"),
         "fmi2_exports",
         out_dir,

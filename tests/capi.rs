@@ -11,9 +11,8 @@ use nalgebra::Vector2;
 use std::ffi::{CStr, c_char};
 use std::ptr;
 
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+eka_testkit::counting_allocator!();
+use eka_testkit::allocations;
 
 use EkaStatus::*;
 

@@ -14,9 +14,8 @@ use std::ffi::{CStr, CString, c_char};
 use std::ptr;
 use std::sync::Arc;
 
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+eka_testkit::counting_allocator!();
+use eka_testkit::allocations;
 
 use EkaStatus::*;
 

@@ -7,9 +7,8 @@ use eka_core::dynamics::ArmDynamics;
 use eka_core::kinematics::PlanarArm;
 use nalgebra::Vector2;
 
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+eka_testkit::counting_allocator!();
+use eka_testkit::allocations;
 
 #[test]
 fn counter_sees_allocations() {

@@ -3,13 +3,10 @@
 //! build.rs does for `export_fmi2!`, so the prototypes have no other source. tests/signatures.rs
 //! compiles them against the standard's fmi3Functions.h (tests/c/fmi3_signatures.c).
 
-include!("../fmi2/build_support.rs");
-
 fn main() {
     let dir = std::env::var("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR");
     let out_dir = std::env::var("OUT_DIR").expect("OUT_DIR");
-    println!("cargo:rerun-if-changed={dir}/../fmi2/build_support.rs");
-    export_prototypes(
+    eka_build_support::export_prototypes(
         &format!("{dir}/src/export.rs"),
         "fmi3_exports",
         &out_dir,

@@ -3,15 +3,14 @@
 
 mod common;
 
-#[path = "../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
+eka_testkit::counting_allocator!();
 
 use common::{L, planar_urdf};
-use counting_alloc::allocations;
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant, run};
 use eka_chain::{Chain, Task};
 use eka_core::alloc::Method;
 use eka_core::scenario::{self, Scenario};
+use eka_testkit::allocations;
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 

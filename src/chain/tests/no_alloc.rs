@@ -3,12 +3,11 @@
 
 mod common;
 
-#[path = "../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
+eka_testkit::counting_allocator!();
 
 use common::{Lcg, random_q, random_urdf, random_vec};
-use counting_alloc::allocations;
 use eka_chain::{Chain, Dynamics, Kinematics, Task};
+use eka_testkit::allocations;
 use nalgebra::{DMatrix, Matrix6xX, Vector3};
 
 /// A task with its reference, output, residual and Jacobian storage.

@@ -1,10 +1,9 @@
 //! Once built, the FMI 3.0 hot path allocates nothing: fmi3SetFloat64 and fmi3GetFloat64 of
 //! whole arrays and fmi3DoStep, the allocator and the arm in closed loop through the exports,
-//! counted by the workspace's counting allocator (tests/common/counting_alloc.rs).
+//! counted by the workspace's counting allocator (eka-testkit, src/testkit).
 
-#[path = "../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+eka_testkit::counting_allocator!();
+use eka_testkit::allocations;
 
 use eka_fmi3::types::*;
 use std::ptr::null;

@@ -1135,8 +1135,7 @@ impl Model for RobotAllocator {
 }
 
 #[cfg(test)]
-#[path = "../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
+eka_testkit::counting_allocator!();
 
 #[cfg(test)]
 mod tests {
@@ -1663,7 +1662,7 @@ mod tests {
     /// task (counted by the project's counting allocator, per thread).
     #[test]
     fn steps_and_get_set_allocate_nothing() {
-        use super::counting_alloc::allocations;
+        use eka_testkit::allocations;
         assert!(allocations(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
         for (task, method) in ["planar", "position", "pose"]
             .into_iter()

@@ -1,5 +1,5 @@
-// Included (`include!`) by the build scripts of the root package (for `export_fmi2!`) and of
-// eka-fmi3 (for `export_fmi3!`): not a module of the eka-fmi2 crate.
+//! What the build scripts share: a build-dependency of the root package (for `export_fmi2!`) and
+//! of eka-fmi3 (for `export_fmi3!`).
 
 /// Writes `<out_dir>/<module>.h`, the C prototypes of the `extern "C"` functions of
 /// `pub mod <module>` inside the export macro of the file `export_rs`. cbindgen sees no function
@@ -7,7 +7,7 @@
 /// to its closing brace), `$crate` made `crate`, and handed to cbindgen as a source file of its
 /// own: functions only (the types are the standard's), `usize` as `size_t`, under the include
 /// guard `guard` and the first-line comment `note`.
-fn export_prototypes(export_rs: &str, module: &str, out_dir: &str, guard: &str, note: &str) {
+pub fn export_prototypes(export_rs: &str, module: &str, out_dir: &str, guard: &str, note: &str) {
     println!("cargo:rerun-if-changed={export_rs}");
     let text = std::fs::read_to_string(export_rs)
         .unwrap_or_else(|e| panic!("{export_rs} is not readable: {e}"));
