@@ -228,7 +228,7 @@ fn run(s: &Scenario, arm: Arm) -> Result {
         }
         let y = kin.forward(&q);
         r.vr = r.vr.max(y.y.abs());
-        if t < 31.0 {
+        if t < s.targets[0].0 {
             r.vr1 = r.vr1.max(y.y.abs());
         } else {
             r.vr2 = r.vr2.max(y.y.abs());
