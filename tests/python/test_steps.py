@@ -47,7 +47,7 @@ def test_the_flag_says_any_step_is_handled(alloc_unit):
 
 def test_a_trimmed_last_step_holds_tau_and_returns_ok(alloc):
     ts = alloc.start("Ts")
-    n = 62_000
+    n = round(cosim.STOP_TIME / ts)  # 62,000
     t, taus = run(alloc, [1.0] * n, ts)
     trim = cosim.STOP_TIME - t  # OMSimulator's last step: 5.4e-11 s
     assert 0 < trim < 1e-9

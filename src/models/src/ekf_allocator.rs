@@ -644,16 +644,18 @@ mod tests {
     }
 
     /// A master that trims its last step to the stop time (OMSimulator: 5.4e-11 s after 62,000
-    /// steps of 1 ms) holds tau over it: no second sample of the held inputs, no warning.
+    /// steps of 1 ms, the paper's scenario) holds tau over it: no second sample of the held
+    /// inputs, no warning.
     #[test]
     fn a_trimmed_last_step_holds_and_does_not_warn() {
-        let n = 62_000;
+        let stop = ENTRY.info().default_experiment.stop_time;
+        let n = (stop / 1e-3).round() as usize;
         let mut hs = vec![1.0; n];
         let mut t = 0.0;
         for _ in 0..n {
             t += 1e-3;
         }
-        let trim = 62.0 - t; // the accumulated time falls short of 62 s
+        let trim = stop - t; // the accumulated time falls short of the stop time (62 s)
         assert!(trim > 0.0 && trim < 1e-9, "{trim}");
         hs.push(trim / 1e-3);
         let mut samples = vec![true; n];
