@@ -211,6 +211,8 @@ fn structured_errors() {
     for (bad, why) in [
         (r#"<mass value="-1"/>"#, "negative"),
         (r#"<mass value="nan"/>"#, "finite"),
+        (r#"<mass value="inf"/>"#, "finite"),
+        (r#"<mass value="-inf"/>"#, "finite"),
     ] {
         let mut b = two_link();
         b[2] = link("c").replace(r#"<mass value="1"/>"#, bad);

@@ -551,6 +551,42 @@ mod tests {
         );
     }
 
+    /// Each rule holds exactly on its range: at its ends (`min`, and `max` where bounded), not
+    /// just outside them, and never for a non-finite value.
+    #[test]
+    fn every_rule_holds_exactly_on_its_range() {
+        let cases: [(Rule, &[f64], &[f64]); 3] = [
+            (
+                Rule::Positive,
+                &[f64::MIN_POSITIVE, 1.0, 1e300],
+                &[0.0, -0.0, -1e-300],
+            ),
+            (
+                Rule::NonNegative,
+                &[0.0, -0.0, 1e300],
+                &[-f64::MIN_POSITIVE, -1.0],
+            ),
+            (
+                Rule::UnitInterval,
+                &[f64::MIN_POSITIVE, 0.5, 1.0],
+                &[0.0, -0.5, 1.0 + f64::EPSILON],
+            ),
+        ];
+        let never = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        for (rule, inside, outside) in cases {
+            for v in inside {
+                assert!(rule.holds(*v), "{rule:?} refuses {v}");
+            }
+            for v in outside.iter().chain(&never) {
+                assert!(!rule.holds(*v), "{rule:?} accepts {v}");
+            }
+            assert!(rule.holds(rule.min()), "{rule:?}: min");
+            if let Some(max) = rule.max() {
+                assert!(rule.holds(max), "{rule:?}: max");
+            }
+        }
+    }
+
     /// The method codes are the discriminants, and the names those of `Method::name`.
     #[test]
     fn method_items_are_the_enum() {

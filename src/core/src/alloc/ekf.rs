@@ -916,6 +916,49 @@ mod tests {
         assert_eq!(e.p, fresh.p);
     }
 
+    /// A loaded state's P must be a covariance: with no positive variance, not symmetric, or
+    /// symmetric with positive variances but an eigenvalue far below zero, it is refused with
+    /// the reason, and the filter keeps its state.
+    #[test]
+    fn a_loaded_covariance_must_be_one() {
+        let arm = PlanarArm::new(&[0.4; 3]).unwrap();
+        let mut e = Ekf::new(arm, AllocConfig::default(), EkfOrder::Second);
+        let (q, w) = ([0.3, 1.0, -0.5], Vector2::new(0.004, -0.002));
+        let mut dq = [0.0; 3];
+        for _ in 0..10 {
+            e.allocate(&q, &w, &mut dq);
+        }
+        let mut s = vec![0.0; e.state_len()];
+        e.save_state(&mut s);
+        let d = e.dim();
+        // Entry (a, b) of P in the state (column-major, after v).
+        let at = |a: usize, b: usize| d + b * d + a;
+        let largest = (0..d).map(|k| s[at(k, k)]).fold(0.0, f64::max);
+        let mut zeros = s.clone();
+        (0..d * d).for_each(|k| zeros[d + k] = 0.0);
+        let mut negative = s.clone();
+        (0..d).for_each(|k| negative[at(k, k)] = -1e3);
+        let mut skew = s.clone();
+        skew[at(0, 1)] += 1e-3 * largest;
+        let mut indefinite = s.clone();
+        indefinite[at(0, 1)] = 10.0 * largest;
+        indefinite[at(1, 0)] = 10.0 * largest;
+        let cases = [
+            (zeros, "no positive diagonal entry"),
+            (negative, "no positive diagonal entry"),
+            (skew, "not symmetric"),
+            (indefinite, "not positive semi-definite"),
+        ];
+        let mut now = vec![0.0; s.len()];
+        for (bad, reason) in cases {
+            let err = e.load_state(&bad).unwrap_err().to_string();
+            assert!(err.contains(reason), "{err}");
+            e.save_state(&mut now);
+            assert_eq!(now, s, "a refused load changed the filter");
+        }
+        assert!(e.load_state(&s).is_ok());
+    }
+
     /// The increment h(q + Δq) − h(q) the EKF realises at a regular configuration after 500
     /// samples of the constant w it returns alongside.
     fn settled_increment(cfg: AllocConfig) -> (Vector2<f64>, Vector2<f64>) {

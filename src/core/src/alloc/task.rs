@@ -925,6 +925,39 @@ mod tests {
         }
     }
 
+    /// The limits of each joint must be an interval of some length, with a margin under half
+    /// of it: an empty or reversed interval, or a margin that leaves no room, is refused.
+    #[test]
+    fn joint_limits_must_be_an_interval() {
+        let arm = PlanarArm::new(&[0.4; 3]).unwrap();
+        let new = |lower: f64, upper: f64, margin: f64| {
+            let limits = JointLimits::new(vec![-1.0, lower, -1.0], vec![1.0, upper, 1.0], margin);
+            let e = TaskEkf::new(
+                PlanarTask::new(arm.clone()),
+                AllocConfig::default(),
+                EkfOrder::Second,
+                None,
+                Some(limits),
+            );
+            e.err().map(|e| e.to_string())
+        };
+        assert_eq!(new(-0.5, 0.5, 0.0), None);
+        assert_eq!(new(-0.5, 0.5, 0.49), None);
+        assert_eq!(new(f64::NEG_INFINITY, 0.5, 0.1), None);
+        for (lower, upper) in [(0.5, 0.5), (0.6, 0.5), (f64::NAN, 0.5)] {
+            let err = new(lower, upper, 0.0).expect("refused");
+            assert!(
+                err.contains("joint 1: limits") && err.contains("not an interval"),
+                "{err}"
+            );
+        }
+        // The margin is every joint's: 0.5 leaves joint 1 no room, the others none of any use.
+        for (margin, joint) in [(0.5, 1), (-0.01, 0), (f64::NAN, 0)] {
+            let err = new(-0.5, 0.5, margin).expect("refused");
+            assert!(err.contains(&format!("joint {joint}: margin")), "{err}");
+        }
+    }
+
     /// More than a clamp: one step at a configuration where the filter's Δq would take joint 2
     /// past its bound. The rows give joint 2 its allowed step and move the others so that the
     /// tip still does more of what the free filter wanted (J Δq nearer the free J Δq); the clip
