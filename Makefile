@@ -180,7 +180,8 @@ header:
 model-description:
 	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
 
-# One FMI mask at a time changed in a copy of the crate: the state-machine tests must fail.
+# The mutants of tests/mutants.tsv, one at a time in a copy of the tree: each one's named test
+# must fail (scripts/mutation-check.sh says how that is judged).
 mutation-check:
 	CARGO=$(CARGO) scripts/mutation-check.sh
 
