@@ -797,6 +797,22 @@ fn handles_that_are_not_live_are_caught() {
             eka_robot_pose(as_robot, q.as_ptr(), 6, out.as_mut_ptr(), 3),
             EKA_INVALID_HANDLE
         );
+        // Nor is one kind freed as the other: refused, said, and the handle still works.
+        eka_robot_free(as_robot);
+        assert!(
+            last_error().contains("eka_robot_free: r is not a live EkaRobot"),
+            "{}",
+            last_error()
+        );
+        assert_eq!(a.step(&q, &qd, &y, &mut tau, &mut dq), EKA_OK);
+        let other = R::new(UR5, "tool0", Task::Position);
+        eka_robot_allocator_free(other.0.cast());
+        assert!(
+            last_error().contains("eka_robot_allocator_free: a is not a live"),
+            "{}",
+            last_error()
+        );
+        assert_eq!(eka_robot_n_joints(other.0), 6);
         // A pointer the library never made.
         let mut fake = [0u64; 64];
         let st = eka_robot_allocator_reset(fake.as_mut_ptr().cast());
