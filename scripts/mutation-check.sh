@@ -28,6 +28,8 @@ start=$SECONDS
 
 rm -rf "$work"
 mkdir -p "$work"
+# Not cp -p: the copy's files must be newer than the artifacts of the last run, whose final
+# build of each crate may be a mutant's.
 cp -r Cargo.toml Cargo.lock build.rs cbindgen.toml src include benches examples tests packaging "$work"/
 python3 - "$work/Cargo.toml" <<'PY'
 import sys
