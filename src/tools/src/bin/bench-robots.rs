@@ -196,6 +196,8 @@ struct Options {
     calls: usize,
     batches: usize,
     settings: LoopSettings,
+    /// `--methods a,b`: only these methods in the quality table (every method when empty).
+    methods: Vec<String>,
     markdown: Vec<String>,
     out: String,
 }
@@ -240,6 +242,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             scaled: false,
             overrides: &[],
         },
+        methods: Vec::new(),
         markdown: Vec::new(),
         out: "out".into(),
     };
@@ -286,6 +289,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
                         .value,
                 );
             }
+            "--methods" => o.methods = val()?.split(',').map(String::from).collect(),
             "--markdown" => o.markdown.push(val()?),
             "--out" => o.out = val()?,
             _ => return Err(format!("unknown argument {a}")),
@@ -1278,6 +1282,7 @@ fn run_case(
     Ok(out)
 }
 
+#[derive(Debug)]
 struct QualityTable {
     robot: String,
     methods: Vec<String>,
@@ -1308,6 +1313,22 @@ fn quality(
         let mut methods = allocator_methods(robot);
         if o.kdl.is_some() {
             methods.extend([Method::Kdl("pinv"), Method::Kdl("wdls")]);
+        }
+        if !o.methods.is_empty() {
+            let names: Vec<String> = methods.iter().map(Method::name).collect();
+            if let Some(m) = o.methods.iter().find(|m| !names.contains(m)) {
+                return Err(format!("--methods: no method {m} (there are {names:?})"));
+            }
+            methods.retain(|m| o.methods.contains(&m.name()));
+        }
+        let (vars, _) = allocator_table(robot);
+        if let Some((name, _)) =
+            (o.settings.overrides.iter()).find(|(name, _)| !vars.iter().any(|v| v.name == *name))
+        {
+            return Err(format!(
+                "--set {name}: {} has no such parameter (an array's element is NAME[i])",
+                spec.name
+            ));
         }
         let mut kin = Kinematics::new(&robot.chain);
         let mut rng = Rng::from_state(o.seed);
@@ -1950,6 +1971,33 @@ mod tests {
         assert_eq!((s.alloc, &s.kw), (d.alloc, &d.kw));
         assert!(parse(&["--set", "nonsense"]).is_err());
         assert!(parse(&["--w-saturation", "diagonal"]).is_err());
+    }
+
+    /// `--methods` keeps only the methods named, in the table's order; an unknown method or a
+    /// `--set` name the allocator does not have (an array without its index) is an error
+    /// naming it, not a panic of the run.
+    #[test]
+    fn the_quality_run_takes_a_method_list_and_refuses_unknown_names() {
+        let spec = parse_robot(&format!("Planar3={PLANAR}:tip:planar")).unwrap();
+        let r = Arc::new(Robot::from_urdf_file(PLANAR, "tip", "planar", "Planar3").unwrap());
+        let robots = [(spec, r, String::new())];
+        let robot = format!("Planar3={PLANAR}:tip:planar");
+        let args = |extra: &[&str]| {
+            let mut a = ["--robot", &robot, "--targets", "1", "--horizon", "0.01"].to_vec();
+            a.extend(extra);
+            parse_args(a.iter().map(|s| s.to_string())).unwrap()
+        };
+        let t = quality(&args(&["--methods", "dls,ekf2"]), &robots, false).unwrap();
+        assert_eq!(t[0].methods, ["ekf2", "dls"]);
+        assert_eq!(
+            t[0].results.iter().map(Vec::len).collect::<Vec<_>>(),
+            [1, 1]
+        );
+        let e = quality(&args(&["--methods", "ekf3"]), &robots, false).unwrap_err();
+        assert!(e.contains("ekf3"), "{e}");
+        let e = quality(&args(&["--set", "Q=1e-5"]), &robots, false).unwrap_err();
+        assert!(e.contains("--set Q") && e.contains("NAME[i]"), "{e}");
+        assert!(quality(&args(&["--set", "Q[1]=1e-5"]), &robots, false).is_ok());
     }
 
     #[test]
