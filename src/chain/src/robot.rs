@@ -58,9 +58,11 @@ pub struct RobotSettings {
 }
 
 impl RobotSettings {
-    /// The defaults: the tuning tables' (the paper's), each joint's URDF velocity limit as its
-    /// q̇_sat (the tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`],
-    /// [`DEFAULT_T_V`], [`DEFAULT_LIMIT_MARGIN`] and the limit rows on.
+    /// The defaults: the tuning tables' (the paper's) with R_model and f1 at the robot's scale
+    /// ([`RobotSettings::robot_rule`]), each joint's URDF velocity limit as its q̇_sat (the
+    /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`],
+    /// [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
+    /// no velocity limits in its URDF) these are the paper's values exactly.
     pub fn defaults(chain: &Chain) -> Self {
         let tuning = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         let qd_sat = chain
@@ -75,14 +77,16 @@ impl RobotSettings {
                 }
             })
             .collect();
-        RobotSettings {
+        let mut s = RobotSettings {
             tuning,
             qd_sat,
             gravity: DEFAULT_GRAVITY,
             t_v: DEFAULT_T_V,
             limit_margin: DEFAULT_LIMIT_MARGIN,
             joint_limits: true,
-        }
+        };
+        s.robot_rule(chain);
+        s
     }
 
     /// The chain loop's configuration for `n` joints; the tuning is checked by the tables'
@@ -150,14 +154,11 @@ fn reach(suffix: impl Iterator<Item = f64>) -> f64 {
 }
 
 impl RobotSettings {
-    /// The paper's tuning made dimensionless and applied at this robot's scale: Δq in units
-    /// of d_q = Ts · mean q̇_sat,i, Δy in units of d_y = ρ d_q ([`reach`]), as on the paper's
-    /// arm (d_q = 10⁻² rad, ρ = 1.497 m). Each value of the tables is multiplied by the power
-    /// of s_q = d_q / d_q⁰ or s_y = d_y / d_y⁰ its unit has: w_sat and R_model, Q of the Δy
-    /// block by s_y and s_y², Q of the Δq and Δq² blocks by s_q² and s_q⁴, R_square by s_q⁴,
-    /// R_sat and P0 by s_q². The filter then sees the same dimensionless problem as on the paper's
-    /// arm; the paper's arm itself gets the paper's values (s_q = s_y = 1 exactly).
-    pub fn scale_tuning(&mut self, chain: &Chain) {
+    /// This robot's scales against the paper's arm, (s_q, s_y): Δq per sample at the rate
+    /// bounds, d_q = Ts · mean q̇_sat,i, over the paper's d_q⁰ = 10⁻² rad, and Δy per sample,
+    /// d_y = ρ d_q ([`reach`]), over the paper's d_y⁰ = 1.497 · 10⁻² m. Both are 1 exactly on
+    /// the paper's arm.
+    pub fn scales(&self, chain: &Chain) -> (f64, f64) {
         let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         let d_q0 = paper.alloc.ts * paper.alloc.qd_sat;
         let rho0 = reach(params::DEFAULT_LENGTHS.iter().rev().copied());
@@ -174,17 +175,45 @@ impl RobotSettings {
                 .map(|j| j.tree_translation.norm()),
         );
         let rho = reach(lengths);
-        let (s_q, s_y) = (d_q / d_q0, d_q * rho / (d_q0 * rho0));
+        (d_q / d_q0, d_q * rho / (d_q0 * rho0))
+    }
+
+    /// The rule of the robot defaults (docs/paper-notes.md §15): from the paper's values,
+    /// R_model = R_model⁰ s_y², the model's noise as a fraction of what the task moves in a
+    /// sample, and f1 = 1 − (1 − f1⁰) s_q, the share of Δq the reference model of eq. (20) lets
+    /// decay per sample in proportion to the share of the rate bound a sample moves. The other
+    /// values stay the paper's: w_sat, the noise of the saturation and limit rows, Q, P0.
+    pub fn robot_rule(&mut self, chain: &Chain) {
+        let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+        let (s_q, s_y) = self.scales(chain);
+        let e = &mut self.tuning.alloc.ekf;
+        e.r_model = paper.alloc.ekf.r_model * s_y * s_y;
+        // Written so that s_q = 1 gives f1⁰ to the bit.
+        let f1 = paper.alloc.ekf.f[0];
+        e.f[0] = f1 + (1.0 - f1) * (1.0 - s_q);
+    }
+
+    /// The paper's tuning made dimensionless and applied at this robot's scale (an experiment,
+    /// `bench-robots --scaled-tuning`; docs/paper-notes.md §14): Δq in units of d_q, Δy in units
+    /// of d_y ([`RobotSettings::scales`]). Each value of the tables is set to the paper's times
+    /// the power of s_q or s_y its unit has: w_sat and R_model, Q of the Δy block by s_y and
+    /// s_y², Q of the Δq and Δq² blocks by s_q² and s_q⁴, R_square by s_q⁴, R_sat and P0 by
+    /// s_q²; F is the paper's. The filter then sees the same dimensionless problem as on the
+    /// paper's arm; the paper's arm itself gets the paper's values (s_q = s_y = 1 exactly).
+    pub fn scale_tuning(&mut self, chain: &Chain) {
+        let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
+        let (s_q, s_y) = self.scales(chain);
         let t = &mut self.tuning.alloc;
-        t.w_sat *= s_y;
-        let e = &mut t.ekf;
-        e.q[0] *= s_q * s_q;
-        e.q[1] *= s_q.powi(4);
-        e.q[2] *= s_y * s_y;
-        e.p0 *= s_q * s_q;
-        e.r_model *= s_y * s_y;
-        e.r_square *= s_q.powi(4);
-        e.r_sat *= s_q * s_q;
+        t.w_sat = paper.w_sat * s_y;
+        let (e, p) = (&mut t.ekf, &paper.ekf);
+        e.q[0] = p.q[0] * s_q * s_q;
+        e.q[1] = p.q[1] * s_q.powi(4);
+        e.q[2] = p.q[2] * s_y * s_y;
+        e.p0 = p.p0 * s_q * s_q;
+        e.r_model = p.r_model * s_y * s_y;
+        e.r_square = p.r_square * s_q.powi(4);
+        e.r_sat = p.r_sat * s_q * s_q;
+        e.f = p.f;
     }
 }
 

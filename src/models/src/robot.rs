@@ -768,14 +768,15 @@ impl AllocatorLayout {
 pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) {
     let (n, m) = (robot.n(), robot.m());
     let layout = AllocatorLayout::new(n, m);
-    let defaults = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+    let settings = RobotSettings::defaults(&robot.chain);
+    let defaults = &settings.tuning;
     let mut b = TableBuilder::new();
     let fixed = |name: &'static str, desc: &'static str, start: f64, unit, lo, hi| {
         Variable::real_parameter(name, 0, desc, Variability::Fixed, start, unit)
             .with_real_range(Some(lo), hi)
     };
     for (p, span) in tuning_params().zip(&layout.tuning) {
-        let start = (p.get)(&defaults);
+        let start = (p.get)(defaults);
         let first = b.next_vr();
         for i in 0..p.len() {
             let (lo, hi) = (p.rule.min(), p.rule.max());
@@ -794,7 +795,7 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
             *span
         );
     }
-    let qd_sat = RobotSettings::defaults(&robot.chain).qd_sat;
+    let qd_sat = settings.qd_sat.clone();
     let positive =
         |unit: &'static str, start: f64| fixed("", "", start, Some(unit), f64::MIN_POSITIVE, None);
     let input = |unit, start| Variable::real_input("", 0, "", start, Some(unit));
@@ -875,7 +876,7 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
         0,
         method.description,
         Variability::Fixed,
-        (method.get)(&defaults),
+        (method.get)(defaults),
         // Every method of the core, under its own type name (the robot FMUs' since they had
         // only three; the EKFs have the joint-limit rows, the baselines none).
         enumeration_as(
@@ -885,7 +886,7 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
         ),
     ));
     for p in other_enums() {
-        let (start, e) = ((p.get)(&defaults), enumeration(p));
+        let (start, e) = ((p.get)(defaults), enumeration(p));
         b.scalar(Variable::enumeration_parameter(
             p.name,
             0,
@@ -901,7 +902,7 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
             0,
             p.description,
             Variability::Fixed,
-            (p.get)(&defaults),
+            (p.get)(defaults),
         ));
     }
     b.scalar(Variable::boolean_parameter(

@@ -1,0 +1,51 @@
+//! The rule of the robot allocators' defaults (`RobotSettings::robot_rule`, docs/paper-notes.md
+//! §15): the paper's values on the paper's arm, R_model and f1 at the scale of a real robot.
+
+mod common;
+
+use common::planar_urdf;
+use eka_chain::Chain;
+use eka_chain::robot::RobotSettings;
+use eka_core::params;
+
+fn shipped(file: &str, tip: &str) -> Chain {
+    let path = format!(
+        "{}/../../packaging/robots/{file}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    Chain::from_urdf_str(&std::fs::read_to_string(path).unwrap(), tip).unwrap()
+}
+
+#[test]
+fn the_paper_arm_gets_the_papers_tuning_to_the_bit() {
+    let chain = Chain::from_urdf_str(&planar_urdf(), "tip").unwrap();
+    let d = RobotSettings::defaults(&chain);
+    assert_eq!(d.scales(&chain), (1.0, 1.0));
+    let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+    assert_eq!(d.tuning.alloc, paper.alloc);
+}
+
+/// On the shipped Panda and UR5, whose joints move 4 and 3 times less per sample than the
+/// paper's at their URDF rate limits: R_model by s_y² and f1 towards 1 by s_q; every other
+/// value the paper's.
+#[test]
+fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
+    let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
+    for (chain, s_q) in [
+        (shipped("panda.urdf", "panda_hand_tcp"), 0.2361),
+        (shipped("ur5.urdf", "tool0"), 0.3142),
+    ] {
+        let d = RobotSettings::defaults(&chain);
+        let (q, y) = d.scales(&chain);
+        assert!((q - s_q).abs() < 1e-4, "s_q = {q}");
+        assert!(y > q && y < 0.5, "s_y = {y}");
+        let e = d.tuning.alloc.ekf;
+        assert!((e.r_model / paper.ekf.r_model - y * y).abs() < 1e-12);
+        assert!((1.0 - e.f[0] - (1.0 - paper.ekf.f[0]) * q).abs() < 1e-12);
+        assert!(e.f[0] > 0.89 && e.f[0] < 0.93, "f1 = {}", e.f[0]);
+        let mut rest = d.tuning.alloc;
+        rest.ekf.r_model = paper.ekf.r_model;
+        rest.ekf.f[0] = paper.ekf.f[0];
+        assert_eq!(rest, paper);
+    }
+}
