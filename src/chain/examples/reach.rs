@@ -9,7 +9,8 @@
 //! 10) from rest at the limits' midpoints with gravity (0, 0, −9.81) on the arm and compensated.
 //! The velocity loop is τ = M(q)(Δq/Ts − q̇)/T_v + g(q) (T_v default 0.002 s, the robot
 //! allocator's), q̇_sat the URDF velocity limits times h (default 1), limit rows M inside each
-//! limit (default 0.01), with the damper gain γ on every joint if given (default Ts/T_v).
+//! limit (default 0.01), with the damper gain γ on every joint if given (default Ts/T_v); the
+//! rest of the tuning is the robot allocators' defaults (`RobotSettings::defaults`).
 //!
 //! stdout: one JSON line per target: {"k", "target", "position_error", "orientation_error" (at
 //! the end), "converged_at" (the first time from which the errors stay below 1e-4 m and 1e-3 rad
@@ -21,7 +22,8 @@
 //! a JSON line {"k", "t", "p", "o", "q", "dq", "rows"} (errors, q, Δq, active limit rows), for
 //! diagnosing a run.
 
-use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant, run};
+use eka_chain::closed_loop::{ChainController, ChainPlant, run};
+use eka_chain::robot::RobotSettings;
 use eka_chain::targets::{Rng, reachable_target};
 use eka_chain::{Chain, Kinematics, Task};
 
@@ -65,7 +67,11 @@ fn main() {
     let margin: f64 = arg(&args, "--margin", 0.01);
     let n = chain.n();
     let q0 = chain.default_configuration();
-    let mut cfg = ChainControlConfig::defaults(n);
+    // The robot allocators' defaults (eka_chain::robot, paper-notes §15), as the FMUs and the
+    // C API start from them.
+    let mut cfg = RobotSettings::defaults(&chain)
+        .to_config(n)
+        .expect("the defaults are valid");
     cfg.mass_scaled = Some(tv);
     let headroom: f64 = arg(&args, "--headroom", 1.0);
     cfg.qd_sat = Some(
