@@ -1,26 +1,7 @@
 # Top-level build entry points. Fragments in mk/*.mk (e.g. the Python side) are included at the
-# end and may use the targets defined here. `make` alone prints mk/help.txt: every target, one
-# line each, with measured times.
-#
-#   make help               the same
-#   make clean              remove what the build made: target/, out/, .venv/, __pycache__/
-#   make fmus               build the cdylib (release) for every platform of PLATFORMS (linux64
-#                           for glibc 2.17, win64; mk/platforms.mk) and package every registered
-#                           model into target/fmu/<id>/ and target/fmu/<id>.fmu
-#   make test-c             build tests/c/fmu_driver.c (-Wall -Wextra -Werror, against the
-#                           standard's FMI 2.0 headers: FMI_HEADERS) and run it against every
-#                           packaged FMU (C_MODELS to choose)
-#   make memcheck-c         the same under valgrind (zero leaks, zero invalid accesses)
-#   make test-c-native      build tests/c/native_driver.c as C99 and as C++17 (-Wall -Wextra
-#                           -Werror -pedantic) against include/ekf_allocator.h, link both to the
-#                           release cdylib and run them (the eka_* API without FMI); then a
-#                           driver built against an older header (a smaller EkaConfig), under
-#                           valgrind: refused, nothing written or read past the caller's struct
-#   make validate           fmpy's validate_fmu on every packaged FMU (in the venv of mk/python.mk)
-#   make header             regenerate include/ekf_allocator.h (cbindgen, via build.rs)
-#   make model-description  regenerate the top-level modelDescription.xml
-#   make check              fmt, clippy, cargo test (which checks header and modelDescription drift)
-#   make test               check + test-c + test-c-native (+ the fragments' test targets)
+# end and may use the targets defined here. `make` alone (or `make help`) prints mk/help.txt, the
+# one list of the targets, one line each, with measured times; test_make.py checks that it names
+# every .PHONY target of this file and its fragments.
 
 .DEFAULT_GOAL := help
 
