@@ -17,11 +17,11 @@
 use eka_core::alloc::Method;
 use eka_core::control::{Controller, ControllerConfig};
 use eka_core::params;
+use eka_engine::{PanicOrDefault, Panicked, frame};
 use nalgebra::Vector2;
 use std::cell::RefCell;
 use std::ffi::{CString, c_char, c_int};
 use std::fmt::Display;
-use std::panic::{self, AssertUnwindSafe};
 use std::sync::OnceLock;
 
 /// The largest number of joints an `EkaConfig` can describe (the length of `EkaConfig.lengths`).
@@ -202,31 +202,30 @@ fn set_last_error(msg: String) {
     let _ = LAST_ERROR.try_with(|e| *e.borrow_mut() = msg);
 }
 
-fn panic_text(payload: &(dyn std::any::Any + Send)) -> &str {
-    payload
-        .downcast_ref::<&str>()
-        .copied()
-        .or_else(|| payload.downcast_ref::<String>().map(String::as_str))
-        .unwrap_or("(no message)")
+/// What an export returns when a panic was caught in it (the engine's [`PanicOrDefault`]):
+/// `EKA_PANIC` for a status; the engine's own impls give NULL for the `eka_*_name` strings and 0
+/// for the counts.
+impl PanicOrDefault for EkaStatus {
+    const PANICKED: Self = EkaStatus::EKA_PANIC;
+    const PANICKED_FATAL: Self = EkaStatus::EKA_PANIC;
 }
 
-/// Runs the body of export `func`: a refusal or a panic becomes its status and the thread's last
-/// error, "func: problem".
+/// Runs the body of export `func` in the engine's one panic boundary: a refusal or a panic
+/// becomes its status and the thread's last error, "func: problem".
 fn guard(func: &str, body: impl FnOnce() -> Result<(), Fail>) -> EkaStatus {
-    match panic::catch_unwind(AssertUnwindSafe(body)) {
-        Ok(Ok(())) => EkaStatus::EKA_OK,
-        Ok(Err(Fail(status, msg))) => {
-            set_last_error(format!("{func}: {msg}"));
-            status
-        }
-        Err(payload) => {
-            set_last_error(format!(
-                "{func}: internal error (panic): {}",
-                panic_text(payload.as_ref())
-            ));
-            EkaStatus::EKA_PANIC
-        }
-    }
+    frame(
+        || match body() {
+            Ok(()) => EkaStatus::EKA_OK,
+            Err(Fail(status, msg)) => {
+                set_last_error(format!("{func}: {msg}"));
+                status
+            }
+        },
+        |text| {
+            set_last_error(format!("{func}: internal error (panic): {text}"));
+            Panicked::Error
+        },
+    )
 }
 
 /// A step's outputs: `tau` to `tau_out` and, unless it is NULL, `dq` to `dq_out`.
@@ -271,7 +270,7 @@ fn check_finite(name: &str, x: &[f64]) -> Result<(), Fail> {
 /// `buf` is NULL or points to at least `len` writable bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn eka_last_error(buf: *mut c_char, len: usize) -> usize {
-    panic::catch_unwind(AssertUnwindSafe(|| {
+    eka_engine::guard(|| {
         LAST_ERROR
             .try_with(|e| {
                 let msg = e.borrow();
@@ -289,8 +288,7 @@ pub unsafe extern "C" fn eka_last_error(buf: *mut c_char, len: usize) -> usize {
                 msg.len()
             })
             .unwrap_or(0)
-    }))
-    .unwrap_or(0)
+    })
 }
 
 /// The NUL-terminated names of an enum's values, built once from the enum itself (no name or
@@ -309,7 +307,7 @@ impl Names {
         values: &[T],
         entry: impl Fn(T) -> (i32, String),
     ) -> *const c_char {
-        panic::catch_unwind(AssertUnwindSafe(|| {
+        eka_engine::guard(|| {
             self.0
                 .get_or_init(|| {
                     let entry = |v| {
@@ -321,8 +319,7 @@ impl Names {
                 .iter()
                 .find(|(c, _)| *c == code)
                 .map_or(std::ptr::null(), |(_, name)| name.as_ptr())
-        }))
-        .unwrap_or(std::ptr::null())
+        })
     }
 }
 
@@ -547,9 +544,8 @@ pub unsafe extern "C" fn eka_allocator_reset(a: *mut EkaAllocator) -> EkaStatus 
 /// `a` is NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn eka_allocator_n_joints(a: *const EkaAllocator) -> usize {
-    panic::catch_unwind(AssertUnwindSafe(|| {
+    eka_engine::guard(|| {
         // SAFETY: NULL or a live handle.
         unsafe { a.as_ref() }.map_or(0, |a| a.ctl.n())
-    }))
-    .unwrap_or(0)
+    })
 }

@@ -20,7 +20,6 @@ use nalgebra::{DMatrix, Vector3};
 use std::collections::HashMap;
 use std::ffi::{CStr, c_char};
 use std::fmt::Display;
-use std::panic::{self, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{LazyLock, Mutex, PoisonError, RwLock, RwLockReadGuard};
 
@@ -413,13 +412,12 @@ pub unsafe extern "C" fn eka_robot_free(r: *mut EkaRobot) {
 
 /// Runs a count-returning query, 0 for NULL, a handle that is not live, or a panic.
 fn count(r: *const EkaRobot, f: impl FnOnce(&EkaRobot) -> usize) -> usize {
-    panic::catch_unwind(AssertUnwindSafe(|| {
+    eka_engine::guard(|| {
         if r.is_null() {
             return 0;
         }
         with_robot(r, |r| Ok(f(r))).unwrap_or(0)
-    }))
-    .unwrap_or(0)
+    })
 }
 
 /// The robot's number of joints n (the moving joints from the root to the tip); 0 for NULL or a

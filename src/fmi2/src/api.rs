@@ -19,11 +19,10 @@ use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
 use crate::state::LiveStates;
-use std::any::Any;
+use eka_engine::{Framed, Panicked, frame};
 use std::cell::OnceCell;
 use std::ffi::{CStr, CString, c_char};
 use std::fmt;
-use std::panic::{AssertUnwindSafe, catch_unwind};
 
 // ------------------------------------------------------------------------------------------------
 // States and the masks of allowed states per function.
@@ -113,7 +112,6 @@ fn phases_of(mask: u32) -> String {
 // ------------------------------------------------------------------------------------------------
 // Instances and logging.
 
-const INSTANCE_MAGIC: u64 = 0x454B_4146_4D49_3249; // "EKAFMI2I"
 const CAT_WARNING: usize = 0;
 const CAT_DISCARD: usize = 1;
 const CAT_ERROR: usize = 2;
@@ -129,7 +127,9 @@ pub(crate) fn time_tol(t: f64) -> f64 {
 }
 
 /// What an `fmi2Component` points to.
+#[repr(C)]
 pub struct Instance {
+    /// First, for the engine\'s handle check ([`eka_engine::find`]).
     magic: u64,
     entry: &'static ModelEntry,
     /// `entry.info()` and its index by value reference, looked up once at instantiation.
@@ -268,41 +268,6 @@ impl Instance {
         }
     }
 
-    /// Record an error: log it and enter the error state (fatal stays fatal).
-    #[cold]
-    fn fail(&mut self, func: &str, message: &str) -> fmi2Status {
-        self.log(fmi2Status::fmi2Error, format_args!("{func}: {message}"));
-        if self.phase != Phase::Fatal {
-            self.phase = Phase::Error;
-        }
-        fmi2Status::fmi2Error
-    }
-
-    #[cold]
-    fn fatal(&mut self, func: &str, message: &str) -> fmi2Status {
-        self.log(fmi2Status::fmi2Fatal, format_args!("{func}: {message}"));
-        self.phase = Phase::Fatal;
-        fmi2Status::fmi2Fatal
-    }
-
-    /// The fmi2Error of a call its mask does not allow in the current state.
-    #[cold]
-    fn refuse(&mut self, func: &str, mask: u32) -> fmi2Status {
-        let msg = match self.phase {
-            Phase::Fatal => FATAL_STATE.to_string(),
-            Phase::Error => "illegal call sequence: the instance is in the error state after an \
-                 fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
-                 fmi2SetDebugLogging and fmi2FreeInstance are possible"
-                .to_string(),
-            phase => format!(
-                "illegal call sequence: called in state {}, allowed in: {}",
-                phase.name(),
-                phases_of(mask)
-            ),
-        };
-        self.fail(func, &msg)
-    }
-
     pub fn phase(&self) -> Phase {
         self.phase
     }
@@ -334,180 +299,89 @@ impl Instance {
     }
 }
 
+/// The instance behind `c`, by the engine's magic check ([`eka_engine::find`]).
+#[inline(always)]
 unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
-    if c.is_null() {
-        return None;
-    }
-    // SAFETY: per the module's contract c came from `instantiate`.
-    let inst = unsafe { &mut *(c as *mut Instance) };
-    (inst.magic == INSTANCE_MAGIC).then_some(inst)
+    unsafe { eka_engine::find(c) }
 }
 
 // ------------------------------------------------------------------------------------------------
-// The call frame: one per export, with the layer's one panic boundary.
+// The call frame: one per export, inside the engine's one panic boundary.
 
 /// The refusal of every call in the fatal state, written once.
 const FATAL_STATE: &str = "the instance is in the fatal state: only fmi2FreeInstance is possible";
 
-/// What an export returns when a panic was caught in it, chosen by its return type (after
-/// rustls-ffi's `PanicOrDefault`): fmi2Error, or fmi2Fatal for a panic that left the instance
-/// fatal; NULL for a pointer (fmi2Instantiate's `fmi2Component`, the `*const c_char` of
-/// fmi2GetTypesPlatform and fmi2GetVersion); nothing for `()` (fmi2FreeInstance).
-pub trait PanicOrDefault {
-    /// After a panic that leaves the instance, if there is one, in the error state.
-    const PANICKED: Self;
-    /// After a panic while recovering an instance (fmi2Reset, fmi2SetFMUstate): the instance is
-    /// then fatal. The same value as [`Self::PANICKED`] unless the type can say more.
-    const PANICKED_FATAL: Self;
-}
+/// What an export returns when a panic was caught in it, chosen by its return type (the
+/// engine's, after rustls-ffi's `PanicOrDefault`): fmi2Error, or fmi2Fatal for a panic that left
+/// the instance fatal; NULL for a pointer (fmi2Instantiate's `fmi2Component`, the
+/// `*const c_char` of fmi2GetTypesPlatform and fmi2GetVersion); nothing for `()`
+/// (fmi2FreeInstance).
+pub use eka_engine::PanicOrDefault;
 
 impl PanicOrDefault for fmi2Status {
     const PANICKED: Self = fmi2Status::fmi2Error;
     const PANICKED_FATAL: Self = fmi2Status::fmi2Fatal;
 }
 
-impl<T> PanicOrDefault for *mut T {
-    const PANICKED: Self = std::ptr::null_mut();
-    const PANICKED_FATAL: Self = std::ptr::null_mut();
-}
+// The frame of the exports without an instance (fmi2GetTypesPlatform, fmi2GetVersion,
+// fmi2FreeInstance): there is nobody to tell of a panic.
+use eka_engine::guard as boundary;
 
-impl<T> PanicOrDefault for *const T {
-    const PANICKED: Self = std::ptr::null();
-    const PANICKED_FATAL: Self = std::ptr::null();
-}
+impl Framed for Instance {
+    type Status = fmi2Status;
+    const OK: fmi2Status = fmi2Status::fmi2OK;
+    const MAGIC: u64 = 0x454B_4146_4D49_3249; // "EKAFMI2I"
 
-impl PanicOrDefault for () {
-    const PANICKED: Self = ();
-    const PANICKED_FATAL: Self = ();
-}
+    #[inline(always)]
+    fn phase_bit(&self) -> u32 {
+        self.phase as u32
+    }
 
-/// How a caught panic left the instance (what `report` of [`frame`] made of it).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Panicked {
-    /// In the error state, or there was no instance: `PANICKED`.
-    Error,
-    /// In the fatal state: `PANICKED_FATAL`.
-    Fatal,
-}
+    /// The fmi2Error of a call its mask does not allow in the current state.
+    #[cold]
+    fn refuse(&mut self, func: &str, mask: u32) -> fmi2Status {
+        let msg = match self.phase {
+            Phase::Fatal => FATAL_STATE.to_string(),
+            Phase::Error => "illegal call sequence: the instance is in the error state after an \
+                 fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
+                 fmi2SetDebugLogging and fmi2FreeInstance are possible"
+                .to_string(),
+            phase => format!(
+                "illegal call sequence: called in state {}, allowed in: {}",
+                phase.name(),
+                phases_of(mask)
+            ),
+        };
+        self.fail(func, &msg)
+    }
 
-/// The panic boundary of every export, the only `catch_unwind` of the layer: `body`'s result or,
-/// if anything in it panicked, the value of `R` that [`report`](Panicked) chose. `report` gets
-/// the panic's text, logs it and sets the instance's state; it does no more than format, call
-/// the host's logger and store a state, none of which panics, so nothing unwinds into, or
-/// aborts, the host (a panic leaving an `extern "C"` function would abort it).
-#[inline(always)]
-fn frame<R: PanicOrDefault>(body: impl FnOnce() -> R, report: impl FnOnce(&str) -> Panicked) -> R {
-    match catch_unwind(AssertUnwindSafe(body)) {
-        Ok(r) => r,
-        Err(payload) => {
-            let how = report(panic_text(&*payload));
-            release(payload);
-            match how {
-                Panicked::Error => R::PANICKED,
-                Panicked::Fatal => R::PANICKED_FATAL,
-            }
+    /// Record an error: log it and enter the error state (fatal stays fatal).
+    #[cold]
+    fn fail(&mut self, func: &str, message: &str) -> fmi2Status {
+        self.log(fmi2Status::fmi2Error, format_args!("{func}: {message}"));
+        if self.phase != Phase::Fatal {
+            self.phase = Phase::Error;
         }
+        fmi2Status::fmi2Error
+    }
+
+    #[cold]
+    fn fatal(&mut self, func: &str, message: &str) -> fmi2Status {
+        self.log(fmi2Status::fmi2Fatal, format_args!("{func}: {message}"));
+        self.phase = Phase::Fatal;
+        fmi2Status::fmi2Fatal
+    }
+
+    #[inline(always)]
+    fn trace_ok(&self, func: &str) {
+        // `log` formats only if logCalls is on.
+        self.log(fmi2Status::fmi2OK, format_args!("{func}: fmi2OK"));
     }
 }
 
-fn panic_text(payload: &(dyn Any + Send)) -> &str {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        s
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s
-    } else {
-        "(non-string panic payload)"
-    }
-}
-
-/// Drops a panic payload whose `Drop` cannot panic (a string, what `panic!` makes) and leaks any
-/// other: a panic while dropping it would leave the boundary.
-fn release(payload: Box<dyn Any + Send>) {
-    if payload.is::<&str>() || payload.is::<String>() {
-        drop(payload);
-    } else {
-        std::mem::forget(payload);
-    }
-}
-
-/// The frame of the exports without an instance (fmi2GetTypesPlatform, fmi2GetVersion,
-/// fmi2FreeInstance): there is nobody to tell of a panic.
-fn boundary<R: PanicOrDefault>(body: impl FnOnce() -> R) -> R {
-    frame(body, |_| Panicked::Error)
-}
-
-/// The frame of every instance function, in this order: the handle (NULL or foreign →
-/// fmi2Error, nothing to log to), the state mask, then `body`, which returns the status to
-/// return or the text of an fmi2Error (logged, the instance then in the error state); fmi2OK is
-/// traced under logCalls. All of it runs inside the one panic boundary ([`frame`]): a panic is
-/// logged as an internal error and leaves the instance in the error state, or fatal when the
-/// function `recovers` the instance (fmi2Reset, fmi2SetFMUstate), as the standard requires.
-#[inline(always)]
-unsafe fn call_frame(
-    c: fmi2Component,
-    func: &'static str,
-    mask: u32,
-    recovers: bool,
-    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
-) -> fmi2Status {
-    frame(
-        || {
-            let Some(inst) = (unsafe { instance(c) }) else {
-                return fmi2Status::fmi2Error;
-            };
-            if inst.phase as u32 & mask == 0 {
-                return inst.refuse(func, mask);
-            }
-            match body(&mut *inst) {
-                Ok(status) => {
-                    if status == fmi2Status::fmi2OK && inst.log_enabled[CAT_CALLS] {
-                        inst.log(status, format_args!("{func}: fmi2OK"));
-                    }
-                    status
-                }
-                Err(msg) => inst.fail(func, &msg),
-            }
-        },
-        |text| {
-            // SAFETY: as above; nothing can have panicked before the handle was checked, and
-            // the body's borrow of the instance ended with the unwinding.
-            let Some(inst) = (unsafe { instance(c) }) else {
-                return Panicked::Error;
-            };
-            let msg = format!("internal error (panic caught): {text}");
-            if recovers {
-                inst.fatal(func, &msg);
-                Panicked::Fatal
-            } else {
-                inst.fail(func, &msg);
-                Panicked::Error
-            }
-        },
-    )
-}
-
-/// [`call_frame`] of a function that does not recover the instance: a panic leaves it in the
-/// error state.
-#[inline(always)]
-unsafe fn call(
-    c: fmi2Component,
-    func: &'static str,
-    mask: u32,
-    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
-) -> fmi2Status {
-    unsafe { call_frame(c, func, mask, false, body) }
-}
-
-/// [`call_frame`] of fmi2Reset and fmi2SetFMUstate, which recover the instance from any state
-/// but fatal: a panic in them leaves it fatal.
-unsafe fn recovering_call(
-    c: fmi2Component,
-    func: &'static str,
-    mask: u32,
-    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
-) -> fmi2Status {
-    unsafe { call_frame(c, func, mask, true, body) }
-}
+// `call(c, func, mask, body)`: the frame of every instance function that does not recover the
+// instance (fmi2Reset and fmi2SetFMUstate call the engine's frame with `recovers`).
+eka_engine::instance_call!(Instance);
 
 /// Log warnings of a model call and turn them into a status.
 fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi2Status {
@@ -678,7 +552,7 @@ unsafe fn new_instance(
     log_enabled[CAT_ERROR] = true;
     log_enabled[CAT_FATAL] = true;
     let inst = Box::new(Instance {
-        magic: INSTANCE_MAGIC,
+        magic: <Instance as Framed>::MAGIC,
         entry,
         info,
         index: VrIndex::of(info),
@@ -837,7 +711,7 @@ pub unsafe fn terminate(c: fmi2Component) -> fmi2Status {
 
 pub unsafe fn reset(c: fmi2Component) -> fmi2Status {
     unsafe {
-        recovering_call(c, "fmi2Reset", mask::RESET, |inst| {
+        eka_engine::call_frame::<Instance>(c, "fmi2Reset", mask::RESET, true, |inst| {
             inst.model = inst.entry.create();
             inst.phase = Phase::Instantiated;
             inst.time = 0.0;
@@ -1207,11 +1081,17 @@ pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2S
 
 pub unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
     unsafe {
-        recovering_call(c, "fmi2SetFMUstate", mask::SET_FMU_STATE, |inst| {
-            let snap = snapshot(inst, state)?;
-            inst.restore(snap);
-            Ok(fmi2Status::fmi2OK)
-        })
+        eka_engine::call_frame::<Instance>(
+            c,
+            "fmi2SetFMUstate",
+            mask::SET_FMU_STATE,
+            true,
+            |inst| {
+                let snap = snapshot(inst, state)?;
+                inst.restore(snap);
+                Ok(fmi2Status::fmi2OK)
+            },
+        )
     }
 }
 

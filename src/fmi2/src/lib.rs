@@ -20,9 +20,10 @@
 //! fmi2FreeInstance) succeed. A panic anywhere below an entry point is caught and reported as an
 //! fmi2Error (a panic while recovering — in fmi2Reset or fmi2SetFMUstate — as fmi2Fatal).
 //!
-//! Every export runs in one call frame with one panic boundary (the layer's only `catch_unwind`,
-//! `api::frame`; the instance functions' checks above are `api::call_frame`). A caught panic
-//! returns a value chosen by the return type, [`api::PanicOrDefault`]: fmi2Error (fmi2Fatal when
+//! Every export runs in one call frame with one panic boundary (the engine's
+//! [`eka_engine::frame`], the project's only `catch_unwind`; the instance functions' checks above
+//! are `api::call_frame`). A caught panic returns a value chosen by the return type,
+//! [`api::PanicOrDefault`]: fmi2Error (fmi2Fatal when
 //! it left the instance fatal), NULL for pointers, nothing for `()`. The frame costs little on
 //! the hot path: a value reference is found in O(1) (an index built once per model table), and
 //! a message is only formatted when its log category is on.

@@ -1,6 +1,6 @@
 //! The implementation of every FMI 3.0 function, generic over the registered models. The `fmi3*`
-//! symbols themselves are defined by [`crate::export_fmi3!`], each forwarding here inside one
-//! panic boundary ([`boundary`]).
+//! symbols themselves are defined by [`crate::export_fmi3!`], each forwarding here; every function
+//! runs in one call frame inside the engine's one panic boundary ([`eka_engine::frame`]).
 //!
 //! # Safety
 //! Every function takes the pointers of the C API. Beyond NULL, which is checked, they must be
@@ -15,11 +15,12 @@ use crate::clock::ClockSpec;
 use crate::state::{SavedPhase, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
+use eka_engine::{Framed, Panicked, frame, guard};
 use eka_fmi2::state::LiveStates;
 use eka_fmi2::xml::fnv1a_128;
 use eka_fmi2::{Causality, Initial, Kind, Model, ModelEntry, Variability, Variable, Warnings};
+use std::cell::OnceCell;
 use std::ffi::{CStr, CString, c_char};
-use std::panic::{AssertUnwindSafe, catch_unwind};
 
 // ------------------------------------------------------------------------------------------------
 // States and the masks of allowed states per function.
@@ -188,7 +189,6 @@ fn compiled_form(
     c
 }
 
-const INSTANCE_MAGIC: u64 = 0x454B_4146_4D49_3349; // "EKAFMI3I"
 const CAT_WARNING: usize = 0;
 const CAT_DISCARD: usize = 1;
 const CAT_ERROR: usize = 2;
@@ -204,7 +204,9 @@ pub(crate) fn time_tol(t: f64) -> f64 {
 }
 
 /// What an `fmi3Instance` points to.
+#[repr(C)]
 pub struct Instance {
+    /// First, for the engine\'s handle check ([`eka_engine::find`]).
     magic: u64,
     entry: &'static ModelEntry,
     compiled: &'static Compiled,
@@ -270,21 +272,6 @@ impl Instance {
         }
     }
 
-    /// Records an error: logs it and enters the error state (fatal stays fatal).
-    fn fail(&mut self, func: &str, message: &str) -> fmi3Status {
-        self.log(fmi3Status::fmi3Error, &format!("{func}: {message}"));
-        if self.phase != Phase::Fatal {
-            self.phase = Phase::Error;
-        }
-        fmi3Status::fmi3Error
-    }
-
-    fn fatal(&mut self, func: &str, message: &str) -> fmi3Status {
-        self.log(fmi3Status::fmi3Fatal, &format!("{func}: {message}"));
-        self.phase = Phase::Fatal;
-        fmi3Status::fmi3Fatal
-    }
-
     pub fn phase(&self) -> Phase {
         self.phase
     }
@@ -337,44 +324,37 @@ impl Instance {
     }
 }
 
-fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "(non-string panic payload)".to_string()
-    }
-}
-
+/// The instance behind `c`, by the engine's magic check ([`eka_engine::find`]).
+#[inline(always)]
 unsafe fn instance<'a>(c: fmi3Instance) -> Option<&'a mut Instance> {
-    if c.is_null() {
-        return None;
+    unsafe { eka_engine::find(c) }
+}
+
+/// What an export returns when a panic was caught in it, chosen by its return type (the
+/// engine's [`eka_engine::PanicOrDefault`]): fmi3Error, or fmi3Fatal for a panic that left the
+/// instance fatal; NULL for the `fmi3Instance` of the instantiate functions and the
+/// `*const c_char` of fmi3GetVersion; nothing for `()` (fmi3FreeInstance).
+pub use eka_engine::PanicOrDefault;
+
+impl PanicOrDefault for fmi3Status {
+    const PANICKED: Self = fmi3Status::fmi3Error;
+    const PANICKED_FATAL: Self = fmi3Status::fmi3Fatal;
+}
+
+impl Framed for Instance {
+    type Status = fmi3Status;
+    const OK: fmi3Status = fmi3Status::fmi3OK;
+    const MAGIC: u64 = 0x454B_4146_4D49_3349; // "EKAFMI3I"
+
+    #[inline(always)]
+    fn phase_bit(&self) -> u32 {
+        self.phase as u32
     }
-    // SAFETY: per the module's contract c came from `instantiate_co_simulation`.
-    let inst = unsafe { &mut *(c as *mut Instance) };
-    (inst.magic == INSTANCE_MAGIC).then_some(inst)
-}
 
-/// The panic boundary of every exported function (`export_fmi3!` wraps each in it): `f`'s result,
-/// or `on_panic` if anything in it panicked, so that nothing unwinds into, or aborts, the host.
-pub fn boundary<T>(on_panic: T, f: impl FnOnce() -> T) -> T {
-    catch_unwind(AssertUnwindSafe(f)).unwrap_or(on_panic)
-}
-
-/// The frame of every instance function: handle check, state mask, panic catching, logging and
-/// the error state. `body` returns the status to return, or the text of an fmi3Error.
-unsafe fn call(
-    c: fmi3Instance,
-    func: &'static str,
-    mask: u32,
-    body: impl FnOnce(&mut Instance) -> Result<fmi3Status, String>,
-) -> fmi3Status {
-    let Some(inst) = (unsafe { instance(c) }) else {
-        return fmi3Status::fmi3Error;
-    };
-    if inst.phase as u32 & mask == 0 {
-        let msg = match inst.phase {
+    /// The fmi3Error of a call its mask does not allow in the current state.
+    #[cold]
+    fn refuse(&mut self, func: &str, mask: u32) -> fmi3Status {
+        let msg = match self.phase {
             Phase::Fatal => {
                 "the instance is in the fatal state: only fmi3FreeInstance is possible".to_string()
             }
@@ -389,22 +369,35 @@ unsafe fn call(
                 phases_of(mask)
             ),
         };
-        return inst.fail(func, &msg);
+        self.fail(func, &msg)
     }
-    match catch_unwind(AssertUnwindSafe(|| body(&mut *inst))) {
-        Ok(Ok(status)) => {
-            if status == fmi3Status::fmi3OK && inst.log_enabled[CAT_CALLS] {
-                inst.log(status, &format!("{func}: fmi3OK"));
-            }
-            status
+
+    /// Records an error: logs it and enters the error state (fatal stays fatal).
+    fn fail(&mut self, func: &str, message: &str) -> fmi3Status {
+        self.log(fmi3Status::fmi3Error, &format!("{func}: {message}"));
+        if self.phase != Phase::Fatal {
+            self.phase = Phase::Error;
         }
-        Ok(Err(msg)) => inst.fail(func, &msg),
-        Err(payload) => {
-            let text = panic_text(&*payload);
-            inst.fail(func, &format!("internal error (panic caught): {text}"))
+        fmi3Status::fmi3Error
+    }
+
+    fn fatal(&mut self, func: &str, message: &str) -> fmi3Status {
+        self.log(fmi3Status::fmi3Fatal, &format!("{func}: {message}"));
+        self.phase = Phase::Fatal;
+        fmi3Status::fmi3Fatal
+    }
+
+    #[inline(always)]
+    fn trace_ok(&self, func: &str) {
+        if self.log_enabled[CAT_CALLS] {
+            self.log(fmi3Status::fmi3OK, &format!("{func}: fmi3OK"));
         }
     }
 }
+
+// `call(c, func, mask, body)`: the frame of every instance function that does not recover the
+// instance (fmi3Reset and fmi3SetFMUState call the engine's frame with `recovers`).
+eka_engine::instance_call!(Instance);
 
 /// A function of the FMI 3.0 API this FMU does not implement (Model Exchange, Scheduled
 /// Execution, clocks, configuration mode, derivatives, dependencies): fmi3Error, logged with the
@@ -440,7 +433,7 @@ unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
 // Version, instantiation, logging.
 
 pub fn get_version() -> *const c_char {
-    VERSION.as_ptr()
+    guard(|| VERSION.as_ptr())
 }
 
 pub unsafe fn instantiate_co_simulation(
@@ -452,137 +445,166 @@ pub unsafe fn instantiate_co_simulation(
     logging_on: fmi3Boolean,
     event_mode_used: fmi3Boolean,
     _early_return_allowed: fmi3Boolean,
-    required_intermediate: *const fmi3ValueReference,
+    _required_intermediate: *const fmi3ValueReference,
     n_required_intermediate: usize,
     env: fmi3InstanceEnvironment,
     log_message: fmi3LogMessageCallback,
     _intermediate_update: fmi3IntermediateUpdateCallback,
 ) -> fmi3Instance {
-    let raw_name = unsafe { c_str(instance_name) };
-    let name = c_string_lossy(raw_name.unwrap_or(""));
+    // The instance name, once read: where a refusal or a caught panic is told.
+    let host: OnceCell<CString> = OnceCell::new();
     let error = |msg: &str| {
-        let text = format!(
-            "{}: fmi3InstantiateCoSimulation: {msg}",
-            name.to_string_lossy()
-        );
+        let name = host.get().map(|n| n.to_string_lossy()).unwrap_or_default();
+        let text = format!("{name}: fmi3InstantiateCoSimulation: {msg}");
         emit(log_message, env, fmi3Status::fmi3Error, CAT_ERROR, &text);
         std::ptr::null_mut()
     };
-    let _ = required_intermediate;
-    let result = catch_unwind(AssertUnwindSafe(|| -> Result<fmi3Instance, String> {
-        match raw_name {
-            Some(n) if !n.is_empty() => {}
-            Some(_) => return Err("instanceName is empty".into()),
-            None if instance_name.is_null() => return Err("instanceName is NULL".into()),
-            None => return Err("instanceName is not valid UTF-8".into()),
-        }
-        let Some(token) = (unsafe { c_str(token) }) else {
-            return Err("instantiationToken is NULL or not valid UTF-8".into());
-        };
-        let candidates: Vec<(&'static ModelEntry, &'static Compiled, &str)> = match forms {
-            Forms::Plain(registry) => (registry.iter())
-                .map(|e| (*e, compiled(e), e.info().model_identifier))
-                .collect(),
-            Forms::Clocked(spec) => {
-                vec![(spec.entry, compiled_clocked(spec), spec.model_identifier)]
-            }
-            Forms::Resources(load) => {
-                let Some(dir) = (unsafe { c_str(resource_path) }) else {
-                    return Err(
-                        "resourcePath is NULL or not valid UTF-8: this library reads \
-                         its model from the FMU's resources"
-                            .into(),
-                    );
-                };
-                let e = load(std::path::Path::new(dir))?;
-                vec![(e, compiled(e), e.info().model_identifier)]
-            }
-        };
-        let Some(&(entry, form, _)) = candidates.iter().find(|(_, c, _)| c.token == token) else {
-            let known: Vec<String> = (candidates.iter())
-                .map(|(_, c, id)| format!("{id} {}", c.token))
-                .collect();
-            let other = match forms {
-                Forms::Resources(_) => "the resources",
-                _ => "the binary",
+    frame(
+        || {
+            let raw_name = unsafe { c_str(instance_name) };
+            let name = host.get_or_init(|| c_string_lossy(raw_name.unwrap_or("")));
+            let made = unsafe {
+                new_instance(
+                    forms,
+                    instance_name,
+                    raw_name,
+                    name,
+                    token,
+                    resource_path,
+                    logging_on,
+                    event_mode_used,
+                    n_required_intermediate,
+                    env,
+                    log_message,
+                )
             };
-            return Err(format!(
-                "instantiationToken \"{token}\" matches no model of this binary (its models: {}); \
-                 the modelDescription.xml and {other} do not belong together",
-                known.join(", ")
-            ));
-        };
-        match (event_mode_used, form.clock) {
-            (true, None) => {
-                return Err("eventModeUsed = true, but this FMU has no event mode \
-                     (hasEventMode=\"false\")"
-                    .into());
-            }
-            (false, Some(c)) => {
-                return Err(format!(
-                    "eventModeUsed = false, but this FMU has the clock `{}`, whose ticks are \
-                     handled in Event Mode (FMI 3.0: FMUs with clocks need eventModeUsed = true)",
-                    c.spec.clock
-                ));
-            }
-            (true, Some(c)) if !c.interval.is_finite() => {
-                return Err(format!(
-                    "the clock's interval: {:?}",
-                    c.spec.interval_of().err()
-                ));
-            }
-            _ => {}
-        }
-        if n_required_intermediate != 0 {
-            return Err(format!(
-                "nRequiredIntermediateVariables = {n_required_intermediate}, but this FMU \
-                 provides no intermediate update (providesIntermediateUpdate=\"false\")"
-            ));
-        }
-        if let Err(problems) = eka_fmi2::validate_info(entry.info()) {
-            return Err(format!(
-                "the variable table of {} is invalid: {}",
-                entry.info().model_identifier,
-                problems.join("; ")
-            ));
-        }
-        let mut log_enabled = [logging_on; LOG_CATEGORIES.len()];
-        log_enabled[CAT_ERROR] = true;
-        log_enabled[CAT_FATAL] = true;
-        let inst = Box::new(Instance {
-            magic: INSTANCE_MAGIC,
-            entry,
-            compiled: form,
-            name: name.clone(),
-            logger: log_message,
-            env,
-            log_enabled,
-            phase: Phase::Instantiated,
-            time: 0.0,
-            start_time: 0.0,
-            stop_time: None,
-            model: entry.create(),
-            event_mode_used,
-            clock_active: false,
-            ticks: 0,
-        });
-        inst.log(
-            fmi3Status::fmi3OK,
-            &format!(
-                "fmi3InstantiateCoSimulation: {} instantiated",
-                entry.info().model_identifier
-            ),
-        );
-        Ok(Box::into_raw(inst) as fmi3Instance)
-    }));
-    match result {
-        Ok(Ok(c)) => c,
-        Ok(Err(msg)) => error(&msg),
-        Err(payload) => error(&format!(
-            "internal error (panic caught): {}",
-            panic_text(&*payload)
-        )),
+            made.unwrap_or_else(|msg| error(&msg))
+        },
+        |text| {
+            error(&format!("internal error (panic caught): {text}"));
+            Panicked::Error
+        },
+    )
+}
+
+/// The checks of fmi3InstantiateCoSimulation, in order, and the new instance.
+unsafe fn new_instance(
+    forms: &'static Forms,
+    instance_name: fmi3String,
+    raw_name: Option<&str>,
+    name: &CString,
+    token: fmi3String,
+    resource_path: fmi3String,
+    logging_on: fmi3Boolean,
+    event_mode_used: fmi3Boolean,
+    n_required_intermediate: usize,
+    env: fmi3InstanceEnvironment,
+    log_message: fmi3LogMessageCallback,
+) -> Result<fmi3Instance, String> {
+    match raw_name {
+        Some(n) if !n.is_empty() => {}
+        Some(_) => return Err("instanceName is empty".into()),
+        None if instance_name.is_null() => return Err("instanceName is NULL".into()),
+        None => return Err("instanceName is not valid UTF-8".into()),
     }
+    let Some(token) = (unsafe { c_str(token) }) else {
+        return Err("instantiationToken is NULL or not valid UTF-8".into());
+    };
+    let candidates: Vec<(&'static ModelEntry, &'static Compiled, &str)> = match forms {
+        Forms::Plain(registry) => (registry.iter())
+            .map(|e| (*e, compiled(e), e.info().model_identifier))
+            .collect(),
+        Forms::Clocked(spec) => {
+            vec![(spec.entry, compiled_clocked(spec), spec.model_identifier)]
+        }
+        Forms::Resources(load) => {
+            let Some(dir) = (unsafe { c_str(resource_path) }) else {
+                return Err(
+                    "resourcePath is NULL or not valid UTF-8: this library reads \
+                     its model from the FMU's resources"
+                        .into(),
+                );
+            };
+            let e = load(std::path::Path::new(dir))?;
+            vec![(e, compiled(e), e.info().model_identifier)]
+        }
+    };
+    let Some(&(entry, form, _)) = candidates.iter().find(|(_, c, _)| c.token == token) else {
+        let known: Vec<String> = (candidates.iter())
+            .map(|(_, c, id)| format!("{id} {}", c.token))
+            .collect();
+        let other = match forms {
+            Forms::Resources(_) => "the resources",
+            _ => "the binary",
+        };
+        return Err(format!(
+            "instantiationToken \"{token}\" matches no model of this binary (its models: {}); \
+             the modelDescription.xml and {other} do not belong together",
+            known.join(", ")
+        ));
+    };
+    match (event_mode_used, form.clock) {
+        (true, None) => {
+            return Err("eventModeUsed = true, but this FMU has no event mode \
+                 (hasEventMode=\"false\")"
+                .into());
+        }
+        (false, Some(c)) => {
+            return Err(format!(
+                "eventModeUsed = false, but this FMU has the clock `{}`, whose ticks are \
+                 handled in Event Mode (FMI 3.0: FMUs with clocks need eventModeUsed = true)",
+                c.spec.clock
+            ));
+        }
+        (true, Some(c)) if !c.interval.is_finite() => {
+            return Err(format!(
+                "the clock's interval: {:?}",
+                c.spec.interval_of().err()
+            ));
+        }
+        _ => {}
+    }
+    if n_required_intermediate != 0 {
+        return Err(format!(
+            "nRequiredIntermediateVariables = {n_required_intermediate}, but this FMU \
+             provides no intermediate update (providesIntermediateUpdate=\"false\")"
+        ));
+    }
+    if let Err(problems) = eka_fmi2::validate_info(entry.info()) {
+        return Err(format!(
+            "the variable table of {} is invalid: {}",
+            entry.info().model_identifier,
+            problems.join("; ")
+        ));
+    }
+    let mut log_enabled = [logging_on; LOG_CATEGORIES.len()];
+    log_enabled[CAT_ERROR] = true;
+    log_enabled[CAT_FATAL] = true;
+    let inst = Box::new(Instance {
+        magic: <Instance as Framed>::MAGIC,
+        entry,
+        compiled: form,
+        name: name.clone(),
+        logger: log_message,
+        env,
+        log_enabled,
+        phase: Phase::Instantiated,
+        time: 0.0,
+        start_time: 0.0,
+        stop_time: None,
+        model: entry.create(),
+        event_mode_used,
+        clock_active: false,
+        ticks: 0,
+    });
+    inst.log(
+        fmi3Status::fmi3OK,
+        &format!(
+            "fmi3InstantiateCoSimulation: {} instantiated",
+            entry.info().model_identifier
+        ),
+    );
+    Ok(Box::into_raw(inst) as fmi3Instance)
 }
 
 /// fmi3InstantiateModelExchange and fmi3InstantiateScheduledExecution: NULL, with the reason
@@ -593,27 +615,31 @@ pub unsafe fn instantiate_unsupported(
     env: fmi3InstanceEnvironment,
     log_message: fmi3LogMessageCallback,
 ) -> fmi3Instance {
-    let name = unsafe { c_str(instance_name) }.unwrap_or("");
-    let text = format!(
-        "{name}: {func}: not supported: this FMU implements Co-Simulation only \
-         (fmi3InstantiateCoSimulation)"
-    );
-    emit(log_message, env, fmi3Status::fmi3Error, CAT_ERROR, &text);
-    std::ptr::null_mut()
+    guard(|| {
+        let name = unsafe { c_str(instance_name) }.unwrap_or("");
+        let text = format!(
+            "{name}: {func}: not supported: this FMU implements Co-Simulation only \
+             (fmi3InstantiateCoSimulation)"
+        );
+        emit(log_message, env, fmi3Status::fmi3Error, CAT_ERROR, &text);
+        std::ptr::null_mut()
+    })
 }
 
 pub unsafe fn free_instance(c: fmi3Instance) {
-    let Some(inst) = (unsafe { instance(c) }) else {
-        return;
-    };
-    inst.magic = 0;
-    let states = live_states().drain_owned_by(c as usize);
-    // SAFETY: c came from Box::into_raw in `instantiate_co_simulation` and is freed once.
-    let boxed = unsafe { Box::from_raw(c as *mut Instance) };
-    let _ = catch_unwind(AssertUnwindSafe(move || {
+    guard(|| {
+        let Some(inst) = (unsafe { instance(c) }) else {
+            return;
+        };
+        inst.magic = 0;
+        // The FMU states the master did not free are this instance's too.
+        let states = live_states().drain_owned_by(c as usize);
+        // SAFETY: c came from Box::into_raw in `instantiate_co_simulation` and is freed once.
+        let boxed = unsafe { Box::from_raw(c as *mut Instance) };
+        // A model whose Drop panics is caught by the boundary (what is not dropped then leaks).
         drop(states);
-        drop(boxed)
-    }));
+        drop(boxed);
+    })
 }
 
 pub unsafe fn set_debug_logging(
@@ -876,32 +902,19 @@ pub unsafe fn terminate(c: fmi3Instance) -> fmi3Status {
     }
 }
 
+/// fmi3Reset: a panic in it (the model's constructor) leaves the instance fatal.
 pub unsafe fn reset(c: fmi3Instance) -> fmi3Status {
-    let Some(inst) = (unsafe { instance(c) }) else {
-        return fmi3Status::fmi3Error;
-    };
-    if inst.phase as u32 & mask::RESET == 0 {
-        return inst.fail(
-            "fmi3Reset",
-            "the instance is in the fatal state: only fmi3FreeInstance is possible",
-        );
-    }
-    match catch_unwind(AssertUnwindSafe(|| inst.entry.create())) {
-        Ok(model) => {
-            inst.model = model;
+    unsafe {
+        eka_engine::call_frame::<Instance>(c, "fmi3Reset", mask::RESET, true, |inst| {
+            inst.model = inst.entry.create();
             inst.phase = Phase::Instantiated;
             inst.time = 0.0;
             inst.start_time = 0.0;
             inst.stop_time = None;
             inst.clock_active = false;
             inst.ticks = 0;
-            inst.log(fmi3Status::fmi3OK, "fmi3Reset: fmi3OK");
-            fmi3Status::fmi3OK
-        }
-        Err(p) => inst.fatal(
-            "fmi3Reset",
-            &format!("internal error (panic caught): {}", panic_text(&*p)),
-        ),
+            Ok(fmi3Status::fmi3OK)
+        })
     }
 }
 
@@ -1351,30 +1364,14 @@ pub unsafe fn get_fmu_state(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3St
     }
 }
 
+/// fmi3SetFMUState: a panic in it (restoring the model) leaves the instance fatal.
 pub unsafe fn set_fmu_state(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
-    let Some(inst) = (unsafe { instance(c) }) else {
-        return fmi3Status::fmi3Error;
-    };
-    const F: &str = "fmi3SetFMUState";
-    if inst.phase as u32 & mask::FMU_STATE == 0 {
-        return inst.fail(
-            F,
-            "the instance is in the fatal state: only fmi3FreeInstance is possible",
-        );
-    }
-    let snap = match unsafe { snapshot(inst, state) } {
-        Ok(s) => s,
-        Err(e) => return inst.fail(F, &e),
-    };
-    match catch_unwind(AssertUnwindSafe(|| inst.restore(snap))) {
-        Ok(()) => {
-            inst.log(fmi3Status::fmi3OK, "fmi3SetFMUState: fmi3OK");
-            fmi3Status::fmi3OK
-        }
-        Err(p) => inst.fatal(
-            F,
-            &format!("internal error (panic caught): {}", panic_text(&*p)),
-        ),
+    unsafe {
+        eka_engine::call_frame::<Instance>(c, "fmi3SetFMUState", mask::FMU_STATE, true, |inst| {
+            let snap = snapshot(inst, state)?;
+            inst.restore(snap);
+            Ok(fmi3Status::fmi3OK)
+        })
     }
 }
 

@@ -10,9 +10,10 @@
 /// eka_fmi3::export_fmi3!(clocked: &SPEC);
 /// ```
 ///
-/// Each function is one call of `eka_fmi3::api` inside [`crate::api::boundary`], whose fallback
-/// (fmi3Error, NULL, nothing) is returned if anything panics: nothing unwinds across the C
-/// boundary. The functions are `#[unsafe(no_mangle)]`; defining them twice in one library is a
+/// Each function is one call of `eka_fmi3::api`, which runs it in one call frame inside the
+/// engine's one panic boundary (`eka_engine::frame`); its fallback by return type (fmi3Error,
+/// NULL, nothing; [`crate::api::PanicOrDefault`]) is returned if anything panics: nothing
+/// unwinds across the C boundary. The functions are `#[unsafe(no_mangle)]`; defining them twice in one library is a
 /// link error. src/fmi3/build.rs cuts the module `fmi3_exports` out of this macro for cbindgen: the
 /// prototypes that tests/signatures.rs compiles against the standard's headers.
 #[macro_export]
@@ -39,7 +40,7 @@ macro_rules! export_fmi3 {
                 nCategories: usize,
                 categories: *const fmi3String,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_debug_logging(instance, loggingOn, nCategories, categories) })
+                unsafe { api::set_debug_logging(instance, loggingOn, nCategories, categories) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3InstantiateModelExchange(
@@ -51,7 +52,7 @@ macro_rules! export_fmi3 {
                 instanceEnvironment: fmi3InstanceEnvironment,
                 logMessage: fmi3LogMessageCallback,
             ) -> fmi3Instance {
-                api::boundary(::std::ptr::null_mut(), || unsafe { api::instantiate_unsupported("fmi3InstantiateModelExchange", instanceName, instanceEnvironment, logMessage) })
+                unsafe { api::instantiate_unsupported("fmi3InstantiateModelExchange", instanceName, instanceEnvironment, logMessage) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
@@ -68,7 +69,7 @@ macro_rules! export_fmi3 {
                 logMessage: fmi3LogMessageCallback,
                 intermediateUpdate: fmi3IntermediateUpdateCallback,
             ) -> fmi3Instance {
-                api::boundary(::std::ptr::null_mut(), || unsafe { api::instantiate_co_simulation(&super::__FMI3_FORMS, instanceName, instantiationToken, resourcePath, visible, loggingOn, eventModeUsed, earlyReturnAllowed, requiredIntermediateVariables, nRequiredIntermediateVariables, instanceEnvironment, logMessage, intermediateUpdate) })
+                unsafe { api::instantiate_co_simulation(&super::__FMI3_FORMS, instanceName, instantiationToken, resourcePath, visible, loggingOn, eventModeUsed, earlyReturnAllowed, requiredIntermediateVariables, nRequiredIntermediateVariables, instanceEnvironment, logMessage, intermediateUpdate) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
@@ -83,13 +84,13 @@ macro_rules! export_fmi3 {
                 lockPreemption: fmi3LockPreemptionCallback,
                 unlockPreemption: fmi3UnlockPreemptionCallback,
             ) -> fmi3Instance {
-                api::boundary(::std::ptr::null_mut(), || unsafe { api::instantiate_unsupported("fmi3InstantiateScheduledExecution", instanceName, instanceEnvironment, logMessage) })
+                unsafe { api::instantiate_unsupported("fmi3InstantiateScheduledExecution", instanceName, instanceEnvironment, logMessage) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3FreeInstance(
                 instance: fmi3Instance,
             ) {
-                api::boundary((), || unsafe { api::free_instance(instance) })
+                unsafe { api::free_instance(instance) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EnterInitializationMode(
@@ -100,31 +101,31 @@ macro_rules! export_fmi3 {
                 stopTimeDefined: fmi3Boolean,
                 stopTime: fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::enter_initialization_mode(instance, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime) })
+                unsafe { api::enter_initialization_mode(instance, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3ExitInitializationMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::exit_initialization_mode(instance) })
+                unsafe { api::exit_initialization_mode(instance) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EnterEventMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::enter_event_mode(instance) })
+                unsafe { api::enter_event_mode(instance) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3Terminate(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::terminate(instance) })
+                unsafe { api::terminate(instance) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3Reset(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::reset(instance) })
+                unsafe { api::reset(instance) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetFloat32(
@@ -134,7 +135,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Float32,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetFloat32", valueReferences, nValueReferences, values as *mut f32, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetFloat32", valueReferences, nValueReferences, values as *mut f32, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetFloat64(
@@ -144,7 +145,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Float64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetFloat64", valueReferences, nValueReferences, values as *mut f64, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetFloat64", valueReferences, nValueReferences, values as *mut f64, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetInt8(
@@ -154,7 +155,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Int8,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetInt8", valueReferences, nValueReferences, values as *mut i8, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetInt8", valueReferences, nValueReferences, values as *mut i8, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetUInt8(
@@ -164,7 +165,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3UInt8,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetUInt8", valueReferences, nValueReferences, values as *mut api::UInt8Value, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetUInt8", valueReferences, nValueReferences, values as *mut api::UInt8Value, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetInt16(
@@ -174,7 +175,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Int16,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetInt16", valueReferences, nValueReferences, values as *mut i16, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetInt16", valueReferences, nValueReferences, values as *mut i16, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetUInt16(
@@ -184,7 +185,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3UInt16,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetUInt16", valueReferences, nValueReferences, values as *mut u16, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetUInt16", valueReferences, nValueReferences, values as *mut u16, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetInt32(
@@ -194,7 +195,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Int32,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetInt32", valueReferences, nValueReferences, values as *mut i32, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetInt32", valueReferences, nValueReferences, values as *mut i32, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetUInt32(
@@ -204,7 +205,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3UInt32,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetUInt32", valueReferences, nValueReferences, values as *mut u32, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetUInt32", valueReferences, nValueReferences, values as *mut u32, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetInt64(
@@ -214,7 +215,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Int64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetInt64", valueReferences, nValueReferences, values as *mut i64, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetInt64", valueReferences, nValueReferences, values as *mut i64, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetUInt64(
@@ -224,7 +225,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3UInt64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetUInt64", valueReferences, nValueReferences, values as *mut u64, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetUInt64", valueReferences, nValueReferences, values as *mut u64, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetBoolean(
@@ -234,7 +235,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Boolean,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetBoolean", valueReferences, nValueReferences, values as *mut u8, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetBoolean", valueReferences, nValueReferences, values as *mut u8, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetString(
@@ -244,7 +245,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3String,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_values(instance, "fmi3GetString", valueReferences, nValueReferences, values as *mut api::StringValue, nValues) })
+                unsafe { api::get_values(instance, "fmi3GetString", valueReferences, nValueReferences, values as *mut api::StringValue, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetBinary(
@@ -255,7 +256,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Binary,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_binary(instance, valueReferences, nValueReferences, valueSizes, values, nValues) })
+                unsafe { api::get_binary(instance, valueReferences, nValueReferences, valueSizes, values, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetClock(
@@ -264,7 +265,7 @@ macro_rules! export_fmi3 {
                 nValueReferences: usize,
                 values: *mut fmi3Clock,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_clock(instance, valueReferences, nValueReferences, values) })
+                unsafe { api::get_clock(instance, valueReferences, nValueReferences, values) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetFloat32(
@@ -274,7 +275,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Float32,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetFloat32", valueReferences, nValueReferences, values as *const f32, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetFloat32", valueReferences, nValueReferences, values as *const f32, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetFloat64(
@@ -284,7 +285,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Float64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetFloat64", valueReferences, nValueReferences, values as *const f64, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetFloat64", valueReferences, nValueReferences, values as *const f64, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetInt8(
@@ -294,7 +295,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Int8,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetInt8", valueReferences, nValueReferences, values as *const i8, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetInt8", valueReferences, nValueReferences, values as *const i8, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetUInt8(
@@ -304,7 +305,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3UInt8,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetUInt8", valueReferences, nValueReferences, values as *const api::UInt8Value, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetUInt8", valueReferences, nValueReferences, values as *const api::UInt8Value, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetInt16(
@@ -314,7 +315,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Int16,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetInt16", valueReferences, nValueReferences, values as *const i16, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetInt16", valueReferences, nValueReferences, values as *const i16, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetUInt16(
@@ -324,7 +325,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3UInt16,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetUInt16", valueReferences, nValueReferences, values as *const u16, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetUInt16", valueReferences, nValueReferences, values as *const u16, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetInt32(
@@ -334,7 +335,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Int32,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetInt32", valueReferences, nValueReferences, values as *const i32, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetInt32", valueReferences, nValueReferences, values as *const i32, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetUInt32(
@@ -344,7 +345,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3UInt32,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetUInt32", valueReferences, nValueReferences, values as *const u32, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetUInt32", valueReferences, nValueReferences, values as *const u32, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetInt64(
@@ -354,7 +355,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Int64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetInt64", valueReferences, nValueReferences, values as *const i64, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetInt64", valueReferences, nValueReferences, values as *const i64, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetUInt64(
@@ -364,7 +365,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3UInt64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetUInt64", valueReferences, nValueReferences, values as *const u64, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetUInt64", valueReferences, nValueReferences, values as *const u64, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetBoolean(
@@ -374,7 +375,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Boolean,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetBoolean", valueReferences, nValueReferences, values as *const u8, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetBoolean", valueReferences, nValueReferences, values as *const u8, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetString(
@@ -384,7 +385,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3String,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_values(instance, "fmi3SetString", valueReferences, nValueReferences, values as *const api::StringValue, nValues) })
+                unsafe { api::set_values(instance, "fmi3SetString", valueReferences, nValueReferences, values as *const api::StringValue, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetBinary(
@@ -395,7 +396,7 @@ macro_rules! export_fmi3 {
                 values: *const fmi3Binary,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_binary(instance, valueReferences, nValueReferences, valueSizes, values, nValues) })
+                unsafe { api::set_binary(instance, valueReferences, nValueReferences, valueSizes, values, nValues) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetClock(
@@ -404,7 +405,7 @@ macro_rules! export_fmi3 {
                 nValueReferences: usize,
                 values: *const fmi3Clock,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_clock(instance, valueReferences, nValueReferences, values) })
+                unsafe { api::set_clock(instance, valueReferences, nValueReferences, values) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
@@ -412,7 +413,7 @@ macro_rules! export_fmi3 {
                 valueReference: fmi3ValueReference,
                 nDependencies: *mut usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetNumberOfVariableDependencies", api::NO_DEPENDENCIES) })
+                unsafe { api::unsupported(instance, "fmi3GetNumberOfVariableDependencies", api::NO_DEPENDENCIES) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetVariableDependencies(
@@ -424,28 +425,28 @@ macro_rules! export_fmi3 {
                 dependencyKinds: *mut fmi3DependencyKind,
                 nDependencies: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetVariableDependencies", api::NO_DEPENDENCIES) })
+                unsafe { api::unsupported(instance, "fmi3GetVariableDependencies", api::NO_DEPENDENCIES) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetFMUState(
                 instance: fmi3Instance,
                 FMUState: *mut fmi3FMUState,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::get_fmu_state(instance, FMUState) })
+                unsafe { api::get_fmu_state(instance, FMUState) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetFMUState(
                 instance: fmi3Instance,
                 FMUState: fmi3FMUState,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::set_fmu_state(instance, FMUState) })
+                unsafe { api::set_fmu_state(instance, FMUState) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3FreeFMUState(
                 instance: fmi3Instance,
                 FMUState: *mut fmi3FMUState,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::free_fmu_state(instance, FMUState) })
+                unsafe { api::free_fmu_state(instance, FMUState) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
@@ -453,7 +454,7 @@ macro_rules! export_fmi3 {
                 FMUState: fmi3FMUState,
                 size: *mut usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::serialized_fmu_state_size(instance, FMUState, size) })
+                unsafe { api::serialized_fmu_state_size(instance, FMUState, size) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SerializeFMUState(
@@ -462,7 +463,7 @@ macro_rules! export_fmi3 {
                 serializedState: *mut fmi3Byte,
                 size: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::serialize_fmu_state(instance, FMUState, serializedState, size) })
+                unsafe { api::serialize_fmu_state(instance, FMUState, serializedState, size) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3DeserializeFMUState(
@@ -471,7 +472,7 @@ macro_rules! export_fmi3 {
                 size: usize,
                 FMUState: *mut fmi3FMUState,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::deserialize_fmu_state(instance, serializedState, size, FMUState) })
+                unsafe { api::deserialize_fmu_state(instance, serializedState, size, FMUState) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
@@ -485,7 +486,7 @@ macro_rules! export_fmi3 {
                 sensitivity: *mut fmi3Float64,
                 nSensitivity: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetDirectionalDerivative", "providesDirectionalDerivatives=\"false\"") })
+                unsafe { api::unsupported(instance, "fmi3GetDirectionalDerivative", "providesDirectionalDerivatives=\"false\"") }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetAdjointDerivative(
@@ -499,19 +500,19 @@ macro_rules! export_fmi3 {
                 sensitivity: *mut fmi3Float64,
                 nSensitivity: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetAdjointDerivative", "providesAdjointDerivatives=\"false\"") })
+                unsafe { api::unsupported(instance, "fmi3GetAdjointDerivative", "providesAdjointDerivatives=\"false\"") }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EnterConfigurationMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3EnterConfigurationMode", api::NO_CONFIGURATION) })
+                unsafe { api::unsupported(instance, "fmi3EnterConfigurationMode", api::NO_CONFIGURATION) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3ExitConfigurationMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3ExitConfigurationMode", api::NO_CONFIGURATION) })
+                unsafe { api::unsupported(instance, "fmi3ExitConfigurationMode", api::NO_CONFIGURATION) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetIntervalDecimal(
@@ -521,7 +522,7 @@ macro_rules! export_fmi3 {
                 intervals: *mut fmi3Float64,
                 qualifiers: *mut fmi3IntervalQualifier,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetIntervalDecimal", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3GetIntervalDecimal", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetIntervalFraction(
@@ -532,7 +533,7 @@ macro_rules! export_fmi3 {
                 resolutions: *mut fmi3UInt64,
                 qualifiers: *mut fmi3IntervalQualifier,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetIntervalFraction", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3GetIntervalFraction", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetShiftDecimal(
@@ -541,7 +542,7 @@ macro_rules! export_fmi3 {
                 nValueReferences: usize,
                 shifts: *mut fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetShiftDecimal", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3GetShiftDecimal", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetShiftFraction(
@@ -551,7 +552,7 @@ macro_rules! export_fmi3 {
                 counters: *mut fmi3UInt64,
                 resolutions: *mut fmi3UInt64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetShiftFraction", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3GetShiftFraction", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetIntervalDecimal(
@@ -560,7 +561,7 @@ macro_rules! export_fmi3 {
                 nValueReferences: usize,
                 intervals: *const fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3SetIntervalDecimal", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3SetIntervalDecimal", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetIntervalFraction(
@@ -570,7 +571,7 @@ macro_rules! export_fmi3 {
                 counters: *const fmi3UInt64,
                 resolutions: *const fmi3UInt64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3SetIntervalFraction", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3SetIntervalFraction", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetShiftDecimal(
@@ -579,7 +580,7 @@ macro_rules! export_fmi3 {
                 nValueReferences: usize,
                 shifts: *const fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3SetShiftDecimal", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3SetShiftDecimal", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetShiftFraction(
@@ -589,13 +590,13 @@ macro_rules! export_fmi3 {
                 counters: *const fmi3UInt64,
                 resolutions: *const fmi3UInt64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3SetShiftFraction", api::NO_CLOCKS) })
+                unsafe { api::unsupported(instance, "fmi3SetShiftFraction", api::NO_CLOCKS) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EvaluateDiscreteStates(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3EvaluateDiscreteStates", "providesEvaluateDiscreteStates=\"false\"") })
+                unsafe { api::unsupported(instance, "fmi3EvaluateDiscreteStates", "providesEvaluateDiscreteStates=\"false\"") }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
@@ -607,13 +608,13 @@ macro_rules! export_fmi3 {
                 nextEventTimeDefined: *mut fmi3Boolean,
                 nextEventTime: *mut fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::update_discrete_states(instance, discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime) })
+                unsafe { api::update_discrete_states(instance, discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EnterContinuousTimeMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3EnterContinuousTimeMode", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3EnterContinuousTimeMode", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
@@ -622,14 +623,14 @@ macro_rules! export_fmi3 {
                 enterEventMode: *mut fmi3Boolean,
                 terminateSimulation: *mut fmi3Boolean,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3CompletedIntegratorStep", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3CompletedIntegratorStep", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetTime(
                 instance: fmi3Instance,
                 time: fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3SetTime", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3SetTime", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3SetContinuousStates(
@@ -637,7 +638,7 @@ macro_rules! export_fmi3 {
                 continuousStates: *const fmi3Float64,
                 nContinuousStates: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3SetContinuousStates", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3SetContinuousStates", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
@@ -645,7 +646,7 @@ macro_rules! export_fmi3 {
                 derivatives: *mut fmi3Float64,
                 nContinuousStates: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetContinuousStateDerivatives", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3GetContinuousStateDerivatives", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetEventIndicators(
@@ -653,7 +654,7 @@ macro_rules! export_fmi3 {
                 eventIndicators: *mut fmi3Float64,
                 nEventIndicators: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetEventIndicators", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3GetEventIndicators", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetContinuousStates(
@@ -661,7 +662,7 @@ macro_rules! export_fmi3 {
                 continuousStates: *mut fmi3Float64,
                 nContinuousStates: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetContinuousStates", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3GetContinuousStates", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
@@ -669,27 +670,27 @@ macro_rules! export_fmi3 {
                 nominals: *mut fmi3Float64,
                 nContinuousStates: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetNominalsOfContinuousStates", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3GetNominalsOfContinuousStates", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
                 instance: fmi3Instance,
                 nEventIndicators: *mut usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetNumberOfEventIndicators", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3GetNumberOfEventIndicators", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
                 instance: fmi3Instance,
                 nContinuousStates: *mut usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetNumberOfContinuousStates", api::MODEL_EXCHANGE) })
+                unsafe { api::unsupported(instance, "fmi3GetNumberOfContinuousStates", api::MODEL_EXCHANGE) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EnterStepMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::enter_step_mode(instance) })
+                unsafe { api::enter_step_mode(instance) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetOutputDerivatives(
@@ -700,7 +701,7 @@ macro_rules! export_fmi3 {
                 values: *mut fmi3Float64,
                 nValues: usize,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3GetOutputDerivatives", "maxOutputDerivativeOrder=\"0\"") })
+                unsafe { api::unsupported(instance, "fmi3GetOutputDerivatives", "maxOutputDerivativeOrder=\"0\"") }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3DoStep(
@@ -713,7 +714,7 @@ macro_rules! export_fmi3 {
                 earlyReturn: *mut fmi3Boolean,
                 lastSuccessfulTime: *mut fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::do_step(instance, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime) })
+                unsafe { api::do_step(instance, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3ActivateModelPartition(
@@ -721,7 +722,7 @@ macro_rules! export_fmi3 {
                 clockReference: fmi3ValueReference,
                 activationTime: fmi3Float64,
             ) -> fmi3Status {
-                api::boundary(fmi3Status::fmi3Error, || unsafe { api::unsupported(instance, "fmi3ActivateModelPartition", "Scheduled Execution (this FMU implements Co-Simulation only)") })
+                unsafe { api::unsupported(instance, "fmi3ActivateModelPartition", "Scheduled Execution (this FMU implements Co-Simulation only)") }
             }
         }
     };

@@ -3,12 +3,15 @@
 //! both standards.
 //!
 //! * [`export_fmi3!`] defines every function of the FMI 3.0 API (fmi3Functions.h) with its exact
-//!   C name and signature, each inside one panic boundary with a fallback value by return type;
+//!   C name and signature, each inside one panic boundary (the engine's) with a fallback value
+//!   by return type ([`api::PanicOrDefault`]);
 //!   the Co-Simulation functions are implemented, Model Exchange, Scheduled Execution, clocks,
 //!   configuration mode and derivatives return fmi3Error ("not supported", logged).
-//! * [`api`] holds the frame (handle, state mask, panic catching, logging, the error state) and
-//!   the state machine of FMI 3.0 Co-Simulation without event mode: Instantiated,
-//!   InitializationMode, StepMode, Terminated, and the error and fatal states ([`api::mask`]).
+//! * [`api`] holds the call frame (handle, state mask, logging, the error state, inside the
+//!   engine's one panic boundary [`eka_engine::frame`], caught once per export) and the state
+//!   machine of FMI 3.0 Co-Simulation: Instantiated, InitializationMode, StepMode, Terminated,
+//!   the error and fatal states, and EventMode for the clocked form only (a plain FMU has no
+//!   event mode) ([`api::mask`]).
 //! * [`table`] is the FMI 3.0 view of a table: a vector `name[1..n]` on consecutive value
 //!   references is ONE array variable `name` of `<Dimension start="n"/>`, its value reference
 //!   that of `name[1]`, mapped to the n scalars of the model; plus the independent `time`.

@@ -1,0 +1,269 @@
+//! The one panic boundary of every export (after rustls-ffi's `ffi_panic_boundary!` and its
+//! `PanicOrDefault`): [`frame`] runs an export's body inside the project's only `catch_unwind`,
+//! and a caught panic returns the value its return type chose. Nothing unwinds into, or aborts,
+//! the host: a panic leaving an `extern "C"` function would abort it.
+
+use std::any::Any;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+/// What an export returns when a panic was caught in it, chosen by its return type: a status
+/// type says error (or fatal, when the panic left an instance fatal), NULL for a pointer, 0 for a
+/// count, nothing for `()`. The status types implement it where they are defined (fmi2Status in
+/// eka-fmi2, fmi3Status in eka-fmi3, EkaStatus in the C API).
+pub trait PanicOrDefault {
+    /// After a panic that leaves the instance, if there is one, in the error state.
+    const PANICKED: Self;
+    /// After a panic while recovering an instance (FMI's Reset and SetFMUState): the instance is
+    /// then fatal. The same value as [`Self::PANICKED`] unless the type can say more.
+    const PANICKED_FATAL: Self;
+}
+
+impl<T> PanicOrDefault for *mut T {
+    const PANICKED: Self = std::ptr::null_mut();
+    const PANICKED_FATAL: Self = std::ptr::null_mut();
+}
+
+impl<T> PanicOrDefault for *const T {
+    const PANICKED: Self = std::ptr::null();
+    const PANICKED_FATAL: Self = std::ptr::null();
+}
+
+impl PanicOrDefault for () {
+    const PANICKED: Self = ();
+    const PANICKED_FATAL: Self = ();
+}
+
+/// A count or a length (the C API's `*_n_joints`, `eka_last_error`): 0.
+impl PanicOrDefault for usize {
+    const PANICKED: Self = 0;
+    const PANICKED_FATAL: Self = 0;
+}
+
+/// How a caught panic left the instance (what `report` of [`frame`] made of it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Panicked {
+    /// In the error state, or there was no instance: `PANICKED`.
+    Error,
+    /// In the fatal state: `PANICKED_FATAL`.
+    Fatal,
+}
+
+/// The panic boundary of every export, the only `catch_unwind` of the project's libraries:
+/// `body`'s result or, if anything in it panicked, the value of `R` that `report` chose. `report`
+/// gets the panic's text, tells it (a log message, the C API's last error) and sets an
+/// instance's state; it must not panic (it only formats, calls a host's logger and stores), so
+/// nothing unwinds out of the frame. Inlined into every export: on the hot path it costs the
+/// landing pad only.
+#[inline(always)]
+pub fn frame<R: PanicOrDefault>(
+    body: impl FnOnce() -> R,
+    report: impl FnOnce(&str) -> Panicked,
+) -> R {
+    match catch_unwind(AssertUnwindSafe(body)) {
+        Ok(r) => r,
+        Err(payload) => {
+            let how = report(panic_text(&*payload));
+            release(payload);
+            match how {
+                Panicked::Error => R::PANICKED,
+                Panicked::Fatal => R::PANICKED_FATAL,
+            }
+        }
+    }
+}
+
+/// [`frame`] of an export with nobody to tell of a panic (no instance, no logger): `body`'s
+/// result or `R::PANICKED`.
+#[inline(always)]
+pub fn guard<R: PanicOrDefault>(body: impl FnOnce() -> R) -> R {
+    frame(body, |_| Panicked::Error)
+}
+
+/// What an FMI layer's instance offers the call frame ([`call_frame`]): how its handle is found,
+/// its status type, its state as a bit of the masks, and the refusal, error, fatal error and
+/// trace it logs in its own words.
+pub trait Framed: Sized {
+    /// fmi2Status, fmi3Status. `PANICKED` is also what a NULL or foreign handle gets.
+    type Status: PanicOrDefault + Copy + PartialEq;
+    /// The status of success, traced under logCalls.
+    const OK: Self::Status;
+    /// The layer's instance magic number ("EKAFMI2I", "EKAFMI3I"): the value of the instance's
+    /// first field, a `u64` (the struct is `#[repr(C)]`), in every live instance and in no freed
+    /// one, so that a foreign or freed handle is refused by it.
+    const MAGIC: u64;
+    /// The instance's state, as its bit in the masks of allowed states.
+    fn phase_bit(&self) -> u32;
+    /// "func: OK" under logCalls if that category is on; nothing formatted (or allocated)
+    /// otherwise: it runs on the hot path.
+    fn trace_ok(&self, func: &str);
+    /// The error of a call that `mask` does not allow in the current state (logged, the instance
+    /// then in the error state).
+    fn refuse(&mut self, func: &str, mask: u32) -> Self::Status;
+    /// An error: logged, the instance then in the error state (fatal stays fatal).
+    fn fail(&mut self, func: &str, message: &str) -> Self::Status;
+    /// A fatal error: logged, the instance then fatal.
+    fn fatal(&mut self, func: &str, message: &str) -> Self::Status;
+}
+
+/// The instance behind handle `c` (`fmi2Component`, `fmi3Instance`), or None for NULL or a
+/// handle whose magic number is not `I`'s (which catches some, not all, foreign pointers).
+///
+/// # Safety
+/// `c` is NULL or a live handle of `I` (or at least points to readable memory of its size).
+#[inline(always)]
+pub unsafe fn find<'a, I: Framed>(c: *mut std::ffi::c_void) -> Option<&'a mut I> {
+    if c.is_null() {
+        return None;
+    }
+    // SAFETY: per the contract c came from the layer's instantiate: an `I`, whose first field
+    // is its magic number.
+    let magic = unsafe { *(c as *const u64) };
+    (magic == I::MAGIC).then(|| unsafe { &mut *(c as *mut I) })
+}
+
+/// The frame of every instance function of both FMI layers, in this order: the handle (NULL or
+/// foreign → `PANICKED`, the error status, with nothing to log to), the state mask, then `body`,
+/// which returns the status to return or the text of an error (logged, the instance then in the
+/// error state); OK is traced under logCalls. All of it runs inside the one panic boundary
+/// ([`frame`]), the export's only one: a panic is logged as an internal error and leaves the
+/// instance in the error state, or fatal when the function `recovers` the instance (Reset,
+/// SetFMUState), as both standards require (after an error only those recover an instance, so
+/// a failure in them leaves nothing to recover with).
+///
+/// # Safety
+/// `c` as [`find`] requires.
+#[inline(always)]
+pub unsafe fn call_frame<I: Framed>(
+    c: *mut std::ffi::c_void,
+    func: &'static str,
+    mask: u32,
+    recovers: bool,
+    body: impl FnOnce(&mut I) -> Result<I::Status, String>,
+) -> I::Status {
+    frame(
+        || {
+            // SAFETY: the caller's promise.
+            let Some(inst) = (unsafe { find::<I>(c) }) else {
+                return I::Status::PANICKED;
+            };
+            if inst.phase_bit() & mask == 0 {
+                return inst.refuse(func, mask);
+            }
+            match body(&mut *inst) {
+                Ok(status) => {
+                    if status == I::OK {
+                        inst.trace_ok(func);
+                    }
+                    status
+                }
+                Err(msg) => inst.fail(func, &msg),
+            }
+        },
+        |text| {
+            // SAFETY: as above; nothing can have panicked before the handle was checked, and
+            // the body's borrow of the instance ended with the unwinding.
+            let Some(inst) = (unsafe { find::<I>(c) }) else {
+                return Panicked::Error;
+            };
+            let msg = format!("internal error (panic caught): {text}");
+            if recovers {
+                inst.fatal(func, &msg);
+                Panicked::Fatal
+            } else {
+                inst.fail(func, &msg);
+                Panicked::Error
+            }
+        },
+    )
+}
+
+/// Defines a layer's `call(c, func, mask, body)`: [`call_frame`] for `$instance` of a function
+/// that does not recover the instance (a panic leaves it in the error state). Reset and
+/// SetFMUState call [`call_frame`] with `recovers` themselves.
+#[macro_export]
+macro_rules! instance_call {
+    ($instance:ty) => {
+        /// The frame of every instance function ([`eka_engine::call_frame`]) of a function
+        /// that does not recover the instance: a panic leaves it in the error state.
+        #[inline(always)]
+        unsafe fn call(
+            c: *mut ::std::ffi::c_void,
+            func: &'static str,
+            mask: u32,
+            body: impl FnOnce(
+                &mut $instance,
+            ) -> Result<<$instance as $crate::Framed>::Status, String>,
+        ) -> <$instance as $crate::Framed>::Status {
+            // SAFETY: per the layer's contract, c is NULL or a live handle of it.
+            unsafe { $crate::call_frame::<$instance>(c, func, mask, false, body) }
+        }
+    };
+}
+
+/// The text of a panic payload: the message of `panic!`, or a placeholder.
+pub fn panic_text(payload: &(dyn Any + Send)) -> &str {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        s
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s
+    } else {
+        "(non-string panic payload)"
+    }
+}
+
+/// Drops a panic payload whose `Drop` cannot panic (a string, what `panic!` makes) and leaks any
+/// other: a panic while dropping it would leave the boundary.
+fn release(payload: Box<dyn Any + Send>) {
+    if payload.is::<&str>() || payload.is::<String>() {
+        drop(payload);
+    } else {
+        std::mem::forget(payload);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_returns_the_fallback_of_the_return_type() {
+        let p: *const u8 = guard(|| panic!("boom"));
+        assert!(p.is_null());
+        let n: usize = guard(|| panic!("boom"));
+        assert_eq!(n, 0);
+        let mut told = String::new();
+        let q: *mut u8 = frame(
+            || panic!("fatal {}", 1),
+            |t| {
+                told = t.to_string();
+                Panicked::Fatal
+            },
+        );
+        assert!(q.is_null());
+        assert_eq!(told, "fatal 1");
+    }
+
+    #[test]
+    fn a_non_string_payload_is_told_and_leaked_not_dropped() {
+        struct Loud;
+        impl Drop for Loud {
+            fn drop(&mut self) {
+                panic!("a payload's drop must not run in the frame");
+            }
+        }
+        let mut told = String::new();
+        let () = frame(
+            || std::panic::panic_any(Loud),
+            |t| {
+                told = t.to_string();
+                Panicked::Error
+            },
+        );
+        assert_eq!(told, "(non-string panic payload)");
+    }
+
+    #[test]
+    fn no_panic_passes_the_result_through() {
+        assert_eq!(guard(|| 7usize), 7);
+    }
+}

@@ -1,0 +1,16 @@
+//! The version-neutral engine that the FMI 2.0 layer (eka-fmi2), the FMI 3.0 layer (eka-fmi3)
+//! and the native C API (the root crate, src/capi) sit on, as the Reference FMUs' one
+//! `cosimulation.c` sits under thin `fmi2Functions.c` and `fmi3Functions.c`.
+//!
+//! * [`boundary`]: the one panic boundary of every export of all three ([`frame`], the only
+//!   `catch_unwind` of the project's libraries), whose fallback value is chosen by the return
+//!   type ([`PanicOrDefault`]), and the call frame of every FMI instance function inside it
+//!   ([`call_frame`]: handle, state mask, error state, logging, over [`Framed`]).
+
+pub mod boundary;
+
+pub use boundary::{Framed, PanicOrDefault, Panicked, call_frame, find, frame, guard, panic_text};
+
+// Catching panics at the FFI boundary is the last line of defence: it needs unwinding.
+#[cfg(panic = "abort")]
+compile_error!("eka-engine requires panic = \"unwind\" (it catches panics at every entry point)");
