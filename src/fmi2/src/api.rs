@@ -18,11 +18,12 @@ use super::state::{SavedPhase, Snapshot};
 use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
-use crate::state::LiveStates;
+use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{Framed, Panicked, frame};
 use std::cell::OnceCell;
 use std::ffi::{CStr, CString, c_char};
 use std::fmt;
+use std::sync::{Mutex, MutexGuard};
 
 // ------------------------------------------------------------------------------------------------
 // States and the masks of allowed states per function.
@@ -281,21 +282,6 @@ impl Instance {
             Phase::Error => Some(SavedPhase::Error),
             Phase::StepInProgress | Phase::Fatal => None,
         }
-    }
-
-    fn restore(&mut self, s: &Snapshot) {
-        self.phase = match s.phase {
-            SavedPhase::Instantiated => Phase::Instantiated,
-            SavedPhase::InitializationMode => Phase::InitializationMode,
-            SavedPhase::StepComplete => Phase::StepComplete,
-            SavedPhase::Terminated => Phase::Terminated,
-            SavedPhase::Error => Phase::Error,
-        };
-        self.time = s.time;
-        self.start_time = s.start_time;
-        self.stop_time = s.stop_time;
-        self.last_successful_time = s.last_successful_time;
-        self.model = s.model.clone_box();
     }
 }
 
@@ -582,7 +568,7 @@ pub unsafe fn free_instance(c: fmi2Component) {
         };
         inst.magic = 0;
         // The FMU states the master did not free are this instance's too.
-        let states = live_states().drain_owned_by(c as usize);
+        let states = fmu_state::drain::<Instance>(c as usize);
         // SAFETY: c came from Box::into_raw in `instantiate` and is freed once (per the contract).
         let boxed = unsafe { Box::from_raw(c as *mut Instance) };
         // A model whose Drop panics is caught by the boundary (what is not dropped then leaks).
@@ -1008,73 +994,66 @@ pub unsafe fn set_string(
 }
 
 // ------------------------------------------------------------------------------------------------
-// FMU states.
+// FMU states: the engine's ([`eka_engine::state`]), each inside this layer's call frame.
 
-/// This library's live FMU states (see [`eka_fmi2::state::LiveStates`]), over the instance's
-/// address and its model's hash.
-struct Registry(LiveStates<Snapshot>);
+impl Stateful for Instance {
+    type Snapshot = Snapshot;
+    const STATE: &'static str = "FMUstate";
+    const SIZE_FUNCTION: &'static str = "fmi2SerializedFMUstateSize";
 
-impl Registry {
-    fn insert(&mut self, owner: &Instance, snap: Snapshot) -> fmi2FMUstate {
-        let owner_key = owner as *const Instance as usize;
-        let hash = owner.guid_hash;
-        self.0.insert(owner_key, hash, snap) as fmi2FMUstate
+    fn live() -> MutexGuard<'static, LiveStates<Snapshot>> {
+        static LIVE: Mutex<LiveStates<Snapshot>> = Mutex::new(LiveStates::new("FMUstate"));
+        LIVE.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    fn check(&self, inst: &Instance, s: fmi2FMUstate) -> Result<(), String> {
-        self.0
-            .check(s as usize, inst.guid_hash, inst.info.model_identifier)
+    fn model_hash(&self) -> u128 {
+        self.guid_hash
     }
 
-    fn remove(&mut self, inst: &Instance, s: fmi2FMUstate) -> Result<Box<Snapshot>, String> {
-        self.0
-            .remove(s as usize, inst.guid_hash, inst.info.model_identifier)
+    fn model_id(&self) -> &str {
+        self.info.model_identifier
     }
 
-    fn drain_owned_by(&mut self, owner: usize) -> Vec<Snapshot> {
-        self.0.drain_owned_by(owner)
+    fn take(&self) -> Snapshot {
+        Snapshot {
+            guid_hash: self.guid_hash,
+            phase: (self.saved_phase()).expect("the mask excludes stepInProgress and fatal"),
+            time: self.time,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            last_successful_time: self.last_successful_time,
+            model: self.model.clone_box(),
+        }
     }
-}
 
-fn live_states() -> std::sync::MutexGuard<'static, Registry> {
-    static LIVE: std::sync::Mutex<Registry> =
-        std::sync::Mutex::new(Registry(LiveStates::new("FMUstate")));
-    LIVE.lock().unwrap_or_else(|e| e.into_inner())
-}
+    fn restore(&mut self, s: &Snapshot) {
+        self.phase = match s.phase {
+            SavedPhase::Instantiated => Phase::Instantiated,
+            SavedPhase::InitializationMode => Phase::InitializationMode,
+            SavedPhase::StepComplete => Phase::StepComplete,
+            SavedPhase::Terminated => Phase::Terminated,
+            SavedPhase::Error => Phase::Error,
+        };
+        self.time = s.time;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.last_successful_time = s.last_successful_time;
+        self.model = s.model.clone_box();
+    }
 
-/// The live state `s` of `inst`. Per the standard, one instance is used by one thread at a time,
-/// and a state only through its instance, so the reference does not outlive the call's use.
-unsafe fn snapshot<'a>(inst: &Instance, s: fmi2FMUstate) -> Result<&'a mut Snapshot, String> {
-    live_states().check(inst, s)?;
-    // SAFETY: a live registered state of this instance, used only through it.
-    Ok(unsafe { &mut *(s as *mut Snapshot) })
+    fn serialize(s: &Snapshot) -> Vec<u8> {
+        s.serialize()
+    }
+
+    fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot, String> {
+        Snapshot::deserialize(bytes, self.guid_hash, self.info, self.entry.create())
+    }
 }
 
 pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
     unsafe {
         call(c, "fmi2GetFMUstate", mask::GET_FMU_STATE, |inst| {
-            if state.is_null() {
-                return Err("FMUstate (the pointer to the result) is NULL".into());
-            }
-            let phase = inst
-                .saved_phase()
-                .expect("the mask excludes stepInProgress and fatal");
-            let snap = Snapshot {
-                guid_hash: inst.guid_hash,
-                phase,
-                time: inst.time,
-                start_time: inst.start_time,
-                stop_time: inst.stop_time,
-                last_successful_time: inst.last_successful_time,
-                model: inst.model.clone_box(),
-            };
-            if (*state).is_null() {
-                *state = live_states().insert(inst, snap);
-            } else {
-                // The spec: a non-NULL *FMUstate is a previous state of this instance, to reuse.
-                *snapshot(inst, *state)? = snap;
-            }
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::get(inst, state).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1086,11 +1065,7 @@ pub unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status
             "fmi2SetFMUstate",
             mask::SET_FMU_STATE,
             true,
-            |inst| {
-                let snap = snapshot(inst, state)?;
-                inst.restore(snap);
-                Ok(fmi2Status::fmi2OK)
-            },
+            |inst| fmu_state::set(inst, state).map(|()| fmi2Status::fmi2OK),
         )
     }
 }
@@ -1098,12 +1073,7 @@ pub unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status
 pub unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
     unsafe {
         call(c, "fmi2FreeFMUstate", mask::FREE_FMU_STATE, |inst| {
-            if state.is_null() || (*state).is_null() {
-                return Ok(fmi2Status::fmi2OK); // nothing to free
-            }
-            drop(live_states().remove(inst, *state)?);
-            *state = std::ptr::null_mut();
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::free(inst, state).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1115,11 +1085,7 @@ pub unsafe fn serialized_fmu_state_size(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2SerializedFMUstateSize", mask::SERIALIZE, |inst| {
-            if size.is_null() {
-                return Err("size is NULL".into());
-            }
-            *size = snapshot(inst, state)?.serialize().len();
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::size(inst, state, size).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1132,19 +1098,7 @@ pub unsafe fn serialize_fmu_state(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2SerializeFMUstate", mask::SERIALIZE, |inst| {
-            let data = snapshot(inst, state)?.serialize();
-            if bytes.is_null() {
-                return Err("serializedState is NULL".into());
-            }
-            if size != data.len() {
-                return Err(format!(
-                    "size = {size} but this FMU state serializes to {} bytes \
-                     (see fmi2SerializedFMUstateSize)",
-                    data.len()
-                ));
-            }
-            std::ptr::copy_nonoverlapping(data.as_ptr(), bytes as *mut u8, data.len());
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::serialize(inst, state, bytes as *mut u8, size).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1157,20 +1111,8 @@ pub unsafe fn de_serialize_fmu_state(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2DeSerializeFMUstate", mask::SERIALIZE, |inst| {
-            if state.is_null() {
-                return Err("FMUstate (the pointer to the result) is NULL".into());
-            }
-            if bytes.is_null() {
-                return Err("serializedState is NULL".into());
-            }
-            let data = std::slice::from_raw_parts(bytes as *const u8, size);
-            let snap = Snapshot::deserialize(data, inst.guid_hash, inst.info, inst.entry.create())?;
-            if (*state).is_null() {
-                *state = live_states().insert(inst, snap);
-            } else {
-                *snapshot(inst, *state)? = snap;
-            }
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::deserialize(inst, bytes as *const u8, size, state)
+                .map(|()| fmi2Status::fmi2OK)
         })
     }
 }

@@ -15,12 +15,13 @@ use crate::clock::ClockSpec;
 use crate::state::{SavedPhase, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
+use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{Framed, Panicked, frame, guard};
-use eka_fmi2::state::LiveStates;
 use eka_fmi2::xml::fnv1a_128;
 use eka_fmi2::{Causality, Initial, Kind, Model, ModelEntry, Variability, Variable, Warnings};
 use std::cell::OnceCell;
 use std::ffi::{CStr, CString, c_char};
+use std::sync::{Mutex, MutexGuard};
 
 // ------------------------------------------------------------------------------------------------
 // States and the masks of allowed states per function.
@@ -282,45 +283,6 @@ impl Instance {
 
     fn table(&self) -> &'static Table {
         &self.compiled.table
-    }
-
-    fn snapshot(&self) -> Option<Snapshot> {
-        let phase = match self.phase {
-            Phase::Instantiated => SavedPhase::Instantiated,
-            Phase::InitializationMode => SavedPhase::InitializationMode,
-            Phase::StepMode => SavedPhase::StepMode,
-            Phase::Terminated => SavedPhase::Terminated,
-            Phase::Error => SavedPhase::Error,
-            Phase::EventMode => SavedPhase::EventMode,
-            Phase::Fatal => return None,
-        };
-        Some(Snapshot {
-            token_hash: self.compiled.token_hash,
-            phase,
-            time: self.time,
-            start_time: self.start_time,
-            stop_time: self.stop_time,
-            clock_active: self.clock_active,
-            ticks: self.ticks,
-            model: self.model.clone_box(),
-        })
-    }
-
-    fn restore(&mut self, s: &Snapshot) {
-        self.phase = match s.phase {
-            SavedPhase::Instantiated => Phase::Instantiated,
-            SavedPhase::InitializationMode => Phase::InitializationMode,
-            SavedPhase::StepMode => Phase::StepMode,
-            SavedPhase::Terminated => Phase::Terminated,
-            SavedPhase::Error => Phase::Error,
-            SavedPhase::EventMode => Phase::EventMode,
-        };
-        self.time = s.time;
-        self.start_time = s.start_time;
-        self.stop_time = s.stop_time;
-        self.clock_active = s.clock_active;
-        self.ticks = s.ticks;
-        self.model = s.model.clone_box();
     }
 }
 
@@ -633,7 +595,7 @@ pub unsafe fn free_instance(c: fmi3Instance) {
         };
         inst.magic = 0;
         // The FMU states the master did not free are this instance's too.
-        let states = live_states().drain_owned_by(c as usize);
+        let states = fmu_state::drain::<Instance>(c as usize);
         // SAFETY: c came from Box::into_raw in `instantiate_co_simulation` and is freed once.
         let boxed = unsafe { Box::from_raw(c as *mut Instance) };
         // A model whose Drop panics is caught by the boundary (what is not dropped then leaks).
@@ -1300,66 +1262,91 @@ pub unsafe fn clock(c: fmi3Instance, func: &'static str) -> fmi3Status {
 }
 
 // ------------------------------------------------------------------------------------------------
-// FMU states.
+// FMU states: the engine's ([`eka_engine::state`]), each inside this layer's call frame.
 
-/// This library's live FMU states (see [`eka_fmi2::state::LiveStates`]), over the instance's
-/// address and its model's hash.
-struct Registry(LiveStates<Snapshot>);
+impl Stateful for Instance {
+    type Snapshot = Snapshot;
+    const STATE: &'static str = "FMUState";
+    const SIZE_FUNCTION: &'static str = "fmi3SerializedFMUStateSize";
 
-impl Registry {
-    fn insert(&mut self, owner: &Instance, snap: Snapshot) -> fmi3FMUState {
-        let owner_key = owner as *const Instance as usize;
-        let hash = owner.compiled.token_hash;
-        self.0.insert(owner_key, hash, snap) as fmi3FMUState
+    fn live() -> MutexGuard<'static, LiveStates<Snapshot>> {
+        static LIVE: Mutex<LiveStates<Snapshot>> = Mutex::new(LiveStates::new("FMUState"));
+        LIVE.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    fn check(&self, inst: &Instance, s: fmi3FMUState) -> Result<(), String> {
-        self.0.check(
-            s as usize,
-            inst.compiled.token_hash,
-            inst.entry.info().model_identifier,
-        )
+    fn model_hash(&self) -> u128 {
+        self.compiled.token_hash
     }
 
-    fn remove(&mut self, inst: &Instance, s: fmi3FMUState) -> Result<Box<Snapshot>, String> {
-        self.0.remove(
-            s as usize,
-            inst.compiled.token_hash,
-            inst.entry.info().model_identifier,
-        )
+    fn model_id(&self) -> &str {
+        self.entry.info().model_identifier
     }
 
-    fn drain_owned_by(&mut self, owner: usize) -> Vec<Snapshot> {
-        self.0.drain_owned_by(owner)
+    fn take(&self) -> Snapshot {
+        let phase = match self.phase {
+            Phase::Instantiated => SavedPhase::Instantiated,
+            Phase::InitializationMode => SavedPhase::InitializationMode,
+            Phase::StepMode => SavedPhase::StepMode,
+            Phase::Terminated => SavedPhase::Terminated,
+            Phase::Error => SavedPhase::Error,
+            Phase::EventMode => SavedPhase::EventMode,
+            Phase::Fatal => unreachable!("the mask excludes the fatal state"),
+        };
+        Snapshot {
+            token_hash: self.compiled.token_hash,
+            phase,
+            time: self.time,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            clock_active: self.clock_active,
+            ticks: self.ticks,
+            model: self.model.clone_box(),
+        }
     }
-}
 
-fn live_states() -> std::sync::MutexGuard<'static, Registry> {
-    static LIVE: std::sync::Mutex<Registry> =
-        std::sync::Mutex::new(Registry(LiveStates::new("FMUState")));
-    LIVE.lock().unwrap_or_else(|e| e.into_inner())
-}
+    fn restore(&mut self, s: &Snapshot) {
+        self.phase = match s.phase {
+            SavedPhase::Instantiated => Phase::Instantiated,
+            SavedPhase::InitializationMode => Phase::InitializationMode,
+            SavedPhase::StepMode => Phase::StepMode,
+            SavedPhase::Terminated => Phase::Terminated,
+            SavedPhase::Error => Phase::Error,
+            SavedPhase::EventMode => Phase::EventMode,
+        };
+        self.time = s.time;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.clock_active = s.clock_active;
+        self.ticks = s.ticks;
+        self.model = s.model.clone_box();
+    }
 
-unsafe fn snapshot<'a>(inst: &Instance, s: fmi3FMUState) -> Result<&'a mut Snapshot, String> {
-    live_states().check(inst, s)?;
-    // SAFETY: a live registered state of this model, used by one thread through its instance.
-    Ok(unsafe { &mut *(s as *mut Snapshot) })
+    fn serialize(s: &Snapshot) -> Vec<u8> {
+        s.serialize()
+    }
+
+    fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot, String> {
+        let snap = Snapshot::deserialize(
+            bytes,
+            self.compiled.token_hash,
+            self.entry.info(),
+            self.entry.create(),
+        )?;
+        if snap.phase == SavedPhase::EventMode && !self.event_mode_used {
+            return Err(
+                "serialized FMU state: Event Mode, which this instance does not use \
+                 (eventModeUsed = false)"
+                    .into(),
+            );
+        }
+        Ok(snap)
+    }
 }
 
 pub unsafe fn get_fmu_state(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
     unsafe {
         call(c, "fmi3GetFMUState", mask::FMU_STATE, |inst| {
-            if state.is_null() {
-                return Err("FMUState (the pointer to the result) is NULL".into());
-            }
-            let snap = inst.snapshot().expect("the mask excludes the fatal state");
-            if (*state).is_null() {
-                *state = live_states().insert(inst, snap);
-            } else {
-                // A non-NULL *FMUState is a previous state of this instance, to overwrite.
-                *snapshot(inst, *state)? = snap;
-            }
-            Ok(fmi3Status::fmi3OK)
+            fmu_state::get(inst, state).map(|()| fmi3Status::fmi3OK)
         })
     }
 }
@@ -1368,9 +1355,7 @@ pub unsafe fn get_fmu_state(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3St
 pub unsafe fn set_fmu_state(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
     unsafe {
         eka_engine::call_frame::<Instance>(c, "fmi3SetFMUState", mask::FMU_STATE, true, |inst| {
-            let snap = snapshot(inst, state)?;
-            inst.restore(snap);
-            Ok(fmi3Status::fmi3OK)
+            fmu_state::set(inst, state).map(|()| fmi3Status::fmi3OK)
         })
     }
 }
@@ -1378,12 +1363,7 @@ pub unsafe fn set_fmu_state(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status 
 pub unsafe fn free_fmu_state(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
     unsafe {
         call(c, "fmi3FreeFMUState", mask::FMU_STATE, |inst| {
-            if state.is_null() || (*state).is_null() {
-                return Ok(fmi3Status::fmi3OK); // nothing to free
-            }
-            drop(live_states().remove(inst, *state)?);
-            *state = std::ptr::null_mut();
-            Ok(fmi3Status::fmi3OK)
+            fmu_state::free(inst, state).map(|()| fmi3Status::fmi3OK)
         })
     }
 }
@@ -1395,11 +1375,7 @@ pub unsafe fn serialized_fmu_state_size(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3SerializedFMUStateSize", mask::FMU_STATE, |inst| {
-            if size.is_null() {
-                return Err("size is NULL".into());
-            }
-            *size = snapshot(inst, state)?.serialize().len();
-            Ok(fmi3Status::fmi3OK)
+            fmu_state::size(inst, state, size).map(|()| fmi3Status::fmi3OK)
         })
     }
 }
@@ -1412,19 +1388,7 @@ pub unsafe fn serialize_fmu_state(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3SerializeFMUState", mask::FMU_STATE, |inst| {
-            let data = snapshot(inst, state)?.serialize();
-            if bytes.is_null() {
-                return Err("serializedState is NULL".into());
-            }
-            if size != data.len() {
-                return Err(format!(
-                    "size = {size} but this FMU state serializes to {} bytes \
-                     (see fmi3SerializedFMUStateSize)",
-                    data.len()
-                ));
-            }
-            std::ptr::copy_nonoverlapping(data.as_ptr(), bytes, data.len());
-            Ok(fmi3Status::fmi3OK)
+            fmu_state::serialize(inst, state, bytes, size).map(|()| fmi3Status::fmi3OK)
         })
     }
 }
@@ -1437,32 +1401,7 @@ pub unsafe fn deserialize_fmu_state(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3DeserializeFMUState", mask::FMU_STATE, |inst| {
-            if state.is_null() {
-                return Err("FMUState (the pointer to the result) is NULL".into());
-            }
-            if bytes.is_null() {
-                return Err("serializedState is NULL".into());
-            }
-            let data = std::slice::from_raw_parts(bytes, size);
-            let snap = Snapshot::deserialize(
-                data,
-                inst.compiled.token_hash,
-                inst.entry.info(),
-                inst.entry.create(),
-            )?;
-            if snap.phase == SavedPhase::EventMode && !inst.event_mode_used {
-                return Err(
-                    "serialized FMU state: Event Mode, which this instance does not use \
-                     (eventModeUsed = false)"
-                        .into(),
-                );
-            }
-            if (*state).is_null() {
-                *state = live_states().insert(inst, snap);
-            } else {
-                *snapshot(inst, *state)? = snap;
-            }
-            Ok(fmi3Status::fmi3OK)
+            fmu_state::deserialize(inst, bytes, size, state).map(|()| fmi3Status::fmi3OK)
         })
     }
 }

@@ -1,13 +1,12 @@
 //! FMU states (fmi3GetFMUState & co.) and their serialized form.
 //!
-//! The envelope is the FMI 2.0 layer's ([`eka_fmi2::state`]): magic `EKAFMUST`, its format
-//! version, the model's hash (here of the instantiationToken), the payload length, the payload,
-//! a CRC-32 of everything before it; written and checked by that module's `seal` and `open` (its
-//! `Snapshot` is private to the FMI 2.0 layer). A state of one standard's FMU is refused by the other's: the
+//! The envelope is the engine's ([`eka_engine::state`], shared with FMI 2.0): magic `EKAFMUST`,
+//! its format version, the model's hash (here of the instantiationToken), the payload length,
+//! the payload, a CRC-32 of everything before it; written and checked by its `seal` and `open`. A state of one standard's FMU is refused by the other's: the
 //! hashes differ. The payload: the phase, the times, then the model's own bytes.
 
+use eka_engine::state::{ByteReader, ByteWriter, open, seal};
 use eka_fmi2::Model;
-use eka_fmi2::state::{ByteReader, ByteWriter, open, seal};
 
 /// The phase an FMU state restores (a state taken in the error state restores it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -21,16 +20,16 @@ pub(crate) enum SavedPhase {
 }
 
 /// What an `fmi3FMUState` points to: a full copy of an instance's evolving data.
-pub(crate) struct Snapshot {
-    pub token_hash: u128,
-    pub phase: SavedPhase,
-    pub time: f64,
-    pub start_time: f64,
-    pub stop_time: Option<f64>,
+pub struct Snapshot {
+    pub(crate) token_hash: u128,
+    pub(crate) phase: SavedPhase,
+    pub(crate) time: f64,
+    pub(crate) start_time: f64,
+    pub(crate) stop_time: Option<f64>,
     /// A clocked form's clock state: activated and not yet updated; ticks handled.
-    pub clock_active: bool,
-    pub ticks: u64,
-    pub model: Box<dyn Model>,
+    pub(crate) clock_active: bool,
+    pub(crate) ticks: u64,
+    pub(crate) model: Box<dyn Model>,
 }
 
 impl Snapshot {
