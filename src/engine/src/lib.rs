@@ -6,11 +6,14 @@
 //!   `catch_unwind` of the project's libraries), whose fallback value is chosen by the return
 //!   type ([`PanicOrDefault`]), and the call frame of every FMI instance function inside it
 //!   ([`call_frame`]: handle, state mask, error state, logging, over [`Framed`]).
+//! * [`fmi`]: what both FMI layers share that knows no standard's types: the time tolerance,
+//!   the log categories' shape and indices, C strings, the message of a refused call sequence.
 //! * [`state`]: FMU states once for both standards: the serialized envelope (magic, version,
 //!   model hash, length, CRC-32), the registry of live states, and the get / set / free / size /
 //!   serialize / deserialize logic over the layer's instance ([`state::Stateful`]).
 
 pub mod boundary;
+pub mod fmi;
 pub mod state;
 
 pub use boundary::{Framed, PanicOrDefault, Panicked, call_frame, find, frame, guard, panic_text};

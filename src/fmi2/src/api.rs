@@ -18,6 +18,9 @@ use super::state::{SavedPhase, Snapshot};
 use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
+use eka_engine::fmi::{
+    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy, illegal_call,
+};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{Framed, Panicked, frame};
 use std::cell::OnceCell;
@@ -100,32 +103,21 @@ pub mod mask {
     pub const GET_STATUS: u32 = STEP | PROG | TERM;
 }
 
-fn phases_of(mask: u32) -> String {
-    // Every state a mask can allow (none allows the fatal one).
-    Phase::ALL[..Phase::ALL.len() - 1]
-        .iter()
-        .filter(|p| mask & (**p as u32) != 0)
-        .map(|p| p.name())
-        .collect::<Vec<_>>()
-        .join(", ")
+/// The states a mask can allow (none allows the fatal one) with their names, for
+/// [`illegal_call`].
+fn named_phases() -> Vec<(u32, &'static str)> {
+    (Phase::ALL[..Phase::ALL.len() - 1].iter())
+        .map(|p| (*p as u32, p.name()))
+        .collect()
 }
 
 // ------------------------------------------------------------------------------------------------
 // Instances and logging.
 
-const CAT_WARNING: usize = 0;
-const CAT_DISCARD: usize = 1;
-const CAT_ERROR: usize = 2;
-const CAT_FATAL: usize = 3;
-const CAT_CALLS: usize = 4;
-
 /// A communication point matches the FMU's time when within this relative tolerance (scaled by
-/// max(1, |t|)): masters compute `t` as `start + n h` or by accumulation, both within it.
-pub const TIME_TOLERANCE: f64 = 1e-9;
-
-pub(crate) fn time_tol(t: f64) -> f64 {
-    TIME_TOLERANCE * t.abs().max(1.0)
-}
+/// max(1, |t|)); the engine's, the same in both standards.
+pub use eka_engine::fmi::TIME_TOLERANCE;
+pub(crate) use eka_engine::fmi::time_tol;
 
 /// What an `fmi2Component` points to.
 #[repr(C)]
@@ -210,10 +202,6 @@ impl VrIndex {
         all.push((key, ix));
         ix
     }
-}
-
-fn c_string_lossy(s: &str) -> CString {
-    CString::new(s.replace('\0', "\\0")).unwrap_or_default()
 }
 
 /// Call the host's logger, the text as the argument of a `"%s"` format.
@@ -332,11 +320,7 @@ impl Framed for Instance {
                  fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
                  fmi2SetDebugLogging and fmi2FreeInstance are possible"
                 .to_string(),
-            phase => format!(
-                "illegal call sequence: called in state {}, allowed in: {}",
-                phase.name(),
-                phases_of(mask)
-            ),
+            phase => illegal_call(phase.name(), mask, &named_phases()),
         };
         self.fail(func, &msg)
     }
@@ -378,15 +362,6 @@ fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi2Status {
         inst.log(fmi2Status::fmi2Warning, format_args!("{func}: {m}"));
     }
     fmi2Status::fmi2Warning
-}
-
-unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
-    if p.is_null() {
-        None
-    } else {
-        // SAFETY: NUL-terminated per the contract.
-        unsafe { CStr::from_ptr(p) }.to_str().ok()
-    }
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -51,39 +51,12 @@ pub use model::{
     validate_info,
 };
 
-// Catching panics at the FFI boundary is the layer's last line of defence: it needs unwinding.
-#[cfg(panic = "abort")]
-compile_error!(
-    "the FMI layer requires panic = \"unwind\" (it catches panics at every entry point)"
-);
+// The engine refuses to build with panic = "abort": its one boundary catches panics at every
+// entry point.
 
-/// A log category of the `<LogCategories>` element, selectable with fmi2SetDebugLogging.
-#[derive(Clone, Copy, Debug)]
-pub struct LogCategory {
-    pub name: &'static str,
-    pub description: &'static str,
-}
+/// A log category of the `<LogCategories>` element, selectable with fmi2SetDebugLogging (the
+/// engine's type, shared with FMI 3.0).
+pub use eka_engine::fmi::LogCategory;
 
 /// The categories every FMU of this layer declares, in this order (indices used by [`api`]).
-pub const LOG_CATEGORIES: [LogCategory; 5] = [
-    LogCategory {
-        name: "logStatusWarning",
-        description: "Messages of calls that return fmi2Warning",
-    },
-    LogCategory {
-        name: "logStatusDiscard",
-        description: "Messages of calls that return fmi2Discard",
-    },
-    LogCategory {
-        name: "logStatusError",
-        description: "Messages of calls that return fmi2Error (on by default)",
-    },
-    LogCategory {
-        name: "logStatusFatal",
-        description: "Messages of calls that return fmi2Fatal (on by default)",
-    },
-    LogCategory {
-        name: "logCalls",
-        description: "A trace of every successful FMI call",
-    },
-];
+pub const LOG_CATEGORIES: [LogCategory; 5] = eka_engine::log_categories!("fmi2");

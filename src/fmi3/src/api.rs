@@ -15,12 +15,15 @@ use crate::clock::ClockSpec;
 use crate::state::{SavedPhase, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
+use eka_engine::fmi::{
+    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy, illegal_call,
+};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{Framed, Panicked, frame, guard};
 use eka_fmi2::xml::fnv1a_128;
 use eka_fmi2::{Causality, Initial, Kind, Model, ModelEntry, Variability, Variable, Warnings};
 use std::cell::OnceCell;
-use std::ffi::{CStr, CString, c_char};
+use std::ffi::{CString, c_char};
 use std::sync::{Mutex, MutexGuard};
 
 // ------------------------------------------------------------------------------------------------
@@ -91,8 +94,9 @@ pub mod mask {
     pub const DO_STEP: u32 = STEP;
 }
 
-/// The phases of a mask, for messages.
-pub fn phases_of(mask: u32) -> String {
+/// The states a mask can allow (none allows the fatal one) with their names, for
+/// [`illegal_call`].
+fn named_phases() -> Vec<(u32, &'static str)> {
     [
         Phase::Instantiated,
         Phase::InitializationMode,
@@ -101,11 +105,8 @@ pub fn phases_of(mask: u32) -> String {
         Phase::Terminated,
         Phase::Error,
     ]
-    .iter()
-    .filter(|p| mask & (**p as u32) != 0)
-    .map(|p| p.name())
-    .collect::<Vec<_>>()
-    .join(", ")
+    .map(|p| (p as u32, p.name()))
+    .to_vec()
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -190,19 +191,10 @@ fn compiled_form(
     c
 }
 
-const CAT_WARNING: usize = 0;
-const CAT_DISCARD: usize = 1;
-const CAT_ERROR: usize = 2;
-const CAT_FATAL: usize = 3;
-const CAT_CALLS: usize = 4;
-
 /// A communication point matches the FMU's time within this relative tolerance (scaled by
 /// max(1, |t|)), as in the FMI 2.0 layer.
-pub use eka_fmi2::api::TIME_TOLERANCE;
-
-pub(crate) fn time_tol(t: f64) -> f64 {
-    TIME_TOLERANCE * t.abs().max(1.0)
-}
+pub use eka_engine::fmi::TIME_TOLERANCE;
+pub(crate) use eka_engine::fmi::time_tol;
 
 /// What an `fmi3Instance` points to.
 #[repr(C)]
@@ -226,10 +218,6 @@ pub struct Instance {
     clock_active: bool,
     /// The clock ticks handled since the start time (the next is at start + ticks interval).
     ticks: u64,
-}
-
-fn c_string_lossy(s: &str) -> CString {
-    CString::new(s.replace('\0', "\\0")).unwrap_or_default()
 }
 
 fn emit(
@@ -325,11 +313,7 @@ impl Framed for Instance {
                  functions, fmi3SetDebugLogging and fmi3FreeInstance are possible"
                 .to_string(),
             p if mask == 0 => format!("illegal call sequence: not allowed in state {}", p.name()),
-            p => format!(
-                "illegal call sequence: called in state {}, allowed in: {}",
-                p.name(),
-                phases_of(mask)
-            ),
+            p => illegal_call(p.name(), mask, &named_phases()),
         };
         self.fail(func, &msg)
     }
@@ -380,15 +364,6 @@ fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi3Status {
         inst.log(fmi3Status::fmi3Warning, &format!("{func}: {m}"));
     }
     fmi3Status::fmi3Warning
-}
-
-unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
-    if p.is_null() {
-        None
-    } else {
-        // SAFETY: NUL-terminated per the contract.
-        unsafe { CStr::from_ptr(p) }.to_str().ok()
-    }
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -33,37 +33,13 @@ pub mod xml;
 #[cfg(test)]
 mod tests;
 
-// Catching panics at the FFI boundary is the layer's last line of defence: it needs unwinding.
-#[cfg(panic = "abort")]
-compile_error!(
-    "the FMI layer requires panic = \"unwind\" (it catches panics at every entry point)"
-);
+// The engine refuses to build with panic = "abort": its one boundary catches panics at every
+// entry point.
 
-/// A log category of the `<LogCategories>` element, selectable with fmi3SetDebugLogging (the FMI
-/// 2.0 layer's type).
-pub use eka_fmi2::LogCategory;
+/// A log category of the `<LogCategories>` element, selectable with fmi3SetDebugLogging (the
+/// engine's type, shared with FMI 2.0).
+pub use eka_engine::fmi::LogCategory;
 
 /// The categories every FMI 3.0 FMU of this layer declares, in this order (indices used by
 /// [`api`]); the names of the FMI 2.0 layer's, so one logging setup serves both.
-pub const LOG_CATEGORIES: [LogCategory; 5] = [
-    LogCategory {
-        name: "logStatusWarning",
-        description: "Messages of calls that return fmi3Warning",
-    },
-    LogCategory {
-        name: "logStatusDiscard",
-        description: "Messages of calls that return fmi3Discard",
-    },
-    LogCategory {
-        name: "logStatusError",
-        description: "Messages of calls that return fmi3Error (on by default)",
-    },
-    LogCategory {
-        name: "logStatusFatal",
-        description: "Messages of calls that return fmi3Fatal (on by default)",
-    },
-    LogCategory {
-        name: "logCalls",
-        description: "A trace of every successful FMI call",
-    },
-];
+pub const LOG_CATEGORIES: [LogCategory; 5] = eka_engine::log_categories!("fmi3");
