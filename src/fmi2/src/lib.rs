@@ -21,10 +21,10 @@
 //! fmi2Error (a panic while recovering — in fmi2Reset or fmi2SetFMUstate — as fmi2Fatal).
 //!
 //! Every export runs in one call frame with one panic boundary (the engine's
-//! [`eka_engine::frame`], the project's only `catch_unwind`; the instance functions' checks above
-//! are `api::call_frame`). A caught panic returns a value chosen by the return type,
-//! [`api::PanicOrDefault`]: fmi2Error (fmi2Fatal when
-//! it left the instance fatal), NULL for pointers, nothing for `()`. The frame costs little on
+//! [`eka_engine::frame`], the project's only place that catches a panic; the instance
+//! functions' checks above are [`eka_engine::call_frame`] over this layer's `Instance`). A
+//! caught panic returns a value chosen by the return type, [`api::PanicOrDefault`]: fmi2Error
+//! (fmi2Fatal when it left the instance fatal), NULL for pointers, nothing for `()`. The frame costs little on
 //! the hot path: a value reference is found in O(1) (an index built once per model table), and
 //! a message is only formatted when its log category is on.
 //!
