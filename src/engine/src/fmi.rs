@@ -86,6 +86,48 @@ pub unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
     }
 }
 
+/// fmi2SetDebugLogging / fmi3SetDebugLogging: logging `on` for the `n` categories named at
+/// `categories`, or for every one of `all` when `n` = 0; every name is checked before any
+/// category changes.
+///
+/// # Safety
+/// `categories` is NULL or points to `n` pointers, each NULL or NUL-terminated.
+pub unsafe fn set_debug_logging<const N: usize>(
+    enabled: &mut [bool; N],
+    all: &[LogCategory; N],
+    on: bool,
+    n: usize,
+    categories: *const *const c_char,
+) -> Result<(), String> {
+    if n == 0 {
+        *enabled = [on; N];
+        return Ok(());
+    }
+    if categories.is_null() {
+        return Err(format!("categories is NULL but nCategories = {n}"));
+    }
+    // SAFETY: `n` pointers, the caller's promise.
+    let cats = unsafe { std::slice::from_raw_parts(categories, n) };
+    let mut which = Vec::with_capacity(n);
+    for (i, &p) in cats.iter().enumerate() {
+        let Some(name) = (unsafe { c_str(p) }) else {
+            return Err(format!("categories[{i}] is NULL or not UTF-8"));
+        };
+        let Some(k) = all.iter().position(|c| c.name == name) else {
+            let names: Vec<_> = all.iter().map(|c| c.name).collect();
+            return Err(format!(
+                "categories[{i}] = \"{name}\" is not a log category of this FMU ({})",
+                names.join(", ")
+            ));
+        };
+        which.push(k);
+    }
+    for k in which {
+        enabled[k] = on;
+    }
+    Ok(())
+}
+
 /// The message of a call refused in state `current` because its mask allows only the states of
 /// `phases` (each a mask bit and its name, in the standard's order) whose bit is in `mask`:
 /// "illegal call sequence: called in state X, allowed in: A, B".

@@ -19,7 +19,8 @@ use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
 use eka_engine::fmi::{
-    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy, illegal_call,
+    self, CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
+    illegal_call,
 };
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{Framed, Panicked, frame};
@@ -561,34 +562,9 @@ pub unsafe fn set_debug_logging(
     unsafe {
         call(c, "fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
             let on = logging_on != fmi2False;
-            if n_categories == 0 {
-                inst.log_enabled = [on; LOG_CATEGORIES.len()];
-                return Ok(fmi2Status::fmi2OK);
-            }
-            if categories.is_null() {
-                return Err(format!(
-                    "categories is NULL but nCategories = {n_categories}"
-                ));
-            }
-            let cats = std::slice::from_raw_parts(categories, n_categories);
-            let mut which = Vec::with_capacity(n_categories);
-            for (i, &p) in cats.iter().enumerate() {
-                let Some(name) = c_str(p) else {
-                    return Err(format!("categories[{i}] is NULL or not UTF-8"));
-                };
-                let Some(k) = LOG_CATEGORIES.iter().position(|c| c.name == name) else {
-                    let all: Vec<_> = LOG_CATEGORIES.iter().map(|c| c.name).collect();
-                    return Err(format!(
-                        "categories[{i}] = \"{name}\" is not a log category of this FMU ({})",
-                        all.join(", ")
-                    ));
-                };
-                which.push(k);
-            }
-            for k in which {
-                inst.log_enabled[k] = on;
-            }
-            Ok(fmi2Status::fmi2OK)
+            let (enabled, n) = (&mut inst.log_enabled, n_categories);
+            fmi::set_debug_logging(enabled, &LOG_CATEGORIES, on, n, categories)
+                .map(|()| fmi2Status::fmi2OK)
         })
     }
 }

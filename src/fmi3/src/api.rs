@@ -16,7 +16,8 @@ use crate::state::{SavedPhase, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
 use eka_engine::fmi::{
-    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy, illegal_call,
+    self, CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
+    illegal_call,
 };
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{Framed, Panicked, frame, guard};
@@ -587,34 +588,10 @@ pub unsafe fn set_debug_logging(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
-            if n_categories == 0 {
-                inst.log_enabled = [logging_on; LOG_CATEGORIES.len()];
-                return Ok(fmi3Status::fmi3OK);
-            }
-            if categories.is_null() {
-                return Err(format!(
-                    "categories is NULL but nCategories = {n_categories}"
-                ));
-            }
-            let cats = std::slice::from_raw_parts(categories, n_categories);
-            let mut which = Vec::with_capacity(n_categories);
-            for (i, &p) in cats.iter().enumerate() {
-                let Some(name) = c_str(p) else {
-                    return Err(format!("categories[{i}] is NULL or not UTF-8"));
-                };
-                let Some(k) = LOG_CATEGORIES.iter().position(|c| c.name == name) else {
-                    let all: Vec<_> = LOG_CATEGORIES.iter().map(|c| c.name).collect();
-                    return Err(format!(
-                        "categories[{i}] = \"{name}\" is not a log category of this FMU ({})",
-                        all.join(", ")
-                    ));
-                };
-                which.push(k);
-            }
-            for k in which {
-                inst.log_enabled[k] = logging_on;
-            }
-            Ok(fmi3Status::fmi3OK)
+            let on = logging_on;
+            let (enabled, n) = (&mut inst.log_enabled, n_categories);
+            fmi::set_debug_logging(enabled, &LOG_CATEGORIES, on, n, categories)
+                .map(|()| fmi3Status::fmi3OK)
         })
     }
 }
