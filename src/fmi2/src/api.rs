@@ -18,12 +18,16 @@ use super::state::{SavedPhase, Snapshot};
 use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
-use crate::state::LiveStates;
-use std::any::Any;
+use eka_engine::fmi::{
+    self, CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
+    illegal_call,
+};
+use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
+use eka_engine::{Framed, Panicked, frame};
 use std::cell::OnceCell;
 use std::ffi::{CStr, CString, c_char};
 use std::fmt;
-use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::{Mutex, MutexGuard};
 
 // ------------------------------------------------------------------------------------------------
 // States and the masks of allowed states per function.
@@ -100,36 +104,26 @@ pub mod mask {
     pub const GET_STATUS: u32 = STEP | PROG | TERM;
 }
 
-fn phases_of(mask: u32) -> String {
-    // Every state a mask can allow (none allows the fatal one).
-    Phase::ALL[..Phase::ALL.len() - 1]
-        .iter()
-        .filter(|p| mask & (**p as u32) != 0)
-        .map(|p| p.name())
-        .collect::<Vec<_>>()
-        .join(", ")
+/// The states a mask can allow (none allows the fatal one) with their names, for
+/// [`illegal_call`].
+fn named_phases() -> Vec<(u32, &'static str)> {
+    (Phase::ALL[..Phase::ALL.len() - 1].iter())
+        .map(|p| (*p as u32, p.name()))
+        .collect()
 }
 
 // ------------------------------------------------------------------------------------------------
 // Instances and logging.
 
-const INSTANCE_MAGIC: u64 = 0x454B_4146_4D49_3249; // "EKAFMI2I"
-const CAT_WARNING: usize = 0;
-const CAT_DISCARD: usize = 1;
-const CAT_ERROR: usize = 2;
-const CAT_FATAL: usize = 3;
-const CAT_CALLS: usize = 4;
-
 /// A communication point matches the FMU's time when within this relative tolerance (scaled by
-/// max(1, |t|)): masters compute `t` as `start + n h` or by accumulation, both within it.
-pub const TIME_TOLERANCE: f64 = 1e-9;
-
-pub(crate) fn time_tol(t: f64) -> f64 {
-    TIME_TOLERANCE * t.abs().max(1.0)
-}
+/// max(1, |t|)); the engine's, the same in both standards.
+pub use eka_engine::fmi::TIME_TOLERANCE;
+pub(crate) use eka_engine::fmi::time_tol;
 
 /// What an `fmi2Component` points to.
+#[repr(C)]
 pub struct Instance {
+    /// First, for the engine\'s handle check ([`eka_engine::find`]).
     magic: u64,
     entry: &'static ModelEntry,
     /// `entry.info()` and its index by value reference, looked up once at instantiation.
@@ -211,10 +205,6 @@ impl VrIndex {
     }
 }
 
-fn c_string_lossy(s: &str) -> CString {
-    CString::new(s.replace('\0', "\\0")).unwrap_or_default()
-}
-
 /// Call the host's logger, the text as the argument of a `"%s"` format.
 fn emit(
     logger: Option<fmi2CallbackLogger>,
@@ -268,6 +258,74 @@ impl Instance {
         }
     }
 
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    fn saved_phase(&self) -> Option<SavedPhase> {
+        match self.phase {
+            Phase::Instantiated => Some(SavedPhase::Instantiated),
+            Phase::InitializationMode => Some(SavedPhase::InitializationMode),
+            Phase::StepComplete => Some(SavedPhase::StepComplete),
+            Phase::Terminated => Some(SavedPhase::Terminated),
+            Phase::Error => Some(SavedPhase::Error),
+            Phase::StepInProgress | Phase::Fatal => None,
+        }
+    }
+}
+
+/// The instance behind `c`, by the engine's magic check ([`eka_engine::find`]).
+#[inline(always)]
+unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
+    unsafe { eka_engine::find(c) }
+}
+
+// ------------------------------------------------------------------------------------------------
+// The call frame: one per export, inside the engine's one panic boundary.
+
+/// The refusal of every call in the fatal state, written once.
+const FATAL_STATE: &str = "the instance is in the fatal state: only fmi2FreeInstance is possible";
+
+/// What an export returns when a panic was caught in it, chosen by its return type (the
+/// engine's, after rustls-ffi's `PanicOrDefault`): fmi2Error, or fmi2Fatal for a panic that left
+/// the instance fatal; NULL for a pointer (fmi2Instantiate's `fmi2Component`, the
+/// `*const c_char` of fmi2GetTypesPlatform and fmi2GetVersion); nothing for `()`
+/// (fmi2FreeInstance).
+pub use eka_engine::PanicOrDefault;
+
+impl PanicOrDefault for fmi2Status {
+    const PANICKED: Self = fmi2Status::fmi2Error;
+    const PANICKED_FATAL: Self = fmi2Status::fmi2Fatal;
+}
+
+// The frame of the exports without an instance (fmi2GetTypesPlatform, fmi2GetVersion,
+// fmi2FreeInstance): there is nobody to tell of a panic.
+use eka_engine::guard as boundary;
+
+impl Framed for Instance {
+    type Status = fmi2Status;
+    const OK: fmi2Status = fmi2Status::fmi2OK;
+    const MAGIC: u64 = 0x454B_4146_4D49_3249; // "EKAFMI2I"
+
+    #[inline(always)]
+    fn phase_bit(&self) -> u32 {
+        self.phase as u32
+    }
+
+    /// The fmi2Error of a call its mask does not allow in the current state.
+    #[cold]
+    fn refuse(&mut self, func: &str, mask: u32) -> fmi2Status {
+        let msg = match self.phase {
+            Phase::Fatal => FATAL_STATE.to_string(),
+            Phase::Error => "illegal call sequence: the instance is in the error state after an \
+                 fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
+                 fmi2SetDebugLogging and fmi2FreeInstance are possible"
+                .to_string(),
+            phase => illegal_call(phase.name(), mask, &named_phases()),
+        };
+        self.fail(func, &msg)
+    }
+
     /// Record an error: log it and enter the error state (fatal stays fatal).
     #[cold]
     fn fail(&mut self, func: &str, message: &str) -> fmi2Status {
@@ -285,229 +343,16 @@ impl Instance {
         fmi2Status::fmi2Fatal
     }
 
-    /// The fmi2Error of a call its mask does not allow in the current state.
-    #[cold]
-    fn refuse(&mut self, func: &str, mask: u32) -> fmi2Status {
-        let msg = match self.phase {
-            Phase::Fatal => FATAL_STATE.to_string(),
-            Phase::Error => "illegal call sequence: the instance is in the error state after an \
-                 fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
-                 fmi2SetDebugLogging and fmi2FreeInstance are possible"
-                .to_string(),
-            phase => format!(
-                "illegal call sequence: called in state {}, allowed in: {}",
-                phase.name(),
-                phases_of(mask)
-            ),
-        };
-        self.fail(func, &msg)
-    }
-
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
-    fn saved_phase(&self) -> Option<SavedPhase> {
-        match self.phase {
-            Phase::Instantiated => Some(SavedPhase::Instantiated),
-            Phase::InitializationMode => Some(SavedPhase::InitializationMode),
-            Phase::StepComplete => Some(SavedPhase::StepComplete),
-            Phase::Terminated => Some(SavedPhase::Terminated),
-            Phase::Error => Some(SavedPhase::Error),
-            Phase::StepInProgress | Phase::Fatal => None,
-        }
-    }
-
-    fn restore(&mut self, s: &Snapshot) {
-        self.phase = match s.phase {
-            SavedPhase::Instantiated => Phase::Instantiated,
-            SavedPhase::InitializationMode => Phase::InitializationMode,
-            SavedPhase::StepComplete => Phase::StepComplete,
-            SavedPhase::Terminated => Phase::Terminated,
-            SavedPhase::Error => Phase::Error,
-        };
-        self.time = s.time;
-        self.start_time = s.start_time;
-        self.stop_time = s.stop_time;
-        self.last_successful_time = s.last_successful_time;
-        self.model = s.model.clone_box();
+    #[inline(always)]
+    fn trace_ok(&self, func: &str) {
+        // `log` formats only if logCalls is on.
+        self.log(fmi2Status::fmi2OK, format_args!("{func}: fmi2OK"));
     }
 }
 
-unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
-    if c.is_null() {
-        return None;
-    }
-    // SAFETY: per the module's contract c came from `instantiate`.
-    let inst = unsafe { &mut *(c as *mut Instance) };
-    (inst.magic == INSTANCE_MAGIC).then_some(inst)
-}
-
-// ------------------------------------------------------------------------------------------------
-// The call frame: one per export, with the layer's one panic boundary.
-
-/// The refusal of every call in the fatal state, written once.
-const FATAL_STATE: &str = "the instance is in the fatal state: only fmi2FreeInstance is possible";
-
-/// What an export returns when a panic was caught in it, chosen by its return type (after
-/// rustls-ffi's `PanicOrDefault`): fmi2Error, or fmi2Fatal for a panic that left the instance
-/// fatal; NULL for a pointer (fmi2Instantiate's `fmi2Component`, the `*const c_char` of
-/// fmi2GetTypesPlatform and fmi2GetVersion); nothing for `()` (fmi2FreeInstance).
-pub trait PanicOrDefault {
-    /// After a panic that leaves the instance, if there is one, in the error state.
-    const PANICKED: Self;
-    /// After a panic while recovering an instance (fmi2Reset, fmi2SetFMUstate): the instance is
-    /// then fatal. The same value as [`Self::PANICKED`] unless the type can say more.
-    const PANICKED_FATAL: Self;
-}
-
-impl PanicOrDefault for fmi2Status {
-    const PANICKED: Self = fmi2Status::fmi2Error;
-    const PANICKED_FATAL: Self = fmi2Status::fmi2Fatal;
-}
-
-impl<T> PanicOrDefault for *mut T {
-    const PANICKED: Self = std::ptr::null_mut();
-    const PANICKED_FATAL: Self = std::ptr::null_mut();
-}
-
-impl<T> PanicOrDefault for *const T {
-    const PANICKED: Self = std::ptr::null();
-    const PANICKED_FATAL: Self = std::ptr::null();
-}
-
-impl PanicOrDefault for () {
-    const PANICKED: Self = ();
-    const PANICKED_FATAL: Self = ();
-}
-
-/// How a caught panic left the instance (what `report` of [`frame`] made of it).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Panicked {
-    /// In the error state, or there was no instance: `PANICKED`.
-    Error,
-    /// In the fatal state: `PANICKED_FATAL`.
-    Fatal,
-}
-
-/// The panic boundary of every export, the only `catch_unwind` of the layer: `body`'s result or,
-/// if anything in it panicked, the value of `R` that [`report`](Panicked) chose. `report` gets
-/// the panic's text, logs it and sets the instance's state; it does no more than format, call
-/// the host's logger and store a state, none of which panics, so nothing unwinds into, or
-/// aborts, the host (a panic leaving an `extern "C"` function would abort it).
-#[inline(always)]
-fn frame<R: PanicOrDefault>(body: impl FnOnce() -> R, report: impl FnOnce(&str) -> Panicked) -> R {
-    match catch_unwind(AssertUnwindSafe(body)) {
-        Ok(r) => r,
-        Err(payload) => {
-            let how = report(panic_text(&*payload));
-            release(payload);
-            match how {
-                Panicked::Error => R::PANICKED,
-                Panicked::Fatal => R::PANICKED_FATAL,
-            }
-        }
-    }
-}
-
-fn panic_text(payload: &(dyn Any + Send)) -> &str {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        s
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s
-    } else {
-        "(non-string panic payload)"
-    }
-}
-
-/// Drops a panic payload whose `Drop` cannot panic (a string, what `panic!` makes) and leaks any
-/// other: a panic while dropping it would leave the boundary.
-fn release(payload: Box<dyn Any + Send>) {
-    if payload.is::<&str>() || payload.is::<String>() {
-        drop(payload);
-    } else {
-        std::mem::forget(payload);
-    }
-}
-
-/// The frame of the exports without an instance (fmi2GetTypesPlatform, fmi2GetVersion,
-/// fmi2FreeInstance): there is nobody to tell of a panic.
-fn boundary<R: PanicOrDefault>(body: impl FnOnce() -> R) -> R {
-    frame(body, |_| Panicked::Error)
-}
-
-/// The frame of every instance function, in this order: the handle (NULL or foreign →
-/// fmi2Error, nothing to log to), the state mask, then `body`, which returns the status to
-/// return or the text of an fmi2Error (logged, the instance then in the error state); fmi2OK is
-/// traced under logCalls. All of it runs inside the one panic boundary ([`frame`]): a panic is
-/// logged as an internal error and leaves the instance in the error state, or fatal when the
-/// function `recovers` the instance (fmi2Reset, fmi2SetFMUstate), as the standard requires.
-#[inline(always)]
-unsafe fn call_frame(
-    c: fmi2Component,
-    func: &'static str,
-    mask: u32,
-    recovers: bool,
-    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
-) -> fmi2Status {
-    frame(
-        || {
-            let Some(inst) = (unsafe { instance(c) }) else {
-                return fmi2Status::fmi2Error;
-            };
-            if inst.phase as u32 & mask == 0 {
-                return inst.refuse(func, mask);
-            }
-            match body(&mut *inst) {
-                Ok(status) => {
-                    if status == fmi2Status::fmi2OK && inst.log_enabled[CAT_CALLS] {
-                        inst.log(status, format_args!("{func}: fmi2OK"));
-                    }
-                    status
-                }
-                Err(msg) => inst.fail(func, &msg),
-            }
-        },
-        |text| {
-            // SAFETY: as above; nothing can have panicked before the handle was checked, and
-            // the body's borrow of the instance ended with the unwinding.
-            let Some(inst) = (unsafe { instance(c) }) else {
-                return Panicked::Error;
-            };
-            let msg = format!("internal error (panic caught): {text}");
-            if recovers {
-                inst.fatal(func, &msg);
-                Panicked::Fatal
-            } else {
-                inst.fail(func, &msg);
-                Panicked::Error
-            }
-        },
-    )
-}
-
-/// [`call_frame`] of a function that does not recover the instance: a panic leaves it in the
-/// error state.
-#[inline(always)]
-unsafe fn call(
-    c: fmi2Component,
-    func: &'static str,
-    mask: u32,
-    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
-) -> fmi2Status {
-    unsafe { call_frame(c, func, mask, false, body) }
-}
-
-/// [`call_frame`] of fmi2Reset and fmi2SetFMUstate, which recover the instance from any state
-/// but fatal: a panic in them leaves it fatal.
-unsafe fn recovering_call(
-    c: fmi2Component,
-    func: &'static str,
-    mask: u32,
-    body: impl FnOnce(&mut Instance) -> Result<fmi2Status, String>,
-) -> fmi2Status {
-    unsafe { call_frame(c, func, mask, true, body) }
-}
+// `call(c, func, mask, body)`: the frame of every instance function that does not recover the
+// instance (fmi2Reset and fmi2SetFMUstate call the engine's frame with `recovers`).
+eka_engine::instance_call!(Instance);
 
 /// Log warnings of a model call and turn them into a status.
 fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi2Status {
@@ -518,15 +363,6 @@ fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi2Status {
         inst.log(fmi2Status::fmi2Warning, format_args!("{func}: {m}"));
     }
     fmi2Status::fmi2Warning
-}
-
-unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
-    if p.is_null() {
-        None
-    } else {
-        // SAFETY: NUL-terminated per the contract.
-        unsafe { CStr::from_ptr(p) }.to_str().ok()
-    }
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -678,7 +514,7 @@ unsafe fn new_instance(
     log_enabled[CAT_ERROR] = true;
     log_enabled[CAT_FATAL] = true;
     let inst = Box::new(Instance {
-        magic: INSTANCE_MAGIC,
+        magic: <Instance as Framed>::MAGIC,
         entry,
         info,
         index: VrIndex::of(info),
@@ -708,7 +544,7 @@ pub unsafe fn free_instance(c: fmi2Component) {
         };
         inst.magic = 0;
         // The FMU states the master did not free are this instance's too.
-        let states = live_states().drain_owned_by(c as usize);
+        let states = fmu_state::drain::<Instance>(c as usize);
         // SAFETY: c came from Box::into_raw in `instantiate` and is freed once (per the contract).
         let boxed = unsafe { Box::from_raw(c as *mut Instance) };
         // A model whose Drop panics is caught by the boundary (what is not dropped then leaks).
@@ -726,34 +562,9 @@ pub unsafe fn set_debug_logging(
     unsafe {
         call(c, "fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
             let on = logging_on != fmi2False;
-            if n_categories == 0 {
-                inst.log_enabled = [on; LOG_CATEGORIES.len()];
-                return Ok(fmi2Status::fmi2OK);
-            }
-            if categories.is_null() {
-                return Err(format!(
-                    "categories is NULL but nCategories = {n_categories}"
-                ));
-            }
-            let cats = std::slice::from_raw_parts(categories, n_categories);
-            let mut which = Vec::with_capacity(n_categories);
-            for (i, &p) in cats.iter().enumerate() {
-                let Some(name) = c_str(p) else {
-                    return Err(format!("categories[{i}] is NULL or not UTF-8"));
-                };
-                let Some(k) = LOG_CATEGORIES.iter().position(|c| c.name == name) else {
-                    let all: Vec<_> = LOG_CATEGORIES.iter().map(|c| c.name).collect();
-                    return Err(format!(
-                        "categories[{i}] = \"{name}\" is not a log category of this FMU ({})",
-                        all.join(", ")
-                    ));
-                };
-                which.push(k);
-            }
-            for k in which {
-                inst.log_enabled[k] = on;
-            }
-            Ok(fmi2Status::fmi2OK)
+            let (enabled, n) = (&mut inst.log_enabled, n_categories);
+            fmi::set_debug_logging(enabled, &LOG_CATEGORIES, on, n, categories)
+                .map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -837,7 +648,7 @@ pub unsafe fn terminate(c: fmi2Component) -> fmi2Status {
 
 pub unsafe fn reset(c: fmi2Component) -> fmi2Status {
     unsafe {
-        recovering_call(c, "fmi2Reset", mask::RESET, |inst| {
+        eka_engine::call_frame::<Instance>(c, "fmi2Reset", mask::RESET, true, |inst| {
             inst.model = inst.entry.create();
             inst.phase = Phase::Instantiated;
             inst.time = 0.0;
@@ -1134,96 +945,86 @@ pub unsafe fn set_string(
 }
 
 // ------------------------------------------------------------------------------------------------
-// FMU states.
+// FMU states: the engine's ([`eka_engine::state`]), each inside this layer's call frame.
 
-/// This library's live FMU states (see [`eka_fmi2::state::LiveStates`]), over the instance's
-/// address and its model's hash.
-struct Registry(LiveStates<Snapshot>);
+impl Stateful for Instance {
+    type Snapshot = Snapshot;
+    const STATE: &'static str = "FMUstate";
+    const SIZE_FUNCTION: &'static str = "fmi2SerializedFMUstateSize";
 
-impl Registry {
-    fn insert(&mut self, owner: &Instance, snap: Snapshot) -> fmi2FMUstate {
-        let owner_key = owner as *const Instance as usize;
-        let hash = owner.guid_hash;
-        self.0.insert(owner_key, hash, snap) as fmi2FMUstate
+    fn live() -> MutexGuard<'static, LiveStates<Snapshot>> {
+        static LIVE: Mutex<LiveStates<Snapshot>> = Mutex::new(LiveStates::new("FMUstate"));
+        LIVE.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    fn check(&self, inst: &Instance, s: fmi2FMUstate) -> Result<(), String> {
-        self.0
-            .check(s as usize, inst.guid_hash, inst.info.model_identifier)
+    fn model_hash(&self) -> u128 {
+        self.guid_hash
     }
 
-    fn remove(&mut self, inst: &Instance, s: fmi2FMUstate) -> Result<Box<Snapshot>, String> {
-        self.0
-            .remove(s as usize, inst.guid_hash, inst.info.model_identifier)
+    fn model_id(&self) -> &str {
+        self.info.model_identifier
     }
 
-    fn drain_owned_by(&mut self, owner: usize) -> Vec<Snapshot> {
-        self.0.drain_owned_by(owner)
+    fn take(&self) -> Snapshot {
+        Snapshot {
+            guid_hash: self.guid_hash,
+            phase: (self.saved_phase()).expect("the mask excludes stepInProgress and fatal"),
+            time: self.time,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            last_successful_time: self.last_successful_time,
+            model: self.model.clone_box(),
+        }
     }
-}
 
-fn live_states() -> std::sync::MutexGuard<'static, Registry> {
-    static LIVE: std::sync::Mutex<Registry> =
-        std::sync::Mutex::new(Registry(LiveStates::new("FMUstate")));
-    LIVE.lock().unwrap_or_else(|e| e.into_inner())
-}
+    fn restore(&mut self, s: &Snapshot) {
+        self.phase = match s.phase {
+            SavedPhase::Instantiated => Phase::Instantiated,
+            SavedPhase::InitializationMode => Phase::InitializationMode,
+            SavedPhase::StepComplete => Phase::StepComplete,
+            SavedPhase::Terminated => Phase::Terminated,
+            SavedPhase::Error => Phase::Error,
+        };
+        self.time = s.time;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.last_successful_time = s.last_successful_time;
+        self.model = s.model.clone_box();
+    }
 
-/// The live state `s` of `inst`. Per the standard, one instance is used by one thread at a time,
-/// and a state only through its instance, so the reference does not outlive the call's use.
-unsafe fn snapshot<'a>(inst: &Instance, s: fmi2FMUstate) -> Result<&'a mut Snapshot, String> {
-    live_states().check(inst, s)?;
-    // SAFETY: a live registered state of this instance, used only through it.
-    Ok(unsafe { &mut *(s as *mut Snapshot) })
+    fn serialize(s: &Snapshot) -> Vec<u8> {
+        s.serialize()
+    }
+
+    fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot, String> {
+        Snapshot::deserialize(bytes, self.guid_hash, self.info, self.entry.create())
+    }
 }
 
 pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
     unsafe {
         call(c, "fmi2GetFMUstate", mask::GET_FMU_STATE, |inst| {
-            if state.is_null() {
-                return Err("FMUstate (the pointer to the result) is NULL".into());
-            }
-            let phase = inst
-                .saved_phase()
-                .expect("the mask excludes stepInProgress and fatal");
-            let snap = Snapshot {
-                guid_hash: inst.guid_hash,
-                phase,
-                time: inst.time,
-                start_time: inst.start_time,
-                stop_time: inst.stop_time,
-                last_successful_time: inst.last_successful_time,
-                model: inst.model.clone_box(),
-            };
-            if (*state).is_null() {
-                *state = live_states().insert(inst, snap);
-            } else {
-                // The spec: a non-NULL *FMUstate is a previous state of this instance, to reuse.
-                *snapshot(inst, *state)? = snap;
-            }
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::get(inst, state).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
 
 pub unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
     unsafe {
-        recovering_call(c, "fmi2SetFMUstate", mask::SET_FMU_STATE, |inst| {
-            let snap = snapshot(inst, state)?;
-            inst.restore(snap);
-            Ok(fmi2Status::fmi2OK)
-        })
+        eka_engine::call_frame::<Instance>(
+            c,
+            "fmi2SetFMUstate",
+            mask::SET_FMU_STATE,
+            true,
+            |inst| fmu_state::set(inst, state).map(|()| fmi2Status::fmi2OK),
+        )
     }
 }
 
 pub unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
     unsafe {
         call(c, "fmi2FreeFMUstate", mask::FREE_FMU_STATE, |inst| {
-            if state.is_null() || (*state).is_null() {
-                return Ok(fmi2Status::fmi2OK); // nothing to free
-            }
-            drop(live_states().remove(inst, *state)?);
-            *state = std::ptr::null_mut();
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::free(inst, state).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1235,11 +1036,7 @@ pub unsafe fn serialized_fmu_state_size(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2SerializedFMUstateSize", mask::SERIALIZE, |inst| {
-            if size.is_null() {
-                return Err("size is NULL".into());
-            }
-            *size = snapshot(inst, state)?.serialize().len();
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::size(inst, state, size).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1252,19 +1049,7 @@ pub unsafe fn serialize_fmu_state(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2SerializeFMUstate", mask::SERIALIZE, |inst| {
-            let data = snapshot(inst, state)?.serialize();
-            if bytes.is_null() {
-                return Err("serializedState is NULL".into());
-            }
-            if size != data.len() {
-                return Err(format!(
-                    "size = {size} but this FMU state serializes to {} bytes \
-                     (see fmi2SerializedFMUstateSize)",
-                    data.len()
-                ));
-            }
-            std::ptr::copy_nonoverlapping(data.as_ptr(), bytes as *mut u8, data.len());
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::serialize(inst, state, bytes as *mut u8, size).map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -1277,20 +1062,8 @@ pub unsafe fn de_serialize_fmu_state(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2DeSerializeFMUstate", mask::SERIALIZE, |inst| {
-            if state.is_null() {
-                return Err("FMUstate (the pointer to the result) is NULL".into());
-            }
-            if bytes.is_null() {
-                return Err("serializedState is NULL".into());
-            }
-            let data = std::slice::from_raw_parts(bytes as *const u8, size);
-            let snap = Snapshot::deserialize(data, inst.guid_hash, inst.info, inst.entry.create())?;
-            if (*state).is_null() {
-                *state = live_states().insert(inst, snap);
-            } else {
-                *snapshot(inst, *state)? = snap;
-            }
-            Ok(fmi2Status::fmi2OK)
+            fmu_state::deserialize(inst, bytes as *const u8, size, state)
+                .map(|()| fmi2Status::fmi2OK)
         })
     }
 }

@@ -20,10 +20,11 @@
 //! fmi2FreeInstance) succeed. A panic anywhere below an entry point is caught and reported as an
 //! fmi2Error (a panic while recovering — in fmi2Reset or fmi2SetFMUstate — as fmi2Fatal).
 //!
-//! Every export runs in one call frame with one panic boundary (the layer's only `catch_unwind`,
-//! `api::frame`; the instance functions' checks above are `api::call_frame`). A caught panic
-//! returns a value chosen by the return type, [`api::PanicOrDefault`]: fmi2Error (fmi2Fatal when
-//! it left the instance fatal), NULL for pointers, nothing for `()`. The frame costs little on
+//! Every export runs in one call frame with one panic boundary (the engine's
+//! [`eka_engine::frame`], the project's only place that catches a panic; the instance
+//! functions' checks above are [`eka_engine::call_frame`] over this layer's `Instance`). A
+//! caught panic returns a value chosen by the return type, [`api::PanicOrDefault`]: fmi2Error
+//! (fmi2Fatal when it left the instance fatal), NULL for pointers, nothing for `()`. The frame costs little on
 //! the hot path: a value reference is found in O(1) (an index built once per model table), and
 //! a message is only formatted when its log category is on.
 //!
@@ -50,39 +51,12 @@ pub use model::{
     validate_info,
 };
 
-// Catching panics at the FFI boundary is the layer's last line of defence: it needs unwinding.
-#[cfg(panic = "abort")]
-compile_error!(
-    "the FMI layer requires panic = \"unwind\" (it catches panics at every entry point)"
-);
+// The engine refuses to build with panic = "abort": its one boundary catches panics at every
+// entry point.
 
-/// A log category of the `<LogCategories>` element, selectable with fmi2SetDebugLogging.
-#[derive(Clone, Copy, Debug)]
-pub struct LogCategory {
-    pub name: &'static str,
-    pub description: &'static str,
-}
+/// A log category of the `<LogCategories>` element, selectable with fmi2SetDebugLogging (the
+/// engine's type, shared with FMI 3.0).
+pub use eka_engine::fmi::LogCategory;
 
 /// The categories every FMU of this layer declares, in this order (indices used by [`api`]).
-pub const LOG_CATEGORIES: [LogCategory; 5] = [
-    LogCategory {
-        name: "logStatusWarning",
-        description: "Messages of calls that return fmi2Warning",
-    },
-    LogCategory {
-        name: "logStatusDiscard",
-        description: "Messages of calls that return fmi2Discard",
-    },
-    LogCategory {
-        name: "logStatusError",
-        description: "Messages of calls that return fmi2Error (on by default)",
-    },
-    LogCategory {
-        name: "logStatusFatal",
-        description: "Messages of calls that return fmi2Fatal (on by default)",
-    },
-    LogCategory {
-        name: "logCalls",
-        description: "A trace of every successful FMI call",
-    },
-];
+pub const LOG_CATEGORIES: [LogCategory; 5] = eka_engine::log_categories!("fmi2");
