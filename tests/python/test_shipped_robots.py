@@ -117,8 +117,7 @@ def test_a_singular_start_leaves_the_pseudo_inverse_stuck_and_the_ekf_gets_out(n
 
     With `w_saturation = norm`, which keeps the direction of the error: the default clamps each
     component, which turns the error out of the lost direction by itself, so the pseudo-inverse is
-    no longer stuck (it moves at once) and, on the Panda, the EKF's push out of the singularity
-    goes the way of the elbow's near limit and stops there (docs/paper-notes.md §12, measured)."""
+    no longer stuck (it moves at once; the next test is the same start with the defaults)."""
     _, _, task = SHIPPED[name]
     q, u, smin = singular_start(name)
     assert smin < 1e-12, "the start is singular"
@@ -141,6 +140,26 @@ def test_a_singular_start_leaves_the_pseudo_inverse_stuck_and_the_ekf_gets_out(n
     p0, p, _, _, moved = res["pinv"]
     assert p > 0.99 * p0 and moved < 1e-9, "the pseudo-inverse is stuck at the singularity"
     _, p, o, t, _ = res["ekf2"]
+    assert p < TOL_P and o < TOL_O and t is not None, "the EKF leaves the singularity and reaches"
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_a_singular_start_is_left_with_every_default(name):
+    """The same start and target with nothing set: the per-component clamp of w and the robot
+    defaults of docs/paper-notes.md §15. The EKF leaves the singularity and reaches, every joint
+    inside its limits (with the planar tuning the Panda's stopped at the elbow's near limit,
+    0.11 m short, §12)."""
+    _, _, task = SHIPPED[name]
+    q, u, smin = singular_start(name)
+    assert smin < 1e-12, "the start is singular"
+    target = singular_target(name, q, u)
+    start = {f"q0[{i + 1}]": float(v) for i, v in enumerate(q)}
+    qs, ys, step_ratio, inside = reach(name, target, arm_params=start)
+    p, o = errors(ys[-1], target, task)
+    t = converged_at(ys, target, task, 1e-3)
+    print(f"{name} from the singular start, defaults: {p:.2e} m {o:.2e} rad at {HORIZON:g} s, "
+          f"reached at {'never' if t is None else f'{t:.3f}'} s; closest to a limit {inside:.4f} rad")
+    assert inside >= 0.0 and step_ratio <= 1.0 + 1e-12
     assert p < TOL_P and o < TOL_O and t is not None, "the EKF leaves the singularity and reaches"
 
 
