@@ -39,7 +39,7 @@ lib = 'crate-type = ["cdylib", "rlib"]'
 if s.count(lib) != 1:
     sys.exit(f"mutation-check: {lib!r} is not in Cargo.toml exactly once; update this script")
 s = s.replace(lib, 'crate-type = ["rlib"]')
-for p in ["ekf_allocator", "eka-core", "eka-chain", "eka-fmi2", "eka-fmi3", "eka-models"]:
+for p in ["ekf_allocator", "eka-core", "eka-chain", "eka-engine", "eka-fmi2", "eka-fmi3", "eka-models"]:
     s += f'\n[profile.test.package."{p}"]\nopt-level = 0\ndebug = false\n'
 open(path, "w").write(s)
 PY
