@@ -154,8 +154,8 @@ impl EkaConfig {
 /// covariance). Opaque; made by `eka_allocator_new`, freed by `eka_allocator_free`.
 ///
 /// Thread safety: a handle may move between threads but must be used by one thread at a time;
-/// distinct handles are independent (the library has no mutable global state besides the
-/// per-thread error message).
+/// distinct handles are independent (the library's mutable global state is the per-thread error
+/// message and the table of live robot handles, behind a lock).
 pub struct EkaAllocator {
     ctl: Controller,
     /// The torques of the sample being computed, copied out once complete.
@@ -199,7 +199,12 @@ fn invalid_input(msg: impl Display) -> Fail {
 
 fn set_last_error(msg: String) {
     // During thread teardown the slot may be gone; the status still tells the caller.
-    let _ = LAST_ERROR.try_with(|e| *e.borrow_mut() = msg);
+    // try_borrow_mut: this also runs after a caught panic, where nothing may panic again.
+    let _ = LAST_ERROR.try_with(|e| {
+        if let Ok(mut slot) = e.try_borrow_mut() {
+            *slot = msg;
+        }
+    });
 }
 
 /// What an export returns when a panic was caught in it (the engine's [`PanicOrDefault`]):

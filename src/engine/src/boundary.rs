@@ -106,18 +106,23 @@ pub trait Framed: Sized {
 }
 
 /// The instance behind handle `c` (`fmi2Component`, `fmi3Instance`), or None for NULL or a
-/// handle whose magic number is not `I`'s (which catches some, not all, foreign pointers).
+/// handle whose magic number is not `I`'s. The magic is a diagnostic, at its best effort: it
+/// refuses a live instance of the other standard, or a buffer of the caller's, but reading a
+/// freed or unmapped pointer is already outside the contract, and a freed instance's memory
+/// reused by another may pass it.
 ///
 /// # Safety
-/// `c` is NULL or a live handle of `I` (or at least points to readable memory of its size).
+/// `c` is NULL or a live handle of `I`; anything else breaks the standard's contract, and is
+/// only caught when its first 8 bytes can be read and are not `I`'s magic.
 #[inline(always)]
 pub unsafe fn find<'a, I: Framed>(c: *mut std::ffi::c_void) -> Option<&'a mut I> {
     if c.is_null() {
         return None;
     }
-    // SAFETY: per the contract c came from the layer's instantiate: an `I`, whose first field
-    // is its magic number.
-    let magic = unsafe { *(c as *const u64) };
+    // SAFETY: per the contract c came from the layer's instantiate: an `I`, `#[repr(C)]` with
+    // its magic number first. Read unaligned, so that a foreign pointer of any alignment is
+    // refused by its bytes rather than misread.
+    let magic = unsafe { (c as *const u64).read_unaligned() };
     (magic == I::MAGIC).then(|| unsafe { &mut *(c as *mut I) })
 }
 
@@ -221,9 +226,57 @@ fn release(payload: Box<dyn Any + Send>) {
     }
 }
 
+/// Drops each of `items`, then `last`, in turn: a panic in one `Drop` (caught by the export's
+/// frame) leaks what is left instead of dropping it while unwinding, where a second panic would
+/// abort the host. fmi2FreeInstance and fmi3FreeInstance drop their instance and its FMU states
+/// so, each holding a model whose `Drop` is not ours to vouch for.
+pub fn drop_in_turn<T, U: ?Sized>(items: Vec<T>, last: Box<U>) {
+    let mut last = std::mem::ManuallyDrop::new(last);
+    // Every item wrapped before any is dropped: the rest of the vector is then inert.
+    let items: Vec<std::mem::ManuallyDrop<T>> =
+        items.into_iter().map(std::mem::ManuallyDrop::new).collect();
+    for mut item in items {
+        // SAFETY: each item is dropped once, here, and not used after.
+        unsafe { std::mem::ManuallyDrop::drop(&mut item) };
+    }
+    // SAFETY: as above.
+    unsafe { std::mem::ManuallyDrop::drop(&mut last) };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two values whose `Drop` panics, and a third: the first panic is caught, the rest leak, and
+    /// the process does not abort (dropping the rest while unwinding would panic again inside the
+    /// unwinding, which aborts: this test would then kill its binary).
+    #[test]
+    fn a_panicking_drop_leaks_the_rest_instead_of_aborting() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        static DROPPED: AtomicUsize = AtomicUsize::new(0);
+        struct Bomb;
+        impl Drop for Bomb {
+            fn drop(&mut self) {
+                DROPPED.fetch_add(1, Ordering::SeqCst);
+                panic!("a model's drop panicked");
+            }
+        }
+        let r: usize = guard(|| {
+            drop_in_turn(vec![Bomb, Bomb], Box::new(Bomb));
+            7
+        });
+        assert_eq!(r, 0, "the panic reached the frame");
+        assert_eq!(
+            DROPPED.load(Ordering::SeqCst),
+            1,
+            "the first drop ran, the rest leaked"
+        );
+        let fine: usize = guard(|| {
+            drop_in_turn(vec![1u8, 2, 3], Box::new(4u8));
+            7
+        });
+        assert_eq!(fine, 7);
+    }
 
     #[test]
     fn a_panic_returns_the_fallback_of_the_return_type() {

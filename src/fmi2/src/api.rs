@@ -123,7 +123,7 @@ pub(crate) use eka_engine::fmi::time_tol;
 /// What an `fmi2Component` points to.
 #[repr(C)]
 pub struct Instance {
-    /// First, for the engine\'s handle check ([`eka_engine::find`]).
+    /// First, for the engine's handle check ([`eka_engine::find`]).
     magic: u64,
     entry: &'static ModelEntry,
     /// `entry.info()` and its index by value reference, looked up once at instantiation.
@@ -547,9 +547,9 @@ pub unsafe fn free_instance(c: fmi2Component) {
         let states = fmu_state::drain::<Instance>(c as usize);
         // SAFETY: c came from Box::into_raw in `instantiate` and is freed once (per the contract).
         let boxed = unsafe { Box::from_raw(c as *mut Instance) };
-        // A model whose Drop panics is caught by the boundary (what is not dropped then leaks).
-        drop(states);
-        drop(boxed);
+        // A model whose Drop panics is caught by the boundary, and what is not dropped then
+        // leaks (a second panic while unwinding would abort the host).
+        eka_engine::boundary::drop_in_turn(states, boxed);
     })
 }
 

@@ -86,7 +86,7 @@ pub mod mask {
     pub const RESET: u32 = INST | INIT | EVENT | STEP | TERM | ERR;
     pub const GET: u32 = INIT | EVENT | STEP | TERM | ERR;
     pub const SET: u32 = INST | INIT | EVENT | STEP;
-    /// fmi3GetClock / fmi3SetClock: Event Mode only (so never, here).
+    /// fmi3GetClock / fmi3SetClock: Event Mode only (which the clocked form enters).
     pub const CLOCK: u32 = EVENT;
     pub const FMU_STATE: u32 = INST | INIT | EVENT | STEP | TERM | ERR;
     /// fmi3EnterStepMode: from Event Mode only; with eventModeUsed = false,
@@ -200,7 +200,7 @@ pub(crate) use eka_engine::fmi::time_tol;
 /// What an `fmi3Instance` points to.
 #[repr(C)]
 pub struct Instance {
-    /// First, for the engine\'s handle check ([`eka_engine::find`]).
+    /// First, for the engine's handle check ([`eka_engine::find`]).
     magic: u64,
     entry: &'static ModelEntry,
     compiled: &'static Compiled,
@@ -320,6 +320,7 @@ impl Framed for Instance {
     }
 
     /// Records an error: logs it and enters the error state (fatal stays fatal).
+    #[cold]
     fn fail(&mut self, func: &str, message: &str) -> fmi3Status {
         self.log(fmi3Status::fmi3Error, &format!("{func}: {message}"));
         if self.phase != Phase::Fatal {
@@ -328,6 +329,7 @@ impl Framed for Instance {
         fmi3Status::fmi3Error
     }
 
+    #[cold]
     fn fatal(&mut self, func: &str, message: &str) -> fmi3Status {
         self.log(fmi3Status::fmi3Fatal, &format!("{func}: {message}"));
         self.phase = Phase::Fatal;
@@ -574,9 +576,9 @@ pub unsafe fn free_instance(c: fmi3Instance) {
         let states = fmu_state::drain::<Instance>(c as usize);
         // SAFETY: c came from Box::into_raw in `instantiate_co_simulation` and is freed once.
         let boxed = unsafe { Box::from_raw(c as *mut Instance) };
-        // A model whose Drop panics is caught by the boundary (what is not dropped then leaks).
-        drop(states);
-        drop(boxed);
+        // A model whose Drop panics is caught by the boundary, and what is not dropped then
+        // leaks (a second panic while unwinding would abort the host).
+        eka_engine::boundary::drop_in_turn(states, boxed);
     })
 }
 
@@ -1200,16 +1202,6 @@ pub unsafe fn set_binary(
             values as *const BinaryValue,
             n_values,
         )
-    }
-}
-
-/// fmi3GetClock / fmi3SetClock: allowed in Event Mode only, which this FMU never enters; and it
-/// has no clocks.
-pub unsafe fn clock(c: fmi3Instance, func: &'static str) -> fmi3Status {
-    unsafe {
-        call(c, func, mask::CLOCK, |_| {
-            Err("this FMU has no clocks".into())
-        })
     }
 }
 
