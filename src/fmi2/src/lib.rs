@@ -16,8 +16,9 @@
 //! references, types, settability by causality/variability/initial and state, finite values,
 //! min/max, step size, communication point, stop time). Every fmi2Error is logged under
 //! `logStatusError` with the function's name and the problem, and puts the instance into the
-//! *error* state, from which only fmi2Reset, fmi2SetFMUstate (and fmi2FreeFMUstate,
-//! fmi2FreeInstance) succeed. A panic anywhere below an entry point is caught and reported as an
+//! *error* state, in which only fmi2Reset and fmi2SetFMUstate recover it (the getters, the other
+//! FMU-state functions, fmi2SetDebugLogging and fmi2FreeInstance work there too, as the masks of
+//! [`api::mask`] say). A panic anywhere below an entry point is caught and reported as an
 //! fmi2Error (a panic while recovering — in fmi2Reset or fmi2SetFMUstate — as fmi2Fatal).
 //!
 //! Every export runs in one call frame with one panic boundary (the engine's
@@ -28,9 +29,10 @@
 //! the hot path: a value reference is found in O(1) (an index built once per model table), and
 //! a message is only formatted when its log category is on.
 //!
-//! Instances are independent `Box`es behind `fmi2Component`; there is no mutable global state,
-//! so any number of instances may live in any threads (one thread at a time per instance, as the
-//! standard requires).
+//! Instances are independent `Box`es behind `fmi2Component`; the only global state is the
+//! engine's registry of live FMU states (behind a mutex) and the per-table index of value
+//! references (built once), so any number of instances may live in any threads (one thread at a
+//! time per instance, as the standard requires).
 
 pub mod api;
 #[cfg(test)]
