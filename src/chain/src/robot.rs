@@ -58,7 +58,7 @@ pub struct RobotSettings {
 }
 
 impl RobotSettings {
-    /// The defaults: the tuning tables' (the paper's) with R_model and f1 at the robot's scale
+    /// The defaults: the tuning tables' (the paper's) with R_model at the robot's scale
     /// ([`RobotSettings::robot_rule`]), each joint's URDF velocity limit as its q̇_sat (the
     /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`],
     /// [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
@@ -179,18 +179,13 @@ impl RobotSettings {
     }
 
     /// The rule of the robot defaults (docs/paper-notes.md §15): from the paper's values,
-    /// R_model = R_model⁰ s_y², the model's noise as a fraction of what the task moves in a
-    /// sample, and f1 = 1 − (1 − f1⁰) s_q, the share of Δq the reference model of eq. (20) lets
-    /// decay per sample in proportion to the share of the rate bound a sample moves. The other
-    /// values stay the paper's: w_sat, the noise of the saturation and limit rows, Q, P0.
+    /// R_model = R_model⁰ s_y², the model's noise the same fraction of what the task moves in a
+    /// sample. The other values stay the paper's (a larger f1 converges faster still, but stalls
+    /// a Jacobi master's loop: §15).
     pub fn robot_rule(&mut self, chain: &Chain) {
         let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
-        let (s_q, s_y) = self.scales(chain);
-        let e = &mut self.tuning.alloc.ekf;
-        e.r_model = paper.alloc.ekf.r_model * s_y * s_y;
-        // Written so that s_q = 1 gives f1⁰ to the bit.
-        let f1 = paper.alloc.ekf.f[0];
-        e.f[0] = f1 + (1.0 - f1) * (1.0 - s_q);
+        let (_, s_y) = self.scales(chain);
+        self.tuning.alloc.ekf.r_model = paper.alloc.ekf.r_model * s_y * s_y;
     }
 
     /// The paper's tuning made dimensionless and applied at this robot's scale (an experiment,

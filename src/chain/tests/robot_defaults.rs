@@ -1,5 +1,5 @@
 //! The rule of the robot allocators' defaults (`RobotSettings::robot_rule`, docs/paper-notes.md
-//! §15): the paper's values on the paper's arm, R_model and f1 at the scale of a real robot.
+//! §15): the paper's values on the paper's arm, R_model at the scale of a real robot.
 
 mod common;
 
@@ -26,10 +26,9 @@ fn the_paper_arm_gets_the_papers_tuning_to_the_bit() {
 }
 
 /// On the shipped Panda and UR5, whose joints move 4 and 3 times less per sample than the
-/// paper's at their URDF rate limits: R_model by s_y² and f1 towards 1 by s_q; every other
-/// value the paper's.
+/// paper's at their URDF rate limits: R_model by s_y²; every other value the paper's.
 #[test]
-fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
+fn a_real_arm_gets_r_model_at_its_scale() {
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
     for (chain, s_q) in [
         (shipped("panda.urdf", "panda_hand_tcp"), 0.2361),
@@ -41,11 +40,13 @@ fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
         assert!(y > q && y < 0.5, "s_y = {y}");
         let e = d.tuning.alloc.ekf;
         assert!((e.r_model / paper.ekf.r_model - y * y).abs() < 1e-12);
-        assert!((1.0 - e.f[0] - (1.0 - paper.ekf.f[0]) * q).abs() < 1e-12);
-        assert!(e.f[0] > 0.89 && e.f[0] < 0.93, "f1 = {}", e.f[0]);
+        assert!(
+            e.r_model > 5e-7 && e.r_model < 2e-6,
+            "R_model = {}",
+            e.r_model
+        );
         let mut rest = d.tuning.alloc;
         rest.ekf.r_model = paper.ekf.r_model;
-        rest.ekf.f[0] = paper.ekf.f[0];
         assert_eq!(rest, paper);
     }
 }
