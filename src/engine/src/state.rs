@@ -457,3 +457,27 @@ pub unsafe fn deserialize<I: Stateful>(
 pub fn drain<I: Stateful>(owner: usize) -> Vec<I::Snapshot> {
     I::live().drain_owned_by(owner)
 }
+
+/// fmi2FreeInstance / fmi3FreeInstance: frees the instance behind `c` and the FMU states it made
+/// that the master did not free; NULL or a foreign handle is ignored. Its magic is cleared first
+/// (the `#[repr(C)]` instance's first field, as [`crate::find`] reads it), so a later call with
+/// the freed handle is refused if its memory has not been reused. A model whose `Drop` panics is
+/// caught by the export's frame, and what is not dropped then leaks
+/// ([`crate::boundary::drop_in_turn`]: a second panic while unwinding would abort the host).
+///
+/// # Safety
+/// `c` as [`crate::find`] requires; a live handle is freed once (the standards' contract).
+pub unsafe fn free_instance<I: crate::Framed + Stateful>(c: *mut std::ffi::c_void) {
+    crate::guard(|| {
+        // SAFETY: the caller's promise.
+        if unsafe { crate::find::<I>(c) }.is_none() {
+            return;
+        }
+        // SAFETY: c is a live `I`, whose first field is its magic number.
+        unsafe { (c as *mut u64).write_unaligned(0) };
+        let states = drain::<I>(c as usize);
+        // SAFETY: c came from Box::into_raw in the layer's instantiate and is freed once.
+        let boxed = unsafe { Box::from_raw(c as *mut I) };
+        crate::boundary::drop_in_turn(states, boxed);
+    })
+}

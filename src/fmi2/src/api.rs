@@ -274,12 +274,6 @@ impl Instance {
     }
 }
 
-/// The instance behind `c`, by the engine's magic check ([`eka_engine::find`]).
-#[inline(always)]
-unsafe fn instance<'a>(c: fmi2Component) -> Option<&'a mut Instance> {
-    unsafe { eka_engine::find(c) }
-}
-
 // ------------------------------------------------------------------------------------------------
 // The call frame: one per export, inside the engine's one panic boundary.
 
@@ -538,19 +532,8 @@ unsafe fn new_instance(
 }
 
 pub unsafe fn free_instance(c: fmi2Component) {
-    boundary(|| {
-        let Some(inst) = (unsafe { instance(c) }) else {
-            return;
-        };
-        inst.magic = 0;
-        // The FMU states the master did not free are this instance's too.
-        let states = fmu_state::drain::<Instance>(c as usize);
-        // SAFETY: c came from Box::into_raw in `instantiate` and is freed once (per the contract).
-        let boxed = unsafe { Box::from_raw(c as *mut Instance) };
-        // A model whose Drop panics is caught by the boundary, and what is not dropped then
-        // leaks (a second panic while unwinding would abort the host).
-        eka_engine::boundary::drop_in_turn(states, boxed);
-    })
+    // SAFETY: as every export's handle (the module's contract).
+    unsafe { fmu_state::free_instance::<Instance>(c) }
 }
 
 pub unsafe fn set_debug_logging(

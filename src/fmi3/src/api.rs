@@ -275,12 +275,6 @@ impl Instance {
     }
 }
 
-/// The instance behind `c`, by the engine's magic check ([`eka_engine::find`]).
-#[inline(always)]
-unsafe fn instance<'a>(c: fmi3Instance) -> Option<&'a mut Instance> {
-    unsafe { eka_engine::find(c) }
-}
-
 /// What an export returns when a panic was caught in it, chosen by its return type (the
 /// engine's [`eka_engine::PanicOrDefault`]): fmi3Error, or fmi3Fatal for a panic that left the
 /// instance fatal; NULL for the `fmi3Instance` of the instantiate functions and the
@@ -567,19 +561,8 @@ pub unsafe fn instantiate_unsupported(
 }
 
 pub unsafe fn free_instance(c: fmi3Instance) {
-    guard(|| {
-        let Some(inst) = (unsafe { instance(c) }) else {
-            return;
-        };
-        inst.magic = 0;
-        // The FMU states the master did not free are this instance's too.
-        let states = fmu_state::drain::<Instance>(c as usize);
-        // SAFETY: c came from Box::into_raw in `instantiate_co_simulation` and is freed once.
-        let boxed = unsafe { Box::from_raw(c as *mut Instance) };
-        // A model whose Drop panics is caught by the boundary, and what is not dropped then
-        // leaks (a second panic while unwinding would abort the host).
-        eka_engine::boundary::drop_in_turn(states, boxed);
-    })
+    // SAFETY: as every export's handle (the module's contract).
+    unsafe { fmu_state::free_instance::<Instance>(c) }
 }
 
 pub unsafe fn set_debug_logging(
