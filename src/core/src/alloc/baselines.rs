@@ -1,135 +1,43 @@
-//! The classical allocators the paper compares itself with (§I), behind the same trait.
+//! The classical allocators the paper compares itself with (§I), on the planar arm, behind the
+//! same trait as the EKF.
 //!
-//! Each works on J(q) alone (2 × n here, so J Jᵀ is 2 × 2 and is handled in closed form by
-//! [`super::linalg2`]); each result is clamped to |Δq_i| ≤ q̇_sat Ts like the EKF's.
+//! There is one implementation of each, [`TaskBaseline`] (any task dimension m, module
+//! `task_baselines`); on the planar arm (m = 2) it handles J Jᵀ, 2 × 2, in closed form by
+//! [`super::linalg2`]. This module puts its planar instance behind [`Allocator`] and holds the
+//! pieces both forms of a method share. Each result is clamped to |Δq_i| ≤ q̇_sat Ts like the
+//! EKF's. The paper's runs through the FMU are checked against the run before this code was
+//! shared, bit for bit (tests/python/test_reference.py).
 
-use super::linalg2::{gram2, mul2, mul2_t, pinv_gram2, project_null, sym2_eigen};
-use super::{AllocConfig, Allocator, Method, clamp_step};
-use crate::kinematics::{KinematicsWorkspace, PlanarArm};
-use nalgebra::{DMatrix, Matrix2, Vector2};
+use super::task::PlanarTask;
+use super::{AllocConfig, Allocator, ConfigError, Method, TaskBaseline};
+use crate::kinematics::PlanarArm;
+use nalgebra::{Matrix2, Vector2};
 
-/// The arm and the workspace for J(q), shared by every baseline.
-struct JacobianAt {
-    arm: PlanarArm,
-    kin: KinematicsWorkspace,
-    j: DMatrix<f64>,
+/// The baseline `method` (not an EKF) for the planar `arm`.
+pub fn planar(
+    method: Method,
+    arm: &PlanarArm,
+    cfg: &AllocConfig,
+) -> Result<TaskBaseline<PlanarTask>, ConfigError> {
+    TaskBaseline::new(PlanarTask::new(arm.clone()), *cfg, method, None)
 }
 
-impl JacobianAt {
-    fn new(arm: PlanarArm) -> Self {
-        let n = arm.n();
-        Self {
-            arm,
-            kin: KinematicsWorkspace::new(n),
-            j: DMatrix::zeros(2, n),
-        }
-    }
-
-    fn at(&mut self, q: &[f64]) -> &DMatrix<f64> {
-        self.arm.update(q, &mut self.kin);
-        PlanarArm::jacobian(&self.kin, &mut self.j);
-        &self.j
-    }
-}
-
-/// Δq = Jᵀ (J Jᵀ)⁺ w, eq. (5), with the Moore–Penrose pseudo-inverse: directions whose singular
-/// value is below [`super::linalg2::SINGULAR_RTOL`] σ_max are dropped rather than inverted.
-pub struct PseudoInverse {
-    jac: JacobianAt,
-    cfg: AllocConfig,
-}
-
-impl PseudoInverse {
-    pub fn new(arm: PlanarArm, cfg: AllocConfig) -> Self {
-        Self {
-            jac: JacobianAt::new(arm),
-            cfg,
-        }
-    }
-}
-
-impl Allocator for PseudoInverse {
+impl Allocator for TaskBaseline<PlanarTask> {
     fn method(&self) -> Method {
-        Method::PseudoInverse
+        TaskBaseline::method(self)
     }
     fn n(&self) -> usize {
-        self.jac.arm.n()
+        self.parts().kinematics().arm().n()
     }
     fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
-        let j = self.jac.at(q);
-        let (gp, _) = pinv_gram2(&gram2(j));
-        mul2_t(j, &(gp * w), dq);
-        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
+        TaskBaseline::allocate(self, q, &[w.x, w.y], dq)
     }
     fn reset(&mut self) {}
-}
-
-/// Δq = α Jᵀ w with Buss's step α = ⟨w, J Jᵀ w⟩ / |J Jᵀ w|², the one that minimises
-/// |w − α J Jᵀ w| (Sciavicco & Siciliano's transpose method, [4]).
-pub struct JacobianTranspose {
-    jac: JacobianAt,
-    cfg: AllocConfig,
-}
-
-impl JacobianTranspose {
-    pub fn new(arm: PlanarArm, cfg: AllocConfig) -> Self {
-        Self {
-            jac: JacobianAt::new(arm),
-            cfg,
-        }
-    }
-}
-
-impl Allocator for JacobianTranspose {
-    fn method(&self) -> Method {
-        Method::JacobianTranspose
-    }
-    fn n(&self) -> usize {
-        self.jac.arm.n()
-    }
-    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
-        let j = self.jac.at(q);
-        mul2_t(j, w, dq);
-        let jjtw = mul2(j, dq);
-        let den = jjtw.norm_squared();
-        let alpha = if den > 0.0 { w.dot(&jjtw) / den } else { 0.0 };
-        dq.iter_mut().for_each(|x| *x *= alpha);
-        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
-    }
-    fn reset(&mut self) {}
-}
-
-/// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ w, eq. (6) with W = λ² I. Fixed: λ = `dls_lambda`. Adaptive
-/// (Maciejewski & Klein's rule on the smallest singular value σ_min of J):
-/// λ² = (1 − (σ_min/ε)²) λ_max² when σ_min < ε, else 0.
-pub struct DampedLeastSquares {
-    jac: JacobianAt,
-    cfg: AllocConfig,
-    adaptive: bool,
-}
-
-impl DampedLeastSquares {
-    pub fn new(arm: PlanarArm, cfg: AllocConfig, adaptive: bool) -> Self {
-        Self {
-            jac: JacobianAt::new(arm),
-            cfg,
-            adaptive,
-        }
-    }
-
-    /// The damping λ² used at a configuration whose J has Gram matrix `g`.
-    pub fn damping(&self, g: &Matrix2<f64>) -> f64 {
-        if !self.adaptive {
-            return self.cfg.dls_lambda * self.cfg.dls_lambda;
-        }
-        let (_, l_min, _) = sym2_eigen(g);
-        adaptive_damping(&self.cfg, l_min.max(0.0).sqrt())
-    }
 }
 
 /// Maciejewski & Klein's damping for the smallest singular value `sigma_min`:
 /// λ² = (1 − (σ_min/ε)²) λ_max² when σ_min < ε, else 0 (ε = `dls_sigma_eps`,
-/// λ_max = `dls_lambda_max`). Shared with the task form ([`super::TaskBaseline`]).
+/// λ_max = `dls_lambda_max`).
 pub(super) fn adaptive_damping(cfg: &AllocConfig, sigma_min: f64) -> f64 {
     let eps = cfg.dls_sigma_eps;
     if sigma_min < eps {
@@ -139,62 +47,13 @@ pub(super) fn adaptive_damping(cfg: &AllocConfig, sigma_min: f64) -> f64 {
     }
 }
 
-impl Allocator for DampedLeastSquares {
-    fn method(&self) -> Method {
-        if self.adaptive {
-            Method::DlsAdaptive
-        } else {
-            Method::DlsFixed
-        }
-    }
-    fn n(&self) -> usize {
-        self.jac.arm.n()
-    }
-    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
-        let g = gram2(self.jac.at(q));
-        let lambda2 = self.damping(&g);
-        let (gi, _) = pinv_gram2(&(g + Matrix2::identity() * lambda2));
-        mul2_t(&self.jac.j, &(gi * w), dq);
-        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
-    }
-    fn reset(&mut self) {}
-}
-
-/// Δq = J⁺ w + (I − J⁺ J) x_v, eq. (7), with x_v = g ∇_q det(J Jᵀ): the gradient method driving
-/// the self-motion towards larger manipulability (Yoshikawa's measure squared, which stays
-/// differentiable at singularities). The gradient is by central differences (2n kinematic
-/// evaluations, no allocation).
-pub struct NullSpaceGradient {
-    jac: JacobianAt,
-    cfg: AllocConfig,
-    qs: Vec<f64>,
-    xv: Vec<f64>,
-}
-
-impl NullSpaceGradient {
-    pub fn new(arm: PlanarArm, cfg: AllocConfig) -> Self {
-        let n = arm.n();
-        Self {
-            jac: JacobianAt::new(arm),
-            cfg,
-            qs: vec![0.0; n],
-            xv: vec![0.0; n],
-        }
-    }
-}
-
-/// det(J Jᵀ) at `q` (the square of Yoshikawa's manipulability).
-fn manipulability2(jac: &mut JacobianAt, q: &[f64]) -> f64 {
-    det2(&gram2(jac.at(q)))
-}
-
 /// The determinant of a 2 × 2 matrix.
 pub(super) fn det2(g: &Matrix2<f64>) -> f64 {
     g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(1, 0)]
 }
 
 /// xv = gain ∇f(q) by central differences of step 1e-6 (2n evaluations of `f`), with `qs` (n)
-/// as the perturbed configuration. Shared with the task form ([`super::TaskBaseline`]).
+/// as the perturbed configuration.
 pub(super) fn gain_gradient(
     q: &[f64],
     qs: &mut [f64],
@@ -214,42 +73,32 @@ pub(super) fn gain_gradient(
     }
 }
 
-impl Allocator for NullSpaceGradient {
-    fn method(&self) -> Method {
-        Method::NullSpaceGradient
-    }
-    fn n(&self) -> usize {
-        self.jac.arm.n()
-    }
-    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
-        let jac = &mut self.jac;
-        let gain = self.cfg.gradient_gain;
-        gain_gradient(q, &mut self.qs, &mut self.xv, gain, |qs| {
-            manipulability2(jac, qs)
-        });
-        let j = self.jac.at(q);
-        let (gp, _) = pinv_gram2(&gram2(j));
-        mul2_t(j, &(gp * w), dq);
-        project_null(&self.jac.j, &mut self.xv);
-        for (d, x) in dq.iter_mut().zip(&self.xv) {
-            *d += x;
-        }
-        clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
-    }
-    fn reset(&mut self) {}
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::alloc::linalg2::{gram2, mul2, project_null, sym2_eigen};
+    use crate::kinematics::KinematicsWorkspace;
+    use nalgebra::DMatrix;
 
     fn arm() -> PlanarArm {
         PlanarArm::new(&[0.4, 0.4, 0.4]).unwrap()
     }
 
     fn j_at(q: &[f64]) -> DMatrix<f64> {
-        let mut j = JacobianAt::new(arm());
-        j.at(q).clone()
+        let mut kin = KinematicsWorkspace::new(3);
+        arm().update(q, &mut kin);
+        let mut j = DMatrix::zeros(2, 3);
+        PlanarArm::jacobian(&kin, &mut j);
+        j
+    }
+
+    fn make(method: Method, cfg: AllocConfig) -> Box<dyn Allocator> {
+        Box::new(planar(method, &arm(), &cfg).unwrap())
+    }
+
+    /// det(J Jᵀ) at `q` (the square of Yoshikawa's manipulability).
+    fn manipulability2(q: &[f64]) -> f64 {
+        det2(&gram2(&j_at(q)))
     }
 
     const REGULAR: [f64; 3] = [0.3, 1.1, -0.7];
@@ -257,7 +106,7 @@ mod tests {
 
     #[test]
     fn pseudo_inverse_solves_the_task_with_least_norm() {
-        let mut a = PseudoInverse::new(arm(), AllocConfig::default());
+        let mut a = make(Method::PseudoInverse, AllocConfig::default());
         let mut dq = [0.0; 3];
         a.allocate(&REGULAR, &W, &mut dq);
         let j = j_at(&REGULAR);
@@ -270,7 +119,7 @@ mod tests {
 
     #[test]
     fn pseudo_inverse_gives_nothing_at_the_folded_singularity() {
-        let mut a = PseudoInverse::new(arm(), AllocConfig::default());
+        let mut a = make(Method::PseudoInverse, AllocConfig::default());
         let mut dq = [1.0; 3];
         let pi = std::f64::consts::PI;
         a.allocate(&[0.0, pi, pi], &Vector2::new(-0.0075, 0.0), &mut dq);
@@ -280,13 +129,13 @@ mod tests {
     #[test]
     fn dls_tends_to_pinv_and_is_shorter() {
         let mut cfg = AllocConfig::default();
-        let mut p = PseudoInverse::new(arm(), cfg);
+        let mut p = make(Method::PseudoInverse, cfg);
         let mut pinv = [0.0; 3];
         p.allocate(&REGULAR, &W, &mut pinv);
         let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
         for lambda in [0.3, 0.05, 1e-4] {
             cfg.dls_lambda = lambda;
-            let mut d = DampedLeastSquares::new(arm(), cfg, false);
+            let mut d = make(Method::DlsFixed, cfg);
             let mut dq = [0.0; 3];
             d.allocate(&REGULAR, &W, &mut dq);
             assert!(norm(&dq) <= norm(&pinv) * (1.0 + 1e-12));
@@ -300,18 +149,18 @@ mod tests {
 
     #[test]
     fn adaptive_damping_only_near_singularity() {
-        let d = DampedLeastSquares::new(arm(), AllocConfig::default(), true);
-        let g = gram2(&j_at(&REGULAR));
-        assert_eq!(d.damping(&g), 0.0);
+        let cfg = AllocConfig::default();
+        let sigma_min = |q: &[f64]| sym2_eigen(&gram2(&j_at(q))).1.max(0.0).sqrt();
+        assert_eq!(adaptive_damping(&cfg, sigma_min(&REGULAR)), 0.0);
         let pi = std::f64::consts::PI;
-        let g = gram2(&j_at(&[0.0, pi, pi]));
-        let lm = AllocConfig::default().dls_lambda_max;
-        assert!((d.damping(&g) - lm * lm).abs() < 1e-12);
+        let lm = cfg.dls_lambda_max;
+        let folded = adaptive_damping(&cfg, sigma_min(&[0.0, pi, pi]));
+        assert!((folded - lm * lm).abs() < 1e-12);
     }
 
     #[test]
     fn transpose_step_is_the_best_along_j_jt_w() {
-        let mut t = JacobianTranspose::new(arm(), AllocConfig::default());
+        let mut t = make(Method::JacobianTranspose, AllocConfig::default());
         let mut dq = [0.0; 3];
         t.allocate(&REGULAR, &W, &mut dq);
         let j = j_at(&REGULAR);
@@ -327,8 +176,8 @@ mod tests {
     #[test]
     fn gradient_term_lives_in_the_null_space_and_raises_manipulability() {
         let cfg = AllocConfig::default();
-        let mut g = NullSpaceGradient::new(arm(), cfg);
-        let mut p = PseudoInverse::new(arm(), cfg);
+        let mut g = make(Method::NullSpaceGradient, cfg);
+        let mut p = make(Method::PseudoInverse, cfg);
         let (mut dq, mut pinv) = ([0.0; 3], [0.0; 3]);
         let q = [0.2, 2.6, 0.4]; // a poorly conditioned but regular configuration
         let w = W * 0.1;
@@ -347,9 +196,8 @@ mod tests {
             "{:e}",
             mul2(&j, &extra).norm()
         );
-        let mut jac = JacobianAt::new(arm());
-        let m0 = manipulability2(&mut jac, &q);
+        let m0 = manipulability2(&q);
         let moved: Vec<f64> = q.iter().zip(&extra).map(|(a, b)| a + b).collect();
-        assert!(manipulability2(&mut jac, &moved) > m0);
+        assert!(manipulability2(&moved) > m0);
     }
 }

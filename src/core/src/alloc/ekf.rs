@@ -1,4 +1,7 @@
-//! The paper's allocator: an Extended Kalman Filter whose state is the allocation itself.
+//! The paper's allocator: an Extended Kalman Filter whose state is the allocation itself. This
+//! module holds its rows and its state's format; the filter is [`TaskEkf`] (any task dimension
+//! m, module `task`), and the paper's planar allocator is its instance on the planar arm,
+//! [`Ekf`] (m = 2). The description below is the planar one.
 //!
 //! Second order (§III–IV, the default): v = (v1, v2, v3) = (Δq, Δ²q, Δy), dimension 2n + 2.
 //! * Prediction, eq. (20): v1 ← f1 v1, v2 ← f2 v2, v3 ← f3 v3 + (1 − f3) w, with the paper's
@@ -28,9 +31,9 @@
 //! below, which differs from it by rounding. The tests compare every sample of closed-loop runs
 //! with the batch update written densely from eqs. (20)–(21) (`batch_reference`).
 
-use super::linalg2::project_null;
-use super::{AllocConfig, Allocator, ConfigError, Method, NullSpaceMode, clamp_step};
-use crate::kinematics::{KinematicsWorkspace, PlanarArm};
+use super::task::{PlanarTask, TaskEkf};
+use super::{AllocConfig, Allocator, ConfigError, Method};
+use crate::kinematics::PlanarArm;
 use nalgebra::{DMatrix, DVector, Vector2};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -39,39 +42,54 @@ pub enum EkfOrder {
     Second,
 }
 
-/// The EKF allocator; see the module documentation.
-pub struct Ekf {
-    arm: PlanarArm,
-    cfg: AllocConfig,
-    order: EkfOrder,
-    n: usize,
-    /// Offsets of the Δ²q block (second order only) and of the Δy block.
-    i2: usize,
-    i3: usize,
-    /// Estimate (posterior after `allocate`), prior.
-    v: DVector<f64>,
-    v_prior: DVector<f64>,
-    /// Covariance: only the lower triangle (row ≥ column) is kept up to date; the entries above
-    /// the diagonal are stale and never read.
-    p: DMatrix<f64>,
-    /// The Δq allocated at the previous sample, for the feed-forward term.
-    last_dq: Vec<f64>,
-    /// Diagonals of F and Q over the whole state.
-    f: DVector<f64>,
-    qn: DVector<f64>,
-    // Workspaces, sized once.
-    kin: KinematicsWorkspace,
-    j: DMatrix<f64>,
-    h: DMatrix<f64>,
-    m: DMatrix<f64>,
-    kvec: Vec<f64>,
-    k: Vec<f64>,
-    pc: Vec<f64>,
-    /// A dense m1 row of C.
-    row: Vec<f64>,
-    /// Whether the CPU has AVX (then the run-time-dimension step uses it).
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    avx: bool,
+/// The EKF allocator of the paper's planar arm: the filter of any task dimension
+/// ([`TaskEkf`]) over the planar kinematics ([`PlanarTask`], m = 2), with the arm's one rate
+/// limit on every joint and no joint limits. There is one implementation of the filter; this is
+/// its planar instance, behind [`Allocator`] (w a [`Vector2`]).
+pub type Ekf = TaskEkf<PlanarTask>;
+
+impl Ekf {
+    /// The planar filter for `arm` with `cfg` (checked as every task allocator's).
+    pub fn planar(arm: PlanarArm, cfg: AllocConfig, order: EkfOrder) -> Result<Self, ConfigError> {
+        TaskEkf::new(PlanarTask::new(arm), cfg, order, None, None)
+    }
+}
+
+impl Allocator for Ekf {
+    fn method(&self) -> Method {
+        match self.order {
+            EkfOrder::Second => Method::Ekf2,
+            EkfOrder::First => Method::Ekf1,
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.n
+    }
+
+    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
+        TaskEkf::allocate(self, q, &[w.x, w.y], dq)
+    }
+
+    fn reset(&mut self) {
+        TaskEkf::reset(self)
+    }
+
+    fn state_len(&self) -> usize {
+        TaskEkf::state_len(self)
+    }
+
+    fn save_state(&self, out: &mut [f64]) {
+        TaskEkf::save_state(self, out)
+    }
+
+    fn restore_state(&mut self, s: &[f64]) {
+        self.restore_raw_state(s)
+    }
+
+    fn load_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
+        TaskEkf::load_state(self, s)
+    }
 }
 
 pub(super) fn cpu_has_avx() -> bool {
@@ -186,148 +204,6 @@ pub(super) fn layout(
     (i2, i3, f, qn)
 }
 
-impl Ekf {
-    /// The estimate, prior, covariance and workspace borrowed for the shared rows.
-    fn rows(&mut self) -> Rows<'_> {
-        filter_rows!(self, self.v.len())
-    }
-
-    pub fn new(arm: PlanarArm, cfg: AllocConfig, order: EkfOrder) -> Self {
-        let n = arm.n();
-        let (i2, i3, f, qn) = layout(&cfg, order, n, 2);
-        let dim = f.len();
-        let mut e = Self {
-            arm,
-            cfg,
-            order,
-            n,
-            i2,
-            i3,
-            v: DVector::zeros(dim),
-            v_prior: DVector::zeros(dim),
-            p: DMatrix::zeros(dim, dim),
-            last_dq: vec![0.0; n],
-            f,
-            qn,
-            kin: KinematicsWorkspace::new(n),
-            j: DMatrix::zeros(2, n),
-            h: DMatrix::zeros(2, n),
-            m: DMatrix::zeros(2, 2 * n),
-            kvec: vec![0.0; 2 * n],
-            k: vec![0.0; n],
-            pc: vec![0.0; dim],
-            row: vec![0.0; dim],
-            avx: cpu_has_avx(),
-        };
-        e.reset();
-        e
-    }
-
-    /// The state dimension (2n + 2, or n + 2 for the first order).
-    pub fn dim(&self) -> usize {
-        self.v.len()
-    }
-
-    /// The current estimate v.
-    pub fn estimate(&self) -> &DVector<f64> {
-        &self.v
-    }
-
-    /// The current covariance P, in full (allocates: not for a hot path).
-    pub fn covariance(&self) -> DMatrix<f64> {
-        let d = self.dim();
-        DMatrix::from_fn(d, d, |a, b| self.p.as_slice()[lower(d, a, b)])
-    }
-
-    /// Sets the covariance from a symmetric matrix (its lower triangle is used).
-    #[cfg(test)]
-    fn set_covariance(&mut self, p: &DMatrix<f64>) {
-        self.p.copy_from(p);
-    }
-
-    /// The last null-space / saturation measurement k of eq. (22).
-    pub fn last_k(&self) -> &[f64] {
-        &self.k
-    }
-
-    /// k of eqs. (22)–(23) for the current J, H and w, into `self.k`.
-    fn compute_k(&mut self, w: &Vector2<f64>) {
-        let c = &self.cfg;
-        let k1 = c.ekf.k_scale * w.norm() / c.w_sat * c.qd_sat * c.ts;
-        let n = self.n;
-        match c.ekf.null_space {
-            NullSpaceMode::LiteralM => {
-                for (i, x) in self.kvec.iter_mut().enumerate() {
-                    *x = if i < n { 1.0 } else { 0.0 };
-                }
-                for i in 0..n {
-                    self.m[(0, i)] = self.j[(0, i)];
-                    self.m[(1, i)] = self.j[(1, i)];
-                    self.m[(0, n + i)] = self.h[(0, i)];
-                    self.m[(1, n + i)] = self.h[(1, i)];
-                }
-                project_null(&self.m, &mut self.kvec);
-            }
-            NullSpaceMode::ProjectJ => {
-                self.kvec[..n].fill(1.0);
-                project_null(&self.j, &mut self.kvec[..n]);
-            }
-            NullSpaceMode::Zero => self.kvec[..n].fill(0.0),
-        }
-        for i in 0..n {
-            self.k[i] = k1 * self.kvec[i];
-        }
-    }
-
-    /// [`Ekf::step`] at a run-time dimension compiled for AVX: the loops are elementwise products
-    /// and sums (no fused multiply–add), so the result is that of the SSE2 code to the bit, in
-    /// half the vector instructions.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx")]
-    unsafe fn step_avx(&mut self, w: &Vector2<f64>) {
-        self.step::<0>(w)
-    }
-
-    /// One step of the filter; `D` is the state dimension when known at compile time, 0 when
-    /// not (the same code either way, so both paths compute the same numbers).
-    #[inline(always)]
-    fn step<const D: usize>(&mut self, w: &Vector2<f64>) {
-        let dim = if D == 0 { self.v.len() } else { D };
-        debug_assert_eq!(dim, self.v.len());
-        let (n, i2, i3) = (self.n, self.i2, self.i3);
-        let second = self.order == EkfOrder::Second;
-        let w = [w.x, w.y];
-        let f3 = self.cfg.ekf.f[2];
-        let mut st = filter_rows!(self, dim);
-        st.predict(self.f.as_slice(), self.qn.as_slice(), i3, f3, &w);
-        // m1: the Taylor model (17), with the feed-forward of the previous allocation.
-        let ff = if second {
-            PlanarArm::feed_forward(&self.kin, &self.last_dq)
-        } else {
-            Vector2::zeros()
-        };
-        let layout = (n, i2, i3, second);
-        st.model_rows(
-            layout,
-            &self.j,
-            &self.h,
-            &[ff.x, ff.y],
-            self.cfg.ekf.r_model,
-            &mut self.row,
-        );
-        if second {
-            st.square_rows(n, i2, self.cfg.ekf.r_square);
-        }
-        // m3: k = v1, the row e_i: P c is column i.
-        self.compute_k(&Vector2::new(w[0], w[1]));
-        let r_sat = self.cfg.ekf.r_sat;
-        for i in 0..n {
-            let dz = (self.k[i] - self.v_prior[i]) - 1.0 * (self.v[i] - self.v_prior[i]);
-            self.rows().unit_row(i, dz, r_sat);
-        }
-    }
-}
-
 /// [`Rows`] over the fields `v`, `v_prior`, `p` (DVector, DVector, DMatrix) and `pc` of a filter
 /// `$s` at state dimension `$dim` (a macro, so that the other fields stay free to borrow).
 macro_rules! filter_rows {
@@ -344,8 +220,7 @@ macro_rules! filter_rows {
 pub(super) use filter_rows;
 
 /// The filter's estimate, prior, covariance (lower triangle) and P c workspace, borrowed for one
-/// step: the rows of eqs. (20)–(21) shared by [`Ekf`] and the m-dimensional
-/// [`super::task::TaskEkf`], so that both compute the same numbers with the same operations.
+/// step: the rows of eqs. (20)–(21) of [`TaskEkf`].
 pub(super) struct Rows<'a> {
     pub dim: usize,
     pub v: &'a mut [f64],
@@ -477,7 +352,7 @@ impl Rows<'_> {
     /// joint-limit rows of [`super::task::JointLimits`]. Those are processed outside the
     /// filter's compiled step, at a run-time dimension: the shipped arms' dimensions (20, 15)
     /// are still dispatched to code compiled for them and for AVX (where the dimension is known,
-    /// the match folds away). The same numbers either way (see [`Ekf::step_avx`]).
+    /// the match folds away). The same numbers either way (no fused multiply–add).
     #[inline(always)]
     pub fn unit_row(&mut self, i: usize, dz: f64, r: f64) {
         match self.dim {
@@ -525,92 +400,13 @@ impl Rows<'_> {
     }
 }
 
-impl Allocator for Ekf {
-    fn method(&self) -> Method {
-        match self.order {
-            EkfOrder::Second => Method::Ekf2,
-            EkfOrder::First => Method::Ekf1,
-        }
-    }
-
-    fn n(&self) -> usize {
-        self.n
-    }
-
-    fn allocate(&mut self, q: &[f64], w: &Vector2<f64>, dq: &mut [f64]) {
-        let n = self.n;
-        self.arm.update(q, &mut self.kin);
-        PlanarArm::jacobian(&self.kin, &mut self.j);
-        PlanarArm::h_matrix(&self.kin, &mut self.h);
-        // The paper's arm (n = 3) at a compile-time dimension; every other n through the same
-        // code with the dimension at run time.
-        match (self.order, self.v.len()) {
-            (EkfOrder::Second, 8) => self.step::<8>(w),
-            (EkfOrder::First, 5) => self.step::<5>(w),
-            #[cfg(target_arch = "x86_64")]
-            _ if self.avx => {
-                // SAFETY: the CPU has AVX (checked in `new`).
-                unsafe { self.step_avx(w) }
-            }
-            _ => self.step::<0>(w),
-        }
-        for i in 0..n {
-            dq[i] = self.v[i];
-        }
-        let factor = clamp_step(dq, self.cfg.qd_sat * self.cfg.ts);
-        if self.cfg.ekf.clamp_state && factor != 1.0 {
-            for i in 0..n {
-                self.v[i] = dq[i];
-            }
-        }
-        self.last_dq.copy_from_slice(dq);
-    }
-
-    fn reset(&mut self) {
-        self.v.fill(0.0);
-        self.v_prior.fill(0.0);
-        self.p.fill(0.0);
-        self.p.fill_diagonal(self.cfg.ekf.p0);
-        self.last_dq.fill(0.0);
-        self.k.fill(0.0);
-    }
-
-    fn state_len(&self) -> usize {
-        filter_state_len(self.v.len(), self.n)
-    }
-
-    fn save_state(&self, out: &mut [f64]) {
-        save_filter(self.v.as_slice(), self.p.as_slice(), &self.last_dq, out);
-    }
-
-    fn restore_state(&mut self, s: &[f64]) {
-        restore_filter(
-            s,
-            self.v.as_mut_slice(),
-            self.p.as_mut_slice(),
-            &mut self.last_dq,
-        );
-    }
-
-    fn load_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
-        let what = self.method().name();
-        load_filter(
-            s,
-            self.v.as_mut_slice(),
-            self.p.as_mut_slice(),
-            &mut self.last_dq,
-            what,
-        )
-    }
-}
-
 /// The length of a filter's state: v (d), P in full (d²), the last Δq (n).
 pub(super) fn filter_state_len(d: usize, n: usize) -> usize {
     d + d * d + n
 }
 
 /// A filter's state into `out`: v, then P in full (column-major, symmetric, from the lower
-/// triangle `p` keeps), then the last Δq. Shared by [`Ekf`] and [`super::TaskEkf`].
+/// triangle `p` keeps), then the last Δq: [`TaskEkf::save_state`].
 pub(super) fn save_filter(v: &[f64], p: &[f64], last_dq: &[f64], out: &mut [f64]) {
     let d = v.len();
     out[..d].copy_from_slice(v);
@@ -696,7 +492,10 @@ pub(super) fn restore_filter(s: &[f64], v: &mut [f64], p: &mut [f64], last_dq: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::alloc::EkfTuning;
+    use crate::alloc::linalg2::project_null;
+    use crate::alloc::task::TaskKinematics;
+    use crate::alloc::{EkfTuning, NullSpaceMode, clamp_step};
+    use crate::kinematics::KinematicsWorkspace;
 
     use crate::rng::Rng;
 
@@ -726,7 +525,7 @@ mod tests {
         let second = e.order == EkfOrder::Second;
         let c = &e.cfg.ekf;
         let mut kin = KinematicsWorkspace::new(n);
-        e.arm.update(q, &mut kin);
+        e.kin.arm().update(q, &mut kin);
         let mut j = DMatrix::zeros(2, n);
         let mut h = DMatrix::zeros(2, n);
         PlanarArm::jacobian(&kin, &mut j);
@@ -826,11 +625,11 @@ mod tests {
                     let arm = PlanarArm::new(&lengths).unwrap();
                     let mut cfg = AllocConfig::default();
                     cfg.ekf.null_space = ns;
-                    let mut e = Ekf::new(arm, cfg, order);
+                    let mut e = Ekf::planar(arm, cfg, order).unwrap();
                     // A non-trivial estimate, covariance and last Δq (small, so no clamping).
                     let dim = e.dim();
                     let a = DMatrix::from_fn(dim, dim, |_, _| rng.uniform(-1.0, 1.0));
-                    e.set_covariance(
+                    e.p.copy_from(
                         &((&a * a.transpose()) * 1e-6 + DMatrix::identity(dim, dim) * 1e-6),
                     );
                     e.v = DVector::from_fn(dim, |_, _| rng.uniform(-1e-3, 1e-3));
@@ -842,7 +641,7 @@ mod tests {
                     let w = Vector2::new(rng.uniform(-0.005, 0.005), rng.uniform(-0.005, 0.005));
                     let (v_ref, p_ref) = batch_reference(&e, &v0, &p0, &q, &w, Projector::Dense);
                     let mut dq = vec![0.0; n];
-                    e.allocate(&q, &w, &mut dq);
+                    Allocator::allocate(&mut e, &q, &w, &mut dq);
                     let dv = (&e.v - &v_ref).abs().max();
                     let dp = (&e.covariance() - &p_ref).abs().max();
                     assert!(dv < 1e-12, "{order:?} {ns:?} n={n}: |Δv| = {dv:e}");
@@ -861,7 +660,7 @@ mod tests {
         let cfg = AllocConfig::default();
         let bound = cfg.qd_sat * cfg.ts;
         for order in [EkfOrder::Second, EkfOrder::First] {
-            let mut e = Ekf::new(arm.clone(), cfg, order);
+            let mut e = Ekf::planar(arm.clone(), cfg, order).unwrap();
             let mut dq = [0.0; 3];
             let qs: [[f64; 3]; 5] = [
                 [0.0, std::f64::consts::PI, std::f64::consts::PI],
@@ -874,7 +673,7 @@ mod tests {
                 // Unsaturated, wildly jumping w: the caller normally bounds it; the allocator must
                 // still keep the rate bound.
                 let w = Vector2::new(if k % 2 == 0 { 1e3 } else { -1e3 }, (k as f64).sin() * 10.0);
-                e.allocate(q, &w, &mut dq);
+                Allocator::allocate(&mut e, q, &w, &mut dq);
                 assert!(
                     dq.iter()
                         .all(|x| x.is_finite() && x.abs() <= bound * (1.0 + 1e-12)),
@@ -887,31 +686,32 @@ mod tests {
     #[test]
     fn state_round_trip_and_reset() {
         let arm = PlanarArm::new(&[0.4; 3]).unwrap();
-        let mut e = Ekf::new(arm, AllocConfig::default(), EkfOrder::Second);
+        let mut e = Ekf::planar(arm, AllocConfig::default(), EkfOrder::Second).unwrap();
         let mut dq = [0.0; 3];
         let q = [0.3, 1.0, -0.5];
         let w = Vector2::new(0.004, -0.002);
         for _ in 0..10 {
-            e.allocate(&q, &w, &mut dq);
+            Allocator::allocate(&mut e, &q, &w, &mut dq);
         }
         let mut s = vec![0.0; e.state_len()];
         e.save_state(&mut s);
         let mut a = [0.0; 3];
-        e.allocate(&q, &w, &mut a);
+        Allocator::allocate(&mut e, &q, &w, &mut a);
         e.load_state(&s).unwrap();
         let mut b = [0.0; 3];
-        e.allocate(&q, &w, &mut b);
+        Allocator::allocate(&mut e, &q, &w, &mut b);
         assert_eq!(a, b, "restored state replays to the bit");
         assert!(e.load_state(&s[1..]).is_err());
         let mut bad = s.clone();
         bad[3] = f64::NAN;
         assert!(e.load_state(&bad).is_err());
         e.reset();
-        let fresh = Ekf::new(
+        let fresh = Ekf::planar(
             PlanarArm::new(&[0.4; 3]).unwrap(),
             AllocConfig::default(),
             EkfOrder::Second,
-        );
+        )
+        .unwrap();
         assert_eq!(e.v, fresh.v);
         assert_eq!(e.p, fresh.p);
     }
@@ -922,11 +722,11 @@ mod tests {
     #[test]
     fn a_loaded_covariance_must_be_one() {
         let arm = PlanarArm::new(&[0.4; 3]).unwrap();
-        let mut e = Ekf::new(arm, AllocConfig::default(), EkfOrder::Second);
+        let mut e = Ekf::planar(arm, AllocConfig::default(), EkfOrder::Second).unwrap();
         let (q, w) = ([0.3, 1.0, -0.5], Vector2::new(0.004, -0.002));
         let mut dq = [0.0; 3];
         for _ in 0..10 {
-            e.allocate(&q, &w, &mut dq);
+            Allocator::allocate(&mut e, &q, &w, &mut dq);
         }
         let mut s = vec![0.0; e.state_len()];
         e.save_state(&mut s);
@@ -963,12 +763,12 @@ mod tests {
     /// samples of the constant w it returns alongside.
     fn settled_increment(cfg: AllocConfig) -> (Vector2<f64>, Vector2<f64>) {
         let arm = PlanarArm::new(&[0.4; 3]).unwrap();
-        let mut e = Ekf::new(arm.clone(), cfg, EkfOrder::Second);
+        let mut e = Ekf::planar(arm.clone(), cfg, EkfOrder::Second).unwrap();
         let q = [0.4, 1.2, 0.9];
         let w = Vector2::new(0.002, -0.001);
         let mut dq = [0.0; 3];
         for _ in 0..500 {
-            e.allocate(&q, &w, &mut dq);
+            Allocator::allocate(&mut e, &q, &w, &mut dq);
         }
         let mut qn = q;
         for i in 0..3 {
@@ -1082,7 +882,7 @@ mod tests {
                 // A tight rate bound, so that Δq is clipped and the clipped Δq written back.
                 cfg.qd_sat = 1.0;
             }
-            let mut e = Ekf::new(arm.clone(), cfg, order);
+            let mut e = Ekf::planar(arm.clone(), cfg, order).unwrap();
             let mut q: Vec<f64> = (0..n).map(|i| if i == 0 { 0.0 } else { PI }).collect();
             let target = Vector2::new(-1.2 * 0.9, 0.2);
             let mut dynamics = ArmDynamics::new(&lengths, 3.39).unwrap();
@@ -1101,7 +901,7 @@ mod tests {
                         v_ref.rows_mut(0, n).copy_from_slice(&dq_ref);
                     }
                 }
-                e.allocate(&q, &w, &mut dq);
+                Allocator::allocate(&mut e, &q, &w, &mut dq);
                 let dv = (&e.v - &v_ref).abs().max();
                 worst_v = worst_v.max(dv);
                 worst_p = worst_p.max((&e.covariance() - &p_ref).abs().max());
@@ -1151,8 +951,8 @@ mod tests {
         ] {
             let arm = PlanarArm::new(&vec![1.2 / n as f64; n]).unwrap();
             let cfg = AllocConfig::default();
-            let mut a = Ekf::new(arm.clone(), cfg, order);
-            let mut b = Ekf::new(arm.clone(), cfg, order);
+            let mut a = Ekf::planar(arm.clone(), cfg, order).unwrap();
+            let mut b = Ekf::planar(arm.clone(), cfg, order).unwrap();
             b.avx = false;
             let mut q: Vec<f64> = (0..n).map(|i| 0.2 + 0.5 * i as f64).collect();
             let (mut da, mut db) = (vec![0.0; n], vec![0.0; n]);
@@ -1160,18 +960,16 @@ mod tests {
             for _ in 0..500 {
                 let w =
                     crate::alloc::saturate_w(target - arm.forward(&q), cfg.w_sat, cfg.w_saturation);
-                a.allocate(&q, &w, &mut da);
+                Allocator::allocate(&mut a, &q, &w, &mut da);
                 if n == 3 {
                     // `allocate` with the run-time-dimension step forced.
-                    b.arm.update(&q, &mut b.kin);
-                    PlanarArm::jacobian(&b.kin, &mut b.j);
-                    PlanarArm::h_matrix(&b.kin, &mut b.h);
-                    b.step::<0>(&w);
+                    TaskKinematics::update(&mut b.kin, &q, &mut b.j, &mut b.h);
+                    b.step::<0>(&[w.x, w.y]);
                     db.copy_from_slice(&b.v.as_slice()[..n]);
                     clamp_step(&mut db, cfg.qd_sat * cfg.ts);
                     b.last_dq.copy_from_slice(&db);
                 } else {
-                    b.allocate(&q, &w, &mut db);
+                    Allocator::allocate(&mut b, &q, &w, &mut db);
                 }
                 assert_eq!(da, db, "{order:?} n = {n}");
                 for i in 0..n {

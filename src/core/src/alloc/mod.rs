@@ -12,7 +12,6 @@ mod linalgm;
 pub mod task;
 mod task_baselines;
 
-pub use baselines::{DampedLeastSquares, JacobianTranspose, NullSpaceGradient, PseudoInverse};
 pub use ekf::{Ekf, EkfOrder};
 pub use task::{JointLimits, PlanarTask, TaskDls, TaskEkf, TaskKinematics};
 pub use task_baselines::{TaskBaseline, TaskParts};
@@ -220,13 +219,13 @@ pub fn build(
 ) -> Result<Box<dyn Allocator>, ConfigError> {
     config.validate()?;
     Ok(match method {
-        Method::Ekf2 => Box::new(Ekf::new(arm.clone(), *config, EkfOrder::Second)),
-        Method::Ekf1 => Box::new(Ekf::new(arm.clone(), *config, EkfOrder::First)),
-        Method::PseudoInverse => Box::new(PseudoInverse::new(arm.clone(), *config)),
-        Method::JacobianTranspose => Box::new(JacobianTranspose::new(arm.clone(), *config)),
-        Method::DlsFixed => Box::new(DampedLeastSquares::new(arm.clone(), *config, false)),
-        Method::DlsAdaptive => Box::new(DampedLeastSquares::new(arm.clone(), *config, true)),
-        Method::NullSpaceGradient => Box::new(NullSpaceGradient::new(arm.clone(), *config)),
+        Method::Ekf2 => Box::new(Ekf::planar(arm.clone(), *config, EkfOrder::Second)?),
+        Method::Ekf1 => Box::new(Ekf::planar(arm.clone(), *config, EkfOrder::First)?),
+        Method::PseudoInverse
+        | Method::JacobianTranspose
+        | Method::DlsFixed
+        | Method::DlsAdaptive
+        | Method::NullSpaceGradient => Box::new(baselines::planar(method, arm, config)?),
     })
 }
 

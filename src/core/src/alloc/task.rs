@@ -1,7 +1,8 @@
 //! The paper's EKF for a task of any dimension m, driven by a kinematics abstraction
 //! ([`TaskKinematics`]), with joint position limits as constraints of the filter (issue 10).
 //!
-//! [`TaskEkf`] is [`super::Ekf`] with the Δy block and the m1 rows of size m instead of 2:
+//! [`TaskEkf`] is the filter of module `ekf` (whose documentation describes it for the planar
+//! arm, m = 2) with the Δy block and the m1 rows of size m:
 //!
 //! * state v = (Δq, Δ²q, Δy) of dimension 2n + m (first order: (Δq, Δy), n + m);
 //! * prediction, eq. (20): v ← F v + (0, 0, (1 − f3) w), P ← F P F + Q;
@@ -12,10 +13,11 @@
 //!   γ_i (b⁻_i − q_i) ≤ Δq_i ≤ γ_i (b⁺_i − q_i) (guarded bounds b), the pseudo-measurement
 //!   Δq_i = γ_i (b_i − q_i), processed as one more scalar row of the same update.
 //!
-//! Every row is a scalar update on the lower triangle of P with the same helper functions as
-//! [`super::Ekf`], in the same order and with the same arithmetic, so that for the planar arm
-//! ([`PlanarTask`], m = 2) with equal joint rate limits and no active limit the two filters give
-//! the same numbers to the bit (a test runs both along a closed loop). The null-space projection
+//! Every row is a scalar update on the lower triangle of P (the helpers of module `ekf`). It is
+//! the only implementation of the filter: the paper's planar allocator [`super::Ekf`] is
+//! `TaskEkf<PlanarTask>` with the arm's one rate limit on every joint and no joint limits, and
+//! the paper's runs through its FMU are checked against the run before this code was shared, bit
+//! for bit (tests/python/test_reference.py). The null-space projection
 //! of eq. (22) is the planar code's closed form (`linalg2::project_null`) when m = 2 and
 //! otherwise a Cholesky solve with the m × m Gram matrix where it is provably well conditioned,
 //! a Jacobi eigen-decomposition of it near a singularity (`linalgm::NullProjector`).
@@ -173,40 +175,41 @@ impl JointLimits {
 
 /// The m-dimensional EKF allocator; see the module documentation.
 pub struct TaskEkf<K: TaskKinematics> {
-    kin: K,
-    cfg: AllocConfig,
-    order: EkfOrder,
-    n: usize,
-    m: usize,
-    i2: usize,
-    i3: usize,
-    v: DVector<f64>,
-    v_prior: DVector<f64>,
-    /// Lower triangle kept (see [`super::Ekf`]).
-    p: DMatrix<f64>,
-    last_dq: Vec<f64>,
-    f: DVector<f64>,
-    qn: DVector<f64>,
+    pub(super) kin: K,
+    pub(super) cfg: AllocConfig,
+    pub(super) order: EkfOrder,
+    pub(super) n: usize,
+    pub(super) m: usize,
+    pub(super) i2: usize,
+    pub(super) i3: usize,
+    pub(super) v: DVector<f64>,
+    pub(super) v_prior: DVector<f64>,
+    /// Covariance: only the lower triangle (row ≥ column) is kept up to date; the entries above
+    /// the diagonal are stale and never read.
+    pub(super) p: DMatrix<f64>,
+    pub(super) last_dq: Vec<f64>,
+    pub(super) f: DVector<f64>,
+    pub(super) qn: DVector<f64>,
     /// Per-joint rate limits q̇_sat,i (rad/s or m/s).
-    qd_sat: Vec<f64>,
-    limits: Option<JointLimits>,
+    pub(super) qd_sat: Vec<f64>,
+    pub(super) limits: Option<JointLimits>,
     /// The measured q, for the limit rows.
-    q_now: Vec<f64>,
+    pub(super) q_now: Vec<f64>,
     /// How many limit rows the last step processed.
-    active: usize,
+    pub(super) active: usize,
     // Workspaces, sized once.
-    j: DMatrix<f64>,
-    h: DMatrix<f64>,
-    mm: DMatrix<f64>,
-    kvec: Vec<f64>,
-    k: Vec<f64>,
-    pc: Vec<f64>,
-    row: Vec<f64>,
-    ff: Vec<f64>,
-    proj: NullProjector,
+    pub(super) j: DMatrix<f64>,
+    pub(super) h: DMatrix<f64>,
+    pub(super) mm: DMatrix<f64>,
+    pub(super) kvec: Vec<f64>,
+    pub(super) k: Vec<f64>,
+    pub(super) pc: Vec<f64>,
+    pub(super) row: Vec<f64>,
+    pub(super) ff: Vec<f64>,
+    pub(super) proj: NullProjector,
     /// Whether the CPU has AVX (then the filter's step is compiled for it; read on x86-64 only).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    avx: bool,
+    pub(super) avx: bool,
 }
 
 impl<K: TaskKinematics> TaskEkf<K> {
@@ -463,9 +466,9 @@ impl<K: TaskKinematics> TaskEkf<K> {
     }
 
     /// [`TaskEkf::step`] for the state dimensions of the shipped arms at compile time (20: the
-    /// Panda's pose task, n = 7, m = 6; 15: the UR5's position task, n = 6, m = 3; the loops
-    /// then unroll and lose their bounds checks), every other dimension at run time, compiled for
-    /// AVX when the CPU has it. Elementwise products and sums in the same order either way (no
+    /// Panda's pose task, n = 7, m = 6; 15: the UR5's position task, n = 6, m = 3; 8 and 5: the
+    /// paper's arm, n = 3, m = 2, second and first order; the loops then unroll and lose their
+    /// bounds checks), every other dimension at run time, compiled for AVX when the CPU has it. Elementwise products and sums in the same order either way (no
     /// fused multiply–add), so every path computes the same numbers to the bit.
     fn filter_step(&mut self, w: &[f64]) {
         #[cfg(target_arch = "x86_64")]
@@ -475,12 +478,18 @@ impl<K: TaskKinematics> TaskEkf<K> {
                 match self.v.len() {
                     20 => self.step_avx::<20>(w),
                     15 => self.step_avx::<15>(w),
+                    8 => self.step_avx::<8>(w),
+                    5 => self.step_avx::<5>(w),
                     _ => self.step_avx::<0>(w),
                 }
             }
             return;
         }
-        self.step::<0>(w)
+        match self.v.len() {
+            8 => self.step::<8>(w),
+            5 => self.step::<5>(w),
+            _ => self.step::<0>(w),
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -489,10 +498,10 @@ impl<K: TaskKinematics> TaskEkf<K> {
         self.step::<D>(w)
     }
 
-    /// Eqs. (20)–(21) for one sample: the rows of [`super::Ekf`] (shared code) at m rows; `D`
+    /// Eqs. (20)–(21) for one sample at m rows; `D`
     /// is the state dimension when known at compile time, 0 when not.
     #[inline(always)]
-    fn step<const D: usize>(&mut self, w: &[f64]) {
+    pub(super) fn step<const D: usize>(&mut self, w: &[f64]) {
         let dim = if D == 0 { self.v.len() } else { D };
         debug_assert_eq!(dim, self.v.len());
         let (n, i2, i3) = (self.n, self.i2, self.i3);
@@ -529,8 +538,8 @@ impl<K: TaskKinematics> TaskEkf<K> {
 }
 
 /// The state carried between samples, for FMU state save/restore: the estimate v, the
-/// covariance P and the last Δq (the feed-forward's), in the layout of [`super::Ekf`]'s
-/// [`super::Allocator::save_state`]. Everything else is recomputed at every sample.
+/// covariance P and the last Δq (the feed-forward's), the layout of the planar FMU's saved
+/// state ([`super::Allocator::save_state`]). Everything else is recomputed at every sample.
 impl<K: TaskKinematics> TaskEkf<K> {
     /// The length of [`TaskEkf::save_state`]'s output: d + d² + n (d = [`TaskEkf::dim`]).
     pub fn state_len(&self) -> usize {
@@ -726,52 +735,8 @@ pub fn saturate_slice(e: &mut [f64], w_sat: f64, mode: WSaturation) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::alloc::{Allocator, Ekf, saturate_w};
     use crate::rng::Rng;
     use nalgebra::Vector2;
-
-    /// The generic filter on the planar arm equals the planar filter to the bit along a closed
-    /// loop through the folded start (every Δq, and v and P at the end), for both orders and
-    /// several n, every null-space mode.
-    #[test]
-    fn planar_task_equals_the_planar_filter_bit_for_bit() {
-        for n in [2usize, 3, 5] {
-            for order in [EkfOrder::Second, EkfOrder::First] {
-                for ns in [
-                    NullSpaceMode::ProjectJ,
-                    NullSpaceMode::LiteralM,
-                    NullSpaceMode::Zero,
-                ] {
-                    let mut cfg = AllocConfig::default();
-                    cfg.ekf.null_space = ns;
-                    let arm = PlanarArm::new(&vec![0.4; n]).unwrap();
-                    let mut a = Ekf::new(arm.clone(), cfg, order);
-                    let mut b =
-                        TaskEkf::new(PlanarTask::new(arm.clone()), cfg, order, None, None).unwrap();
-                    let mut q: Vec<f64> = (0..n)
-                        .map(|i| if i == 0 { 0.0 } else { std::f64::consts::PI })
-                        .collect();
-                    let target = Vector2::new(-0.3 * n as f64, 0.05);
-                    let (mut da, mut db) = (vec![0.0; n], vec![0.0; n]);
-                    for _ in 0..1500 {
-                        let e = target - arm.forward(&q);
-                        let w = saturate_w(e, cfg.w_sat, cfg.w_saturation);
-                        let mut ws = [e.x, e.y];
-                        saturate_slice(&mut ws, cfg.w_sat, cfg.w_saturation);
-                        assert_eq!(ws, [w.x, w.y]);
-                        a.allocate(&q, &w, &mut da);
-                        b.allocate(&q, &ws, &mut db);
-                        assert_eq!(da, db, "n = {n} {order:?}");
-                        for i in 0..n {
-                            q[i] += da[i];
-                        }
-                    }
-                    assert_eq!(a.estimate(), b.estimate());
-                    assert_eq!(a.covariance(), b.covariance());
-                }
-            }
-        }
-    }
 
     /// A smooth made-up task of any (n, m): J(q)_ri = cos(q_i + 0.3 r) / (1 + r), H its
     /// derivative along q_i, a feed-forward that is ½ Σ_i H_ri Δq_i².
@@ -1021,7 +986,7 @@ mod tests {
         let mut rng = Rng::new(13, 0);
         let cfg = AllocConfig::default();
         let arm = PlanarArm::new(&[0.4; 4]).unwrap();
-        let mut planar = crate::alloc::DampedLeastSquares::new(arm.clone(), cfg, false);
+        let mut planar = crate::alloc::build(Method::DlsFixed, &arm, &cfg).unwrap();
         let mut dls = TaskDls::new(PlanarTask::new(arm.clone()), cfg, None).unwrap();
         let (mut a, mut b) = (vec![0.0; 4], vec![0.0; 4]);
         for _ in 0..200 {

@@ -1,11 +1,14 @@
-//! The classical baselines of [`super::baselines`] for a task of any dimension m and any n,
-//! driven by a [`TaskKinematics`] (issue 10: every `method` on a chain). Each is the planar
-//! method with the 2 × 2 algebra replaced by the m × m one:
+//! The classical baselines the paper compares itself with (§I) for a task of any dimension m
+//! and any n, driven by a [`TaskKinematics`]: the one implementation of each, which the planar
+//! arm's allocators ([`super::build`], module `baselines`) and the chains' both use.
 //!
 //! * `pinv`: Δq = Jᵀ (J Jᵀ)⁺ w, eigenvalues of J Jᵀ below (`SINGULAR_RTOL` σ_max)² dropped (the
 //!   planar rule): at an exactly singular J a task error along the lost direction gives Δq = 0,
 //!   the arm is stuck there, as the paper says of the pseudo-inverse.
-//! * `transpose`: Δq = α Jᵀ w with Buss's α = ⟨w, J Jᵀ w⟩ / |J Jᵀ w|².
+//! * `transpose`: Δq = α Jᵀ w with Buss's α = ⟨w, J Jᵀ w⟩ / |J Jᵀ w|² (Sciavicco & Siciliano's
+//!   transpose method, [4], with the step that minimises |w − α J Jᵀ w|).
+//! * `dls`: Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ w, eq. (6) with W = λ² I, λ = `dls_lambda` (the chains'
+//!   closed loops use [`super::TaskDls`], a Cholesky solve, for it).
 //! * `dls-adaptive`: Δq = Jᵀ (J Jᵀ + λ² I)⁺ w with Maciejewski & Klein's λ² of the smallest
 //!   singular value σ_min of J; J has min(m, n) singular values, σ_min is the smallest of them
 //!   (for m ≤ n the smallest eigenvalue of J Jᵀ, for m > n the n-th largest).
@@ -15,11 +18,11 @@
 //!   det(Jᵀ J) when m > n (where det(J Jᵀ) is identically 0). The gradient is by the planar
 //!   method's central differences (2n kinematic updates).
 //!
-//! For m = 2 (n ≥ 2) every method runs the planar closed forms of [`super::linalg2`] on the
-//! task's J, so that on the planar arm ([`super::PlanarTask`]) each Δq is the planar baseline's
-//! to the bit (a test runs both); otherwise J's singular values come from one-sided Jacobi
-//! ([`super::linalgm::Svd`], accurate for the small ones that decide the rule above). Every Δq is then scaled to |Δq_i| ≤ q̇_sat,i Ts (per joint, which
-//! is the planar uniform clamp for equal bounds). The baselines keep no state between samples.
+//! For m = 2 (n ≥ 2) every method runs the closed forms of [`super::linalg2`] on the task's J
+//! (the planar arm's runs through its FMU are checked against the run before the planar and the
+//! general code were one, bit for bit: tests/python/test_reference.py); otherwise J's singular values come from one-sided Jacobi
+//! ([`super::linalgm::Svd`], accurate for the small ones that decide the rule above). Every Δq is then
+//! scaled to |Δq_i| ≤ q̇_sat,i Ts (per joint, which is the uniform clamp for equal bounds). The baselines keep no state between samples.
 //! No joint limits (peers for the tables, not the product). Nothing in
 //! [`TaskBaseline::allocate`] allocates.
 
@@ -126,6 +129,7 @@ impl<K: TaskKinematics> TaskBaseline<K> {
             method,
             Method::PseudoInverse
                 | Method::JacobianTranspose
+                | Method::DlsFixed
                 | Method::DlsAdaptive
                 | Method::NullSpaceGradient
         )
@@ -162,6 +166,10 @@ impl<K: TaskKinematics> TaskBaseline<K> {
         match self.method {
             Method::PseudoInverse => self.damped(w, 0.0, dq),
             Method::JacobianTranspose => self.transpose(w, dq),
+            Method::DlsFixed => {
+                let lambda = self.parts.cfg.dls_lambda;
+                self.damped(w, lambda * lambda, dq);
+            }
             Method::DlsAdaptive => {
                 let sigma_min = self.sigma_min();
                 let lambda2 = adaptive_damping(&self.parts.cfg, sigma_min);
@@ -188,8 +196,8 @@ impl<K: TaskKinematics> TaskBaseline<K> {
     fn damped(&mut self, w: &[f64], lambda2: f64, dq: &mut [f64]) {
         if self.planar() {
             let g = gram2(&self.j);
-            // As the planar code: the DLS damps G (also by λ² = 0), the others do not.
-            let g = if self.method == Method::DlsAdaptive {
+            // The DLS damps G (the adaptive one also by λ² = 0), the others do not.
+            let g = if matches!(self.method, Method::DlsFixed | Method::DlsAdaptive) {
                 g + Matrix2::identity() * lambda2
             } else {
                 g
@@ -269,74 +277,10 @@ impl<K: TaskKinematics> TaskBaseline<K> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::alloc::{
-        Allocator, DampedLeastSquares, JacobianTranspose, NullSpaceGradient, PlanarTask,
-        PseudoInverse,
-    };
+    use crate::alloc::PlanarTask;
     use crate::kinematics::PlanarArm;
     use crate::rng::Rng;
     use nalgebra::DVector;
-
-    const METHODS: [Method; 4] = [
-        Method::PseudoInverse,
-        Method::JacobianTranspose,
-        Method::DlsAdaptive,
-        Method::NullSpaceGradient,
-    ];
-
-    fn planar(method: Method, arm: PlanarArm, cfg: AllocConfig) -> Box<dyn Allocator> {
-        match method {
-            Method::PseudoInverse => Box::new(PseudoInverse::new(arm, cfg)),
-            Method::JacobianTranspose => Box::new(JacobianTranspose::new(arm, cfg)),
-            Method::DlsAdaptive => Box::new(DampedLeastSquares::new(arm, cfg, true)),
-            Method::NullSpaceGradient => Box::new(NullSpaceGradient::new(arm, cfg)),
-            _ => unreachable!(),
-        }
-    }
-
-    /// On the planar arm each task form gives the planar baseline's Δq to the bit: at random
-    /// configurations and increments, at the folded singularity, and along a kinematic closed
-    /// loop from it.
-    #[test]
-    fn task_baselines_equal_the_planar_baselines_bit_for_bit() {
-        let pi = std::f64::consts::PI;
-        let mut rng = Rng::new(17, 0);
-        let cfg = AllocConfig::default();
-        for n in [2usize, 3, 5] {
-            let arm = PlanarArm::new(&vec![0.4; n]).unwrap();
-            for method in METHODS {
-                let mut a = planar(method, arm.clone(), cfg);
-                let mut b =
-                    TaskBaseline::new(PlanarTask::new(arm.clone()), cfg, method, None).unwrap();
-                let (mut da, mut db) = (vec![0.0; n], vec![0.0; n]);
-                let folded: Vec<f64> = (0..n).map(|i| if i == 0 { 0.0 } else { pi }).collect();
-                for k in 0..300 {
-                    let q: Vec<f64> = if k == 0 {
-                        folded.clone()
-                    } else {
-                        (0..n).map(|_| rng.uniform(-3.2, 3.2)).collect()
-                    };
-                    let w = Vector2::new(rng.uniform(-0.015, 0.015), rng.uniform(-0.015, 0.015));
-                    a.allocate(&q, &w, &mut da);
-                    b.allocate(&q, &[w.x, w.y], &mut db);
-                    let bits = |d: &[f64]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&da), bits(&db), "{method:?} n = {n} q = {q:?}");
-                }
-                // A closed loop from near the folded start towards a target.
-                let mut q = folded.clone();
-                q[1] -= 0.3;
-                let target = Vector2::new(-0.2 * n as f64, 0.1);
-                for _ in 0..500 {
-                    let e = target - arm.forward(&q);
-                    let w = crate::alloc::saturate_w(e, cfg.w_sat, cfg.w_saturation);
-                    a.allocate(&q, &w, &mut da);
-                    b.allocate(&q, &[w.x, w.y], &mut db);
-                    assert_eq!(da, db, "{method:?} n = {n}");
-                    q.iter_mut().zip(&da).for_each(|(x, d)| *x += d);
-                }
-            }
-        }
-    }
 
     /// The planar arm with a third task row, the absolute angle of the tip (J row 1 … 1):
     /// an m = 3 task whose J depends on q.
@@ -451,6 +395,13 @@ mod tests {
             let g = &jm * jm.transpose() + DMatrix::identity(m, m) * l2;
             let expect = jm.transpose() * g.lu().solve(&w).unwrap();
             close(&dq, &expect, 1e-10, &format!("dls-adaptive {what}"));
+            // dls (fixed λ), by the same SVD solve.
+            let l2 = cfg.dls_lambda * cfg.dls_lambda;
+            let mut b = TaskBaseline::new(Fixed(jm.clone()), cfg, Method::DlsFixed, None).unwrap();
+            b.allocate(&vec![0.0; n], w.as_slice(), &mut dq);
+            let g = &jm * jm.transpose() + DMatrix::identity(m, m) * l2;
+            let expect = jm.transpose() * g.lu().solve(&w).unwrap();
+            close(&dq, &expect, 1e-10, &format!("dls {what}"));
         }
     }
 
@@ -524,9 +475,9 @@ mod tests {
     }
 
     #[test]
-    fn the_ekfs_and_the_fixed_dls_are_not_baselines_here() {
+    fn the_ekfs_are_not_baselines() {
         let arm = PlanarArm::new(&[0.4; 3]).unwrap();
-        for m in [Method::Ekf2, Method::Ekf1, Method::DlsFixed] {
+        for m in [Method::Ekf2, Method::Ekf1] {
             let e = TaskBaseline::new(
                 PlanarTask::new(arm.clone()),
                 AllocConfig::default(),
