@@ -271,7 +271,7 @@ fn defaults_are_the_robot_fmus() {
         assert_eq!(cfg.gravity, [0.0, 0.0, -9.81]);
         assert_eq!(
             (cfg.t_v, cfg.limit_margin, cfg.joint_limits),
-            (0.002, 0.01, 1)
+            (0.00125, 0.01, 1)
         );
         assert_eq!(cfg.method, eka_core::alloc::Method::Ekf2 as i32);
         assert_eq!(

@@ -130,7 +130,7 @@ static void refusals(EkaRobot *r) {
                   "r is NULL");
     CHECK_OK(eka_robot_config_default(r, &cfg, sizeof cfg));
     CHECK(cfg.struct_size == sizeof cfg && cfg.n_joints == n, "struct_size, n_joints");
-    CHECK(cfg.method == EKA_METHOD_EKF2 && cfg.t_v == 0.002 && cfg.joint_limits == 1,
+    CHECK(cfg.method == EKA_METHOD_EKF2 && cfg.t_v == 0.00125 && cfg.joint_limits == 1,
           "the robot FMU's defaults");
     cfg.qd_sat[2] = -1;
     CHECK_REFUSED_NAMING(eka_robot_allocator_new(r, &cfg, &a), EKA_INVALID_CONFIG,

@@ -7,7 +7,7 @@
 //! Per target k = 1..K: a configuration q* drawn uniformly in the middle 80 % of each joint's
 //! limits (|q| ≤ π for continuous joints), the target y_ref = FK(q*), and a run of T s (default
 //! 10) from rest at the limits' midpoints with gravity (0, 0, −9.81) on the arm and compensated.
-//! The velocity loop is τ = M(q)(Δq/Ts − q̇)/T_v + g(q) (T_v default 0.002 s, the robot
+//! The velocity loop is τ = M(q)(Δq/Ts − q̇)/T_v + g(q) (T_v default 1.25 ms, the robot
 //! allocator's), q̇_sat the URDF velocity limits times h (default 1), limit rows M inside each
 //! limit (default 0.01), with the damper gain γ on every joint if given (default Ts/T_v); the
 //! rest of the tuning is the robot allocators' defaults (`RobotSettings::defaults`).
@@ -63,7 +63,7 @@ fn main() {
     let mut rng = Rng::from_state(arg(&args, "--seed", 1u64));
     let targets: usize = arg(&args, "--targets", 5);
     let horizon: f64 = arg(&args, "--horizon", 10.0);
-    let tv: f64 = arg(&args, "--tv", 0.002);
+    let tv: f64 = arg(&args, "--tv", eka_chain::robot::DEFAULT_T_V);
     let margin: f64 = arg(&args, "--margin", 0.01);
     let n = chain.n();
     let q0 = chain.default_configuration();

@@ -28,12 +28,14 @@ pub fn tuning_params() -> impl Iterator<Item = &'static params::RealParam> {
 
 /// The default velocity-loop time constant T_v (s) of the mass-scaled gain (0: the diagonal
 /// K_w of `EkfAllocator`): a real arm's mass matrix is too spread for one diagonal gain
-/// ([`ChainControlConfig::mass_scaled`]). Two samples of the default Ts: the allocator asks for
-/// the whole correction Δq within one sample, so the velocity loop must follow within a few;
-/// through fmpy on the shipped Panda (pose) and UR5 (position), T_v = 2 ms reaches 5 of 5
-/// random targets each to 1e-11 m, while 4 ms leaves 2 of the Panda's 5 circling at 0.2–3 mm
-/// and 10 or 50 ms all 5 at 2–7 mm (docs/robots.md).
-pub const DEFAULT_T_V: f64 = 0.002;
+/// ([`ChainControlConfig::mass_scaled`]). 1.25 samples of the default Ts: the allocator asks for
+/// the whole correction Δq within one sample, so the velocity loop must follow within about one.
+/// Behind a Jacobi master (τ a quarter of a sample late: the robot SSP systems) the loop with the
+/// rule's larger f1 ([`RobotSettings::robot_rule`]) cycles at the rate bound with T_v = 1.75 or
+/// 2 ms and converges with 1 and 1.25 ms (up to f1 = 0.99 tried); with τ a whole sample late it
+/// cycles at 9 mm with 1.25 ms and more, and with 1 ms the arm diverges
+/// (docs/paper-notes.md §15).
+pub const DEFAULT_T_V: f64 = 0.00125;
 /// The default distance kept from each finite position limit by the EKF's limit rows.
 pub const DEFAULT_LIMIT_MARGIN: f64 = 0.01;
 /// The default gravity (m/s², root frame) of the compensation and of the arm.
@@ -58,7 +60,7 @@ pub struct RobotSettings {
 }
 
 impl RobotSettings {
-    /// The defaults: the tuning tables' (the paper's) with R_model at the robot's scale
+    /// The defaults: the tuning tables' (the paper's) with R_model and f1 at the robot's scale
     /// ([`RobotSettings::robot_rule`]), each joint's URDF velocity limit as its q̇_sat (the
     /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`],
     /// [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
@@ -180,12 +182,18 @@ impl RobotSettings {
 
     /// The rule of the robot defaults (docs/paper-notes.md §15): from the paper's values,
     /// R_model = R_model⁰ s_y², the model's noise the same fraction of what the task moves in a
-    /// sample. The other values stay the paper's (a larger f1 converges faster still, but stalls
-    /// a Jacobi master's loop: §15).
+    /// sample, and f1 = 1 − (1 − f1⁰) s_q for s_q < 1 (the paper's f1⁰ = 2/3 otherwise): the
+    /// prior of eq. (20) drops the same fraction of d_q⁰ = 10⁻² rad a sample as on the paper's
+    /// arm, not a third of a Δq that is 1/s_q times smaller. The other values stay the paper's.
     pub fn robot_rule(&mut self, chain: &Chain) {
         let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
-        let (_, s_y) = self.scales(chain);
-        self.tuning.alloc.ekf.r_model = paper.alloc.ekf.r_model * s_y * s_y;
+        let (s_q, s_y) = self.scales(chain);
+        let ekf = &mut self.tuning.alloc.ekf;
+        ekf.r_model = paper.alloc.ekf.r_model * s_y * s_y;
+        let f1 = paper.alloc.ekf.f[0];
+        if s_q < 1.0 {
+            ekf.f[0] = 1.0 - (1.0 - f1) * s_q;
+        }
     }
 
     /// The paper's tuning made dimensionless and applied at this robot's scale (an experiment,

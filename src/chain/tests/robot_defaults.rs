@@ -1,5 +1,5 @@
 //! The rule of the robot allocators' defaults (`RobotSettings::robot_rule`, docs/paper-notes.md
-//! §15): the paper's values on the paper's arm, R_model at the scale of a real robot.
+//! §15): the paper's values on the paper's arm, R_model and f1 at the scale of a real robot.
 
 mod common;
 
@@ -26,9 +26,10 @@ fn the_paper_arm_gets_the_papers_tuning_to_the_bit() {
 }
 
 /// On the shipped Panda and UR5, whose joints move 4 and 3 times less per sample than the
-/// paper's at their URDF rate limits: R_model by s_y²; every other value the paper's.
+/// paper's at their URDF rate limits: R_model by s_y², f1 = 1 − (1 − f1⁰) s_q; every other
+/// value the paper's.
 #[test]
-fn a_real_arm_gets_r_model_at_its_scale() {
+fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
     for (chain, s_q) in [
         (shipped("panda.urdf", "panda_hand_tcp"), 0.2361),
@@ -45,8 +46,27 @@ fn a_real_arm_gets_r_model_at_its_scale() {
             "R_model = {}",
             e.r_model
         );
+        let f1 = e.f[0];
+        assert!((f1 - (1.0 - (1.0 - paper.ekf.f[0]) * q)).abs() < 1e-15);
+        assert!(f1 > 0.89 && f1 < 0.93, "f1 = {f1}");
         let mut rest = d.tuning.alloc;
         rest.ekf.r_model = paper.ekf.r_model;
+        rest.ekf.f[0] = paper.ekf.f[0];
         assert_eq!(rest, paper);
     }
+}
+
+/// A robot whose joints move more per sample than the paper's (s_q > 1) keeps the paper's f1:
+/// the rule never shortens the prior's memory below the paper's.
+#[test]
+fn a_faster_arm_keeps_the_papers_f1() {
+    let chain = Chain::from_urdf_str(&planar_urdf(), "tip").unwrap();
+    let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
+    let mut d = RobotSettings::defaults(&chain);
+    d.qd_sat = vec![2.0 * paper.qd_sat; 3];
+    d.robot_rule(&chain);
+    let (s_q, s_y) = d.scales(&chain);
+    assert_eq!((s_q, s_y), (2.0, 2.0));
+    assert_eq!(d.tuning.alloc.ekf.f, paper.ekf.f);
+    assert_eq!(d.tuning.alloc.ekf.r_model, paper.ekf.r_model * 4.0);
 }

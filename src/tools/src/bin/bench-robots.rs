@@ -234,9 +234,9 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
         threads: 2,
         calls: 20_000,
         batches: 15,
-        // As the closed-loop checks of tests/python/test_chain_allocator.py.
+        // The robot allocators' defaults (the FMUs' and the C API's).
         settings: LoopSettings {
-            tv: 0.002,
+            tv: eka_chain::robot::DEFAULT_T_V,
             headroom: 0.95,
             w_saturation: None,
             scaled: false,
