@@ -131,7 +131,7 @@ impl Controller {
         tau: &mut [f64],
     ) -> Result<SampleInfo, SampleError> {
         let k = self.allocator.state_len();
-        self.allocator.save_state(&mut self.undo[..k]);
+        self.allocator.save_undo(&mut self.undo[..k]);
         self.undo[k..].copy_from_slice(&self.dq);
         let info = self.sample(q, qd, y_ref, tau);
         let bad = |v: &[f64]| v.iter().position(|x| !x.is_finite());

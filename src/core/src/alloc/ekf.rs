@@ -83,6 +83,14 @@ impl Allocator for Ekf {
         TaskEkf::save_state(self, out)
     }
 
+    /// v, P as stored (its lower triangle and the stale entries above it) and the last Δq, three
+    /// plain copies: the undo of a sample needs no symmetric P ([`TaskEkf::copy_raw_state`];
+    /// [`TaskEkf::save_state`] mirrors P entry by entry, a sixth of a planar step).
+    fn save_undo(&self, out: &mut [f64]) {
+        self.copy_raw_state(out)
+    }
+
+    /// Either layout: both copy P whole, and only its lower triangle is read afterwards.
     fn restore_state(&mut self, s: &[f64]) {
         self.restore_raw_state(s)
     }

@@ -190,8 +190,16 @@ pub trait Allocator: Send {
         debug_assert!(out.is_empty());
     }
 
-    /// Puts back a state this allocator wrote itself with [`Allocator::save_state`], unchecked
-    /// (an undo: see `Controller::try_sample`); allocates nothing.
+    /// Writes what [`Allocator::restore_state`] needs to undo the next sample (exactly
+    /// [`Allocator::state_len`] entries, in any layout the allocator reads back itself): by
+    /// default [`Allocator::save_state`]. Allocates nothing.
+    fn save_undo(&self, out: &mut [f64]) {
+        self.save_state(out)
+    }
+
+    /// Puts back a state this allocator wrote itself with [`Allocator::save_undo`] or
+    /// [`Allocator::save_state`], unchecked (an undo: see `Controller::try_sample`); allocates
+    /// nothing.
     fn restore_state(&mut self, state: &[f64]) {
         debug_assert_eq!(state.len(), self.state_len());
     }
