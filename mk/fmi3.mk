@@ -35,7 +35,6 @@ lib3-linux64: $(BUILD_STAMP)
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release $(FMU3_CRATES) --target $(ZIG_TARGET)
 
 # aarch64 Linux, for glibc 2.17 by cargo-zigbuild as linux64 (FMI 3.0 only).
-LIB_aarch64-linux := target/aarch64-unknown-linux-gnu/release
 lib3-aarch64-linux: $(BUILD_STAMP)
 	@rustup target list --installed | grep -qx aarch64-unknown-linux-gnu || rustup target add aarch64-unknown-linux-gnu
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
@@ -46,7 +45,7 @@ lib3-win64: mingw
 
 fmus3: $(addprefix lib3-,$(PLATFORMS3))
 	$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --fmi3 \
-	  $(foreach p,$(PLATFORMS3),--lib-dir $(p)=$(LIB_$(p))) --out $(FMU3_DIR)
+	  $(addprefix --platform ,$(PLATFORMS3)) --out $(FMU3_DIR)
 
 # The signature check compiles tests/c/fmi3_signatures.c against the venv's fmpy headers.
 test-fmi3-headers: $(VENV_STAMP)

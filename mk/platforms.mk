@@ -22,10 +22,8 @@
 
 ZIG_TARGET   := x86_64-unknown-linux-gnu.2.17
 WIN64_TARGET := x86_64-pc-windows-gnu
-# Where each platform's libraries are built: one cdylib per FMU (src/fmus/<id>).
-LIB_linux64  := target/x86_64-unknown-linux-gnu/release
-LIB_win64    := target/$(WIN64_TARGET)/release
-PACKAGE_LIBS  = $(foreach p,$(PLATFORMS),--lib-dir $(p)=$(LIB_$(p)))
+# Each platform's libraries are in target/<its target triple>/release (fmu-package --platform).
+PACKAGE_LIBS  = $(addprefix --platform ,$(PLATFORMS))
 # The build tools have their own requirements file and stamp (BUILD_STAMP, named in the
 # Makefile with PLATFORMS) in the project's venv.
 MINGW_CC     := x86_64-w64-mingw32-gcc

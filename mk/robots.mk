@@ -15,8 +15,6 @@
 # shell syntax, and eka-fmu refuses what is not a valid value.
 
 EKA_FMU := target/release/eka-fmu
-# The libraries eka-fmu embeds, one directory per platform (build.rs reads EKA_FMU_LIB_DIR_*).
-EKA_FMU_ENV = $(foreach p,$(PLATFORMS3),EKA_FMU_LIB_DIR_$(subst -,_,$(p))=$(CURDIR)/$(LIB_$(p)))
 # $(call arg,VAR): the value of make variable VAR as written, unexpanded, as one shell word.
 arg = '$(subst ','\'',$(value $(1)))'
 
@@ -29,13 +27,13 @@ unexport URDF TIP TASK NAME FMI
 # After the platforms' libraries of both standards (cargo rebuilds eka-fmu when one of them
 # changed).
 eka-fmu: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
-	$(EKA_FMU_ENV) $(CARGO) build --quiet --release -p eka-fmu
+	$(CARGO) build --quiet --release -p eka-fmu
 
 # The Python wheel (src/generator/pyproject.toml): eka-fmu, linked by zig for glibc 2.17 as the
 # libraries it carries, and the package ekf_allocator (robot_fmus, simulate_pair), into
 # target/wheels. maturin is a build tool of requirements-build.txt.
 wheel: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
-	$(EKA_FMU_ENV) PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/maturin build --quiet --release \
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/maturin build --quiet --release \
 	  --zig --compatibility manylinux2014 -m src/generator/Cargo.toml --out target/wheels
 
 robot-fmus: eka-fmu

@@ -1,7 +1,7 @@
 //! The generic robot libraries eka-fmu carries, embedded at build time: for each platform, the
-//! directory where cargo built `src/robots/{allocator,arm,fmi3-allocator,fmi3-arm}` for it (`make fmus` sets
-//! EKA_FMU_LIB_DIR_<platform> to mk/platforms.mk's LIB_<platform>; unset, the workspace's own
-//! target directories of those builds). A platform whose four libraries are not all there is
+//! directory where cargo built `src/robots/{allocator,arm,fmi3-allocator,fmi3-arm}` for it: the
+//! workspace's own target directory of that build (where `make fmus` builds them), unless
+//! EKA_FMU_LIB_DIR_<platform> names another. A platform whose four libraries are not all there is
 //! left out, and `eka-fmu platforms` tells which it carries.
 
 use std::path::PathBuf;

@@ -2,12 +2,12 @@
 //! modelDescription.xml current.
 //!
 //! ```text
-//! fmu-package [--lib-dir [PLATFORM=]DIR]... [--out target/fmu] [ID...]
+//! fmu-package [--lib-dir [PLATFORM=]DIR | --platform PLATFORM]... [--out target/fmu] [ID...]
 //! fmu-package --write-top-level     # regenerate ./modelDescription.xml
 //! fmu-package --check-top-level     # exit 1 if it differs from the generated one
 //! fmu-package --list                # modelIdentifier and GUID of each registered model
 //! fmu-package --markdown ID         # the variables of model ID as a Markdown table
-//! fmu-package --fmi3 [--lib-dir [PLATFORM=]DIR]... [--out target/fmu3] [ID...]
+//! fmu-package --fmi3 [--lib-dir [PLATFORM=]DIR | --platform PLATFORM]... [--out target/fmu3] [ID...]
 //! fmu-package --fmi3 --list         # modelIdentifier and instantiationToken of each FMI 3.0 FMU
 //! fmu-package --ssp [--fmu-dir target/fmu] [--out <fmu-dir>/PaperSystem.ssp]
 //! fmu-package --scenario            # the paper's scenario (Scenario::paper), for the masters
@@ -37,6 +37,8 @@
 //! and each model's own cdylib (src/fmus/<id>, exporting that model alone) is DIR/lib<id>.so on
 //! linux64, DIR/<id>.dll on win64, DIR/lib<id>.dylib on darwin64, copied as <id>.<ext>. A DIR
 //! without `PLATFORM=` is linux64's, and with no `--lib-dir` at all linux64's is target/release.
+//! `--platform PLATFORM` names the directory where the Makefile has cargo build it (linux64,
+//! win64, aarch64-linux: `target/<target triple>/release`).
 //! Then `<out>/<id>.fmu`, a zip of that directory with modelDescription.xml at its root
 //! ([`eka_tools::package::write_fmu`]). A platform not given is removed from
 //! `<out>/<id>/binaries/`, so the directory always holds what the zip holds.
@@ -115,8 +117,14 @@ fn run(args: Vec<String>) -> Result<(), String> {
     let mut it = args.into_iter();
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--lib-dir" => {
-                let (platform, path) = parse_lib(&it.next().ok_or("--lib-dir needs a directory")?)?;
+            "--lib-dir" | "--platform" => {
+                let v = it.next().ok_or_else(|| format!("{a} needs a value"))?;
+                let v = if a == "--platform" {
+                    format!("{v}={}", built_in(&v)?)
+                } else {
+                    v
+                };
+                let (platform, path) = parse_lib(&v)?;
                 libs.retain(|(p, _)| *p != platform);
                 libs.push((platform, path));
             }
@@ -286,6 +294,22 @@ fn library_file(platform: &str, id: &str) -> String {
     }
 }
 
+/// Where `make lib-<platform>` (and `lib3-<platform>`) has cargo build a platform's libraries:
+/// `--platform P` is `--lib-dir P=target/<P's target triple>/release`.
+fn built_in(platform: &str) -> Result<String, String> {
+    let triple = match platform {
+        "linux64" => "x86_64-unknown-linux-gnu",
+        "win64" => "x86_64-pc-windows-gnu",
+        "aarch64-linux" => "aarch64-unknown-linux-gnu",
+        p => {
+            return Err(format!(
+                "--platform {p}: no build of it (linux64, win64, aarch64-linux)"
+            ));
+        }
+    };
+    Ok(format!("target/{triple}/release"))
+}
+
 /// `PLATFORM=DIR`, or a bare DIR (linux64's).
 fn parse_lib(arg: &str) -> Result<(&'static str, PathBuf), String> {
     let Some((platform, path)) = arg.split_once('=') else {
@@ -323,6 +347,11 @@ mod tests {
                 .unwrap_err()
                 .contains("unknown platform win32")
         );
+        assert_eq!(
+            built_in("win64").as_deref(),
+            Ok("target/x86_64-pc-windows-gnu/release")
+        );
+        assert!(built_in("darwin64").is_err());
         assert_eq!(extension("darwin64"), "dylib");
         assert_eq!(library_file("linux64", "PlanarArm"), "libPlanarArm.so");
         assert_eq!(library_file("win64", "PlanarArm"), "PlanarArm.dll");
