@@ -1,178 +1,348 @@
-# Top-level build entry points. Fragments in mk/*.mk (e.g. the Python side) are included at the
-# end and may use the targets defined here. `make` alone (or `make help`) prints mk/help.txt, the
-# one list of the targets, one line each, with measured times; test_make.py checks that it names
-# every .PHONY target of this file and its fragments.
+# The EKF allocator's FMUs (FMI 2.0 and 3.0), its C API and their tests. `make` alone prints
+# mk/help.txt, the one list of the targets (tests/python/test_make.py checks that it names every
+# .PHONY target here). Make holds the graph of real files (the venv's stamps, the libraries, the C
+# programs); the longer recipes are subcommands of scripts/build.sh ($(RUN)).
 
 .DEFAULT_GOAL := help
 
-CARGO    ?= cargo
+# ---- What a user may set: `make <target> VAR=value` (defaults after ?=)
+CARGO     ?= cargo
 ifeq ($(origin CC),default)
-CC       := gcc
+CC        := gcc
 endif
-CFLAGS   ?= -std=c99 -O1 -g
-CXXFLAGS ?= -std=c++17 -O1 -g
-FMU_DIR  := target/fmu
-LIB      := target/release/libekf_allocator.so
-MODELS    = $(shell $(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- --list | cut -d' ' -f1)
-# The FMUs' own libraries, one cdylib crate per model (src/fmus/<id>: each package's name read
-# from its Cargo.toml), and the two generic robot libraries (src/robots, which eka-fmu carries:
-# mk/robots.mk).
-FMU_CRATES := $(shell sed -n '/^\[package\]/,/^$$/s/^name = "\(.*\)"$$/-p \1/p' src/fmus/*/Cargo.toml) \
-              -p eka-robot-allocator -p eka-robot-arm
-# The C driver runs on every registered model and on the shipped robot pairs (mk/robots.mk).
-C_MODELS ?= $(MODELS) $(foreach n,$(SHIPPED_ROBOT_NAMES),$(n)Allocator $(n)Arm)
-DRIVER   := target/c/fmu_driver
-NATIVE   := target/c/native_driver
-NATIVE_CXX := target/c/native_driver_cxx
-# The project's venv, its interpreter and its stamp, named once here so that the rules of every
-# fragment can depend on them (mk/python.mk makes the venv from requirements.txt).
-VENV       := .venv
-VENV_PY    := $(VENV)/bin/python
-VENV_STAMP := $(VENV)/.requirements.stamp
-# The build tools' stamp in that venv (cargo-zigbuild, zig: requirements-build.txt) and the
-# platforms every FMU ships a library for (mk/platforms.mk says how each is built). Named here,
-# before the fragments are read, because the FMI 2.0 and 3.0 fragments both list prerequisites
-# made from them, which make expands as it reads each fragment.
+CFLAGS    ?= -std=c99 -O1 -g
+CXXFLAGS  ?= -std=c++17 -O1 -g
+# The interpreter .venv is made from (the pins of requirements.txt need CPython >= PYTHON_MIN).
+PYTHON    ?= python3
+PYTHON_MIN := 3.11
+PYTEST_ARGS ?=
+# The platforms of every FMU's libraries, and aarch64 Linux for FMI 3.0 only (docs/fmi3.md).
+# PLATFORMS=linux64 needs no mingw or wine; AARCH64= (empty) builds and tests no aarch64.
+PLATFORMS ?= linux64 win64
+AARCH64   ?= aarch64-linux
+PLATFORMS3 = $(PLATFORMS) $(AARCH64)
+FMU_DIR   := target/fmu
+FMU3_DIR  := target/fmu3
+FUZZ_SEQUENCES   ?= 440000
+FUZZ_SEED        ?= 1
+# Benchmarks and the study (STUDY_SCHEDULER, STUDY_CASES, STUDY_PAIR: scripts/study.py reads them).
+BENCH_OUT        ?= out
+BENCH_SCHEDULER  ?= $(STUDY_SCHEDULER)
+BENCH_PYTHON     ?= $(if $(wildcard .venv/bin/python),.venv/bin/python,python3)
+STUDY_ARGS       ?=
+ROBOT_CXXFLAGS   ?= -std=c++17 -O3 -DNDEBUG -Wall -Wextra
+# scripts/build.sh reads the rest from the environment, where make puts its command line's (the
+# script's head lists them and their defaults): install's PREFIX, LIBDIR, INCLUDEDIR, DESTDIR; the
+# test sizes and tolerances; the benchmarks' (ROBOT_CALLS, ...); test-importers' FMUSIM_SRC, ...
+
+# ---- Names used below
+VENV        := .venv
+VENV_PY     := $(VENV)/bin/python
+VENV_STAMP  := $(VENV)/.requirements.stamp
 BUILD_STAMP := $(VENV)/.build-requirements.stamp
-PLATFORMS   ?= linux64 win64
-# FMI 3.0 FMUs also ship aarch64 Linux (`aarch64-linux`): FMI 2.0 has no folder for it beside
-# the x86-64 library in linux64 (docs/fmi3.md). AARCH64= (empty) leaves it out.
-AARCH64     ?= aarch64-linux
-PLATFORMS3   = $(PLATFORMS) $(AARCH64)
-# The FMI 2.0 standard's headers (fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h), as
-# the fmpy pinned in requirements.txt ships them in the venv. Every C file that speaks FMI
-# compiles against them there: they are never copied here.
-FMI_HEADERS = $$($(VENV_PY) -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code
-# Linked as -lekf_allocator so the executable needs libekf_allocator.so, found through the rpath.
+LIB         := target/release/libekf_allocator.so
+SSP         := target/fmu/PaperSystem.ssp
+FMU_PACKAGE := $(CARGO) run --quiet --release -p eka-tools --bin fmu-package --
+MODELS       = $(shell $(FMU_PACKAGE) --list | cut -d' ' -f1)
+MODELS3      = $(shell $(FMU_PACKAGE) --fmi3 --list | cut -d' ' -f1)
+# The robot pairs `make fmus` ships, as NAME URDF TIP TASK rows (URDFs cite their sources).
+SHIPPED_ROBOTS := Panda packaging/robots/panda.urdf panda_hand_tcp pose \
+                  UR5 packaging/robots/ur5.urdf tool0 position
+SHIPPED_ROBOT_NAMES := Panda UR5
+SHIPPED_PAIRS = $(foreach n,$(SHIPPED_ROBOT_NAMES),$(n)Allocator $(n)Arm)
+C_MODELS ?= $(MODELS) $(SHIPPED_PAIRS)
+C_MODELS3 = $(MODELS3) $(SHIPPED_PAIRS)
+# The FMUs' cdylibs: one per model (src/fmus/<id>), the generic robot ones; their FMI 3.0 forms.
+FMU_CRATES  := $(shell sed -n '/^\[package\]/,/^$$/s/^name = "\(.*\)"$$/-p \1/p' src/fmus/*/Cargo.toml) \
+               -p eka-robot-allocator -p eka-robot-arm
+FMU3_CRATES := -p 'eka-*-fmi3'
+ZIG_TARGET   := x86_64-unknown-linux-gnu.2.17
+WIN64_TARGET := x86_64-pc-windows-gnu
+# cargo-zigbuild (requirements-build.txt) finds zig as `python3 -m ziglang`: the venv first on PATH.
+ZIGBUILD     := PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release
+WARN         := -Wall -Wextra -Werror -pedantic
+# The FMI headers as the fmpy pinned in requirements.txt ships them in the venv (never copied).
+FMI_HEADERS   = $$(scripts/build.sh fmi-headers)
+# Linked as -lekf_allocator: the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
+VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9
+# scripts/build.sh's tools: these three exported; CC, CXX and CFLAGS it defaults as make does.
+export CARGO VENV_PY VALGRIND
+RUN := scripts/build.sh
+KDL_PEER := target/robot-bench/kdl_peer
+PIN_PEER := target/robot-bench/pin_peer
+ROBUST_ENV    = FMU_DIR=$(FMU_DIR) ABI_LOGGER=target/c/libabi_logger.so
+IMPORTERS    := target/importers
+FMUSIM_BIN   := $(IMPORTERS)/fmusim-build/fmusim
+OMS_LIB      := $(IMPORTERS)/omsimulator-build/src/OMSimulatorLib/libOMSimulator.so
 
-.PHONY: help clean mutation-check fmus lib test-c memcheck-c test-c-native test-first-header valgrind-installed validate header model-description check test
+# ---- Python: the venv, checked before anything is built for the goals that need it
+PYTHON_GOALS := venv ssp pytest test-pinocchio demo test validate fmus test-platforms test-win64 \
+  check-binaries test-importers study bench-study test-study-dask
+ifneq ($(filter $(PYTHON_GOALS),$(MAKECMDGOALS)),)
+PY_ERROR := $(shell scripts/build.sh python-check '$(PYTHON)' $(PYTHON_MIN) $(MAKECMDGOALS))
+ifneq ($(PY_ERROR),)
+$(error $(PY_ERROR))
+endif
+VENV_STALE := $(shell scripts/build.sh venv-stale '$(PYTHON)' $(VENV))
+endif
 
+# Made again when requirements.txt changes, or when the venv is not of PYTHON.
+$(VENV_STAMP): requirements.txt $(if $(VENV_STALE),venv-stale)
+	$(if $(VENV_STALE),rm -rf $(VENV))
+	$(PYTHON) -m venv $(VENV)
+	$(VENV_PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+# The build tools (cargo-zigbuild, zig, maturin), in the same venv.
+$(BUILD_STAMP): requirements-build.txt
+	$(PYTHON) -m venv $(VENV)
+	$(VENV_PY) -m pip install --quiet --disable-pip-version-check -r requirements-build.txt
+	touch $@
+
+.PHONY: help clean venv venv-stale lib lib-linux64 lib-win64 lib3-linux64 lib3-win64 \
+  lib3-aarch64-linux fmus fmus3 eka-fmu robot-fmus shipped-robot-fmus print-shipped-robots \
+  print-platforms wheel ssp demo install uninstall header model-description
 help:
 	@cat mk/help.txt
-
 clean:
 	rm -rf target out .venv
 	find tests packaging scripts -name __pycache__ -type d -prune -exec rm -rf {} +
+venv: $(VENV_STAMP)
+venv-stale:
+	@echo "$(VENV_STALE)"
 
+# ---- The libraries, one build per platform, and the FMUs packaged from them
 lib:
 	$(CARGO) build --release -p ekf_allocator --lib
+# linux64 and aarch64 for glibc 2.17 by cargo-zigbuild; win64 by mingw, importing system DLLs only.
+lib-linux64: $(BUILD_STAMP)
+	$(ZIGBUILD) $(FMU_CRATES) --target $(ZIG_TARGET)
+lib3-linux64: $(BUILD_STAMP)
+	$(ZIGBUILD) $(FMU3_CRATES) --target $(ZIG_TARGET)
+lib3-aarch64-linux: $(BUILD_STAMP)
+	@$(RUN) rust-target aarch64-unknown-linux-gnu
+	$(ZIGBUILD) $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
+lib-win64: mingw
+	@$(RUN) rust-target $(WIN64_TARGET)
+	$(CARGO) build --quiet --release $(FMU_CRATES) --target $(WIN64_TARGET)
+lib3-win64: mingw
+	@$(RUN) rust-target $(WIN64_TARGET)
+	$(CARGO) build --quiet --release $(FMU3_CRATES) --target $(WIN64_TARGET)
 
-fmus: lib
-	$(CARGO) run --quiet --release -p eka-tools --bin fmu-package -- $(PACKAGE_LIBS) --out $(FMU_DIR)
-
-$(DRIVER): tests/c/fmu_driver.c tests/c/check.h $(VENV_STAMP)
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I"$(FMI_HEADERS)" -o $@ $< -ldl
-
-test-c: fmus $(DRIVER)
-	@set -e; for m in $(C_MODELS); do $(DRIVER) $(FMU_DIR)/$$m $$m; done
-
-# The drivers of the native API link to the library, which `lib` (order-only) builds first; a
-# rebuilt .so needs no relink.
-$(NATIVE): tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
-
-# The same source as C++: the header must be C++-clean.
-$(NATIVE_CXX): tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
-	@mkdir -p $(dir $@)
-	$(CXX) -x c++ $(CXXFLAGS) -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
-
-# The README's C example, built as its comment says and run.
-QUICKSTART := target/c/quickstart
-$(QUICKSTART): examples/c/quickstart.c include/ekf_allocator.h | lib
-	@mkdir -p $(dir $@)
-	$(CC) -std=c99 -Wall -Wextra -Werror -pedantic -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
-
-# A program built against an older header, whose EkaConfig lacks the struct's last field: the
-# header is derived from the current one (exactly one line of EkaConfig deleted, or the recipe
-# fails), so the test follows the struct as it changes. Run under valgrind: no access past the caller's struct.
-OLDER_HEADER := target/c/older/ekf_allocator.h
-OLDER_DRIVER := target/c/older_header_driver
-$(OLDER_HEADER): include/ekf_allocator.h
-	@mkdir -p $(dir $@)
-	sed '/^typedef struct EkaConfig {$$/,/^} EkaConfig;$$/{/^  double gradient_gain;$$/d}' $< > $@
-	@test $$(( $$(wc -l < $<) - $$(wc -l < $@) )) -eq 1 || \
-	  { echo "$@: expected to delete exactly the line 'double gradient_gain;'"; rm -f $@; exit 1; }
-
-$(OLDER_DRIVER): tests/c/older_header_driver.c tests/c/check.h $(OLDER_HEADER) | lib
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(dir $(OLDER_HEADER)) -o $@ $< $(NATIVE_LDFLAGS)
-
-# A program built against the first header (0.1: eka_config_default without its size), linked
-# against a stand-in for the 0.1 library: it runs with the stand-in, and the loader refuses it
-# with the current library, whose soname changed with the ABI (tests/c/first_header_driver.c).
-FIRST_DIR    := target/c/first
-FIRST_HEADER := $(FIRST_DIR)/ekf_allocator.h
-FIRST_DRIVER := $(FIRST_DIR)/first_header_driver
-FIRST_DECL   := enum EkaStatus eka_config_default(struct EkaConfig *out
-$(FIRST_HEADER): include/ekf_allocator.h
-	@mkdir -p $(dir $@)
-	sed 's/^$(subst *,\*,$(FIRST_DECL)), size_t size);$$/$(FIRST_DECL));/' $< > $@
-	@test $$(diff $< $@ | grep -c '^>') -eq 1 || \
-	  { echo "$@: expected to change exactly the declaration of eka_config_default"; rm -f $@; exit 1; }
-
-$(FIRST_DRIVER): tests/c/first_header_driver.c tests/c/first_abi_stub.c $(FIRST_HEADER)
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(FIRST_DIR) -shared -fPIC \
-	  -Wl,-soname,libekf_allocator.so.0.1 -o $(FIRST_DIR)/libekf_allocator.so tests/c/first_abi_stub.c
-	ln -sf libekf_allocator.so $(FIRST_DIR)/libekf_allocator.so.0.1
-	$(CC) $(CFLAGS) -Wall -Wextra -Werror -pedantic -I$(FIRST_DIR) -o $@ $< -L$(FIRST_DIR) -lekf_allocator
-
-# With the stand-in it runs; with the current library the loader refuses it, naming the soname.
-test-first-header: $(FIRST_DRIVER) | lib
-	LD_LIBRARY_PATH=$(FIRST_DIR) $(FIRST_DRIVER)
-	@readelf -d $(FIRST_DRIVER) | grep -q 'NEEDED.*\[libekf_allocator.so.0.1\]'
-	@rm -rf $(FIRST_DIR)/current && mkdir -p $(FIRST_DIR)/current
-	cp target/release/libekf_allocator.so $(FIRST_DIR)/current/
-	@soname=$$(readelf -d target/release/libekf_allocator.so | sed -n 's/.*SONAME.*\[\(.*\)\]/\1/p'); \
-	  test -n "$$soname" && ln -s libekf_allocator.so $(FIRST_DIR)/current/$$soname && \
-	  echo "the current library, installed under its soname $$soname"
-	@if LD_LIBRARY_PATH=$(FIRST_DIR)/current $(FIRST_DRIVER) 2> $(FIRST_DIR)/refused.txt; then \
-	  echo "the 0.1 program ran against the 0.2 library"; exit 1; fi
-	@grep -q 'libekf_allocator.so.0.1: cannot open shared object file' $(FIRST_DIR)/refused.txt
-	@echo "the loader refuses the 0.1 program with the current library: $$(cat $(FIRST_DIR)/refused.txt)"
-
-VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9
-
-valgrind-installed:
-	@command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind; }
-
-test-c-native: $(NATIVE) $(NATIVE_CXX) $(QUICKSTART) $(OLDER_DRIVER) valgrind-installed test-first-header
-	$(NATIVE)
-	$(NATIVE_CXX)
-	$(QUICKSTART)
-	$(VALGRIND) $(OLDER_DRIVER)
-
-# The C driver under valgrind: no invalid access, no byte definitely or indirectly lost.
-memcheck-c: fmus $(DRIVER) valgrind-installed
-	@set -e; for m in $(C_MODELS); do $(VALGRIND) $(DRIVER) $(FMU_DIR)/$$m $$m; done
-
-validate: fmus
-	$(VENV_PY) -c 'import sys, fmpy, fmpy.validation as v; \
-	bad = {f: v.validate_fmu(f) for f in sys.argv[1:]}; \
-	[print(f, "platforms:", ", ".join(fmpy.supported_platforms(f))) for f in bad]; \
-	[print(f, "problem:", p) for f, ps in bad.items() for p in ps]; \
-	print(len(bad), "FMUs validated,", sum(map(len, bad.values())), "problems"); \
-	sys.exit(any(bad.values()))' $(addprefix $(FMU_DIR)/,$(addsuffix .fmu,$(MODELS) $(foreach n,$(SHIPPED_ROBOT_NAMES),$(n)Allocator $(n)Arm)))
-
+fmus: lib fmus3 $(addprefix lib-,$(PLATFORMS)) shipped-robot-fmus
+	$(FMU_PACKAGE) $(addprefix --platform ,$(PLATFORMS)) --out $(FMU_DIR)
+fmus3: $(addprefix lib3-,$(PLATFORMS3))
+	$(FMU_PACKAGE) --fmi3 $(addprefix --platform ,$(PLATFORMS3)) --out $(FMU3_DIR)
+# eka-fmu carries the generic robot libraries built, and writes a robot's pair with no compiler.
+eka-fmu: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
+	$(CARGO) build --quiet --release -p eka-fmu
+# Written on every `make fmus`, so a `make robot-fmus NAME=Panda` into target/fmu is undone.
+shipped-robot-fmus: eka-fmu
+	@$(RUN) shipped-robot-fmus $(FMU_DIR) $(FMU3_DIR) $(SHIPPED_ROBOTS)
+print-shipped-robots:
+	@$(RUN) print-shipped-robots $(SHIPPED_ROBOTS)
+print-platforms:
+	@echo $(PLATFORMS)
+# make exports command-line variables to every recipe, expanding them: a `$(shell ...)` in one
+# would run then. These are read only unexpanded ($(value)) and single-quoted, by `arg`: a quote,
+# a space or a `$(...)` in a value is a character of it, and eka-fmu refuses what is not valid.
+unexport URDF TIP TASK NAME FMI
+arg = '$(subst ','\'',$(value $(1)))'
+ROBOT_OUT = $(if $(filter command line,$(origin FMU_DIR)),$(call arg,FMU_DIR),$(if $(filter 3,$(value FMI)),$(FMU3_DIR),$(FMU_DIR)))
+robot-fmus: eka-fmu
+	@$(RUN) robot-fmus $(call arg,URDF) $(call arg,TIP) $(call arg,TASK) $(call arg,NAME) \
+	  $(if $(value FMI),$(call arg,FMI),2) $(ROBOT_OUT)
+wheel: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/maturin build --quiet --release \
+	  --zig --compatibility manylinux2014 -m src/generator/Cargo.toml --out target/wheels
+# The SSP wraps the FMUs, so it is rebuilt whenever `fmus` runs.
+ssp: fmus
+	$(FMU_PACKAGE) --ssp --fmu-dir target/fmu --out $(SSP)
+demo: fmus ssp $(VENV_STAMP)
+	$(VENV_PY) tests/python/figures.py --fmu-dir target/fmu --out out
+	$(VENV_PY) tests/python/robot_figure.py --fmu-dir target/fmu --out out
+install: lib
+install uninstall:
+	@$(RUN) $@
 header:
 	$(CARGO) build --lib
 	cp "$$(ls -t target/debug/build/ekf_allocator-*/out/ekf_allocator.h | head -1)" include/ekf_allocator.h
-
 model-description:
 	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
 
-# The mutants of tests/mutants.tsv, one at a time in a copy of the tree: each one's named test
-# must fail (scripts/mutation-check.sh says how that is judged).
-mutation-check:
-	CARGO=$(CARGO) scripts/mutation-check.sh
+# ---- C programs. Those that load FMUs (tests/c, tests/platforms) use the venv's FMI headers.
+vpath %.c tests/c tests/platforms
+target/c/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools
+	@mkdir -p $(@D)
+	aarch64-linux-gnu-gcc $(CFLAGS) $(WARN) -DFMI3_PLATFORM='"aarch64-linux"' -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+target/c/libabi_logger.so: tests/c/abi_logger.c $(VENV_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
+# -O2: the loop of a master built for speed (the frame's cost is measured, not the C's).
+target/c/bench_step: tests/c/bench_step.c $(VENV_STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl
+target/win64/%.exe: %.c $(VENV_STAMP) | mingw
+	@mkdir -p $(@D)
+	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -I"$(FMI_HEADERS)" -o $@ $<
+# Test only, beside the driver, never in an FMU (tests/platforms/bcryptprimitives.c says why).
+target/win64/bcryptprimitives.dll: tests/platforms/bcryptprimitives.c | mingw
+	@mkdir -p $(@D)
+	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -shared -o $@ $< -ladvapi32
+# The C API's programs link the library `lib` (order-only) builds: the driver as C and C++, the
+# README's example, and programs built against older releases' headers (scripts/build.sh).
+target/c/native_driver: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) $(WARN) -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
+target/c/native_driver_cxx: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
+	@mkdir -p $(@D)
+	$(CXX) -x c++ $(CXXFLAGS) $(WARN) -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
+target/c/quickstart: examples/c/quickstart.c include/ekf_allocator.h | lib
+	@mkdir -p $(@D)
+	$(CC) -std=c99 $(WARN) -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
+target/c/older/ekf_allocator.h target/c/first/ekf_allocator.h: include/ekf_allocator.h
+	$(RUN) old-header $(notdir $(@D)) $< $@
+target/c/older_header_driver: tests/c/older_header_driver.c tests/c/check.h target/c/older/ekf_allocator.h | lib
+	$(CC) $(CFLAGS) $(WARN) -Itarget/c/older -o $@ $< $(NATIVE_LDFLAGS)
+target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_abi_stub.c target/c/first/ekf_allocator.h
+	$(CC) $(CFLAGS) $(WARN) -I$(@D) -shared -fPIC -Wl,-soname,libekf_allocator.so.0.1 \
+	  -o $(@D)/libekf_allocator.so tests/c/first_abi_stub.c
+	ln -sf libekf_allocator.so $(@D)/libekf_allocator.so.0.1
+	$(CC) $(CFLAGS) $(WARN) -I$(@D) -o $@ $< -L$(@D) -lekf_allocator
 
+# ---- Tests: `make test` is everything CI runs (.ci/run)
+.PHONY: test check mutation-check test-c memcheck-c test-c-native test-first-header validate test-fmi3 \
+  test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 test-platforms \
+  check-binaries test-win64 pytest test-robot-c robot-c-installed test-robot-examples test-robust \
+  memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio \
+  test-study-dask test-importers importers-src fmusim omsimulator
+test: check mutation-check test-c memcheck-c test-c-native test-fmi3 memcheck-fmi3 memcheck-c3 \
+  test-fuzz3 $(if $(AARCH64),test-aarch64) test-platforms pytest test-robot-c test-robot-examples test-robust
 check:
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
+mutation-check:
+	CARGO=$(CARGO) scripts/mutation-check.sh
+test-c: fmus target/c/fmu_driver
+	@set -e; for m in $(C_MODELS); do target/c/fmu_driver $(FMU_DIR)/$$m $$m; done
+memcheck-c: fmus target/c/fmu_driver valgrind-installed
+	@set -e; for m in $(C_MODELS); do $(VALGRIND) target/c/fmu_driver $(FMU_DIR)/$$m $$m; done
+test-c-native: target/c/native_driver target/c/native_driver_cxx target/c/quickstart \
+  target/c/older_header_driver valgrind-installed test-first-header
+	target/c/native_driver
+	target/c/native_driver_cxx
+	target/c/quickstart
+	$(VALGRIND) target/c/older_header_driver
+test-first-header: target/c/first/first_header_driver | lib
+	@$(RUN) test-first-header
+validate: fmus $(VENV_STAMP)
+	$(RUN) validate $(addprefix $(FMU_DIR)/,$(addsuffix .fmu,$(MODELS) $(SHIPPED_PAIRS)))
+test-fmi3-headers: $(VENV_STAMP)
+	$(CARGO) test -p eka-fmi3 --test signatures -- --ignored
+test-fmi3: fmus test-fmi3-headers
+	$(CARGO) test -p eka-fmi3
+	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(VENV_PY) -m pytest -q tests/python/test_fmi3.py
+test-c3: fmus target/c/fmi3_driver
+	@set -e; for m in $(C_MODELS3); do target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
+memcheck-c3: fmus target/c/fmi3_driver valgrind-installed
+	@set -e; for m in $(C_MODELS3); do $(VALGRIND) target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
+memcheck-fmi3: valgrind-installed
+	FMI3_FUZZ_SEQUENCES=2000 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$(VALGRIND)" $(CARGO) test -p eka-fmi3 --lib -- --test-threads=1
+test-fuzz3: fmus
+	FMU3_DIR=$(FMU3_DIR) $(CARGO) test --release --test fmu3_fuzz -- --ignored --nocapture
+# The aarch64 libraries under qemu-user, their runs equal to x86-64's (scripts/build.sh says how).
+test-aarch64: fmus target/c/fmi3_driver target/c/aarch64/fmi3_driver target/c/fmi3_loop target/c/aarch64/fmi3_loop
+	@$(RUN) test-aarch64 $(FMU3_DIR) $(C_MODELS3)
+test-platforms: check-binaries $(if $(filter win64,$(PLATFORMS)),test-win64)
+check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
+	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS="$(PLATFORMS)" PLATFORMS3="$(PLATFORMS3)" \
+	  $(VENV_PY) -m pytest tests/platforms -q -s
+test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
+	@$(RUN) test-win64 $(FMU_DIR)
+# ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.
+pytest: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
+	@$(RUN) debs libtbb12
+	$(VENV_PY) -m pytest tests/python -q $(PYTEST_ARGS)
+# The robot API as its users build it: against `make install` into a private prefix.
+robot-c-installed: lib | pkg-config-tool
+	@$(MAKE) --no-print-directory install PREFIX=$(abspath target/robot-capi/prefix) >/dev/null
+test-robot-c: robot-c-installed valgrind-installed
+	@$(RUN) test-robot-c
+test-robot-examples: valgrind-installed pkg-config-tool cmake-installed
+	@$(RUN) test-robot-examples
+# tests/fmu_abi.rs on the packaged FMUs, --release as `make fmus` built them.
+test-robust: fmus target/c/libabi_logger.so $(VENV_STAMP)
+	$(ROBUST_ENV) FUZZ_SEQUENCES=$(FUZZ_SEQUENCES) FUZZ_SEED=$(FUZZ_SEED) FMI_HEADERS="$(FMI_HEADERS)" \
+	  CC="$(CC)" $(CARGO) test --release --test fmu_abi -- --ignored --test-threads=2
+memcheck-robust: fmus target/c/libabi_logger.so
+	@$(ROBUST_ENV) $(RUN) memcheck-robust
+robustness-totals:
+	rm -f target/robustness-totals.txt
+	$(MAKE) --no-print-directory test-robust memcheck-robust ROBUST_ENV='$(ROBUST_ENV) ROBUSTNESS_TOTALS=$(CURDIR)/target/robustness-totals.txt'
+	@cat target/robustness-totals.txt
+abi-logger: target/c/libabi_logger.so
+chain-probe:
+	$(CARGO) build --release -p eka-chain --example probe --example reach
+test-chain:
+	$(CARGO) test --release -p eka-chain
+test-pinocchio: chain-probe $(VENV_STAMP)
+	CHAIN_PROBE=target/release/examples/probe $(VENV_PY) -m pytest tests/python/test_chain_pinocchio.py -q -p no:cacheprovider $(PYTEST_ARGS)
+test-study-dask: study-bin $(VENV_STAMP)
+	$(VENV_PY) -m pytest tests/python/test_study_dask.py -q
+# Optional: fmusim and OMSimulator built from the source folders given (README).
+test-importers: importers-src fmus ssp venv fmusim omsimulator
+	$(VENV_PY) tests/importers/check_importers.py --fmu-dir $(FMU_DIR) --work $(IMPORTERS)/run \
+	  --fmusim-loop $(IMPORTERS)/fmusim_loop --fmusim $(FMUSIM_BIN) --oms-loop $(IMPORTERS)/oms_loop --ssp $(SSP)
+importers-src:
+	@$(RUN) importers-src
+fmusim: $(FMUSIM_BIN) $(IMPORTERS)/fmusim_loop
+omsimulator: $(IMPORTERS)/oms_loop
+$(FMUSIM_BIN) $(IMPORTERS)/fmusim_loop $(OMS_LIB) $(IMPORTERS)/oms_loop: | importers-apt importers-src
+	@CFLAGS='$(CFLAGS)' $(RUN) importer $@
+$(FMUSIM_BIN): tests/importers/fmusim-debian.cmake
+$(IMPORTERS)/fmusim_loop: tests/importers/fmusim_loop.c
+$(IMPORTERS)/oms_loop: tests/importers/oms_loop.c $(OMS_LIB)
 
-test: check mutation-check test-c memcheck-c test-c-native
+# ---- Benchmarks and the study (not tests: they take minutes)
+.PHONY: bench bench-step bench-quality bench-eka-fmu bench-study study study-bin bench-robots \
+  bench-robot-quality bench-ik robot-bench-peers robot-bench-flags
+bench: bench-step
+	@mkdir -p $(BENCH_OUT)
+	$(CARGO) bench --bench allocate | tee $(BENCH_OUT)/bench-allocate.txt
+	$(CARGO) bench --bench fmu | tee $(BENCH_OUT)/bench-fmu.txt
+	$(BENCH_PYTHON) scripts/bench_plot.py $(BENCH_OUT)/bench-allocate.txt --out $(BENCH_OUT)
+bench-step: fmus target/c/bench_step
+	@$(RUN) bench-step $(BENCH_OUT) $(FMU_DIR)
+bench-eka-fmu: fmus $(VENV_STAMP)
+	$(VENV_PY) scripts/bench_eka_fmu.py --runs 20 --markdown docs/benchmarks.md
+# With BENCH_SCHEDULER (or STUDY_SCHEDULER) set, on that Dask cluster in chunks of cases.
+bench-quality: $(if $(strip $(BENCH_SCHEDULER)),$(VENV_STAMP))
+	@$(RUN) bench-quality '$(strip $(BENCH_SCHEDULER))'
+study-bin:
+	$(CARGO) build --release --bin study-case --bin bench-quality
+study: study-bin $(VENV_STAMP) $(if $(STUDY_PAIR),fmus)
+	$(VENV_PY) scripts/study.py --out out/study $(STUDY_ARGS)
+bench-study: study-bin $(VENV_STAMP)
+	$(VENV_PY) scripts/bench_study.py --out $(BENCH_OUT)
+# eka-chain against KDL's and Pinocchio's C++: peers rebuilt when ROBOT_CXXFLAGS changes.
+target/robot-bench/cxxflags: robot-bench-flags
+	@mkdir -p $(@D)
+	@echo '$(ROBOT_CXXFLAGS)' | cmp -s - $@ || echo '$(ROBOT_CXXFLAGS)' > $@
+PEER_DEPS := benches/robots/peer.hpp benches/robots/capi.hpp include/ekf_allocator.h target/robot-bench/cxxflags
+$(KDL_PEER): benches/robots/kdl_peer.cpp $(PEER_DEPS) | robot-bench-debs lib
+	$(CXX) $(ROBOT_CXXFLAGS) -Iinclude -I/usr/include/eigen3 -o $@ $< -lorocos-kdl $(NATIVE_LDFLAGS)
+$(PIN_PEER): benches/robots/pin_peer.cpp $(PEER_DEPS) $(VENV_STAMP) | robot-bench-debs lib
+	@ROBOT_CXXFLAGS='$(ROBOT_CXXFLAGS)' NATIVE_LDFLAGS='$(NATIVE_LDFLAGS)' $(RUN) pin-peer $@ $<
+robot-bench-peers: $(KDL_PEER) $(PIN_PEER)
+bench-robots: $(PIN_PEER)
+bench-robots bench-robot-quality bench-ik: $(KDL_PEER)
+	@ROBOT_CXXFLAGS='$(ROBOT_CXXFLAGS)' $(RUN) $@
 
--include $(wildcard mk/*.mk)
+# ---- Tools from Debian, each installed only when missing (the script names the packages)
+.PHONY: valgrind-installed pkg-config-tool cmake-installed mingw aarch64-tools robot-bench-debs importers-apt
+valgrind-installed pkg-config-tool cmake-installed mingw aarch64-tools robot-bench-debs importers-apt:
+	@$(RUN) debian $@

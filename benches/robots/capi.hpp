@@ -1,7 +1,7 @@
 // Our side of the timings through the C API: the robot API of libekf_allocator
 // (include/ekf_allocator.h) called from a peer's own process, so that a batch of ours and a batch
 // of the peer's run in one process, alternated (peer::alternate). Both peers include this;
-// mk/robot-bench.mk links them to target/release/libekf_allocator.so. Commands, besides
+// the Makefile links them to target/release/libekf_allocator.so. Commands, besides
 // peer.hpp's:
 //
 //   ours <task> <tip> <urdf>     loads the robot (task: an EKA_TASK_* code; the URDF's path is the

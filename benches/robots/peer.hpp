@@ -1,5 +1,5 @@
 // The line protocol both peers speak with src/tools/src/bin/bench-robots.rs, and the timing rule
-// they share (mk/robot-bench.mk builds them). One command per line on stdin, one answer line on
+// they share (the Makefile builds them). One command per line on stdin, one answer line on
 // stdout, numbers as %.17g so that nothing is lost:
 //
 //   fk q[n]                  -> p[3] R[9] (row-major) of the tip in the root frame

@@ -11,7 +11,7 @@
  * Prints the median over the runs of the thread's CPU time per step, in µs, as
  * "fmu_step_us <median>" on its own line (make bench reads it), and every run with its wall-clock
  * time too (which, on a loaded machine, also counts the other processes' turns). Compiled against
- * the standard's headers (FMI_HEADERS, from fmpy): see mk/bench.mk. Exit status 1 if any call
+ * the standard's headers (FMI_HEADERS, from fmpy): see the Makefile. Exit status 1 if any call
  * does not return fmi2OK. Never a test: it measures, it asserts nothing about speed. */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>

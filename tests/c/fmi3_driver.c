@@ -4,8 +4,8 @@
  * step over 200 steps with its inputs at their start values (a clocked FMU, hasEventMode="true",
  * through its clock's ticks in Event Mode), its array outputs are read whole, an FMU state is
  * serialized, deserialized and rolled back to the bit, and everything is freed. Built against the
- * standard's fmi3FunctionTypes.h from fmpy (mk/fmi3.mk), run by `make test-c3` and, under
- * valgrind, `make memcheck-c3`.
+ * standard's fmi3FunctionTypes.h from fmpy (FMI_HEADERS in the Makefile), run by `make test-c3`
+ * and, under valgrind, `make memcheck-c3`.
  *
  *   fmi3_driver <unpacked FMU dir> <modelIdentifier>
  *

@@ -1,5 +1,5 @@
 """The paper's scenario (both targets, 62 s, 1 ms) through importers built from source, checked
-against fmpy: `make test-importers` (mk/importers.mk) runs it.
+against fmpy: `make test-importers` runs it.
 
     .venv/bin/python tests/importers/check_importers.py --fmu-dir target/fmu --work target/importers/run \
         [--fmusim-loop BIN --fmusim BIN] [--oms-loop BIN --ssp PaperSystem.ssp]

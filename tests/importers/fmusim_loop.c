@@ -1,5 +1,5 @@
 /* The paper's closed loop, connected by hand, over the FMI 2.0 import layer of Reference-FMUs'
- * fmusim (src/FMI.c and src/FMI2.c of the source folder, compiled in by mk/importers.mk): the
+ * fmusim (src/FMI.c and src/FMI2.c of the source folder, compiled in by `make fmusim`): the
  * code with which fmusim loads a binary, instantiates it and calls fmi2DoStep. fmusim itself
  * simulates one FMU at a time, so the loop between the two is this master's.
  *

@@ -1,4 +1,4 @@
-/* The paper's scenario through OMSimulator's C API (libOMSimulator, built by mk/importers.mk from
+/* The paper's scenario through OMSimulator's C API (libOMSimulator, built by `make omsimulator` from
  * the source folder OMSIMULATOR_SRC). Two ways to set it up:
  *
  *   oms_loop hand ALLOC.fmu ARM.fmu H T_SWITCH T_STOP Q0_1 Q0_2 Q0_3 YA1 YA2 YB1 YB2 TMP OUT.csv

@@ -19,7 +19,7 @@ import cosim
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# The robots `make fmus` ships, name: (URDF, tip, task): mk/robots.mk's SHIPPED_ROBOTS
+# The robots `make fmus` ships, name: (URDF, tip, task): the Makefile's SHIPPED_ROBOTS
 # (test_shipped_robots.py checks that the two lists are one).
 SHIPPED = {
     "Panda": (ROOT / "packaging/robots/panda.urdf", "panda_hand_tcp", "pose"),

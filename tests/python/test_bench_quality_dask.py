@@ -40,7 +40,7 @@ def block(path: Path) -> list[str]:
 @pytest.fixture(autouse=True)
 def built():
     if not BINARY.is_file():
-        pytest.fail(f"{BINARY} missing: `make pytest` builds it (mk/study.mk)")
+        pytest.fail(f"{BINARY} missing: `make pytest` builds it (study-bin)")
 
 
 def test_cluster_table_equals_local(cluster, tmp_path):  # noqa: F811

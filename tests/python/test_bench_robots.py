@@ -1,4 +1,4 @@
-"""A tiny run of the robot benchmarks (mk/robot-bench.mk, src/tools/src/bin/bench-robots.rs), so
+"""A tiny run of the robot benchmarks (`make bench-robots`, src/tools/src/bin/bench-robots.rs), so
 that the harness cannot rot: the KDL peer built as `make bench-robot-quality` builds it (its Debian
 packages installed when missing), both robots of example-robot-data, one target each with a short
 horizon, a few timed calls. Structure and sanity only, no times: KDL computes our chain (FK, RNEA,

@@ -37,7 +37,7 @@ PROBE = Path(os.environ.get("CHAIN_PROBE", ROOT / "target" / "release" / "exampl
 ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 
 # The robots `make fmus` ships, from URDFs of our own (robotloop.SHIPPED, checked against
-# mk/robots.mk's SHIPPED_ROBOTS by test_shipped_robots.py), as (name, URDF, tip).
+# the Makefile's SHIPPED_ROBOTS by test_shipped_robots.py), as (name, URDF, tip).
 SHIPPED = [(name, urdf, tip) for name, (urdf, tip, _) in robotloop.SHIPPED.items()]
 # (name, URDF path under ROBOTS_DIR, or absolute, tip link)
 ROBOTS = SHIPPED + [

@@ -77,7 +77,7 @@ def test_venv_of_another_python_is_made_again(tmp_path):
 
 
 def phony_targets() -> set[str]:
-    """Every .PHONY target of the Makefile and its fragments, from make's own database."""
+    """Every .PHONY target of the Makefile, from make's own database."""
     db = subprocess.run(["make", "-pRrq", "-f", "Makefile", ":"], cwd=ROOT, env=ENV,
                         capture_output=True, text=True).stdout
     names = set()

@@ -27,7 +27,7 @@ def same(a, b) -> bool:
 @pytest.fixture(scope="module")
 def cases():
     if not sc.BINARY.is_file():
-        pytest.fail(f"{sc.BINARY} missing: `make pytest` builds it (mk/study.mk)")
+        pytest.fail(f"{sc.BINARY} missing: `make pytest` builds it (study-bin)")
     geo = sc.geometry(6, 1)
     lines = []
     for unc, lev in [("noise", 1e-3), ("noise", 1e-4), ("mismatch", 1e-2), ("delay", 3.0),

@@ -6,7 +6,7 @@
 //! copies of the prototypes prove that it does.
 //!
 //! `#[ignore]`d in a plain `cargo test`, which may run before the venv exists (as the FMI 2.0
-//! header tests are); `make test-fmi3-headers` (mk/fmi3.mk) makes the venv and runs them.
+//! header tests are); `make test-fmi3-headers` makes the venv and runs them.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,4 +1,4 @@
-//! bench-robots: the robot benchmarks of issue 10 (mk/robot-bench.mk runs it; docs/benchmarks.md
+//! bench-robots: the robot benchmarks of issue 10 (`make bench-robots` runs it; docs/benchmarks.md
 //! "Real robots" has the protocol and the tables).
 //!
 //! bench-robots --robot NAME=URDF:TIP:TASK [--robot ...] [--kdl-peer PATH] [--pin-peer PATH]
