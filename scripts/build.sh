@@ -413,7 +413,7 @@ cmd_importer() {
       run "${nice[@]}" make -C $dir/omsimulator-build -j"$IMPORTERS_JOBS" OMSimulatorLib ;;
     */oms_loop)
       local lib=$dir/omsimulator-build/src/OMSimulatorLib
-      run ln -sfn "$(realpath "$OMSIMULATOR_SRC")/schema" $lib/schema
+      run ln -sfn "$(realpath -s "$OMSIMULATOR_SRC")/schema" $lib/schema
       run $CC "${CFLAGS_[@]}" "${WARN[@]}" -I"$OMSIMULATOR_SRC/include" -o "$1" tests/importers/oms_loop.c \
         -L$lib -Wl,-rpath,"$PWD/$lib" -lOMSimulator -lm ;;
     *) fail "importer: no recipe for $1" ;;
