@@ -181,10 +181,10 @@ target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch
 target/c/libabi_logger.so: tests/c/abi_logger.c $(VENV_STAMP)
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
-# -O2: the loop of a master built for speed (the frame's cost is measured, not the C's).
-target/c/bench_step: tests/c/bench_step.c $(VENV_STAMP)
+# -O2: the loops of a master built for speed (the frame's cost is measured, not the C's).
+target/c/bench_%: tests/c/bench_%.c tests/c/bench_fmu.h $(VENV_STAMP) | lib
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl
+	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -Iinclude -o $@ $< -ldl $(NATIVE_LDFLAGS)
 target/win64/%.exe: %.c $(VENV_STAMP) | mingw
 	@mkdir -p $(@D)
 	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -I"$(FMI_HEADERS)" -o $@ $<
@@ -315,7 +315,7 @@ bench: bench-step
 	$(CARGO) bench --bench allocate | tee $(BENCH_OUT)/bench-allocate.txt
 	$(CARGO) bench --bench fmu | tee $(BENCH_OUT)/bench-fmu.txt
 	$(BENCH_PYTHON) scripts/bench_plot.py $(BENCH_OUT)/bench-allocate.txt --out $(BENCH_OUT)
-bench-step: fmus target/c/bench_step
+bench-step: fmus target/c/bench_step target/c/bench_frame
 	@$(RUN) bench-step $(BENCH_OUT) $(FMU_DIR)
 bench-eka-fmu: fmus $(VENV_STAMP)
 	$(VENV_PY) scripts/bench_eka_fmu.py --runs 20 --markdown docs/benchmarks.md

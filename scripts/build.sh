@@ -209,7 +209,8 @@ cmd_uninstall() {
 
 # bench-step OUT FMU_DIR: the divan median of the bare EKF step (ekf2 generic n = 3), the packaged
 # EkfAllocator's step through its C ABI (median of BENCH_STEP_RUNS x BENCH_STEP_STEPS steps of
-# tests/c/bench_step.c), and their difference, the cost of the FMI frame, in µs.
+# tests/c/bench_step.c), and their difference, the cost of the FMI frame, in µs; then that step
+# (three fmi2SetReal) against eka_allocator_step in alternated batches (tests/c/bench_frame.c).
 cmd_bench_step() {
   local out=$1 fmu=$2 exe=target/c/bench_step steps=$BENCH_STEP_STEPS runs=$BENCH_STEP_RUNS
   local md guid h in0 out0 so bare f
@@ -232,6 +233,8 @@ cmd_bench_step() {
     printf "bare EKF step (allocate ekf2 n=3, median): %.3f us\n", b
     printf "EkfAllocator step via the C ABI (median):  %.3f us\n", f
     printf "the FMI frame (difference):                %.3f us\n", f - b }' | tee "$out/bench-step.txt"
+  echo "target/c/bench_frame $so $guid $in0 $out0 $h"
+  target/c/bench_frame "$so" "$guid" "$in0" "$out0" "$h" | tee "$out/bench-frame.txt"
 }
 
 # test-aarch64 FMU3_DIR MODEL...: every FMI 3.0 FMU's aarch64-linux library run by the C driver

@@ -11,56 +11,10 @@
  * Prints the median over the runs of the thread's CPU time per step, in µs, as
  * "fmu_step_us <median>" on its own line (make bench reads it), and every run with its wall-clock
  * time too (which, on a loaded machine, also counts the other processes' turns). Compiled against
- * the standard's headers (FMI_HEADERS, from fmpy): see the Makefile. Exit status 1 if any call
- * does not return fmi2OK. Never a test: it measures, it asserts nothing about speed. */
+ * the standard's headers (FMI_HEADERS, from fmpy; see the Makefile), with bench_fmu.h. Exit
+ * status 1 if any call does not return fmi2OK. Never a test: it measures, it asserts nothing about speed. */
 #define _POSIX_C_SOURCE 200809L
-#include <dlfcn.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-
-#include "fmi2FunctionTypes.h"
-
-#define FUNCS(X)                                                                                 \
-    X(Instantiate) X(FreeInstance) X(SetupExperiment) X(EnterInitializationMode)                 \
-    X(ExitInitializationMode) X(Terminate) X(SetReal) X(GetReal) X(DoStep)
-
-static struct {
-#define FIELD(name) fmi2##name##TYPE *name;
-    FUNCS(FIELD)
-#undef FIELD
-} F;
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...) {
-    (void)env;
-    (void)message;
-    fprintf(stderr, "[%s] status %d, category %s (message not formatted)\n", name, (int)status,
-            category);
-}
-
-/* The thread's CPU time, and the wall clock: on a shared machine the wall clock also counts
- * the time other processes had the core, the CPU time does not. */
-static double clock_s(clockid_t which) {
-    struct timespec ts;
-    clock_gettime(which, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-#define CHECK(call)                                                                              \
-    do {                                                                                         \
-        fmi2Status s_ = (call);                                                                  \
-        if (s_ != fmi2OK) {                                                                      \
-            fprintf(stderr, "bench_step: %s returned %d\n", #call, (int)s_);                     \
-            exit(1);                                                                             \
-        }                                                                                        \
-    } while (0)
+#include "bench_fmu.h"
 
 int main(int argc, char **argv) {
     if (argc < 5) {
@@ -76,32 +30,7 @@ int main(int argc, char **argv) {
     int runs = argc > 7 ? atoi(argv[7]) : 3;
     if (!(h > 0) || steps <= 0 || runs <= 0 || runs > 99) return 2;
 
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        fprintf(stderr, "dlopen %s: %s\n", path, dlerror());
-        return 1;
-    }
-#define LOAD(name)                                                                               \
-    {                                                                                            \
-        void *p = dlsym(lib, "fmi2" #name);                                                      \
-        if (!p) {                                                                                \
-            fprintf(stderr, "missing export fmi2" #name "\n");                                   \
-            return 1;                                                                            \
-        }                                                                                        \
-        memcpy(&F.name, &p, sizeof p);                                                           \
-    }
-    FUNCS(LOAD)
-#undef LOAD
-
-    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = F.Instantiate("bench", fmi2CoSimulation, guid, "", &cb, fmi2False, fmi2False);
-    if (!c) {
-        fprintf(stderr, "bench_step: fmi2Instantiate returned NULL\n");
-        return 1;
-    }
-    CHECK(F.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
-    CHECK(F.EnterInitializationMode(c));
-    CHECK(F.ExitInitializationMode(c));
+    fmi2Component c = open_instance(path, guid);
 
     /* y_ref[1..2], q[1..3], qd[1..3]; tau[1..3], dq[1..3] (consecutive value references).
      * The joints hold a configuration away from any singularity, the target 0.3 m away. */

@@ -1,0 +1,90 @@
+/* What the benchmark masters bench_step.c and bench_frame.c share: the packaged EkfAllocator's
+ * library opened with dlopen, its fmi2* functions looked up by name, one Co-Simulation instance
+ * initialised, the thread's CPU clock and a comparison for qsort. Compiled against the standard's
+ * headers (FMI_HEADERS, from fmpy). Each program includes it once. */
+#ifndef BENCH_FMU_H
+#define BENCH_FMU_H
+
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi2FunctionTypes.h"
+
+#define FUNCS(X)                                                                                 \
+    X(Instantiate) X(FreeInstance) X(SetupExperiment) X(EnterInitializationMode)                 \
+    X(ExitInitializationMode) X(Terminate) X(SetReal) X(GetReal) X(DoStep)
+
+static struct {
+#define FIELD(name) fmi2##name##TYPE *name;
+    FUNCS(FIELD)
+#undef FIELD
+} F;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                   fmi2String category, fmi2String message, ...) {
+    (void)env;
+    (void)message;
+    fprintf(stderr, "[%s] status %d, category %s (message not formatted)\n", name, (int)status,
+            category);
+}
+
+static fmi2CallbackFunctions bench_callbacks = {logger, calloc, free, NULL, NULL};
+
+/* The thread's CPU time, and the wall clock: on a shared machine the wall clock also counts
+ * the time other processes had the core, the CPU time does not. */
+static double clock_s(clockid_t which) {
+    struct timespec ts;
+    clock_gettime(which, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Exits with status 1, naming the call, unless it returns fmi2OK (0). */
+#define CHECK(call)                                                                              \
+    do {                                                                                         \
+        int s_ = (int)(call);                                                                    \
+        if (s_ != 0) {                                                                           \
+            fprintf(stderr, "%s returned %d\n", #call, s_);                                      \
+            exit(1);                                                                             \
+        }                                                                                        \
+    } while (0)
+
+/* The library at `path` opened, F filled, and an instance of `guid` through initialisation;
+ * exits with status 1 (and a message) if any of it fails. */
+static fmi2Component open_instance(const char *path, const char *guid) {
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        fprintf(stderr, "dlopen %s: %s\n", path, dlerror());
+        exit(1);
+    }
+#define LOAD(name)                                                                               \
+    {                                                                                            \
+        void *p = dlsym(lib, "fmi2" #name);                                                      \
+        if (!p) {                                                                                \
+            fprintf(stderr, "missing export fmi2" #name "\n");                                   \
+            exit(1);                                                                             \
+        }                                                                                        \
+        memcpy(&F.name, &p, sizeof p);                                                           \
+    }
+    FUNCS(LOAD)
+#undef LOAD
+    fmi2Component c =
+        F.Instantiate("bench", fmi2CoSimulation, guid, "", &bench_callbacks, fmi2False, fmi2False);
+    if (!c) {
+        fprintf(stderr, "fmi2Instantiate returned NULL\n");
+        exit(1);
+    }
+    CHECK(F.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
+    CHECK(F.EnterInitializationMode(c));
+    CHECK(F.ExitInitializationMode(c));
+    return c;
+}
+
+#endif
