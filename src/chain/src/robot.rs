@@ -32,9 +32,9 @@ pub fn tuning_params() -> impl Iterator<Item = &'static params::RealParam> {
 /// the whole correction Δq within one sample, so the velocity loop must follow within about one.
 /// Behind a Jacobi master (τ a quarter of a sample late: the robot SSP systems) the loop with the
 /// rule's larger f1 ([`RobotSettings::robot_rule`]) cycles at the rate bound with T_v = 1.75 or
-/// 2 ms and converges with 1 and 1.25 ms (up to f1 = 0.99 tried); with τ a whole sample late it
-/// cycles at 9 mm with 1.25 ms and more, and with 1 ms the arm diverges
-/// (docs/paper-notes.md §15).
+/// 2 ms and converges with 1.25 ms (f1 up to 0.99 tried) and 1 ms (up to 0.9 tried); with τ a
+/// whole sample late it cycles at about 9 mm with 1.25 ms and more, and with 1 ms the arm
+/// diverges (docs/paper-notes.md §15).
 pub const DEFAULT_T_V: f64 = 0.00125;
 /// The default distance kept from each finite position limit by the EKF's limit rows.
 pub const DEFAULT_LIMIT_MARGIN: f64 = 0.01;
