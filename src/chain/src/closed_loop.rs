@@ -401,8 +401,7 @@ impl ChainController {
     pub fn method(&self) -> Method {
         match (self.cfg.baseline, self.cfg.order) {
             (Some(m), _) => m,
-            (None, EkfOrder::Second) => Method::Ekf2,
-            (None, EkfOrder::First) => Method::Ekf1,
+            (None, order) => order.method(),
         }
     }
 

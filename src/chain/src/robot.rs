@@ -1,5 +1,5 @@
 //! A robot as its users configure it: a chain within physical ranges, and the settings of its
-//! allocator (the paper's loop, [`ChainController`]) with their defaults. The robot FMUs
+//! allocator (the paper's loop, [`ChainController`](crate::closed_loop::ChainController)) with their defaults. The robot FMUs
 //! (`eka_models::robot`) and the C API (`eka_robot_*`) both read these, so a robot allocator has
 //! one set of defaults and one translation into a [`ChainControlConfig`] whichever way it is used.
 
@@ -158,7 +158,7 @@ fn reach(suffix: impl Iterator<Item = f64>) -> f64 {
 impl RobotSettings {
     /// This robot's scales against the paper's arm, (s_q, s_y): Δq per sample at the rate
     /// bounds, d_q = Ts · mean q̇_sat,i, over the paper's d_q⁰ = 10⁻² rad, and Δy per sample,
-    /// d_y = ρ d_q ([`reach`]), over the paper's d_y⁰ = 1.497 · 10⁻² m. Both are 1 exactly on
+    /// d_y = ρ d_q (`reach`), over the paper's d_y⁰ = 1.497 · 10⁻² m. Both are 1 exactly on
     /// the paper's arm.
     pub fn scales(&self, chain: &Chain) -> (f64, f64) {
         let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());

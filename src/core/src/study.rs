@@ -12,8 +12,9 @@
 //! The arm's true lengths are the paper's beams (0.4 m each, ρ = 3.39 kg/m; three links, or as many
 //! as the start has joints, for the n-link planar pairs); the start and the target
 //! come from [`make_case`]. Per sample k (Ts apart) the true end effector y = h(q) gives the
-//! error |y − target|; then the allocator's [`Controller`] is given a measurement of (q, q̇) and
-//! the torques it returns are held while the arm integrates over Ts. The uncertainties:
+//! error |y − target|; then the allocator's [`Controller`](crate::control::Controller) is given
+//! a measurement of (q, q̇) and the torques it returns are held while the arm integrates over Ts.
+//! The uncertainties:
 //! * `mismatch` (level e, relative, 0–0.5): the controller's link lengths are the true ones ×
 //!   (1 + e);
 //! * `noise` (level σ, 0–0.1): q_m = q + σ z and q̇_m = q̇ + σ z (rad, rad/s), six normals per

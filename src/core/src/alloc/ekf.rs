@@ -42,6 +42,16 @@ pub enum EkfOrder {
     Second,
 }
 
+impl EkfOrder {
+    /// The allocation method of a filter of this order.
+    pub fn method(self) -> Method {
+        match self {
+            EkfOrder::Second => Method::Ekf2,
+            EkfOrder::First => Method::Ekf1,
+        }
+    }
+}
+
 /// The EKF allocator of the paper's planar arm: the filter of any task dimension
 /// ([`TaskEkf`]) over the planar kinematics ([`PlanarTask`], m = 2), with the arm's one rate
 /// limit on every joint and no joint limits. There is one implementation of the filter; this is
@@ -57,10 +67,7 @@ impl Ekf {
 
 impl Allocator for Ekf {
     fn method(&self) -> Method {
-        match self.order {
-            EkfOrder::Second => Method::Ekf2,
-            EkfOrder::First => Method::Ekf1,
-        }
+        self.order.method()
     }
 
     fn n(&self) -> usize {

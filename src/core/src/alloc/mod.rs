@@ -219,13 +219,13 @@ pub trait Allocator: Send {
     }
 }
 
-/// Builds the allocator `method` for `arm` with `config`.
+/// Builds the allocator `method` for `arm` with `config` (checked by the task forms' one check,
+/// `TaskParts::new`).
 pub fn build(
     method: Method,
     arm: &PlanarArm,
     config: &AllocConfig,
 ) -> Result<Box<dyn Allocator>, ConfigError> {
-    config.validate()?;
     Ok(match method {
         Method::Ekf2 => Box::new(Ekf::planar(arm.clone(), *config, EkfOrder::Second)?),
         Method::Ekf1 => Box::new(Ekf::planar(arm.clone(), *config, EkfOrder::First)?),

@@ -29,7 +29,7 @@ use super::ekf::{
 };
 use super::linalgm::NullProjector;
 use super::task_baselines::TaskParts;
-use super::{AllocConfig, ConfigError, EkfOrder, Method, NullSpaceMode, WSaturation};
+use super::{AllocConfig, ConfigError, EkfOrder, NullSpaceMode, WSaturation};
 use crate::kinematics::{KinematicsWorkspace, PlanarArm};
 use nalgebra::{DMatrix, DVector};
 
@@ -586,16 +586,13 @@ impl<K: TaskKinematics> TaskEkf<K> {
     /// Restores a state written by [`TaskEkf::save_state`] of a filter of the same
     /// configuration; a wrong length or a non-finite value is refused and changes nothing.
     pub fn load_state(&mut self, s: &[f64]) -> Result<(), ConfigError> {
-        let what = match self.order {
-            EkfOrder::Second => Method::Ekf2,
-            EkfOrder::First => Method::Ekf1,
-        };
+        let what = self.order.method().name();
         let (v, p) = (self.v.as_mut_slice(), self.p.as_mut_slice());
-        load_filter(s, v, p, &mut self.last_dq, what.name())
+        load_filter(s, v, p, &mut self.last_dq, what)
     }
 }
 
-/// The fixed-damping DLS baseline (eq. 6, [`super::DampedLeastSquares`] with λ = `dls_lambda`)
+/// The fixed-damping DLS baseline (eq. 6, [`super::TaskBaseline`]'s `dls` with λ = `dls_lambda`)
 /// for any task dimension: Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ w by an in-place Cholesky factorisation of
 /// the m × m matrix, then the per-joint rate bound. No joint limits (it is a peer for the
 /// tables, not the product). Allocates nothing in [`TaskDls::allocate`].
@@ -986,7 +983,7 @@ mod tests {
         let mut rng = Rng::new(13, 0);
         let cfg = AllocConfig::default();
         let arm = PlanarArm::new(&[0.4; 4]).unwrap();
-        let mut planar = crate::alloc::build(Method::DlsFixed, &arm, &cfg).unwrap();
+        let mut planar = crate::alloc::build(crate::alloc::Method::DlsFixed, &arm, &cfg).unwrap();
         let mut dls = TaskDls::new(PlanarTask::new(arm.clone()), cfg, None).unwrap();
         let (mut a, mut b) = (vec![0.0; 4], vec![0.0; 4]);
         for _ in 0..200 {
