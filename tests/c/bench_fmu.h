@@ -56,6 +56,35 @@ static int cmp(const void *a, const void *b) {
         }                                                                                        \
     } while (0)
 
+/* The command line both programs take: <EkfAllocator.so> <GUID> <vr of y_ref[1]> <vr of
+ * tau[1]> [step size, 1e-3] [steps, `steps`] [repetitions, `reps`, at most `max_reps`]. */
+struct bench_args {
+    const char *path, *guid;
+    fmi2ValueReference in0, out0;
+    double h;
+    long steps;
+    int reps;
+};
+
+/* Parses argv into `a` with the defaults given; exits with status 2 (and the usage, naming the
+ * last two arguments `what`) on a missing or invalid argument. */
+static void parse_args(int argc, char **argv, const char *what, long steps, int reps,
+                       int max_reps, struct bench_args *a) {
+    if (argc < 5) {
+        fprintf(stderr, "usage: %s <EkfAllocator.so> <GUID> <vr of y_ref[1]> <vr of tau[1]> "
+                        "[step size] %s\n", argv[0], what);
+        exit(2);
+    }
+    a->path = argv[1];
+    a->guid = argv[2];
+    a->in0 = (fmi2ValueReference)strtoul(argv[3], NULL, 10);
+    a->out0 = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
+    a->h = argc > 5 ? atof(argv[5]) : 1e-3;
+    a->steps = argc > 6 ? atol(argv[6]) : steps;
+    a->reps = argc > 7 ? atoi(argv[7]) : reps;
+    if (!(a->h > 0) || a->steps <= 0 || a->reps <= 0 || a->reps > max_reps) exit(2);
+}
+
 /* The library at `path` opened, F filled, and an instance of `guid` through initialisation;
  * exits with status 1 (and a message) if any of it fails. */
 static fmi2Component open_instance(const char *path, const char *guid) {

@@ -19,20 +19,14 @@
 #include "ekf_allocator.h"
 
 int main(int argc, char **argv) {
-    if (argc < 5) {
-        fprintf(stderr, "usage: %s <EkfAllocator.so> <GUID> <vr of y_ref[1]> <vr of tau[1]> "
-                        "[step size] [steps per batch] [batches]\n", argv[0]);
-        return 2;
-    }
-    const char *path = argv[1], *guid = argv[2];
-    const fmi2ValueReference in0 = (fmi2ValueReference)strtoul(argv[3], NULL, 10);
-    const fmi2ValueReference out0 = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
-    double h = argc > 5 ? atof(argv[5]) : 1e-3;
-    long steps = argc > 6 ? atol(argv[6]) : 20000;
-    int batches = argc > 7 ? atoi(argv[7]) : 15;
-    if (!(h > 0) || steps <= 0 || batches <= 0 || batches > 999) return 2;
+    struct bench_args args;
+    parse_args(argc, argv, "[steps per batch] [batches]", 20000, 15, 999, &args);
+    const fmi2ValueReference in0 = args.in0, out0 = args.out0;
+    const double h = args.h;
+    const long steps = args.steps;
+    const int batches = args.reps;
 
-    fmi2Component c = open_instance(path, guid);
+    fmi2Component c = open_instance(args.path, args.guid);
     EkaConfig cfg;
     CHECK(eka_config_default(&cfg, sizeof cfg));
     EkaAllocator *a = NULL;

@@ -17,20 +17,14 @@
 #include "bench_fmu.h"
 
 int main(int argc, char **argv) {
-    if (argc < 5) {
-        fprintf(stderr, "usage: %s <EkfAllocator.so> <GUID> <vr of y_ref[1]> <vr of tau[1]> "
-                        "[step size] [steps] [runs]\n", argv[0]);
-        return 2;
-    }
-    const char *path = argv[1], *guid = argv[2];
-    const fmi2ValueReference in0 = (fmi2ValueReference)strtoul(argv[3], NULL, 10);
-    const fmi2ValueReference out0 = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
-    double h = argc > 5 ? atof(argv[5]) : 1e-3;
-    long steps = argc > 6 ? atol(argv[6]) : 200000;
-    int runs = argc > 7 ? atoi(argv[7]) : 3;
-    if (!(h > 0) || steps <= 0 || runs <= 0 || runs > 99) return 2;
+    struct bench_args args;
+    parse_args(argc, argv, "[steps] [runs]", 200000, 3, 99, &args);
+    const fmi2ValueReference in0 = args.in0, out0 = args.out0;
+    const double h = args.h;
+    const long steps = args.steps;
+    const int runs = args.reps;
 
-    fmi2Component c = open_instance(path, guid);
+    fmi2Component c = open_instance(args.path, args.guid);
 
     /* y_ref[1..2], q[1..3], qd[1..3]; tau[1..3], dq[1..3] (consecutive value references).
      * The joints hold a configuration away from any singularity, the target 0.3 m away. */
