@@ -1,7 +1,8 @@
 //! A robot as its users configure it: a chain within physical ranges, and the settings of its
-//! allocator (the paper's loop, [`ChainController`](crate::closed_loop::ChainController)) with their defaults. The robot FMUs
-//! (`eka_models::robot`) and the C API (`eka_robot_*`) both read these, so a robot allocator has
-//! one set of defaults and one translation into a [`ChainControlConfig`] whichever way it is used.
+//! allocator (the paper's loop, [`ChainController`](crate::closed_loop::ChainController)) with
+//! their defaults. The robot FMUs (`eka_models::robot`) and the C API (`eka_robot_*`) both read
+//! these, so a robot allocator has one set of defaults and one translation into a
+//! [`ChainControlConfig`] whichever way it is used.
 
 use crate::Chain;
 use crate::closed_loop::{ChainControlConfig, ChainPlant};
