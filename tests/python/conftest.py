@@ -1,5 +1,8 @@
-"""Shared fixtures: the packaged FMUs (built by `make fmus`) and one paper run per session."""
+"""Shared fixtures: the packaged FMUs (built by `make fmus`), one paper run per session, and the
+native closed loop of eka-chain (`reach`, built by `make chain-probe`)."""
 
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -42,3 +45,14 @@ def ssp_path(fmu_paths, tmp_path_factory):
     """The project's SSP, as `make ssp` writes it, around the FMUs under test."""
     return cosim.write_paper_ssp(fmu_paths[cosim.ALLOCATOR].parent,
                                  tmp_path_factory.mktemp("ssp") / "PaperSystem.ssp")
+
+
+@pytest.fixture(scope="session")
+def reach():
+    """src/chain/examples/reach.rs's binary (CHAIN_REACH, else target/release/examples/reach),
+    built when missing."""
+    path = Path(os.environ.get("CHAIN_REACH", HERE.parents[1] / "target" / "release" / "examples" / "reach"))
+    if not path.is_file():
+        subprocess.run(["cargo", "build", "--release", "-p", "eka-chain", "--example", "reach"],
+                       cwd=HERE.parents[1], check=True)
+    return path

@@ -121,9 +121,10 @@ def errors(y, target, task):
     return p, o
 
 
-def chain_model(pin, urdf, tip):
+def chain_model(pin, urdf, tip, continuous=False):
     """Pinocchio's model of the chain from the URDF's root to `tip`, every other joint locked at
-    0 (the side branches that eka_chain attaches rigidly at 0), and the tip frame's id."""
+    0 (the side branches that eka_chain attaches rigidly at 0), and the tip frame's id. A
+    continuous joint (two entries of Pinocchio's q: see `to_pin_q`) is refused unless asked for."""
     full = pin.buildModelFromUrdf(str(urdf))
     fid = full.getFrameId(tip)
     chain, j = [], full.frames[fid].parentJoint
@@ -132,8 +133,21 @@ def chain_model(pin, urdf, tip):
         j = full.parents[j]
     lock = [j for j in range(1, full.njoints) if j not in chain]
     model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
-    assert all(model.joints[k].nq == 1 for k in range(1, model.njoints)), "revolute/prismatic only"
+    assert continuous or all(model.joints[k].nq == 1 for k in range(1, model.njoints)), \
+        "revolute/prismatic only"
     return model, model.getFrameId(tip)
+
+
+def to_pin_q(model, q):
+    """Our joint angles to Pinocchio's configuration (cos, sin for continuous joints)."""
+    out = np.zeros(model.nq)
+    for k in range(1, model.njoints):
+        j = model.joints[k]
+        if j.nq == 2:
+            out[j.idx_q : j.idx_q + 2] = np.cos(q[j.idx_v]), np.sin(q[j.idx_v])
+        else:
+            out[j.idx_q] = q[j.idx_v]
+    return out
 
 
 def task_pose(pin, model, data, fid, q, task):

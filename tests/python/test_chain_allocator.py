@@ -20,15 +20,12 @@ xfails, so a change that makes them pass is reported.
 """
 
 import json
-import os
 import subprocess
 import sysconfig
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-REACH = Path(os.environ.get("CHAIN_REACH", ROOT / "target" / "release" / "examples" / "reach"))
 ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 
 TARGETS = 10
@@ -42,14 +39,6 @@ CASES = [
     ("panda", "panda_description/urdf/panda.urdf", "panda_hand", "pose", {9, 10}),
     ("ur5", "ur_description/urdf/ur5_robot.urdf", "tool0", "position", set()),
 ]
-
-
-@pytest.fixture(scope="module")
-def reach():
-    if not REACH.is_file():
-        subprocess.run(["cargo", "build", "--release", "-p", "eka-chain", "--example", "reach"],
-                       cwd=ROOT, check=True)
-    return REACH
 
 
 _runs = {}

@@ -80,18 +80,6 @@ def reduced_model(urdf, joint_names):
     return model
 
 
-def to_pin_q(model, q):
-    """Our joint angles to Pinocchio's configuration (cos, sin for continuous joints)."""
-    out = np.zeros(model.nq)
-    for k in range(1, model.njoints):
-        j = model.joints[k]
-        if j.nq == 2:
-            out[j.idx_q : j.idx_q + 2] = np.cos(q[j.idx_v]), np.sin(q[j.idx_v])
-        else:
-            out[j.idx_q] = q[j.idx_v]
-    return out
-
-
 def draw(header, rng):
     n = header["n"]
     lo = np.array([-np.pi if x is None else x for x in header["lower"]])
@@ -153,7 +141,7 @@ def test_against_pinocchio(probe, name, path, tip):
     assert len(outs) == CONFIGS
     err = dict.fromkeys(["fk", "J", "H_fd", "H_pin", "ff", "M", "rnea", "gravity", "aba"], 0.0)
     for (q, qd, qdd, tau), o in zip(rows, outs):
-        qp = to_pin_q(model, q)
+        qp = robotloop.to_pin_q(model, q)
         pin.framesForwardKinematics(model, data, qp)
         om = data.oMf[fid]
         quat = pin.Quaternion(om.rotation).coeffs()  # x, y, z, w
@@ -174,8 +162,8 @@ def test_against_pinocchio(probe, name, path, tip):
         for j in range(n):
             e = np.zeros(n)
             e[j] = FD_STEP
-            fd = (frame_jacobian(model, data, fid, to_pin_q(model, q + e))
-                  - frame_jacobian(model, data, fid, to_pin_q(model, q - e))) / (2 * FD_STEP)
+            fd = (frame_jacobian(model, data, fid, robotloop.to_pin_q(model, q + e))
+                  - frame_jacobian(model, data, fid, robotloop.to_pin_q(model, q - e))) / (2 * FD_STEP)
             err["H_fd"] = max(err["H_fd"], rel(hs[j], fd))
         H = np.reshape(o["H"], (6, n))
         assert np.array_equal(H, np.stack([hs[i][:, i] for i in range(n)], axis=1))

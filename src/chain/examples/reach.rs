@@ -2,7 +2,8 @@
 //! robots (tests/python/test_chain_allocator.py).
 //!
 //! Usage: `reach <urdf> <tip> <planar|position|pose> [--seed S] [--targets K] [--horizon T]
-//! [--tv T_v] [--headroom h] [--margin M] [--no-limits] [--limit-gain γ] [--only K] [--trace S]`
+//! [--tv T_v] [--headroom h] [--margin M] [--no-limits] [--limit-gain γ] [--only K] [--trace S]
+//! [--singular zero|mid] [--method M] [--norm]`
 //!
 //! Per target k = 1..K: a configuration q* drawn uniformly in the middle 80 % of each joint's
 //! limits (|q| ≤ π for continuous joints), the target y_ref = FK(q*), and a run of T s (default
@@ -21,10 +22,20 @@
 //! draws before it are still made); `--trace S` writes every S-th sample of each run to stderr as
 //! a JSON line {"k", "t", "p", "o", "q", "dq", "rows"} (errors, q, Δq, active limit rows), for
 //! diagnosing a run.
+//!
+//! `--singular zero|mid`: one run instead, from the singular configuration that
+//! `eka_chain::targets::singular_start` reaches from q = 0 ("zero", the stretched arm of most
+//! URDFs) or from the limits' midpoints ("mid"), both clipped M inside the limits, towards the
+//! target 0.1 m along the lost direction (`singular_target`, the way nearer the root); its JSON
+//! line adds "sigma_min" (of the task rows of J at the start), "iterations" (of the descent),
+//! "q0" and "lost".
+//!
+//! `--method M` runs method M (`ekf2`, the default, `ekf1` or a baseline: `pinv`, `dls`, ...)
+//! instead; `--norm` saturates w by its norm instead of per component.
 
 use eka_chain::closed_loop::{ChainController, ChainPlant, run};
 use eka_chain::robot::RobotSettings;
-use eka_chain::targets::{Rng, reachable_target};
+use eka_chain::targets::{Rng, reachable_target, singular_start, singular_target};
 use eka_chain::{Chain, Kinematics, Task};
 
 fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
@@ -66,7 +77,7 @@ fn main() {
     let tv: f64 = arg(&args, "--tv", eka_chain::robot::DEFAULT_T_V);
     let margin: f64 = arg(&args, "--margin", 0.01);
     let n = chain.n();
-    let q0 = chain.default_configuration();
+    let mut q0 = chain.default_configuration();
     // The robot allocators' defaults (eka_chain::robot, paper-notes §15), as the FMUs and the
     // C API start from them.
     let mut cfg = RobotSettings::defaults(&chain)
@@ -90,11 +101,43 @@ fn main() {
     if gain > 0.0 {
         cfg.limit_gain = Some(vec![gain; n]);
     }
+    match arg(&args, "--method", "ekf2".to_string()).as_str() {
+        "ekf2" => cfg.order = eka_core::alloc::EkfOrder::Second,
+        "ekf1" => cfg.order = eka_core::alloc::EkfOrder::First,
+        name => match eka_core::alloc::Method::from_name(name) {
+            Some(m) => cfg.baseline = Some(m),
+            None => {
+                eprintln!("unknown method {name}");
+                std::process::exit(2);
+            }
+        },
+    }
+    if args.iter().any(|a| a == "--norm") {
+        cfg.alloc.w_saturation = eka_core::alloc::WSaturation::Norm;
+    }
     let only: usize = arg(&args, "--only", 0);
     let trace: usize = arg(&args, "--trace", 0);
     let mut kin = Kinematics::new(&chain);
+    let singular = args.iter().position(|a| a == "--singular").map(|k| {
+        let seed = match args.get(k + 1).map(String::as_str) {
+            Some("zero") => vec![0.0; n],
+            Some("mid") => q0.clone(),
+            other => {
+                eprintln!("--singular takes zero or mid, not {other:?}");
+                std::process::exit(2);
+            }
+        };
+        let s = singular_start(&chain, task, &seed, margin);
+        let y_ref = singular_target(&chain, task, &s.q, &s.lost, 0.1);
+        q0 = s.q.clone();
+        (s, y_ref)
+    });
+    let targets = if singular.is_some() { 1 } else { targets };
     for k in 1..=targets {
-        let (q_star, y_ref) = reachable_target(&chain, task, &mut kin, &mut rng);
+        let (q_star, y_ref) = match &singular {
+            Some((s, y_ref)) => (s.q.clone(), y_ref.clone()),
+            None => reachable_target(&chain, task, &mut kin, &mut rng),
+        };
         if only != 0 && k != only {
             continue;
         }
@@ -154,8 +197,18 @@ fn main() {
         } else {
             "null".to_string()
         };
+        let extra = match &singular {
+            Some((s, _)) => format!(
+                ",\"sigma_min\":{:e},\"iterations\":{},\"q0\":{},\"lost\":{}",
+                s.sigma_min,
+                s.iterations,
+                list(&s.q),
+                list(&s.lost)
+            ),
+            None => String::new(),
+        };
         println!(
-            "{{\"k\":{k},\"target\":{},\"position_error\":{p:e},\"orientation_error\":{o:e},\"converged_at\":{converged},\"max_rate_ratio\":{:e},\"max_rate_urdf_ratio\":{:e},\"max_step_ratio\":{max_step_ratio:e},\"tail_step_ratio\":{tail_step_ratio:e},\"min_limit_distance\":{:e},\"q_final\":{},\"q_star\":{}}}",
+            "{{\"k\":{k},\"target\":{},\"position_error\":{p:e},\"orientation_error\":{o:e},\"converged_at\":{converged},\"max_rate_ratio\":{:e},\"max_rate_urdf_ratio\":{:e},\"max_step_ratio\":{max_step_ratio:e},\"tail_step_ratio\":{tail_step_ratio:e},\"min_limit_distance\":{:e},\"q_final\":{},\"q_star\":{}{extra}}}",
             list(&y_ref),
             summary.max_rate_ratio,
             summary.max_rate_ratio * headroom,
