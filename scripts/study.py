@@ -9,7 +9,9 @@ measurement delay, another Ts; src/core/src/study.rs says exactly what each does
                              the machine, one single-threaded worker process per core)
     STUDY_PAIR=ALLOCATOR,ARM the shipped FMU pair the study is about (default
                              EkfAllocator,PlanarArm, the paper's arm; PlanarAllocator5,PlanarArm5
-                             is the 5-link one); its results go to OUT/<ALLOCATOR>-<ARM>/
+                             is the 5-link one; a robot pair such as PandaAllocator,PandaArm, or
+                             any from `make robot-fmus`, runs on the robot its FMUs carry, natively:
+                             src/chain/src/study.rs); its results go to OUT/<ALLOCATOR>-<ARM>/
 
 Writes OUT (out/study/): cases.csv, appended as cases finish (a rerun skips the cases already
 there with the same seed and horizon), summary.md, success.png, tconv.png. Case i of a level is
@@ -100,8 +102,9 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
-def plan(a) -> tuple[list, dict]:
-    """Validates everything and returns (cases, levels); raises StudyError."""
+def plan(a, out: Path) -> tuple[list, dict]:
+    """Validates everything and returns (cases, levels); raises StudyError. A robot pair's URDF is
+    written into `out` (robot.urdf), once all is valid, for the native runner to read."""
     methods, ranges = describe(a.binary)
     cases = a.cases if a.cases is not None else int(os.environ.get("STUDY_CASES") or DEFAULT_CASES)
     if cases <= 0:
@@ -133,13 +136,24 @@ def plan(a) -> tuple[list, dict]:
             if not (lo <= v <= hi) or (integer and v != int(v)):
                 raise StudyError(f"level {v:g} of {name} is outside its range [{lo:g}, {hi:g}]"
                                  + (" (integers)" if integer else ""))
+    robot, spec = None, None
     try:
         # The paper's pair is the study's default machine: its 3 links need no FMU at hand (the
         # native path runs without them); another pair is read from its FMUs.
-        links = 3 if tuple(a.pair) == sc.DEFAULT_PAIR else sc.pair_links(a.pair, a.fmu_dir)
+        if tuple(a.pair) == sc.DEFAULT_PAIR:
+            links = 3
+        else:
+            robot = sc.robot_pair(a.pair, a.fmu_dir)
+            links = robot[3] if robot else sc.pair_links(a.pair, a.fmu_dir)
     except ValueError as e:
         raise StudyError(f"--pair {','.join(a.pair)}: {e}") from None
-    geo = sc.geometry(cases, a.seed, a.binary, links)
+    if robot:
+        if a.path != "native":
+            raise StudyError(f"--pair {','.join(a.pair)}: a robot pair runs natively only (--path native)")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "robot.urdf").write_bytes(robot[0])
+        spec = f"{(out / 'robot.urdf').resolve()}:{robot[1]}:{robot[2]}"
+    geo = sc.geometry(cases, a.seed, a.binary, links, spec)
     work = []
     for name, vals in levels.items():
         for v in vals:
@@ -148,7 +162,8 @@ def plan(a) -> tuple[list, dict]:
                     key = f"{m}:{name}:{v!r}:{i}"
                     work.append((key, m, name, v, i, start,
                                  sc.case_line(key, m, name, v, a.seed, i, q0, tgt)))
-    return work, {"methods": chosen, "levels": levels, "cases": cases, "links": links}
+    return work, {"methods": chosen, "levels": levels, "cases": cases, "links": links,
+                  "robot": spec, "task": robot and robot[2]}
 
 
 def check_scheduler(address: str, variable: str = "STUDY_SCHEDULER"):
@@ -192,7 +207,7 @@ def row_of(w, seed, horizon, res) -> list[str]:
             repr(t), repr(err), repr(ex), repr(rate), str(steps)]
 
 
-def run_batch(lines, horizon, path, binary, scripts_dir, pair=None, fmu_dir=None):
+def run_batch(lines, horizon, path, binary, scripts_dir, pair=None, fmu_dir=None, robot=None):
     """One Dask task: a few cases, through the native runner or the FMUs. It imports
     study_case from this repository's scripts/ (at the same path on every worker), so that a
     worker started with `dask worker` needs nothing on its own PYTHONPATH."""
@@ -201,7 +216,7 @@ def run_batch(lines, horizon, path, binary, scripts_dir, pair=None, fmu_dir=None
         _sys.path.insert(0, scripts_dir)
     import study_case
     if path == "native":
-        return study_case.run_native(lines, horizon, binary)
+        return study_case.run_native(lines, horizon, binary, robot)
     return study_case.run_fmu_batch(lines, horizon, fmu_dir, pair or study_case.DEFAULT_PAIR)
 
 
@@ -225,7 +240,7 @@ def progress(n, total, t0, final=False, name="study"):
           end=end, file=sys.stderr, flush=True)
 
 
-def execute(a, work, out: Path) -> float:
+def execute(a, work, out: Path, robot=None) -> float:
     """Runs the cases not yet in cases.csv; returns the cases per second of this run."""
     from distributed import as_completed
 
@@ -243,7 +258,7 @@ def execute(a, work, out: Path) -> float:
         batches = [todo[i:i + a.batch] for i in range(0, len(todo), a.batch)]
         futures = [client.submit(run_batch, [w[6] for w in b], a.horizon, a.path,
                                  str(Path(a.binary).resolve()), str(HERE), list(a.pair),
-                                 a.fmu_dir and str(Path(a.fmu_dir).resolve()),
+                                 a.fmu_dir and str(Path(a.fmu_dir).resolve()), robot,
                                  key=f"study-case-{b[0][0]}-{len(b)}", retries=2)
                    for b in batches]
         new = not csv_path.exists() or csv_path.stat().st_size == 0
@@ -325,8 +340,13 @@ def summary_md(agg, info, a) -> str:
     meth = info["methods"]
     s = [f"# Sensitivity study\n",
          f"{info['cases']} cases per method and level (seed {a.seed}, horizon {a.horizon:g} s, "
-         f"{machine(a)}, random reachable targets, a fifth of the starts exactly singular). "
-         f"Success: the end effector ends within 1e-4 m of the target and stays there. A method "
+         f"{machine(a, info)}, random reachable targets, "
+         + ("the starts drawn in the middle 80 % of the joint limits). Success: the tip ends "
+            "within 1e-4 m of the target" + (" and 1e-3 rad of its orientation" if info["task"] == "pose" else "")
+            + " and stays there. " if info["robot"] else
+            "a fifth of the starts exactly singular). Success: the end effector ends within "
+            "1e-4 m of the target and stays there. ")
+         + f"A method "
          f"*breaks* at the first level whose success rate is below {BREAK_SHARE:g} × its rate at "
          f"the first (nominal) level.\n",
          "## First level at which each method breaks\n",
@@ -386,9 +406,12 @@ def figures(agg, info, out: Path):
         plt.close(fig)
 
 
-def machine(a) -> str:
+def machine(a, info) -> str:
     if tuple(a.pair) == sc.DEFAULT_PAIR:
         return "the paper's arm"
+    if info["robot"]:
+        return (f"the robot pair {a.pair[0]} / {a.pair[1]} ({info['links']} joints, "
+                f"{info['task']} task; the allocator with its defaults)")
     return f"the pair {a.pair[0]} / {a.pair[1]}"
 
 
@@ -401,12 +424,12 @@ def main(argv=None) -> int:
     try:
         if len(a.pair) != 2 or not all(a.pair):
             raise StudyError(f"--pair {pair}: give ALLOCATOR,ARM (two FMU names)")
-        work, info = plan(a)
         if a.scheduler:
             check_scheduler(a.scheduler)
         out = Path(a.out) if a.pair == sc.DEFAULT_PAIR else Path(a.out) / "-".join(a.pair)
+        work, info = plan(a, out)
         out.mkdir(parents=True, exist_ok=True)
-        rate = execute(a, work, out)
+        rate = execute(a, work, out, info["robot"])
         keys = {w[0] for w in work}
         rows = [r for k, r in read_done(out / "cases.csv", a.seed, a.horizon).items() if k in keys]
     except StudyError as e:

@@ -11,6 +11,8 @@
 
 A case line: `key method uncertainty level seed index q0_1 … q0_n target_x target_y` (n the arm's
 links: 3 for the paper's pair, 5 for PlanarAllocator5/PlanarArm5; any planar pair of the FMUs).
+A robot pair's cases (the robot read from its FMUs' resources, `robot_pair`) run natively only,
+through `study-case --robot` (src/chain/src/study.rs); their lines end with the y_ref of the task.
 A result: (key, success, t_conv, final_err, excursion, max_rate, steps).
 """
 
@@ -56,9 +58,12 @@ def parse_result(line: str) -> tuple:
     return (f[0], f[1] == "1", float(f[2]), float(f[3]), float(f[4]), float(f[5]), int(f[6]))
 
 
-def run_native(lines: list[str], horizon: float = HORIZON, binary: Path | str = BINARY) -> list:
-    """The cases through the Rust runner, one process for the whole batch."""
-    p = subprocess.run([str(binary), "--horizon", repr(float(horizon))], input="\n".join(lines) + "\n",
+def run_native(lines: list[str], horizon: float = HORIZON, binary: Path | str = BINARY,
+               robot: str | None = None) -> list:
+    """The cases through the Rust runner, one process for the whole batch; `robot` is its
+    `--robot URDF:TIP:TASK` for a robot pair's cases (src/chain/src/study.rs)."""
+    p = subprocess.run([str(binary), "--horizon", repr(float(horizon))]
+                       + (["--robot", robot] if robot else []), input="\n".join(lines) + "\n",
                        capture_output=True, text=True, timeout=3600)
     if p.returncode != 0:
         raise RuntimeError(f"{binary}: {p.stderr.strip()}")
@@ -252,18 +257,48 @@ def cleanup():
     _UNITS.clear()
 
 
-def geometry(n: int, seed: int, binary: Path | str = BINARY, links: int = 3) -> list[tuple]:
-    """(index, start, q0, target) of cases 0..n for an arm of `links` links, from the Rust
-    (src/core/src/study.rs make_case)."""
-    p = subprocess.run([str(binary), "--geometry", str(n), "--seed", str(seed),
-                        "--links", str(links)],
+def geometry(n: int, seed: int, binary: Path | str = BINARY, links: int = 3,
+             robot: str | None = None) -> list[tuple]:
+    """(index, start, q0, target) of cases 0..n for an arm of `links` links (src/core/src/study.rs
+    make_case), or for `robot` (URDF:TIP:TASK, `links` its joints: src/chain/src/study.rs), from
+    the Rust."""
+    p = subprocess.run([str(binary), "--geometry", str(n), "--seed", str(seed)]
+                       + (["--robot", robot] if robot else ["--links", str(links)]),
                        capture_output=True, text=True, timeout=600, check=True)
     out = []
     for r in p.stdout.splitlines():
         f = r.split()
         out.append((int(f[0]), f[1], [float(v) for v in f[2:2 + links]],
-                    (float(f[2 + links]), float(f[3 + links]))))
+                    tuple(float(v) for v in f[2 + links:])))
     return out
+
+
+def robot_pair(pair, fmu_dir=None):
+    """For a robot pair (an allocator and an arm FMU made by eka-fmu, each carrying the robot in
+    resources/robot.urdf and robot.txt): (the URDF's bytes, tip, task, joints); None for a planar
+    pair. Raises ValueError when the two FMUs do not carry the same robot."""
+    import zipfile
+    from fmpy import read_model_description
+    found = []
+    for id in pair:
+        path = cosim.fmu_path(id, fmu_dir)
+        if not path.is_file():
+            raise ValueError(f"{path} does not exist (make fmus writes the shipped pairs)")
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if "resources/robot.urdf" not in names:
+                found.append(None)
+                continue
+            urdf, txt = z.read("resources/robot.urdf"), z.read("resources/robot.txt").decode()
+        keys = dict(line.split(" = ", 1) for line in txt.splitlines() if " = " in line)
+        joints = sum(1 for v in read_model_description(str(path)).modelVariables
+                     if v.name.startswith("tau["))
+        found.append((urdf, keys.get("tip"), keys.get("task"), joints))
+    if found == [None, None]:
+        return None
+    if None in found or found[0] != found[1]:
+        raise ValueError(f"{pair[0]} and {pair[1]} do not carry the same robot")
+    return found[0]
 
 
 def case_line(key, method, unc, level, seed, index, q0, target) -> str:

@@ -80,6 +80,30 @@ def test_a_pair_that_is_no_planar_pair_is_refused():
         sc.pair_links(("PlanarAllocator5", "PlanarArm"))
 
 
+def test_a_robot_pair_is_studied_on_the_robot_its_fmus_carry(tmp_path):
+    """STUDY_PAIR=PandaAllocator,PandaArm: the robot read from the FMUs' resources, its cases
+    (src/chain/src/study.rs) run natively with the allocator's defaults; the nominal cases reach,
+    a 10 % model mismatch does not."""
+    import zipfile
+    out = tmp_path / "study"
+    p = subprocess.run(STUDY + ["--pair", "PandaAllocator,PandaArm", "--cases", "2", "--methods", "ekf2",
+                                "--levels", "mismatch=0,0.1", "--horizon", "4", "--workers", "1",
+                                "--no-figures", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    d = out / "PandaAllocator-PandaArm"
+    with zipfile.ZipFile(sc.cosim.fmu_path("PandaAllocator")) as z:
+        assert (d / "robot.urdf").read_bytes() == z.read("resources/robot.urdf")
+    summary = (d / "summary.md").read_text()
+    assert "the robot pair PandaAllocator / PandaArm (7 joints, pose task" in summary
+    assert "| ekf2 | 0 | 100 % |" in summary and "| ekf2 | 0.1 | 0 % |" in summary, summary
+    rows = (d / "cases.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 2
+    # The cases are the Rust generator's, with the task's 7 outputs.
+    geo = sc.geometry(2, 1, links=7, robot=f"{d / 'robot.urdf'}:panda_hand_tcp:pose")
+    assert [len(g[2]) for g in geo] == [7, 7] and [len(g[3]) for g in geo] == [7, 7]
+
+
 def test_noise_is_reproducible_and_standard():
     """The noise the FMU master adds is drawn by the Rust (`study-case --noise`, the stream
     eka_core::study::noise_rng that run_case adds): the same for the same case, another for
@@ -102,6 +126,8 @@ def test_noise_is_reproducible_and_standard():
     (["--scheduler", "tcp://127.0.0.1:FREE"], "unreachable"),
     (["--pair", "EkfAllocator,PlanarArm5"], "is not a planar allocator for the 5 links"),
     (["--pair", "EkfAllocator"], "give ALLOCATOR,ARM"),
+    (["--pair", "PandaAllocator,UR5Arm"], "do not carry the same robot"),
+    (["--pair", "PandaAllocator,PandaArm", "--path", "fmu"], "runs natively only"),
 ])
 def test_bad_input_is_refused_before_any_work(tmp_path, args, message):
     with socket.socket() as s:  # a port nothing listens on

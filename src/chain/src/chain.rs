@@ -448,6 +448,24 @@ impl Chain {
         (&self.tip_rotation, &self.tip_translation)
     }
 
+    /// The same chain with every joint's offset (the translation of its URDF origin) and the
+    /// tip's scaled by `offsets`, and every body's mass and inertia by `masses` (its spatial
+    /// inertia, so the centre of mass stays where it is in the body): the model mismatch of the
+    /// robot study ([`crate::study`]).
+    pub fn scaled(&self, offsets: f64, masses: f64) -> Chain {
+        let mut c = self.clone();
+        for j in &mut c.joints {
+            j.tree_translation *= offsets;
+        }
+        c.tip_translation *= offsets;
+        for b in &mut c.bodies {
+            b.mass *= masses;
+            b.first_moment *= masses;
+            b.rotational *= masses;
+        }
+        c
+    }
+
     /// The default q0 of the issue: the midpoint of each joint's limits, 0 for continuous joints.
     pub fn default_configuration(&self) -> Vec<f64> {
         self.joints.iter().map(|j| j.limits.midpoint()).collect()

@@ -30,6 +30,7 @@ pub mod ik;
 pub mod kinematics;
 pub mod robot;
 pub mod spatial;
+pub mod study;
 pub mod targets;
 pub mod task;
 pub mod urdf;

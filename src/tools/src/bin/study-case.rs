@@ -9,7 +9,14 @@
 //! study-case --noise N [--seed S] --index I   the first N normal pairs `z0 z1` of the noise of
 //!                                 case I (eka_core::study::noise_rng), which a master outside
 //!                                 Rust (scripts/study_case.py) adds as run_case does
+//! study-case --robot URDF:TIP:TASK [--geometry N]   the same on a robot chain
+//!                                 (eka_chain::study): its cases, or the start and target of
+//!                                 cases 0..N
 //! ```
+//!
+//! With `--robot`, a case is `key method uncertainty level seed index q0_1 … q0_n y_ref_1 …
+//! y_ref_k` (n the chain's joints, k the task's output: 2, 3 or 7), and `--geometry` prints
+//! `i random q0_1 … q0_n y_ref_1 … y_ref_k`.
 //!
 //! A case: `key method uncertainty level seed index q0_1 … q0_n target_x target_y`, n the arm's
 //! number of links (3 for the paper's pair; whitespace-separated; `key` has no space; floats as Rust or Python print them, which read
@@ -17,6 +24,7 @@
 //! in the shortest form that reads back exactly. What a case is, and the RNG of its noise, is
 //! documented in `src/core/src/study.rs`. A malformed line stops the run with status 2.
 
+use eka_chain::{Chain, Task};
 use eka_core::alloc::Method;
 use eka_core::kinematics::PlanarArm;
 use eka_core::study::{self, Spec, Start, Uncertainty};
@@ -59,7 +67,57 @@ fn parse_case(line: &str) -> Result<(String, Spec), String> {
     ))
 }
 
-fn run(horizon: f64) -> Result<(), String> {
+/// The robot's case: the same head, then q0 (n values) and y_ref (k values).
+fn parse_robot_case(
+    line: &str,
+    n: usize,
+    k: usize,
+) -> Result<(String, eka_chain::study::RobotSpec), String> {
+    let f: Vec<&str> = line.split_whitespace().collect();
+    if f.len() != 6 + n + k {
+        return Err(format!(
+            "expected 6 + {n} + {k} fields for this robot, got {}: {line:?}",
+            f.len()
+        ));
+    }
+    let num = |i: usize| -> Result<f64, String> {
+        f[i].parse::<f64>()
+            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
+    };
+    let int = |i: usize| -> Result<u64, String> {
+        f[i].parse::<u64>()
+            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
+    };
+    let method = Method::from_name(f[1]).ok_or(format!("unknown method {:?}", f[1]))?;
+    let uncertainty =
+        Uncertainty::from_name(f[2]).ok_or(format!("unknown uncertainty {:?}", f[2]))?;
+    Ok((
+        f[0].to_string(),
+        eka_chain::study::RobotSpec {
+            method,
+            uncertainty,
+            level: num(3)?,
+            seed: int(4)?,
+            index: int(5)?,
+            q0: (6..6 + n).map(num).collect::<Result<_, _>>()?,
+            y_ref: (6 + n..6 + n + k).map(num).collect::<Result<_, _>>()?,
+        },
+    ))
+}
+
+/// `URDF:TIP:TASK` read: the chain and its task.
+fn robot_of(spec: &str) -> Result<(Chain, Task), String> {
+    let mut p = spec.rsplitn(3, ':');
+    let (task, tip, urdf) = (p.next(), p.next(), p.next());
+    let (Some(task), Some(tip), Some(urdf)) = (task, tip, urdf) else {
+        return Err(format!("--robot {spec}: give URDF:TIP:TASK"));
+    };
+    let task = Task::from_name(task).ok_or(format!("--robot: unknown task {task}"))?;
+    let chain = Chain::from_urdf_file(urdf, tip).map_err(|e| format!("--robot {urdf}: {e}"))?;
+    Ok((chain, task))
+}
+
+fn run(horizon: f64, robot: Option<&(Chain, Task)>) -> Result<(), String> {
     let stdin = std::io::stdin();
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     for line in stdin.lock().lines() {
@@ -67,8 +125,19 @@ fn run(horizon: f64) -> Result<(), String> {
         if line.trim().is_empty() {
             continue;
         }
-        let (key, spec) = parse_case(&line)?;
-        let r = study::run_case(&spec, horizon)?;
+        let (key, r) = match robot {
+            None => {
+                let (key, spec) = parse_case(&line)?;
+                (key, study::run_case(&spec, horizon)?)
+            }
+            Some((chain, task)) => {
+                let (key, spec) = parse_robot_case(&line, chain.n(), task.output_dim())?;
+                (
+                    key,
+                    eka_chain::study::run_case(chain, *task, &spec, horizon)?,
+                )
+            }
+        };
         writeln!(
             out,
             "{key} {} {:?} {:?} {:?} {:?} {}",
@@ -98,6 +167,7 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let (mut horizon, mut seed, mut geometry, mut describe) = (10.0f64, 1u64, None, false);
     let mut links = 3usize;
+    let mut robot: Option<String> = None;
     let (mut noise, mut index): (Option<usize>, Option<u64>) = (None, None);
     let result = (|| {
         while let Some(a) = args.next() {
@@ -112,6 +182,7 @@ fn main() {
                     }
                 }
                 "--noise" => noise = Some(value(&a, args.next())?),
+                "--robot" => robot = Some(value(&a, args.next())?),
                 "--index" => index = Some(value(&a, args.next())?),
                 "--describe" => describe = true,
                 "-h" | "--help" => {
@@ -141,6 +212,15 @@ fn main() {
             }
             return out.flush().map_err(|e| e.to_string());
         }
+        let robot = robot.as_deref().map(robot_of).transpose()?;
+        if let (Some(n), Some((chain, task))) = (geometry, &robot) {
+            for i in 0..n as u64 {
+                let (q0, y_ref) = eka_chain::study::make_case(chain, *task, seed, i);
+                let all: Vec<String> = q0.iter().chain(&y_ref).map(|v| format!("{v:?}")).collect();
+                println!("{i} random {}", all.join(" "));
+            }
+            return Ok(());
+        }
         if let Some(n) = geometry {
             let arm = PlanarArm::new(&study::true_lengths(links)).ok_or("bad arm")?;
             for i in 0..n {
@@ -160,7 +240,7 @@ fn main() {
             }
             return Ok(());
         }
-        run(horizon)
+        run(horizon, robot.as_ref())
     })();
     if let Err(e) = result {
         eprintln!("study-case: {e}");

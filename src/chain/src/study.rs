@@ -1,0 +1,205 @@
+//! One case of the sensitivity study on a robot (issue 22; `make study` with `STUDY_PAIR` a robot
+//! pair, `study-case --robot`): the planar study's case (`eka_core::study`) on a URDF chain, in
+//! the closed loop of [`crate::closed_loop`] with the robot allocators' defaults
+//! ([`RobotSettings::defaults`], as the robot FMUs start from them).
+//!
+//! # A case
+//! Case i of seed S ([`make_case`]) starts at rest at a configuration drawn in the middle 80 % of
+//! the limits and aims at y_ref = FK(q*) of another such draw whose tip is at least 0.1 m away,
+//! both from the stream `Rng::new(S, i)`. Per sample the true tip (the chain's FK) gives the
+//! errors; the controller is given a measurement of (q, q̇) and its torques are held while the
+//! true arm (RK4 on the ABA, gravity on and compensated) integrates over Ts. The uncertainties,
+//! with the levels of `eka_core::study::Uncertainty`:
+//! * `mismatch` (e, relative): the controller's chain has every joint offset (the URDF joint
+//!   origins' translations and the tip's) and every body's mass and inertia scaled by 1 + e
+//!   ([`Chain::scaled`]); its defaults are derived from that chain;
+//! * `noise` (σ): q_m = q + σ z and q̇_m = q̇ + σ z, one normal pair per two values in the order
+//!   q₁ … q_n, q̇₁ … q̇_n, from the planar study's stream (`eka_core::study::noise_rng`);
+//! * `delay` (d samples): the controller gets the measurement of sample k − d (sample 0's before);
+//! * `ts`: the controller's and the loop's sample time (the defaults' rule keeps the values it
+//!   derived at the default Ts, as an FMU whose Ts is set).
+//!
+//! Success: the position error below [`TOL`] (and the orientation error below [`TOL_O`] for the
+//! pose task) from some sample to the end; the run stops early once settled (both below, and every
+//! |q̇_i| below 10⁻³ rad/s, for 0.5 s), or when the state stops being finite (a miss, final error
+//! infinite). The excursion is the tip's largest distance from the straight segment start–target.
+
+use crate::closed_loop::{ChainController, ChainPlant};
+use crate::robot::RobotSettings;
+use crate::targets::random_configuration;
+use crate::{Chain, Kinematics, Task};
+use eka_core::alloc::Method;
+use eka_core::rng::Rng;
+use eka_core::study::{Outcome, TOL, Uncertainty, noise_rng};
+use nalgebra::Vector3;
+use std::collections::VecDeque;
+
+/// Success on the orientation of a pose task (rad), as the robot checks' (`reach`).
+pub const TOL_O: f64 = 1e-3;
+
+/// Case `index` of `seed`: (q0, y_ref), see the module's documentation.
+pub fn make_case(chain: &Chain, task: Task, seed: u64, index: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut r = Rng::new(seed, index);
+    let mut kin = Kinematics::new(chain);
+    let q0 = random_configuration(chain, &mut r);
+    kin.update(chain, &q0);
+    let p0 = *kin.tip_position();
+    loop {
+        let qt = random_configuration(chain, &mut r);
+        kin.update(chain, &qt);
+        if (kin.tip_position() - p0).norm() >= 0.1 {
+            let mut y_ref = vec![0.0; task.output_dim()];
+            task.output(&kin, &mut y_ref);
+            return (q0, y_ref);
+        }
+    }
+}
+
+/// One robot case to run.
+#[derive(Clone, Debug)]
+pub struct RobotSpec {
+    pub method: Method,
+    pub uncertainty: Uncertainty,
+    pub level: f64,
+    /// The study's seed and the case's index: the noise stream is (!seed, index).
+    pub seed: u64,
+    pub index: u64,
+    pub q0: Vec<f64>,
+    pub y_ref: Vec<f64>,
+}
+
+fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let d = b - a;
+    let s = ((p - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+    (p - (a + d * s)).norm()
+}
+
+/// Runs one case on `chain` (the true arm) for at most `horizon` seconds.
+pub fn run_case(
+    chain: &Chain,
+    task: Task,
+    spec: &RobotSpec,
+    horizon: f64,
+) -> Result<Outcome, String> {
+    spec.uncertainty.check(spec.level)?;
+    let n = chain.n();
+    if spec.q0.len() != n {
+        return Err(format!("q0 has {} values for {n} joints", spec.q0.len()));
+    }
+    task.check_reference(&spec.y_ref)?;
+    let model = match spec.uncertainty {
+        Uncertainty::Mismatch => chain.scaled(1.0 + spec.level, 1.0 + spec.level),
+        _ => chain.clone(),
+    };
+    let mut settings = RobotSettings::defaults(&model);
+    settings.tuning.method = spec.method;
+    let (mut sigma, mut delay) = (0.0, 0usize);
+    match spec.uncertainty {
+        Uncertainty::Noise => sigma = spec.level,
+        Uncertainty::Delay => delay = spec.level as usize,
+        Uncertainty::Ts => settings.tuning.alloc.ts = spec.level,
+        Uncertainty::Mismatch => {}
+    }
+    let cfg = settings.to_config(n)?;
+    let ts = cfg.alloc.ts;
+    let mut ctl = ChainController::new(model, task, &cfg).map_err(|e| e.to_string())?;
+    let mut plant = ChainPlant::new(chain.clone(), cfg.gravity);
+    let mut noise = noise_rng(spec.seed, spec.index);
+    let mut past: VecDeque<Vec<f64>> = VecDeque::with_capacity(delay);
+    // The true errors, from the true chain.
+    let mut kin = Kinematics::new(chain);
+    let (m, pos) = (task.error_dim(), task.error_dim().min(3));
+    let mut r = vec![0.0; m];
+    kin.update(chain, &spec.q0);
+    // The straight segment, in the plane for the planar task (its y_ref has no z).
+    let planar = |p: &Vector3<f64>| {
+        if task == Task::Planar {
+            Vector3::new(p.x, p.y, 0.0)
+        } else {
+            *p
+        }
+    };
+    let p0 = planar(kin.tip_position());
+    let pt = Vector3::new(
+        spec.y_ref[0],
+        spec.y_ref[1],
+        if task == Task::Planar {
+            0.0
+        } else {
+            spec.y_ref[2]
+        },
+    );
+    let (mut q, mut qd): (Vec<f64>, Vec<f64>) = (spec.q0.clone(), vec![0.0; n]);
+    let (mut meas, mut tau) = (vec![0.0; 2 * n], vec![0.0; n]);
+    let settle = (0.5 / ts).round() as usize;
+    let steps = (horizon / ts).round() as usize;
+    let (mut below_since, mut settled_for) = (None, 0usize);
+    let mut out = Outcome {
+        final_err: f64::INFINITY,
+        ..Outcome::default()
+    };
+    for k in 0..=steps {
+        kin.update(chain, &q);
+        task.residual(&kin, &spec.y_ref, &mut r);
+        let p = r[..pos].iter().map(|x| x * x).sum::<f64>().sqrt();
+        let o = r[pos..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !(p.is_finite() && o.is_finite() && qd.iter().all(|x| x.is_finite())) {
+            out.final_err = f64::INFINITY;
+            below_since = None;
+            break;
+        }
+        out.excursion = out
+            .excursion
+            .max(segment_distance(&planar(kin.tip_position()), &p0, &pt));
+        let rate = qd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        out.max_rate = out.max_rate.max(rate);
+        out.final_err = p;
+        out.steps = k;
+        let ok = p < TOL && o < TOL_O;
+        if ok {
+            below_since.get_or_insert(k);
+        } else {
+            below_since = None;
+        }
+        settled_for = if ok && rate < 1e-3 {
+            settled_for + 1
+        } else {
+            0
+        };
+        if settled_for >= settle || k == steps {
+            break;
+        }
+        meas[..n].copy_from_slice(&q);
+        meas[n..].copy_from_slice(&qd);
+        if sigma > 0.0 {
+            for pair in meas.chunks_exact_mut(2) {
+                let (z0, z1) = noise.normal_pair();
+                pair[0] += sigma * z0;
+                pair[1] += sigma * z1;
+            }
+        }
+        if delay > 0 {
+            if past.is_empty() {
+                past.extend(std::iter::repeat_n(meas.clone(), delay));
+            }
+            let mut oldest = past.pop_front().expect("delay > 0 measurements kept");
+            meas.swap_with_slice(&mut oldest);
+            past.push_back(oldest);
+        }
+        if ctl
+            .sample(&meas[..n], &meas[n..], &spec.y_ref, &mut tau)
+            .is_err()
+        {
+            out.final_err = f64::INFINITY;
+            below_since = None;
+            break;
+        }
+        plant.integrate(&mut q, &mut qd, &tau, ts);
+    }
+    out.success = out.final_err < TOL && below_since.is_some();
+    out.t_conv = match below_since {
+        Some(k) if out.success => k as f64 * ts,
+        _ => f64::NAN,
+    };
+    Ok(out)
+}
