@@ -14,7 +14,7 @@
 //!   origins' translations and the tip's) and every body's mass and inertia scaled by 1 + e
 //!   ([`Chain::scaled`]); its defaults are derived from that chain;
 //! * `noise` (σ): q_m = q + σ z and q̇_m = q̇ + σ z, one normal pair per two values in the order
-//!   q₁ … q_n, q̇₁ … q̇_n, from the planar study's stream (`eka_core::study::noise_rng`);
+//!   q₁ … q_n, q̇₁ … q̇_n, from the planar study's stream (`eka_core::study::Sensor`);
 //! * `delay` (d samples): the controller gets the measurement of sample k − d (sample 0's before);
 //! * `ts`: the controller's and the loop's sample time (the defaults' rule keeps the values it
 //!   derived at the default Ts, as an FMU whose Ts is set).
@@ -28,11 +28,9 @@ use crate::closed_loop::{ChainController, ChainPlant};
 use crate::robot::RobotSettings;
 use crate::targets::random_configuration;
 use crate::{Chain, Kinematics, Task};
-use eka_core::alloc::Method;
 use eka_core::rng::Rng;
-use eka_core::study::{Outcome, TOL, Uncertainty, noise_rng};
+use eka_core::study::{Outcome, Sensor, TOL, Uncertainty};
 use nalgebra::Vector3;
-use std::collections::VecDeque;
 
 /// Success on the orientation of a pose task (rad), as the robot checks' (`reach`).
 pub const TOL_O: f64 = 1e-3;
@@ -55,18 +53,8 @@ pub fn make_case(chain: &Chain, task: Task, seed: u64, index: u64) -> (Vec<f64>,
     }
 }
 
-/// One robot case to run.
-#[derive(Clone, Debug)]
-pub struct RobotSpec {
-    pub method: Method,
-    pub uncertainty: Uncertainty,
-    pub level: f64,
-    /// The study's seed and the case's index: the noise stream is (!seed, index).
-    pub seed: u64,
-    pub index: u64,
-    pub q0: Vec<f64>,
-    pub y_ref: Vec<f64>,
-}
+/// One robot case to run: its target is the task's y_ref.
+pub type RobotSpec = eka_core::study::Spec<Vec<f64>>;
 
 fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let d = b - a;
@@ -86,7 +74,7 @@ pub fn run_case(
     if spec.q0.len() != n {
         return Err(format!("q0 has {} values for {n} joints", spec.q0.len()));
     }
-    task.check_reference(&spec.y_ref)?;
+    task.check_reference(&spec.target)?;
     let model = match spec.uncertainty {
         Uncertainty::Mismatch => chain.scaled(1.0 + spec.level, 1.0 + spec.level),
         _ => chain.clone(),
@@ -104,8 +92,7 @@ pub fn run_case(
     let ts = cfg.alloc.ts;
     let mut ctl = ChainController::new(model, task, &cfg).map_err(|e| e.to_string())?;
     let mut plant = ChainPlant::new(chain.clone(), cfg.gravity);
-    let mut noise = noise_rng(spec.seed, spec.index);
-    let mut past: VecDeque<Vec<f64>> = VecDeque::with_capacity(delay);
+    let mut sensor = Sensor::new(sigma, delay, spec.seed, spec.index);
     // The true errors, from the true chain.
     let mut kin = Kinematics::new(chain);
     let (m, pos) = (task.error_dim(), task.error_dim().min(3));
@@ -121,12 +108,12 @@ pub fn run_case(
     };
     let p0 = planar(kin.tip_position());
     let pt = Vector3::new(
-        spec.y_ref[0],
-        spec.y_ref[1],
+        spec.target[0],
+        spec.target[1],
         if task == Task::Planar {
             0.0
         } else {
-            spec.y_ref[2]
+            spec.target[2]
         },
     );
     let (mut q, mut qd): (Vec<f64>, Vec<f64>) = (spec.q0.clone(), vec![0.0; n]);
@@ -140,7 +127,7 @@ pub fn run_case(
     };
     for k in 0..=steps {
         kin.update(chain, &q);
-        task.residual(&kin, &spec.y_ref, &mut r);
+        task.residual(&kin, &spec.target, &mut r);
         let p = r[..pos].iter().map(|x| x * x).sum::<f64>().sqrt();
         let o = r[pos..].iter().map(|x| x * x).sum::<f64>().sqrt();
         if !(p.is_finite() && o.is_finite() && qd.iter().all(|x| x.is_finite())) {
@@ -171,23 +158,9 @@ pub fn run_case(
         }
         meas[..n].copy_from_slice(&q);
         meas[n..].copy_from_slice(&qd);
-        if sigma > 0.0 {
-            for pair in meas.chunks_exact_mut(2) {
-                let (z0, z1) = noise.normal_pair();
-                pair[0] += sigma * z0;
-                pair[1] += sigma * z1;
-            }
-        }
-        if delay > 0 {
-            if past.is_empty() {
-                past.extend(std::iter::repeat_n(meas.clone(), delay));
-            }
-            let mut oldest = past.pop_front().expect("delay > 0 measurements kept");
-            meas.swap_with_slice(&mut oldest);
-            past.push_back(oldest);
-        }
+        sensor.measure(&mut meas);
         if ctl
-            .sample(&meas[..n], &meas[n..], &spec.y_ref, &mut tau)
+            .sample(&meas[..n], &meas[n..], &spec.target, &mut tau)
             .is_err()
         {
             out.final_err = f64::INFINITY;

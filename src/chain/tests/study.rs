@@ -17,6 +17,12 @@ fn panda() -> Chain {
     Chain::from_urdf_file(path, "panda_hand_tcp").unwrap()
 }
 
+/// Case 0 of seed 1 on the Panda's pose task under `u` at `level`, for `horizon` s.
+fn go(u: Uncertainty, level: f64, horizon: f64) -> eka_core::study::Outcome {
+    let chain = panda();
+    run_case(&chain, Task::Pose, &spec(&chain, u, level), horizon).unwrap()
+}
+
 fn spec(chain: &Chain, u: Uncertainty, level: f64) -> RobotSpec {
     let (q0, y_ref) = make_case(chain, Task::Pose, 1, 0);
     RobotSpec {
@@ -26,32 +32,20 @@ fn spec(chain: &Chain, u: Uncertainty, level: f64) -> RobotSpec {
         seed: 1,
         index: 0,
         q0,
-        y_ref,
+        target: y_ref,
     }
 }
 
 #[test]
 fn the_nominal_case_is_the_robot_fmus_loop_and_every_level_zero_is_it() {
     let chain = panda();
-    let nominal = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Noise, 0.0),
-        10.0,
-    )
-    .unwrap();
+    let nominal = go(Uncertainty::Noise, 0.0, 10.0);
     assert!(nominal.success, "{nominal:?}");
     for u in [Uncertainty::Delay, Uncertainty::Mismatch] {
-        let same = run_case(&chain, Task::Pose, &spec(&chain, u, 0.0), 10.0).unwrap();
+        let same = go(u, 0.0, 10.0);
         assert_eq!(format!("{same:?}"), format!("{nominal:?}"), "{u:?} at 0");
     }
-    let ts = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Ts, 0.001),
-        10.0,
-    )
-    .unwrap();
+    let ts = go(Uncertainty::Ts, 0.001, 10.0);
     assert_eq!(
         format!("{ts:?}"),
         format!("{nominal:?}"),
@@ -72,7 +66,7 @@ fn the_nominal_case_is_the_robot_fmus_loop_and_every_level_zero_is_it() {
         &mut plant,
         &s.q0,
         &vec![0.0; chain.n()],
-        &[(horizon, s.y_ref.clone())],
+        &[(horizon, s.target.clone())],
         |x| {
             let p = x.r[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
             let o = x.r[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -90,53 +84,17 @@ fn the_nominal_case_is_the_robot_fmus_loop_and_every_level_zero_is_it() {
 #[test]
 fn the_uncertainties_change_the_case_and_a_noisy_one_repeats() {
     let chain = panda();
-    let nominal = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Noise, 0.0),
-        2.0,
-    )
-    .unwrap();
+    let nominal = go(Uncertainty::Noise, 0.0, 2.0);
     // Joint offsets 10 % long: the true tip misses by centimetres.
-    let off = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Mismatch, 0.1),
-        10.0,
-    )
-    .unwrap();
+    let off = go(Uncertainty::Mismatch, 0.1, 10.0);
     assert!(!off.success && off.final_err > 1e-3, "{off:?}");
-    let noisy = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Noise, 1e-3),
-        2.0,
-    )
-    .unwrap();
-    let again = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Noise, 1e-3),
-        2.0,
-    )
-    .unwrap();
+    let noisy = go(Uncertainty::Noise, 1e-3, 2.0);
+    let again = go(Uncertainty::Noise, 1e-3, 2.0);
     assert_eq!(format!("{noisy:?}"), format!("{again:?}"));
     assert_ne!(noisy.final_err, nominal.final_err);
-    let late = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Delay, 1.0),
-        2.0,
-    )
-    .unwrap();
+    let late = go(Uncertainty::Delay, 1.0, 2.0);
     assert_ne!(late.final_err, nominal.final_err);
-    let slow = run_case(
-        &chain,
-        Task::Pose,
-        &spec(&chain, Uncertainty::Ts, 0.002),
-        2.0,
-    )
-    .unwrap();
+    let slow = go(Uncertainty::Ts, 0.002, 2.0);
     assert!(slow.steps <= 1000, "{slow:?}");
     assert!(
         run_case(

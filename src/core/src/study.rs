@@ -217,9 +217,54 @@ pub fn noise_rng(seed: u64, index: u64) -> Rng {
     Rng::new(!seed, index)
 }
 
-/// One case to run.
+/// What the controller of a case measures: the true values plus noise of standard deviation
+/// `sigma` (one [`Rng::normal_pair`] of the case's [`noise_rng`] per two values, in their order),
+/// then `delay` samples late (the first measurement stands in before there are enough). Shared
+/// by the planar case and the robot case (`eka_chain::study`).
+pub struct Sensor {
+    sigma: f64,
+    delay: usize,
+    noise: Rng,
+    /// The last `delay` measurements, oldest first (filled with the first one at sample 0).
+    past: VecDeque<Vec<f64>>,
+}
+
+impl Sensor {
+    pub fn new(sigma: f64, delay: usize, seed: u64, index: u64) -> Self {
+        Self {
+            sigma,
+            delay,
+            noise: noise_rng(seed, index),
+            past: VecDeque::with_capacity(delay),
+        }
+    }
+
+    /// Turns the true values `m` (an even number of them) into the measurement, in place.
+    pub fn measure(&mut self, m: &mut [f64]) {
+        if self.sigma > 0.0 {
+            for pair in m.chunks_mut(2) {
+                let (z0, z1) = self.noise.normal_pair();
+                pair[0] += self.sigma * z0;
+                pair[1] += self.sigma * z1;
+            }
+        }
+        if self.delay > 0 {
+            if self.past.is_empty() {
+                self.past
+                    .extend(std::iter::repeat_n(m.to_vec(), self.delay));
+            }
+            // Hand out the oldest, keep the newest in its buffer.
+            let mut oldest = self.past.pop_front().expect("delay > 0 measurements kept");
+            m.swap_with_slice(&mut oldest);
+            self.past.push_back(oldest);
+        }
+    }
+}
+
+/// One case to run; `T` is its target: the planar arm's point, or a robot's y_ref
+/// (`eka_chain::study`).
 #[derive(Clone, Debug)]
-pub struct Spec {
+pub struct Spec<T = Vector2<f64>> {
     pub method: Method,
     pub uncertainty: Uncertainty,
     pub level: f64,
@@ -227,7 +272,7 @@ pub struct Spec {
     pub seed: u64,
     pub index: u64,
     pub q0: Vec<f64>,
-    pub target: Vector2<f64>,
+    pub target: T,
 }
 
 /// What one case gave.
@@ -280,27 +325,8 @@ pub fn run_case(spec: &Spec, horizon: f64) -> Result<Outcome, String> {
     let mut scenario = Scenario::reach(cfg, RHO, spec.q0.clone(), spec.target, horizon);
     scenario.true_lengths = Some(lengths);
     scenario.max_substeps = MAX_SUBSTEPS;
-    let mut noise = noise_rng(spec.seed, spec.index);
-    // The last `delay` measurements, oldest first (filled with the first one at sample 0).
-    let mut past: VecDeque<Vec<f64>> = VecDeque::with_capacity(delay);
-    let sensor = |m: &mut [f64]| {
-        if sigma > 0.0 {
-            for pair in m.chunks_mut(2) {
-                let (z0, z1) = noise.normal_pair();
-                pair[0] += sigma * z0;
-                pair[1] += sigma * z1;
-            }
-        }
-        if delay > 0 {
-            if past.is_empty() {
-                past.extend(std::iter::repeat_n(m.to_vec(), delay));
-            }
-            // Hand out the oldest, keep the newest in its buffer.
-            let mut oldest = past.pop_front().expect("delay > 0 measurements kept");
-            m.swap_with_slice(&mut oldest);
-            past.push_back(oldest);
-        }
-    };
+    let mut sensor = Sensor::new(sigma, delay, spec.seed, spec.index);
+    let sensor = |m: &mut [f64]| sensor.measure(m);
     let y0 = PlanarArm::new(&true_lengths(n))
         .ok_or("bad arm")?
         .forward(&spec.q0);

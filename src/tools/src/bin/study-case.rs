@@ -31,40 +31,55 @@ use eka_core::study::{self, Spec, Start, Uncertainty};
 use nalgebra::Vector2;
 use std::io::{BufRead, Write};
 
-fn parse_case(line: &str) -> Result<(String, Spec), String> {
-    let f: Vec<&str> = line.split_whitespace().collect();
-    if f.len() < 9 {
-        return Err(format!(
-            "expected 8 + n fields (n >= 1 joints), got {}: {line:?}",
-            f.len()
-        ));
+/// A case line's fields, parsed on demand; a field that does not parse is named (1-based).
+struct Fields<'a>(Vec<&'a str>);
+
+impl Fields<'_> {
+    fn parse<T: std::str::FromStr>(&self, i: usize) -> Result<T, String>
+    where
+        T::Err: std::fmt::Display,
+    {
+        (self.0[i].parse::<T>()).map_err(|e| format!("field {}: {:?}: {e}", i + 1, self.0[i]))
     }
-    let n = f.len() - 8;
-    let num = |i: usize| -> Result<f64, String> {
-        f[i].parse::<f64>()
-            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
-    };
-    let int = |i: usize| -> Result<u64, String> {
-        f[i].parse::<u64>()
-            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
-    };
-    let method = Method::from_name(f[1]).ok_or(format!("unknown method {:?}", f[1]))?;
-    let uncertainty =
-        Uncertainty::from_name(f[2]).ok_or(format!("unknown uncertainty {:?}", f[2]))?;
-    let level = num(3)?;
-    uncertainty.check(level)?;
-    Ok((
-        f[0].to_string(),
-        Spec {
+
+    fn nums(&self, from: usize, count: usize) -> Result<Vec<f64>, String> {
+        (from..from + count).map(|i| self.parse(i)).collect()
+    }
+
+    /// The case: the head every case shares (the key, the method, the uncertainty with its
+    /// level checked, the seed and the index), then q0 (`n` values) and `target`.
+    fn case<T>(&self, n: usize, target: T) -> Result<(String, Spec<T>), String> {
+        let f = &self.0;
+        let method = Method::from_name(f[1]).ok_or(format!("unknown method {:?}", f[1]))?;
+        let uncertainty =
+            Uncertainty::from_name(f[2]).ok_or(format!("unknown uncertainty {:?}", f[2]))?;
+        let level = self.parse(3)?;
+        uncertainty.check(level)?;
+        let (seed, index, q0) = (self.parse(4)?, self.parse(5)?, self.nums(6, n)?);
+        let spec = Spec {
             method,
             uncertainty,
             level,
-            seed: int(4)?,
-            index: int(5)?,
-            q0: (6..6 + n).map(num).collect::<Result<_, _>>()?,
-            target: Vector2::new(num(6 + n)?, num(7 + n)?),
-        },
-    ))
+            seed,
+            index,
+            q0,
+            target,
+        };
+        Ok((f[0].to_string(), spec))
+    }
+}
+
+fn parse_case(line: &str) -> Result<(String, Spec), String> {
+    let f = Fields(line.split_whitespace().collect());
+    if f.0.len() < 9 {
+        return Err(format!(
+            "expected 8 + n fields (n >= 1 joints), got {}: {line:?}",
+            f.0.len()
+        ));
+    }
+    let n = f.0.len() - 8;
+    let t = f.nums(6 + n, 2)?;
+    f.case(n, Vector2::new(t[0], t[1]))
 }
 
 /// The robot's case: the same head, then q0 (n values) and y_ref (k values).
@@ -73,36 +88,14 @@ fn parse_robot_case(
     n: usize,
     k: usize,
 ) -> Result<(String, eka_chain::study::RobotSpec), String> {
-    let f: Vec<&str> = line.split_whitespace().collect();
-    if f.len() != 6 + n + k {
+    let f = Fields(line.split_whitespace().collect());
+    if f.0.len() != 6 + n + k {
         return Err(format!(
             "expected 6 + {n} + {k} fields for this robot, got {}: {line:?}",
-            f.len()
+            f.0.len()
         ));
     }
-    let num = |i: usize| -> Result<f64, String> {
-        f[i].parse::<f64>()
-            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
-    };
-    let int = |i: usize| -> Result<u64, String> {
-        f[i].parse::<u64>()
-            .map_err(|e| format!("field {}: {:?}: {e}", i + 1, f[i]))
-    };
-    let method = Method::from_name(f[1]).ok_or(format!("unknown method {:?}", f[1]))?;
-    let uncertainty =
-        Uncertainty::from_name(f[2]).ok_or(format!("unknown uncertainty {:?}", f[2]))?;
-    Ok((
-        f[0].to_string(),
-        eka_chain::study::RobotSpec {
-            method,
-            uncertainty,
-            level: num(3)?,
-            seed: int(4)?,
-            index: int(5)?,
-            q0: (6..6 + n).map(num).collect::<Result<_, _>>()?,
-            y_ref: (6 + n..6 + n + k).map(num).collect::<Result<_, _>>()?,
-        },
-    ))
+    f.case(n, f.nums(6 + n, k)?)
 }
 
 /// `URDF:TIP:TASK` read: the chain and its task.
