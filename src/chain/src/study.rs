@@ -21,8 +21,8 @@
 //!
 //! Success: the position error below [`TOL`] (and the orientation error below [`TOL_O`] for the
 //! pose task) from some sample to the end; the run stops early once settled (both below, and every
-//! |q̇_i| below 10⁻³ rad/s, for 0.5 s), or when the state stops being finite (a miss, final error
-//! infinite). The excursion is the tip's largest distance from the straight segment start–target.
+//! |q̇_i| below 10⁻³ rad/s, for 0.5 s), or when the state stops being finite or a joint runs
+//! away (|q̇_i| above ten times its URDF velocity limit): a miss, final error infinite. The excursion is the tip's largest distance from the straight segment start–target.
 
 use crate::closed_loop::{ChainController, ChainPlant};
 use crate::robot::RobotSettings;
@@ -118,6 +118,14 @@ pub fn run_case(
     );
     let (mut q, mut qd): (Vec<f64>, Vec<f64>) = (spec.q0.clone(), vec![0.0; n]);
     let (mut meas, mut tau) = (vec![0.0; 2 * n], vec![0.0; n]);
+    // A joint at ten times its URDF velocity limit (100 rad/s or m/s without one) is a run away
+    // arm: its integration would shrink the sub-steps without end.
+    let runaway_rate: Vec<f64> = (chain.joints().iter())
+        .map(|j| match j.limits.velocity {
+            v if v.is_finite() && v > 0.0 => 10.0 * v,
+            _ => 100.0,
+        })
+        .collect();
     let settle = (0.5 / ts).round() as usize;
     let steps = (horizon / ts).round() as usize;
     let (mut below_since, mut settled_for) = (None, 0usize);
@@ -130,7 +138,11 @@ pub fn run_case(
         task.residual(&kin, &spec.target, &mut r);
         let p = r[..pos].iter().map(|x| x * x).sum::<f64>().sqrt();
         let o = r[pos..].iter().map(|x| x * x).sum::<f64>().sqrt();
-        if !(p.is_finite() && o.is_finite() && qd.iter().all(|x| x.is_finite())) {
+        let runaway = qd
+            .iter()
+            .zip(&runaway_rate)
+            .any(|(v, lim)| !(v.abs() <= *lim));
+        if !(p.is_finite() && o.is_finite()) || runaway {
             out.final_err = f64::INFINITY;
             below_since = None;
             break;

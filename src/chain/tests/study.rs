@@ -94,6 +94,9 @@ fn the_uncertainties_change_the_case_and_a_noisy_one_repeats() {
     assert_ne!(noisy.final_err, nominal.final_err);
     let late = go(Uncertainty::Delay, 1.0, 2.0);
     assert_ne!(late.final_err, nominal.final_err);
+    // Two samples late, the velocity loop runs away: stopped at once, a miss.
+    let away = go(Uncertainty::Delay, 2.0, 10.0);
+    assert!(!away.success && away.final_err.is_infinite() && away.steps < 1000, "{away:?}");
     let slow = go(Uncertainty::Ts, 0.002, 2.0);
     assert!(slow.steps <= 1000, "{slow:?}");
     assert!(
