@@ -141,7 +141,7 @@ pub fn run_case(
         let runaway = qd
             .iter()
             .zip(&runaway_rate)
-            .any(|(v, lim)| !(v.abs() <= *lim));
+            .any(|(v, lim)| v.is_nan() || v.abs() > *lim);
         if !(p.is_finite() && o.is_finite()) || runaway {
             out.final_err = f64::INFINITY;
             below_since = None;
