@@ -343,7 +343,8 @@ def summary_md(agg, info, a) -> str:
          f"{machine(a, info)}, random reachable targets, "
          + ("the starts drawn in the middle 80 % of the joint limits). Success: the tip ends "
             "within 1e-4 m of the target" + (" and 1e-3 rad of its orientation" if info["task"] == "pose" else "")
-            + " and stays there. " if info["robot"] else
+            + " and stays there, no joint ever outside its limits (the baselines have no limit "
+            "rows). " if info["robot"] else
             "a fifth of the starts exactly singular). Success: the end effector ends within "
             "1e-4 m of the target and stays there. ")
          + f"A method "

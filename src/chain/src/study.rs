@@ -20,9 +20,12 @@
 //!   derived at the default Ts, as an FMU whose Ts is set).
 //!
 //! Success: the position error below [`TOL`] (and the orientation error below [`TOL_O`] for the
-//! pose task) from some sample to the end; the run stops early once settled (both below, and every
-//! |q̇_i| below 10⁻³ rad/s, for 0.5 s), or when the state stops being finite or a joint runs
-//! away (|q̇_i| above ten times its URDF velocity limit): a miss, final error infinite. The excursion is the tip's largest distance from the straight segment start–target.
+//! pose task) from some sample to the end, with no joint outside its limits at any sample (a
+//! baseline has no limit rows, and a real arm stops at its limits). The run stops early once
+//! settled (both below, and every |q̇_i| below 10⁻³ rad/s, for 0.5 s), or when the state stops
+//! being finite or a joint runs away (|q̇_i| above ten times its URDF velocity limit): a miss,
+//! final error infinite. The excursion is the tip's largest distance from the straight segment
+//! start–target.
 
 use crate::closed_loop::{ChainController, ChainPlant};
 use crate::robot::RobotSettings;
@@ -129,6 +132,7 @@ pub fn run_case(
     let settle = (0.5 / ts).round() as usize;
     let steps = (horizon / ts).round() as usize;
     let (mut below_since, mut settled_for) = (None, 0usize);
+    let mut left_limits = false;
     let mut out = Outcome {
         final_err: f64::INFINITY,
         ..Outcome::default()
@@ -154,6 +158,8 @@ pub fn run_case(
         out.max_rate = out.max_rate.max(rate);
         out.final_err = p;
         out.steps = k;
+        left_limits |=
+            (q.iter().zip(chain.joints())).any(|(x, j)| *x < j.limits.lower || *x > j.limits.upper);
         let ok = p < TOL && o < TOL_O;
         if ok {
             below_since.get_or_insert(k);
@@ -181,7 +187,7 @@ pub fn run_case(
         }
         plant.integrate(&mut q, &mut qd, &tau, ts);
     }
-    out.success = out.final_err < TOL && below_since.is_some();
+    out.success = out.final_err < TOL && below_since.is_some() && !left_limits;
     out.t_conv = match below_since {
         Some(k) if out.success => k as f64 * ts,
         _ => f64::NAN,

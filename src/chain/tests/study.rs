@@ -96,7 +96,10 @@ fn the_uncertainties_change_the_case_and_a_noisy_one_repeats() {
     assert_ne!(late.final_err, nominal.final_err);
     // Two samples late, the velocity loop runs away: stopped at once, a miss.
     let away = go(Uncertainty::Delay, 2.0, 10.0);
-    assert!(!away.success && away.final_err.is_infinite() && away.steps < 1000, "{away:?}");
+    assert!(
+        !away.success && away.final_err.is_infinite() && away.steps < 1000,
+        "{away:?}"
+    );
     let slow = go(Uncertainty::Ts, 0.002, 2.0);
     assert!(slow.steps <= 1000, "{slow:?}");
     assert!(
@@ -129,4 +132,16 @@ fn cases_start_and_end_inside_the_limits_a_tenth_of_a_metre_apart() {
         make_case(&chain, Task::Pose, 1, 0).0,
         make_case(&chain, Task::Pose, 2, 0).0
     );
+}
+
+/// A baseline has no limit rows: on case 0 DLS ends on the target by crossing a joint limit, which
+/// is no success on a real arm; the EKF reaches inside them.
+#[test]
+fn reaching_across_a_joint_limit_is_no_success() {
+    let chain = panda();
+    let mut s = spec(&chain, Uncertainty::Noise, 0.0);
+    s.method = Method::DlsFixed;
+    let dls = run_case(&chain, Task::Pose, &s, 10.0).unwrap();
+    assert!(dls.final_err < 1e-4 && !dls.success, "{dls:?}");
+    assert!(go(Uncertainty::Noise, 0.0, 10.0).success);
 }
