@@ -79,30 +79,130 @@ pub fn guard<R: PanicOrDefault>(body: impl FnOnce() -> R) -> R {
     frame(body, |_| Panicked::Error)
 }
 
-/// What an FMI layer's instance offers the call frame ([`call_frame`]): how its handle is found,
-/// its status type, its state as a bit of the masks, and the refusal, error, fatal error and
-/// trace it logs in its own words.
+/// The bit in the masks of allowed states of the error state, the same in both standards' state
+/// machines (the layers' `Phase::Error`).
+pub const ERROR_STATE: u32 = 1 << 5;
+/// The bit of the fatal state (the layers' `Phase::Fatal`), which no mask allows.
+pub const FATAL_STATE: u32 = 1 << 6;
+
+/// A status type's log category: the index of its category in the order of
+/// [`crate::log_categories!`] (OK under logCalls, each other status under its own).
+pub trait LogStatus: Copy {
+    fn category(self) -> usize;
+}
+
+/// What an FMI layer's instance offers the call frame ([`call_frame`]) in its own words: how its
+/// handle is found, its status type, its state as a bit of the masks, and how it tells the host.
+/// The refusal, error, fatal error, warnings and trace are logged from these by the provided
+/// methods, the same in both standards.
 pub trait Framed: Sized {
     /// fmi2Status, fmi3Status. `PANICKED` is also what a NULL or foreign handle gets.
-    type Status: PanicOrDefault + Copy + PartialEq;
-    /// The status of success, traced under logCalls.
+    type Status: PanicOrDefault + LogStatus + PartialEq;
+    /// The status of success, traced under logCalls, and its name ("fmi2OK").
     const OK: Self::Status;
+    const OK_NAME: &'static str;
+    const WARNING: Self::Status;
+    const ERROR: Self::Status;
+    const FATAL: Self::Status;
     /// The layer's instance magic number ("EKAFMI2I", "EKAFMI3I"): the value of the instance's
     /// first field, a `u64` (the struct is `#[repr(C)]`), in every live instance and in no freed
     /// one, so that a foreign or freed handle is refused by it.
     const MAGIC: u64;
+    /// The states a mask can allow, each its bit and its name, in the standard's order (the
+    /// error state last).
+    const PHASES: &'static [(u32, &'static str)];
+    /// The refusal of a call in the error state, and in the fatal state.
+    const IN_ERROR: &'static str;
+    const IN_FATAL: &'static str;
     /// The instance's state, as its bit in the masks of allowed states.
     fn phase_bit(&self) -> u32;
-    /// "func: OK" under logCalls if that category is on; nothing formatted (or allocated)
-    /// otherwise: it runs on the hot path.
-    fn trace_ok(&self, func: &str);
+    /// Enters the error state, or the fatal state.
+    fn set_failed(&mut self, fatal: bool);
+    /// Which log categories are on.
+    fn logging(&self) -> &crate::instance::Logging;
+    /// Tells the host's logger `message` with `status` under log category `category`.
+    fn emit(&self, status: Self::Status, category: usize, message: &str);
+
+    /// Logs under the category of `status` if it is on; the text is only formatted then (so
+    /// nothing is formatted or allocated on the hot path).
+    #[inline(always)]
+    fn log(&self, status: Self::Status, message: std::fmt::Arguments<'_>) {
+        let cat = status.category();
+        if self.logging().on(cat) {
+            self.emit(status, cat, &message.to_string());
+        }
+    }
+
+    /// "func: fmi2OK" under logCalls if that category is on (the test inline, the rest not).
+    #[inline(always)]
+    fn trace_ok(&self, func: &str) {
+        if self.logging().on(Self::OK.category()) {
+            self.trace_now(func);
+        }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn trace_now(&self, func: &str) {
+        self.log(Self::OK, format_args!("{func}: {}", Self::OK_NAME));
+    }
+
     /// The error of a call that `mask` does not allow in the current state (logged, the instance
     /// then in the error state).
-    fn refuse(&mut self, func: &str, mask: u32) -> Self::Status;
+    #[cold]
+    fn refuse(&mut self, func: &str, mask: u32) -> Self::Status {
+        let msg = match self.phase_bit() {
+            FATAL_STATE => Self::IN_FATAL.to_string(),
+            ERROR_STATE => Self::IN_ERROR.to_string(),
+            bit => {
+                let name = (Self::PHASES.iter().find(|p| p.0 == bit)).map_or("?", |p| p.1);
+                if mask == 0 {
+                    format!("illegal call sequence: not allowed in state {name}")
+                } else {
+                    crate::fmi::illegal_call(name, mask, Self::PHASES)
+                }
+            }
+        };
+        self.fail(func, &msg)
+    }
+
     /// An error: logged, the instance then in the error state (fatal stays fatal).
-    fn fail(&mut self, func: &str, message: &str) -> Self::Status;
+    #[cold]
+    fn fail(&mut self, func: &str, message: &str) -> Self::Status {
+        self.log(Self::ERROR, format_args!("{func}: {message}"));
+        if self.phase_bit() != FATAL_STATE {
+            self.set_failed(false);
+        }
+        Self::ERROR
+    }
+
     /// A fatal error: logged, the instance then fatal.
-    fn fatal(&mut self, func: &str, message: &str) -> Self::Status;
+    #[cold]
+    fn fatal(&mut self, func: &str, message: &str) -> Self::Status {
+        self.log(Self::FATAL, format_args!("{func}: {message}"));
+        self.set_failed(true);
+        Self::FATAL
+    }
+
+    /// The status of a model call that gave `warnings`: OK if none, else each logged and
+    /// the warning status.
+    #[inline(always)]
+    fn warnings(&self, func: &str, warnings: &[String]) -> Self::Status {
+        if warnings.is_empty() {
+            Self::OK
+        } else {
+            self.warn(func, warnings)
+        }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn warn(&self, func: &str, warnings: &[String]) -> Self::Status {
+        for m in warnings {
+            self.log(Self::WARNING, format_args!("{func}: {m}"));
+        }
+        Self::WARNING
+    }
 }
 
 /// The instance behind handle `c` (`fmi2Component`, `fmi3Instance`), or None for NULL or a

@@ -9,6 +9,7 @@ use std::ffi::{CStr, CString, c_char};
 pub const TIME_TOLERANCE: f64 = 1e-9;
 
 /// [`TIME_TOLERANCE`] at time `t`.
+#[inline]
 pub fn time_tol(t: f64) -> f64 {
     TIME_TOLERANCE * t.abs().max(1.0)
 }

@@ -11,19 +11,17 @@
 #![allow(clippy::missing_safety_doc)]
 
 use super::LOG_CATEGORIES;
-use super::model::{
-    BaseType, Causality, Initial, Kind, ModelEntry, ModelInfo, Variability, Variable, Warnings,
-};
+use super::model::{BaseType, Kind, ModelEntry, ModelInfo, SetWhen, Variable, Warnings};
 use super::state::{SavedPhase, Snapshot};
 use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
 use eka_engine::fmi::{
-    self, CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
-    illegal_call,
+    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
 };
+use eka_engine::instance::{Logging, Times, VrIndex, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
-use eka_engine::{Framed, Panicked, frame};
+use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, Panicked, frame};
 use std::cell::OnceCell;
 use std::ffi::{CStr, CString, c_char};
 use std::fmt;
@@ -42,8 +40,8 @@ pub enum Phase {
     StepComplete = 1 << 2,
     StepInProgress = 1 << 3,
     Terminated = 1 << 4,
-    Error = 1 << 5,
-    Fatal = 1 << 6,
+    Error = ERROR_STATE as isize,
+    Fatal = FATAL_STATE as isize,
 }
 
 impl Phase {
@@ -59,15 +57,7 @@ impl Phase {
     ];
 
     fn name(self) -> &'static str {
-        match self {
-            Phase::Instantiated => "instantiated",
-            Phase::InitializationMode => "initializationMode",
-            Phase::StepComplete => "stepComplete",
-            Phase::StepInProgress => "stepInProgress",
-            Phase::Terminated => "terminated",
-            Phase::Error => "error",
-            Phase::Fatal => "fatal",
-        }
+        (PHASES.iter().find(|p| p.0 == self as u32)).map_or("fatal", |p| p.1)
     }
 }
 
@@ -77,6 +67,16 @@ const STEP: u32 = Phase::StepComplete as u32;
 const PROG: u32 = Phase::StepInProgress as u32;
 const TERM: u32 = Phase::Terminated as u32;
 const ERR: u32 = Phase::Error as u32;
+
+/// The states a mask can allow (none allows the fatal one) with their names.
+const PHASES: &[(u32, &str)] = &[
+    (INST, "instantiated"),
+    (INIT, "initializationMode"),
+    (STEP, "stepComplete"),
+    (PROG, "stepInProgress"),
+    (TERM, "terminated"),
+    (ERR, "error"),
+];
 
 /// Allowed states per function: the FMI 2.0 CS table of §4.2.4 (the Reference FMUs' masks). In
 /// the error state the getters, the FMU-state functions and fmi2SetDebugLogging stay allowed
@@ -104,14 +104,6 @@ pub mod mask {
     pub const GET_STATUS: u32 = STEP | PROG | TERM;
 }
 
-/// The states a mask can allow (none allows the fatal one) with their names, for
-/// [`illegal_call`].
-fn named_phases() -> Vec<(u32, &'static str)> {
-    (Phase::ALL[..Phase::ALL.len() - 1].iter())
-        .map(|p| (*p as u32, p.name()))
-        .collect()
-}
-
 // ------------------------------------------------------------------------------------------------
 // Instances and logging.
 
@@ -128,80 +120,112 @@ pub struct Instance {
     entry: &'static ModelEntry,
     /// `entry.info()` and its index by value reference, looked up once at instantiation.
     info: &'static ModelInfo,
-    index: &'static VrIndex,
+    lookup: &'static Lookup,
     guid_hash: u128,
     name: CString,
     logger: Option<fmi2CallbackLogger>,
     env: fmi2ComponentEnvironment,
-    log_enabled: [bool; LOG_CATEGORIES.len()],
+    logging: Logging,
     phase: Phase,
-    time: f64,
-    start_time: f64,
-    stop_time: Option<f64>,
+    times: Times,
     last_successful_time: f64,
     model: Box<dyn super::Model>,
 }
 
-/// A model table's variables by value reference, in O(1): built once per table, at the first
-/// instantiation of its model, and kept for the process (as the table is). `ModelInfo::variable`
-/// finds the same variable (the first of that value reference) by a linear search.
-pub(crate) enum VrIndex {
-    /// `slots[vr]` is 1 + the variable's position in the table, 0 where no variable has `vr`:
-    /// for value references below a few times the number of variables (every shipped model).
-    Dense(Box<[u32]>),
-    /// (vr, position), sorted by vr, for sparser value references: a binary search.
-    Sorted(Box<[(u32, u32)]>),
+/// What a get or set checks of a variable, precomputed per table for the fast path of every
+/// element: its type, the states it may be set in (their bits: [`SetWhen`]), and the range of a
+/// Real or an Integer (infinite where open; an i32 is exact as an f64).
+#[derive(Clone, Copy)]
+struct Checks {
+    /// None for a value reference of no variable (in [`Lookup::by_vr`]).
+    base: Option<BaseType>,
+    settable: u32,
+    lo: f64,
+    hi: f64,
 }
 
-impl VrIndex {
-    fn build(vars: &[Variable]) -> VrIndex {
-        let max = vars.iter().map(|v| v.value_reference).max().unwrap_or(0) as usize;
-        if max <= 4 * vars.len() + 1024 {
-            let mut slots = vec![0u32; max + 1];
-            for (i, v) in vars.iter().enumerate() {
-                let slot = &mut slots[v.value_reference as usize];
-                if *slot == 0 {
-                    *slot = i as u32 + 1;
-                }
-            }
-            VrIndex::Dense(slots.into_boxed_slice())
-        } else {
-            let mut pairs: Vec<(u32, u32)> = (vars.iter().enumerate())
-                .map(|(i, v)| (v.value_reference, i as u32))
-                .collect();
-            pairs.sort(); // by vr, then position: the first of a vr comes first
-            pairs.dedup_by_key(|p| p.0);
-            VrIndex::Sorted(pairs.into_boxed_slice())
+impl Checks {
+    fn of(v: &Variable) -> Checks {
+        let when = [
+            (INST, SetWhen::Instantiated),
+            (INIT, SetWhen::Initialization),
+            (STEP, SetWhen::Stepping),
+        ];
+        let settable = (when.iter().filter(|(_, w)| w.allows(v))).fold(0, |m, (bit, _)| m | bit);
+        let range = |lo: Option<f64>, hi: Option<f64>| {
+            (lo.unwrap_or(f64::NEG_INFINITY), hi.unwrap_or(f64::INFINITY))
+        };
+        let (lo, hi) = match v.kind {
+            Kind::Real { min, max, .. } => range(min, max),
+            Kind::Integer { min, max, .. } => range(min.map(f64::from), max.map(f64::from)),
+            Kind::Boolean { .. } => range(None, None),
+        };
+        Checks {
+            base: Some(v.base_type()),
+            settable,
+            lo,
+            hi,
         }
     }
 
-    /// The position in the table of the (first) variable with value reference `vr`.
-    #[inline]
-    fn get(&self, vr: u32) -> Option<usize> {
-        match self {
-            VrIndex::Dense(slots) => match slots.get(vr as usize) {
-                Some(&k) if k != 0 => Some(k as usize - 1),
-                _ => None,
-            },
-            VrIndex::Sorted(pairs) => {
-                (pairs.binary_search_by_key(&vr, |p| p.0).ok()).map(|k| pairs[k].1 as usize)
-            }
-        }
+    #[inline(always)]
+    fn within(&self, x: f64) -> bool {
+        x >= self.lo && x <= self.hi
     }
+}
 
-    /// The index of `info`, built on its first use.
-    fn of(info: &'static ModelInfo) -> &'static VrIndex {
-        type Indexes = Vec<(usize, &'static VrIndex)>;
-        static INDEXES: std::sync::Mutex<Indexes> = std::sync::Mutex::new(Vec::new());
+/// A model table's variables by value reference ([`VrIndex`]) and their [`Checks`]: by value
+/// reference where the index is dense (`by_vr[vr]`, one load), else in table order behind the
+/// index. Built at the first instantiation of its model and kept for the process (as the table
+/// is).
+struct Lookup {
+    index: VrIndex,
+    by_vr: Box<[Checks]>,
+    checks: Box<[Checks]>,
+}
+
+impl Lookup {
+    fn of(info: &'static ModelInfo) -> &'static Lookup {
+        type Lookups = Vec<(usize, &'static Lookup)>;
+        static LOOKUPS: Mutex<Lookups> = Mutex::new(Vec::new());
         let key = info as *const ModelInfo as usize;
         // Consistent after any panic (one push).
-        let mut all = INDEXES.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(&(_, ix)) = all.iter().find(|(k, _)| *k == key) {
-            return ix;
+        let mut all = LOOKUPS.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(&(_, l)) = all.iter().find(|(k, _)| *k == key) {
+            return l;
         }
-        let ix: &'static VrIndex = Box::leak(Box::new(VrIndex::build(info.variables)));
-        all.push((key, ix));
-        ix
+        let vrs: Vec<u32> = info.variables.iter().map(|v| v.value_reference).collect();
+        let index = VrIndex::build(&vrs);
+        let checks: Box<[Checks]> = info.variables.iter().map(Checks::of).collect();
+        let none = Checks {
+            base: None,
+            settable: 0,
+            lo: 0.0,
+            hi: 0.0,
+        };
+        let by_vr = match &index {
+            VrIndex::Dense(slots) => (0..slots.len() as u32)
+                .map(|vr| index.get(vr).map_or(none, |i| checks[i]))
+                .collect(),
+            VrIndex::Sorted(_) => Box::default(),
+        };
+        let l: &'static Lookup = Box::leak(Box::new(Lookup {
+            index,
+            by_vr,
+            checks,
+        }));
+        all.push((key, l));
+        l
+    }
+
+    /// The checks of the (first) variable of value reference `vr`, if it has type `want`.
+    #[inline(always)]
+    fn get(&self, vr: u32, want: BaseType) -> Option<&Checks> {
+        let c = match self.by_vr.get(vr as usize) {
+            Some(c) => c,
+            None => self.checks.get(self.index.get(vr)?)?,
+        };
+        (c.base == Some(want)).then_some(c)
     }
 }
 
@@ -232,32 +256,19 @@ fn emit(
     }
 }
 
-fn category_of(status: fmi2Status) -> usize {
-    match status {
-        fmi2Status::fmi2OK | fmi2Status::fmi2Pending => CAT_CALLS,
-        fmi2Status::fmi2Warning => CAT_WARNING,
-        fmi2Status::fmi2Discard => CAT_DISCARD,
-        fmi2Status::fmi2Error => CAT_ERROR,
-        fmi2Status::fmi2Fatal => CAT_FATAL,
+impl LogStatus for fmi2Status {
+    fn category(self) -> usize {
+        match self {
+            fmi2Status::fmi2OK | fmi2Status::fmi2Pending => CAT_CALLS,
+            fmi2Status::fmi2Warning => CAT_WARNING,
+            fmi2Status::fmi2Discard => CAT_DISCARD,
+            fmi2Status::fmi2Error => CAT_ERROR,
+            fmi2Status::fmi2Fatal => CAT_FATAL,
+        }
     }
 }
 
 impl Instance {
-    /// Logs under the category of `status` if it is enabled; the text is only formatted then.
-    fn log(&self, status: fmi2Status, message: fmt::Arguments<'_>) {
-        let cat = category_of(status);
-        if self.log_enabled[cat] {
-            emit(
-                self.logger,
-                self.env,
-                &self.name,
-                status,
-                cat,
-                &message.to_string(),
-            );
-        }
-    }
-
     pub fn phase(&self) -> Phase {
         self.phase
     }
@@ -276,9 +287,6 @@ impl Instance {
 
 // ------------------------------------------------------------------------------------------------
 // The call frame: one per export, inside the engine's one panic boundary.
-
-/// The refusal of every call in the fatal state, written once.
-const FATAL_STATE: &str = "the instance is in the fatal state: only fmi2FreeInstance is possible";
 
 /// What an export returns when a panic was caught in it, chosen by its return type (the
 /// engine's, after rustls-ffi's `PanicOrDefault`): fmi2Error, or fmi2Fatal for a panic that left
@@ -299,65 +307,40 @@ use eka_engine::guard as boundary;
 impl Framed for Instance {
     type Status = fmi2Status;
     const OK: fmi2Status = fmi2Status::fmi2OK;
+    const OK_NAME: &'static str = "fmi2OK";
+    const WARNING: fmi2Status = fmi2Status::fmi2Warning;
+    const ERROR: fmi2Status = fmi2Status::fmi2Error;
+    const FATAL: fmi2Status = fmi2Status::fmi2Fatal;
     const MAGIC: u64 = 0x454B_4146_4D49_3249; // "EKAFMI2I"
+    const PHASES: &'static [(u32, &'static str)] = PHASES;
+    const IN_ERROR: &'static str = "illegal call sequence: the instance is in the error state \
+        after an fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
+        fmi2SetDebugLogging and fmi2FreeInstance are possible";
+    const IN_FATAL: &'static str =
+        "the instance is in the fatal state: only fmi2FreeInstance is possible";
 
     #[inline(always)]
     fn phase_bit(&self) -> u32 {
         self.phase as u32
     }
 
-    /// The fmi2Error of a call its mask does not allow in the current state.
-    #[cold]
-    fn refuse(&mut self, func: &str, mask: u32) -> fmi2Status {
-        let msg = match self.phase {
-            Phase::Fatal => FATAL_STATE.to_string(),
-            Phase::Error => "illegal call sequence: the instance is in the error state after an \
-                 fmi2Error; only fmi2Reset, the FMU-state functions, the getters, \
-                 fmi2SetDebugLogging and fmi2FreeInstance are possible"
-                .to_string(),
-            phase => illegal_call(phase.name(), mask, &named_phases()),
-        };
-        self.fail(func, &msg)
-    }
-
-    /// Record an error: log it and enter the error state (fatal stays fatal).
-    #[cold]
-    fn fail(&mut self, func: &str, message: &str) -> fmi2Status {
-        self.log(fmi2Status::fmi2Error, format_args!("{func}: {message}"));
-        if self.phase != Phase::Fatal {
-            self.phase = Phase::Error;
-        }
-        fmi2Status::fmi2Error
-    }
-
-    #[cold]
-    fn fatal(&mut self, func: &str, message: &str) -> fmi2Status {
-        self.log(fmi2Status::fmi2Fatal, format_args!("{func}: {message}"));
-        self.phase = Phase::Fatal;
-        fmi2Status::fmi2Fatal
+    fn set_failed(&mut self, fatal: bool) {
+        self.phase = if fatal { Phase::Fatal } else { Phase::Error };
     }
 
     #[inline(always)]
-    fn trace_ok(&self, func: &str) {
-        // `log` formats only if logCalls is on.
-        self.log(fmi2Status::fmi2OK, format_args!("{func}: fmi2OK"));
+    fn logging(&self) -> &Logging {
+        &self.logging
+    }
+
+    fn emit(&self, status: fmi2Status, category: usize, message: &str) {
+        emit(self.logger, self.env, &self.name, status, category, message);
     }
 }
 
 // `call(c, func, mask, body)`: the frame of every instance function that does not recover the
 // instance (fmi2Reset and fmi2SetFMUstate call the engine's frame with `recovers`).
 eka_engine::instance_call!(Instance);
-
-/// Log warnings of a model call and turn them into a status.
-fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi2Status {
-    if w.0.is_empty() {
-        return fmi2Status::fmi2OK;
-    }
-    for m in &w.0 {
-        inst.log(fmi2Status::fmi2Warning, format_args!("{func}: {m}"));
-    }
-    fmi2Status::fmi2Warning
-}
 
 // ------------------------------------------------------------------------------------------------
 // Inquire platform and version; instantiation.
@@ -444,12 +427,7 @@ unsafe fn new_instance(
     name: &CString,
     logging_on: fmi2Boolean,
 ) -> Result<fmi2Component, String> {
-    match raw_name {
-        Some(n) if !n.is_empty() => {}
-        Some(_) => return Err("instanceName is empty".into()),
-        None if instance_name.is_null() => return Err("instanceName is NULL".into()),
-        None => return Err("instanceName is not valid UTF-8".into()),
-    }
+    check_instance_name(raw_name, instance_name)?;
     if fmu_type != fmi2CoSimulation {
         return Err(format!(
             "fmuType {fmu_type} is not supported: this FMU implements Co-Simulation \
@@ -496,31 +474,19 @@ unsafe fn new_instance(
         }
     };
     let info = entry.info();
-    if let Err(problems) = super::validate_info(info) {
-        return Err(format!(
-            "the variable table of {} is invalid: {}",
-            info.model_identifier,
-            problems.join("; ")
-        ));
-    }
-    let on = logging_on != fmi2False;
-    let mut log_enabled = [on; LOG_CATEGORIES.len()];
-    log_enabled[CAT_ERROR] = true;
-    log_enabled[CAT_FATAL] = true;
+    super::check_table(info)?;
     let inst = Box::new(Instance {
         magic: <Instance as Framed>::MAGIC,
         entry,
         info,
-        index: VrIndex::of(info),
+        lookup: Lookup::of(info),
         guid_hash: fnv1a_128(entry.guid().as_bytes()),
         name: name.clone(),
         logger: f.logger,
         env: f.componentEnvironment,
-        log_enabled,
+        logging: Logging::new(logging_on != fmi2False),
         phase: Phase::Instantiated,
-        time: 0.0,
-        start_time: 0.0,
-        stop_time: None,
+        times: Times::default(),
         last_successful_time: 0.0,
         model: entry.create(),
     });
@@ -545,9 +511,10 @@ pub unsafe fn set_debug_logging(
     unsafe {
         call(c, "fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
             let on = logging_on != fmi2False;
-            let (enabled, n) = (&mut inst.log_enabled, n_categories);
-            fmi::set_debug_logging(enabled, &LOG_CATEGORIES, on, n, categories)
-                .map(|()| fmi2Status::fmi2OK)
+            (inst
+                .logging
+                .set(&LOG_CATEGORIES, on, n_categories, categories))
+            .map(|()| fmi2Status::fmi2OK)
         })
     }
 }
@@ -565,23 +532,9 @@ pub unsafe fn setup_experiment(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2SetupExperiment", mask::SETUP_EXPERIMENT, |inst| {
-            if !start_time.is_finite() {
-                return Err(format!("startTime = {start_time} is not finite"));
-            }
-            let stop = if stop_time_defined != fmi2False {
-                if !stop_time.is_finite() || stop_time < start_time {
-                    return Err(format!(
-                        "stopTime = {stop_time} must be finite and >= startTime = {start_time}"
-                    ));
-                }
-                Some(stop_time)
-            } else {
-                None
-            };
-            inst.start_time = start_time;
-            inst.time = start_time;
+            let defined = stop_time_defined != fmi2False;
+            inst.times = Times::experiment(start_time, defined, stop_time)?;
             inst.last_successful_time = start_time;
-            inst.stop_time = stop;
             Ok(fmi2Status::fmi2OK)
         })
     }
@@ -610,11 +563,12 @@ pub unsafe fn exit_initialization_mode(c: fmi2Component) -> fmi2Status {
             mask::EXIT_INITIALIZATION_MODE,
             |inst| {
                 let mut w = Warnings::default();
-                inst.model.exit_initialization(inst.start_time, &mut w)?;
+                inst.model
+                    .exit_initialization(inst.times.start_time, &mut w)?;
                 inst.phase = Phase::StepComplete;
-                inst.time = inst.start_time;
-                inst.last_successful_time = inst.start_time;
-                Ok(warnings_status(inst, "fmi2ExitInitializationMode", w))
+                inst.times.time = inst.times.start_time;
+                inst.last_successful_time = inst.times.start_time;
+                Ok(inst.warnings("fmi2ExitInitializationMode", &w.0))
             },
         )
     }
@@ -634,9 +588,7 @@ pub unsafe fn reset(c: fmi2Component) -> fmi2Status {
         eka_engine::call_frame::<Instance>(c, "fmi2Reset", mask::RESET, true, |inst| {
             inst.model = inst.entry.create();
             inst.phase = Phase::Instantiated;
-            inst.time = 0.0;
-            inst.start_time = 0.0;
-            inst.stop_time = None;
+            inst.times = Times::default();
             inst.last_successful_time = 0.0;
             Ok(fmi2Status::fmi2OK)
         })
@@ -655,7 +607,7 @@ fn lookup(
     index: usize,
     want: BaseType,
 ) -> Result<&'static Variable, String> {
-    if let Some(i) = inst.index.get(vr) {
+    if let Some(i) = inst.lookup.index.get(vr) {
         let v = &inst.info.variables[i];
         if v.base_type() == want {
             return Ok(v);
@@ -667,7 +619,7 @@ fn lookup(
 #[cold]
 fn lookup_error(inst: &Instance, vr: u32, index: usize, want: BaseType) -> String {
     let info = inst.info;
-    match inst.index.get(vr).map(|i| &info.variables[i]) {
+    match inst.lookup.index.get(vr).map(|i| &info.variables[i]) {
         None => format!(
             "vr[{index}] = {vr} is not a value reference of {}",
             info.model_identifier
@@ -681,26 +633,21 @@ fn lookup_error(inst: &Instance, vr: u32, index: usize, want: BaseType) -> Strin
     }
 }
 
+/// When a variable may be set in `phase` ([`SetWhen`]).
+#[inline]
+fn set_when(phase: Phase) -> SetWhen {
+    match phase {
+        Phase::Instantiated => SetWhen::Instantiated,
+        Phase::InitializationMode => SetWhen::Initialization,
+        Phase::StepComplete => SetWhen::Stepping,
+        _ => SetWhen::Never,
+    }
+}
+
 /// Whether `v` may be set in `phase` (FMI 2.0 §2.2.7, the table of fmi2SetXXX per state, for CS).
 #[inline]
 fn check_settable(v: &Variable, phase: Phase) -> Result<(), String> {
-    let ok = match phase {
-        Phase::Instantiated => {
-            v.variability != Variability::Constant
-                && (matches!(v.initial, Some(Initial::Exact | Initial::Approx))
-                    || v.causality == Causality::Input)
-        }
-        Phase::InitializationMode => {
-            v.variability != Variability::Constant
-                && (v.initial == Some(Initial::Exact) || v.causality == Causality::Input)
-        }
-        Phase::StepComplete => {
-            v.causality == Causality::Input
-                || (v.causality == Causality::Parameter && v.variability == Variability::Tunable)
-        }
-        _ => false,
-    };
-    if ok {
+    if set_when(phase).allows(v) {
         Ok(())
     } else {
         Err(not_settable(v, phase))
@@ -709,18 +656,14 @@ fn check_settable(v: &Variable, phase: Phase) -> Result<(), String> {
 
 #[cold]
 fn not_settable(v: &Variable, phase: Phase) -> String {
-    let rule = match phase {
-        Phase::Instantiated => "variables with initial exact/approx and inputs",
-        Phase::InitializationMode => "variables with initial exact and inputs",
-        _ => "inputs and tunable parameters",
-    };
     format!(
-        "\"{}\" (vr {}, causality {:?}, variability {:?}) cannot be set in state {}: only {rule} can",
+        "\"{}\" (vr {}, causality {:?}, variability {:?}) cannot be set in state {}: only {} can",
         v.name,
         v.value_reference,
         v.causality,
         v.variability,
-        phase.name()
+        phase.name(),
+        set_when(phase).rule()
     )
 }
 
@@ -743,62 +686,104 @@ unsafe fn arrays<'a, T>(
     Ok(unsafe { std::slice::from_raw_parts(vr, nvr) })
 }
 
-macro_rules! getter {
-    ($fname:ident, $cname:literal, $ty:ty, $base:expr, |$m:ident, $vr:ident| $get:expr) => {
-        pub unsafe fn $fname(
-            c: fmi2Component,
-            vr: *const fmi2ValueReference,
-            nvr: usize,
-            value: *mut $ty,
-        ) -> fmi2Status {
-            unsafe {
-                call(c, $cname, mask::GET, |inst| {
-                    let vrs = arrays(vr, nvr, value as *const $ty)?;
-                    for (i, &r) in vrs.iter().enumerate() {
-                        lookup(inst, r, i, $base)?;
-                    }
-                    let $m = &inst.model;
-                    for (i, &$vr) in vrs.iter().enumerate() {
-                        *value.add(i) = $get;
-                    }
-                    Ok(fmi2Status::fmi2OK)
-                })
+/// fmi2Get{Real, Integer, Boolean, String}: every element checked (a variable of type `base`)
+/// before `get` reads them all into `value`.
+#[inline(always)]
+unsafe fn get_values<T>(
+    c: fmi2Component,
+    func: &'static str,
+    base: BaseType,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut T,
+    get: impl Fn(&dyn super::Model, &[u32], &mut [T]),
+) -> fmi2Status {
+    unsafe {
+        call(c, func, mask::GET, |inst| {
+            let vrs = arrays(vr, nvr, value as *const T)?;
+            // The fast path: every element found, of its type; else the message of the first not.
+            if !vrs.iter().all(|&r| inst.lookup.get(r, base).is_some()) {
+                for (i, &r) in vrs.iter().enumerate() {
+                    lookup(inst, r, i, base)?;
+                }
             }
-        }
-    };
+            if !vrs.is_empty() {
+                // SAFETY: non-NULL (`arrays`), nvr elements per the contract.
+                get(
+                    &*inst.model,
+                    vrs,
+                    std::slice::from_raw_parts_mut(value, nvr),
+                );
+            }
+            Ok(fmi2Status::fmi2OK)
+        })
+    }
 }
 
-getter!(get_real, "fmi2GetReal", fmi2Real, BaseType::Real, |m, r| m
-    .get_real(r));
-getter!(
-    get_integer,
-    "fmi2GetInteger",
-    fmi2Integer,
-    BaseType::Integer,
-    |m, r| m.get_integer(r)
-);
-getter!(
-    get_boolean,
-    "fmi2GetBoolean",
-    fmi2Boolean,
-    BaseType::Boolean,
-    |m, r| if m.get_boolean(r) {
-        fmi2True
-    } else {
-        fmi2False
+/// Each of `vrs` read by `get` into `values`.
+fn each<T>(vrs: &[u32], values: &mut [T], get: impl Fn(u32) -> T) {
+    for (v, &r) in values.iter_mut().zip(vrs) {
+        *v = get(r);
     }
-);
-getter!(
-    get_string,
-    "fmi2GetString",
-    fmi2String,
-    BaseType::String,
-    |_m, _r| std::ptr::null() // never reached: no model has String variables
-);
+}
+
+pub unsafe fn get_real(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2Real,
+) -> fmi2Status {
+    let get = |m: &dyn super::Model, vrs: &[u32], out: &mut [f64]| m.get_reals(vrs, out);
+    unsafe { get_values(c, "fmi2GetReal", BaseType::Real, vr, nvr, value, get) }
+}
+
+pub unsafe fn get_integer(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
+    let get =
+        |m: &dyn super::Model, vrs: &[u32], out: &mut [i32]| each(vrs, out, |r| m.get_integer(r));
+    unsafe { get_values(c, "fmi2GetInteger", BaseType::Integer, vr, nvr, value, get) }
+}
+
+pub unsafe fn get_boolean(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2Boolean,
+) -> fmi2Status {
+    let get = |m: &dyn super::Model, vrs: &[u32], out: &mut [fmi2Boolean]| {
+        each(vrs, out, |r| {
+            if m.get_boolean(r) {
+                fmi2True
+            } else {
+                fmi2False
+            }
+        })
+    };
+    unsafe { get_values(c, "fmi2GetBoolean", BaseType::Boolean, vr, nvr, value, get) }
+}
+
+pub unsafe fn get_string(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2String,
+) -> fmi2Status {
+    // Never reached with nvr > 0: no model has String variables.
+    let get = |_: &dyn super::Model, vrs: &[u32], out: &mut [fmi2String]| {
+        each(vrs, out, |_| std::ptr::null())
+    };
+    unsafe { get_values(c, "fmi2GetString", BaseType::String, vr, nvr, value, get) }
+}
 
 use crate::model::check_range as within;
 
-/// Checks every element before setting any: a rejected call changes nothing.
+/// Checks every element before setting any: a rejected call changes nothing. The fast path
+/// checks each element by its variable's precomputed [`Checks`] (`pass`: the value's check);
+/// only when one fails are the checks made again, in order, for the message of the first.
 #[allow(clippy::too_many_arguments)]
 unsafe fn set_values<T: Copy>(
     c: fmi2Component,
@@ -807,25 +792,47 @@ unsafe fn set_values<T: Copy>(
     vr: *const fmi2ValueReference,
     nvr: usize,
     value: *const T,
+    pass: impl Fn(&Checks, T) -> bool,
     check: impl Fn(&Variable, T) -> Result<(), String>,
-    set: impl Fn(&mut dyn super::Model, u32, T) -> Result<(), String>,
+    set: impl Fn(&mut dyn super::Model, &[u32], &[T]) -> Result<(), (usize, String)>,
 ) -> fmi2Status {
     unsafe {
         call(c, func, mask::SET, |inst| {
             let vrs = arrays(vr, nvr, value)?;
-            for (i, &r) in vrs.iter().enumerate() {
-                let v = lookup(inst, r, i, base)?;
-                check_settable(v, inst.phase)?;
-                check(v, *value.add(i))
-                    .map_err(|e| format!("vr[{i}] = {r} (\"{}\"): {e}", v.name))?;
+            let bit = inst.phase as u32;
+            let fast = (vrs.iter().enumerate()).all(|(i, &r)| {
+                (inst.lookup.get(r, base))
+                    .is_some_and(|k| k.settable & bit != 0 && pass(k, *value.add(i)))
+            });
+            if !fast {
+                for (i, &r) in vrs.iter().enumerate() {
+                    let v = lookup(inst, r, i, base)?;
+                    check_settable(v, inst.phase)?;
+                    check(v, *value.add(i))
+                        .map_err(|e| format!("vr[{i}] = {r} (\"{}\"): {e}", v.name))?;
+                }
             }
-            for (i, &r) in vrs.iter().enumerate() {
-                set(&mut *inst.model, r, *value.add(i))
-                    .map_err(|e| format!("vr[{i}] = {r}: {e}"))?;
+            if !vrs.is_empty() {
+                // SAFETY: non-NULL (`arrays`), nvr elements per the contract.
+                let values = std::slice::from_raw_parts(value, nvr);
+                (set(&mut *inst.model, vrs, values))
+                    .map_err(|(i, e)| format!("vr[{i}] = {}: {e}", vrs[i]))?;
             }
             Ok(fmi2Status::fmi2OK)
         })
     }
+}
+
+/// Each of `vrs` set by `set` to its value of `values`, in order; the first error and its position.
+fn each_set<T: Copy>(
+    vrs: &[u32],
+    values: &[T],
+    mut set: impl FnMut(u32, T) -> Result<(), String>,
+) -> Result<(), (usize, String)> {
+    for (i, (&r, &x)) in vrs.iter().zip(values).enumerate() {
+        set(r, x).map_err(|e| (i, e))?;
+    }
+    Ok(())
 }
 
 pub unsafe fn set_real(
@@ -842,6 +849,7 @@ pub unsafe fn set_real(
             vr,
             nvr,
             value,
+            |k, x| x.is_finite() && k.within(x),
             |v, x: f64| {
                 if !x.is_finite() {
                     return Err(format!("value {x} is not finite"));
@@ -851,7 +859,7 @@ pub unsafe fn set_real(
                     _ => Ok(()),
                 }
             },
-            |m, r, x| m.set_real(r, x),
+            |m, vrs, xs| m.set_reals(vrs, xs),
         )
     }
 }
@@ -870,11 +878,12 @@ pub unsafe fn set_integer(
             vr,
             nvr,
             value,
+            |k, x| k.within(f64::from(x)),
             |v, x: i32| match v.kind {
                 Kind::Integer { min, max, .. } => within(x, min, max),
                 _ => Ok(()),
             },
-            |m, r, x| m.set_integer(r, x),
+            |m, vrs, xs| each_set(vrs, xs, |r, x| m.set_integer(r, x)),
         )
     }
 }
@@ -893,6 +902,7 @@ pub unsafe fn set_boolean(
             vr,
             nvr,
             value,
+            |_, x| x == fmi2True || x == fmi2False,
             |_, x: fmi2Boolean| {
                 if x == fmi2True || x == fmi2False {
                     Ok(())
@@ -902,7 +912,7 @@ pub unsafe fn set_boolean(
                     ))
                 }
             },
-            |m, r, x| m.set_boolean(r, x == fmi2True),
+            |m, vrs, xs| each_set(vrs, xs, |r, x| m.set_boolean(r, x == fmi2True)),
         )
     }
 }
@@ -921,6 +931,7 @@ pub unsafe fn set_string(
             vr,
             nvr,
             value,
+            |_, _| false,
             |_, _| Ok(()),
             |_, _, _| unreachable!("no String variables"),
         )
@@ -952,9 +963,7 @@ impl Stateful for Instance {
         Snapshot {
             guid_hash: self.guid_hash,
             phase: (self.saved_phase()).expect("the mask excludes stepInProgress and fatal"),
-            time: self.time,
-            start_time: self.start_time,
-            stop_time: self.stop_time,
+            times: self.times,
             last_successful_time: self.last_successful_time,
             model: self.model.clone_box(),
         }
@@ -968,9 +977,7 @@ impl Stateful for Instance {
             SavedPhase::Terminated => Phase::Terminated,
             SavedPhase::Error => Phase::Error,
         };
-        self.time = s.time;
-        self.start_time = s.start_time;
-        self.stop_time = s.stop_time;
+        self.times = s.times;
         self.last_successful_time = s.last_successful_time;
         self.model = s.model.clone_box();
     }
@@ -1119,34 +1126,12 @@ pub unsafe fn do_step(
 ) -> fmi2Status {
     unsafe {
         call(c, "fmi2DoStep", mask::DO_STEP, |inst| {
-            if !t.is_finite() {
-                return Err(format!("currentCommunicationPoint = {t} is not finite"));
-            }
-            if !h.is_finite() || h <= 0.0 {
-                return Err(format!(
-                    "communicationStepSize = {h} must be finite and > 0"
-                ));
-            }
-            if (t - inst.time).abs() > time_tol(inst.time) {
-                return Err(format!(
-                    "currentCommunicationPoint = {t:?} is not the current time of the FMU, \
-                     {:?} (the end of the last step)",
-                    inst.time
-                ));
-            }
-            let end = t + h;
-            if let Some(stop) = inst.stop_time
-                && end > stop + time_tol(stop)
-            {
-                return Err(format!(
-                    "the step [{t:?}, {end:?}] goes past the stop time {stop:?} of fmi2SetupExperiment"
-                ));
-            }
+            let end = inst.times.step_end(t, h, "fmi2SetupExperiment")?;
             let mut w = Warnings::default();
             inst.model.do_step(t, h, &mut w)?;
-            inst.time = end;
+            inst.times.time = end;
             inst.last_successful_time = end;
-            Ok(warnings_status(inst, "fmi2DoStep", w))
+            Ok(inst.warnings("fmi2DoStep", &w.0))
         })
     }
 }

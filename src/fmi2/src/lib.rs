@@ -26,8 +26,10 @@
 //! functions' checks above are [`eka_engine::call_frame`] over this layer's `Instance`). A
 //! caught panic returns a value chosen by the return type, [`api::PanicOrDefault`]: fmi2Error
 //! (fmi2Fatal when it left the instance fatal), NULL for pointers, nothing for `()`. The frame costs little on
-//! the hot path: a value reference is found in O(1) (an index built once per model table), and
-//! a message is only formatted when its log category is on.
+//! the hot path: a value reference is found in O(1) (an index built once per model table, with
+//! each variable's type, settable states and range, so that a setter checks each value with a
+//! few comparisons and makes the full checks again only to word a refusal), and a message is
+//! only formatted when its log category is on.
 //!
 //! Instances are independent `Box`es behind `fmi2Component`; the only global state is the
 //! engine's registry of live FMU states (behind a mutex) and the per-table index of value
@@ -49,8 +51,8 @@ mod tests;
 
 pub use model::{
     BaseType, Causality, CloneModel, DefaultExperiment, Enumeration, Initial, Item, Kind, Model,
-    ModelEntry, ModelInfo, Span, SpanCursor, TableBuilder, Unit, Variability, Variable, Warnings,
-    validate_info,
+    ModelEntry, ModelInfo, SetWhen, Span, SpanCursor, TableBuilder, Unit, Variability, Variable,
+    Warnings, check_table, validate_info,
 };
 
 // The engine refuses to build with panic = "abort": its one boundary catches panics at every

@@ -516,6 +516,21 @@ impl<T: Model + Clone> CloneModel for T {
 pub trait Model: CloneModel + Send + 'static {
     fn get_real(&self, vr: u32) -> f64;
     fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String>;
+    /// [`Model::get_real`] of each of `vrs` into `values` (as many): what fmi2GetReal calls, in
+    /// one call rather than one per value (a model whose Reals are an array can index it).
+    fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
+        for (v, &vr) in values.iter_mut().zip(vrs) {
+            *v = self.get_real(vr);
+        }
+    }
+    /// [`Model::set_real`] of each of `vrs` to `values` (as many), in order: what fmi2SetReal
+    /// calls, once checked. The first error, with the position of its value reference.
+    fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), (usize, String)> {
+        for (i, (&vr, &x)) in vrs.iter().zip(values).enumerate() {
+            self.set_real(vr, x).map_err(|e| (i, e))?;
+        }
+        Ok(())
+    }
     fn get_integer(&self, vr: u32) -> i32 {
         panic!("model has no Integer variable {vr} (get_integer not implemented)")
     }
@@ -658,6 +673,62 @@ impl ModelEntry {
             Create::Closure(f) => f(),
         }
     }
+}
+
+/// When a Co-Simulation FMU's variable may be set: the table of fmi2SetXXX per state (FMI 2.0
+/// §2.2.7), which FMI 3.0's fmi3Set{VariableType} repeats for Co-Simulation (Event Mode as Step
+/// Mode); in any other state, never.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SetWhen {
+    Instantiated,
+    Initialization,
+    Stepping,
+    Never,
+}
+
+impl SetWhen {
+    /// Whether `v` may be set then.
+    #[inline]
+    pub fn allows(self, v: &Variable) -> bool {
+        match self {
+            SetWhen::Instantiated => {
+                v.variability != Variability::Constant
+                    && (matches!(v.initial, Some(Initial::Exact | Initial::Approx))
+                        || v.causality == Causality::Input)
+            }
+            SetWhen::Initialization => {
+                v.variability != Variability::Constant
+                    && (v.initial == Some(Initial::Exact) || v.causality == Causality::Input)
+            }
+            SetWhen::Stepping => {
+                v.causality == Causality::Input
+                    || (v.causality == Causality::Parameter
+                        && v.variability == Variability::Tunable)
+            }
+            SetWhen::Never => false,
+        }
+    }
+
+    /// What may be set then, for the refusal's message.
+    pub fn rule(self) -> &'static str {
+        match self {
+            SetWhen::Instantiated => "variables with initial exact/approx and inputs",
+            SetWhen::Initialization => "variables with initial exact and inputs",
+            _ => "inputs and tunable parameters",
+        }
+    }
+}
+
+/// [`validate_info`] as an instantiation refuses a table: "the variable table of X is invalid:
+/// …".
+pub fn check_table(info: &ModelInfo) -> Result<(), String> {
+    validate_info(info).map_err(|problems| {
+        format!(
+            "the variable table of {} is invalid: {}",
+            info.model_identifier,
+            problems.join("; ")
+        )
+    })
 }
 
 /// Every rule of the spec on a table that the XML generator and the layer rely on: unique names

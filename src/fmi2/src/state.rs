@@ -17,6 +17,7 @@
 //! failure has its own message, and nothing is built from bytes that fail any check.
 
 use super::model::{Kind, Model, ModelInfo};
+use eka_engine::instance::Times;
 
 /// The envelope, its byte helpers and the registry of live states are the engine's, one for both
 /// standards; re-exported here, where the models' `save_state` and `load_state` find them.
@@ -40,9 +41,7 @@ pub struct Snapshot {
     /// Hash of the owning model's GUID: a state of one model is refused by another.
     pub(crate) guid_hash: u128,
     pub(crate) phase: SavedPhase,
-    pub(crate) time: f64,
-    pub(crate) start_time: f64,
-    pub(crate) stop_time: Option<f64>,
+    pub(crate) times: Times,
     pub(crate) last_successful_time: f64,
     pub(crate) model: Box<dyn Model>,
 }
@@ -52,14 +51,9 @@ impl Snapshot {
         let mut payload = Vec::new();
         let mut model_bytes = Vec::new();
         self.model.save_state(&mut model_bytes);
-        ByteWriter(&mut payload)
-            .u8(self.phase as u8)
-            .f64(self.time)
-            .f64(self.start_time)
-            .bool(self.stop_time.is_some())
-            .f64(self.stop_time.unwrap_or(0.0))
-            .f64(self.last_successful_time)
-            .bytes(&model_bytes);
+        let mut w = ByteWriter(&mut payload);
+        self.times.write(w.u8(self.phase as u8));
+        w.f64(self.last_successful_time).bytes(&model_bytes);
         seal(self.guid_hash, &payload)
     }
 
@@ -79,25 +73,15 @@ impl Snapshot {
             4 => SavedPhase::Error,
             p => return Err(format!("serialized FMU state: unknown phase {p}")),
         };
-        let time = r.f64()?;
-        let start_time = r.f64()?;
-        let stop_defined = r.bool()?;
-        let stop = r.f64()?;
+        let (times, finite) = Times::read(&mut r)?;
         let last_successful_time = r.f64()?;
         let model_bytes = r.bytes()?;
         r.finish()?;
-        if ![time, start_time, stop, last_successful_time]
-            .iter()
-            .all(|x| x.is_finite())
-        {
+        if !finite || !last_successful_time.is_finite() {
             return Err("serialized FMU state: non-finite time".into());
         }
-        check_times(
-            time,
-            start_time,
-            stop_defined.then_some(stop),
-            last_successful_time,
-        )?;
+        check_times(&times, last_successful_time)?;
+        let time = times.time;
         fresh
             .load_state(model_bytes)
             .map_err(|e| format!("serialized FMU state rejected by the model: {e}"))?;
@@ -105,9 +89,7 @@ impl Snapshot {
         Ok(Snapshot {
             guid_hash,
             phase,
-            time,
-            start_time,
-            stop_time: stop_defined.then_some(stop),
+            times,
             last_successful_time,
             model: fresh,
         })
@@ -117,12 +99,12 @@ impl Snapshot {
 /// The times a state can hold: startTime <= lastSuccessfulTime <= time, and time <= stopTime
 /// when a stop time is defined (a CRC only proves the bytes are those written, not that they
 /// were written by this library).
-fn check_times(
-    time: f64,
-    start_time: f64,
-    stop_time: Option<f64>,
-    last_successful_time: f64,
-) -> Result<(), String> {
+fn check_times(times: &Times, last_successful_time: f64) -> Result<(), String> {
+    let Times {
+        time,
+        start_time,
+        stop_time,
+    } = *times;
     let tol = super::api::time_tol(time);
     if last_successful_time < start_time - tol {
         return Err(format!(

@@ -16,13 +16,13 @@ use crate::state::{SavedPhase, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
 use eka_engine::fmi::{
-    self, CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
-    illegal_call,
+    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
 };
+use eka_engine::instance::{Logging, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
-use eka_engine::{Framed, Panicked, frame, guard};
+use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, Panicked, frame, guard};
 use eka_fmi2::xml::fnv1a_128;
-use eka_fmi2::{Causality, Initial, Kind, Model, ModelEntry, Variability, Variable, Warnings};
+use eka_fmi2::{Kind, Model, ModelEntry, SetWhen, Variable, Warnings};
 use std::cell::OnceCell;
 use std::ffi::{CString, c_char};
 use std::sync::{Mutex, MutexGuard};
@@ -44,21 +44,13 @@ pub enum Phase {
     EventMode = 1 << 2,
     StepMode = 1 << 3,
     Terminated = 1 << 4,
-    Error = 1 << 5,
-    Fatal = 1 << 6,
+    Error = ERROR_STATE as isize,
+    Fatal = FATAL_STATE as isize,
 }
 
 impl Phase {
     pub fn name(self) -> &'static str {
-        match self {
-            Phase::Instantiated => "Instantiated",
-            Phase::InitializationMode => "InitializationMode",
-            Phase::EventMode => "EventMode",
-            Phase::StepMode => "StepMode",
-            Phase::Terminated => "Terminated",
-            Phase::Error => "error",
-            Phase::Fatal => "fatal",
-        }
+        (PHASES.iter().find(|p| p.0 == self as u32)).map_or("fatal", |p| p.1)
     }
 }
 
@@ -68,6 +60,16 @@ const EVENT: u32 = Phase::EventMode as u32;
 const STEP: u32 = Phase::StepMode as u32;
 const TERM: u32 = Phase::Terminated as u32;
 const ERR: u32 = Phase::Error as u32;
+
+/// The states a mask can allow (none allows the fatal one) with their names.
+const PHASES: &[(u32, &str)] = &[
+    (INST, "Instantiated"),
+    (INIT, "InitializationMode"),
+    (EVENT, "EventMode"),
+    (STEP, "StepMode"),
+    (TERM, "Terminated"),
+    (ERR, "error"),
+];
 
 /// Allowed states per function: the FMI 3.0 standard's Co-Simulation state machine (§4.2.1 and
 /// the state tables of §3.2 / §4.2), as the Reference FMUs' fmi3Functions.c encodes it, less what
@@ -93,21 +95,6 @@ pub mod mask {
     /// fmi3ExitInitializationMode enters Step Mode itself.
     pub const ENTER_STEP_MODE: u32 = EVENT;
     pub const DO_STEP: u32 = STEP;
-}
-
-/// The states a mask can allow (none allows the fatal one) with their names, for
-/// [`illegal_call`].
-fn named_phases() -> Vec<(u32, &'static str)> {
-    [
-        Phase::Instantiated,
-        Phase::InitializationMode,
-        Phase::EventMode,
-        Phase::StepMode,
-        Phase::Terminated,
-        Phase::Error,
-    ]
-    .map(|p| (p as u32, p.name()))
-    .to_vec()
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -207,11 +194,9 @@ pub struct Instance {
     name: CString,
     logger: fmi3LogMessageCallback,
     env: fmi3InstanceEnvironment,
-    log_enabled: [bool; LOG_CATEGORIES.len()],
+    logging: Logging,
     phase: Phase,
-    time: f64,
-    start_time: f64,
-    stop_time: Option<f64>,
+    times: Times,
     model: Box<dyn Model>,
     /// eventModeUsed of the instantiation (true exactly for a clocked form).
     event_mode_used: bool,
@@ -236,38 +221,25 @@ fn emit(
     }
 }
 
-fn category_of(status: fmi3Status) -> usize {
-    match status {
-        fmi3Status::fmi3OK => CAT_CALLS,
-        fmi3Status::fmi3Warning => CAT_WARNING,
-        fmi3Status::fmi3Discard => CAT_DISCARD,
-        fmi3Status::fmi3Error => CAT_ERROR,
-        fmi3Status::fmi3Fatal => CAT_FATAL,
+impl LogStatus for fmi3Status {
+    fn category(self) -> usize {
+        match self {
+            fmi3Status::fmi3OK => CAT_CALLS,
+            fmi3Status::fmi3Warning => CAT_WARNING,
+            fmi3Status::fmi3Discard => CAT_DISCARD,
+            fmi3Status::fmi3Error => CAT_ERROR,
+            fmi3Status::fmi3Fatal => CAT_FATAL,
+        }
     }
 }
 
 impl Instance {
-    fn log(&self, status: fmi3Status, message: &str) {
-        let cat = category_of(status);
-        if self.log_enabled[cat] {
-            // FMI 3.0 has no instance name in the callback: the message starts with it.
-            let name = self.name.to_string_lossy();
-            emit(
-                self.logger,
-                self.env,
-                status,
-                cat,
-                &format!("{name}: {message}"),
-            );
-        }
-    }
-
     pub fn phase(&self) -> Phase {
         self.phase
     }
 
     pub fn time(&self) -> f64 {
-        self.time
+        self.times.time
     }
 
     fn table(&self) -> &'static Table {
@@ -289,52 +261,37 @@ impl PanicOrDefault for fmi3Status {
 impl Framed for Instance {
     type Status = fmi3Status;
     const OK: fmi3Status = fmi3Status::fmi3OK;
+    const OK_NAME: &'static str = "fmi3OK";
+    const WARNING: fmi3Status = fmi3Status::fmi3Warning;
+    const ERROR: fmi3Status = fmi3Status::fmi3Error;
+    const FATAL: fmi3Status = fmi3Status::fmi3Fatal;
     const MAGIC: u64 = 0x454B_4146_4D49_3349; // "EKAFMI3I"
+    const PHASES: &'static [(u32, &'static str)] = PHASES;
+    const IN_ERROR: &'static str = "illegal call sequence: the instance is in the error state \
+        after an fmi3Error; only fmi3Reset, fmi3SetFMUState, the getters, the other FMU-state \
+        functions, fmi3SetDebugLogging and fmi3FreeInstance are possible";
+    const IN_FATAL: &'static str =
+        "the instance is in the fatal state: only fmi3FreeInstance is possible";
 
     #[inline(always)]
     fn phase_bit(&self) -> u32 {
         self.phase as u32
     }
 
-    /// The fmi3Error of a call its mask does not allow in the current state.
-    #[cold]
-    fn refuse(&mut self, func: &str, mask: u32) -> fmi3Status {
-        let msg = match self.phase {
-            Phase::Fatal => {
-                "the instance is in the fatal state: only fmi3FreeInstance is possible".to_string()
-            }
-            Phase::Error => "illegal call sequence: the instance is in the error state after an \
-                 fmi3Error; only fmi3Reset, fmi3SetFMUState, the getters, the other FMU-state \
-                 functions, fmi3SetDebugLogging and fmi3FreeInstance are possible"
-                .to_string(),
-            p if mask == 0 => format!("illegal call sequence: not allowed in state {}", p.name()),
-            p => illegal_call(p.name(), mask, &named_phases()),
-        };
-        self.fail(func, &msg)
-    }
-
-    /// Records an error: logs it and enters the error state (fatal stays fatal).
-    #[cold]
-    fn fail(&mut self, func: &str, message: &str) -> fmi3Status {
-        self.log(fmi3Status::fmi3Error, &format!("{func}: {message}"));
-        if self.phase != Phase::Fatal {
-            self.phase = Phase::Error;
-        }
-        fmi3Status::fmi3Error
-    }
-
-    #[cold]
-    fn fatal(&mut self, func: &str, message: &str) -> fmi3Status {
-        self.log(fmi3Status::fmi3Fatal, &format!("{func}: {message}"));
-        self.phase = Phase::Fatal;
-        fmi3Status::fmi3Fatal
+    fn set_failed(&mut self, fatal: bool) {
+        self.phase = if fatal { Phase::Fatal } else { Phase::Error };
     }
 
     #[inline(always)]
-    fn trace_ok(&self, func: &str) {
-        if self.log_enabled[CAT_CALLS] {
-            self.log(fmi3Status::fmi3OK, &format!("{func}: fmi3OK"));
-        }
+    fn logging(&self) -> &Logging {
+        &self.logging
+    }
+
+    /// FMI 3.0 has no instance name in the callback: the message starts with it.
+    fn emit(&self, status: fmi3Status, category: usize, message: &str) {
+        let name = self.name.to_string_lossy();
+        let text = format!("{name}: {message}");
+        emit(self.logger, self.env, status, category, &text);
     }
 }
 
@@ -351,16 +308,6 @@ pub unsafe fn unsupported(c: fmi3Instance, func: &'static str, why: &str) -> fmi
             Err(format!("not supported by this FMU: {why}"))
         })
     }
-}
-
-fn warnings_status(inst: &Instance, func: &str, w: Warnings) -> fmi3Status {
-    if w.0.is_empty() {
-        return fmi3Status::fmi3OK;
-    }
-    for m in &w.0 {
-        inst.log(fmi3Status::fmi3Warning, &format!("{func}: {m}"));
-    }
-    fmi3Status::fmi3Warning
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -435,12 +382,7 @@ unsafe fn new_instance(
     env: fmi3InstanceEnvironment,
     log_message: fmi3LogMessageCallback,
 ) -> Result<fmi3Instance, String> {
-    match raw_name {
-        Some(n) if !n.is_empty() => {}
-        Some(_) => return Err("instanceName is empty".into()),
-        None if instance_name.is_null() => return Err("instanceName is NULL".into()),
-        None => return Err("instanceName is not valid UTF-8".into()),
-    }
+    check_instance_name(raw_name, instance_name)?;
     let Some(token) = (unsafe { c_str(token) }) else {
         return Err("instantiationToken is NULL or not valid UTF-8".into());
     };
@@ -504,16 +446,7 @@ unsafe fn new_instance(
              provides no intermediate update (providesIntermediateUpdate=\"false\")"
         ));
     }
-    if let Err(problems) = eka_fmi2::validate_info(entry.info()) {
-        return Err(format!(
-            "the variable table of {} is invalid: {}",
-            entry.info().model_identifier,
-            problems.join("; ")
-        ));
-    }
-    let mut log_enabled = [logging_on; LOG_CATEGORIES.len()];
-    log_enabled[CAT_ERROR] = true;
-    log_enabled[CAT_FATAL] = true;
+    eka_fmi2::check_table(entry.info())?;
     let inst = Box::new(Instance {
         magic: <Instance as Framed>::MAGIC,
         entry,
@@ -521,11 +454,9 @@ unsafe fn new_instance(
         name: name.clone(),
         logger: log_message,
         env,
-        log_enabled,
+        logging: Logging::new(logging_on),
         phase: Phase::Instantiated,
-        time: 0.0,
-        start_time: 0.0,
-        stop_time: None,
+        times: Times::default(),
         model: entry.create(),
         event_mode_used,
         clock_active: false,
@@ -533,7 +464,7 @@ unsafe fn new_instance(
     });
     inst.log(
         fmi3Status::fmi3OK,
-        &format!(
+        format_args!(
             "fmi3InstantiateCoSimulation: {} instantiated",
             entry.info().model_identifier
         ),
@@ -573,10 +504,10 @@ pub unsafe fn set_debug_logging(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
-            let on = logging_on;
-            let (enabled, n) = (&mut inst.log_enabled, n_categories);
-            fmi::set_debug_logging(enabled, &LOG_CATEGORIES, on, n, categories)
-                .map(|()| fmi3Status::fmi3OK)
+            (inst
+                .logging
+                .set(&LOG_CATEGORIES, logging_on, n_categories, categories))
+            .map(|()| fmi3Status::fmi3OK)
         })
     }
 }
@@ -598,23 +529,9 @@ pub unsafe fn enter_initialization_mode(
             "fmi3EnterInitializationMode",
             mask::ENTER_INITIALIZATION_MODE,
             |inst| {
-                if !start_time.is_finite() {
-                    return Err(format!("startTime = {start_time} is not finite"));
-                }
-                let stop = if stop_time_defined {
-                    if !stop_time.is_finite() || stop_time < start_time {
-                        return Err(format!(
-                            "stopTime = {stop_time} must be finite and >= startTime = {start_time}"
-                        ));
-                    }
-                    Some(stop_time)
-                } else {
-                    None
-                };
+                let times = Times::experiment(start_time, stop_time_defined, stop_time)?;
                 inst.model.enter_initialization()?;
-                inst.start_time = start_time;
-                inst.time = start_time;
-                inst.stop_time = stop;
+                inst.times = times;
                 inst.phase = Phase::InitializationMode;
                 Ok(fmi3Status::fmi3OK)
             },
@@ -641,7 +558,8 @@ pub unsafe fn exit_initialization_mode(c: fmi3Instance) -> fmi3Status {
                     }
                 }
                 let mut w = Warnings::default();
-                inst.model.exit_initialization(inst.start_time, &mut w)?;
+                inst.model
+                    .exit_initialization(inst.times.start_time, &mut w)?;
                 // eventModeUsed = false: straight into Step Mode; else Event Mode, where the
                 // clock's first tick (at the start time) is handled.
                 inst.phase = if inst.event_mode_used {
@@ -649,10 +567,10 @@ pub unsafe fn exit_initialization_mode(c: fmi3Instance) -> fmi3Status {
                 } else {
                     Phase::StepMode
                 };
-                inst.time = inst.start_time;
+                inst.times.time = inst.times.start_time;
                 inst.ticks = 0;
                 inst.clock_active = false;
-                Ok(warnings_status(inst, "fmi3ExitInitializationMode", w))
+                Ok(inst.warnings("fmi3ExitInitializationMode", &w.0))
             },
         )
     }
@@ -688,7 +606,7 @@ pub unsafe fn enter_event_mode(c: fmi3Instance) -> fmi3Status {
 
 /// The time of the next clock tick: start + ticks interval.
 fn next_tick(inst: &Instance, c: &ClockInfo) -> f64 {
-    inst.start_time + inst.ticks as f64 * c.interval
+    inst.times.start_time + inst.ticks as f64 * c.interval
 }
 
 pub unsafe fn set_clock(
@@ -710,11 +628,11 @@ pub unsafe fn set_clock(
                 }
                 if x == 1 {
                     let next = next_tick(inst, &clock);
-                    if (inst.time - next).abs() > time_tol(next) {
+                    if (inst.times.time - next).abs() > time_tol(next) {
                         return Err(format!(
                             "the clock `{}` ticks every {:?} from the start time: its next tick \
                              is at {next:?}, not at the current time {:?}",
-                            clock.spec.clock, clock.interval, inst.time
+                            clock.spec.clock, clock.interval, inst.times.time
                         ));
                     }
                 }
@@ -782,11 +700,12 @@ pub unsafe fn update_discrete_states(
                     && inst.clock_active
                 {
                     // The tick: the model samples at t and holds its outputs over one interval.
-                    inst.model.do_step(inst.time, clock.interval, &mut w)?;
+                    inst.model
+                        .do_step(inst.times.time, clock.interval, &mut w)?;
                     inst.ticks += 1;
                     inst.clock_active = false;
                 }
-                Ok(warnings_status(inst, "fmi3UpdateDiscreteStates", w))
+                Ok(inst.warnings("fmi3UpdateDiscreteStates", &w.0))
             },
         )
     }
@@ -807,9 +726,7 @@ pub unsafe fn reset(c: fmi3Instance) -> fmi3Status {
         eka_engine::call_frame::<Instance>(c, "fmi3Reset", mask::RESET, true, |inst| {
             inst.model = inst.entry.create();
             inst.phase = Phase::Instantiated;
-            inst.time = 0.0;
-            inst.start_time = 0.0;
-            inst.stop_time = None;
+            inst.times = Times::default();
             inst.clock_active = false;
             inst.ticks = 0;
             Ok(fmi3Status::fmi3OK)
@@ -847,36 +764,22 @@ fn check_settable(var: &Var, phase: Phase) -> Result<(), String> {
             var.name
         ));
     };
-    let ok = match phase {
-        Phase::Instantiated => {
-            v.variability != Variability::Constant
-                && (matches!(v.initial, Some(Initial::Exact | Initial::Approx))
-                    || v.causality == Causality::Input)
-        }
-        Phase::InitializationMode => {
-            v.variability != Variability::Constant
-                && (v.initial == Some(Initial::Exact) || v.causality == Causality::Input)
-        }
-        Phase::StepMode | Phase::EventMode => {
-            v.causality == Causality::Input
-                || (v.causality == Causality::Parameter && v.variability == Variability::Tunable)
-        }
-        _ => false,
+    let when = match phase {
+        Phase::Instantiated => SetWhen::Instantiated,
+        Phase::InitializationMode => SetWhen::Initialization,
+        Phase::StepMode | Phase::EventMode => SetWhen::Stepping,
+        _ => SetWhen::Never,
     };
-    if ok {
+    if when.allows(v) {
         return Ok(());
     }
-    let rule = match phase {
-        Phase::Instantiated => "variables with initial exact/approx and inputs",
-        Phase::InitializationMode => "variables with initial exact and inputs",
-        _ => "inputs and tunable parameters",
-    };
     Err(format!(
-        "\"{}\" (causality {:?}, variability {:?}) cannot be set in state {}: only {rule} can",
+        "\"{}\" (causality {:?}, variability {:?}) cannot be set in state {}: only {} can",
         var.name,
         v.causality,
         v.variability,
-        phase.name()
+        phase.name(),
+        when.rule()
     ))
 }
 
@@ -1075,7 +978,7 @@ pub unsafe fn get_values<T: Value>(
                 let var = table.get(r).expect("checked");
                 if var.independent {
                     // Only f64 has an independent variable: `time`.
-                    *(values.add(k) as *mut f64) = inst.time;
+                    *(values.add(k) as *mut f64) = inst.times.time;
                     k += 1;
                     continue;
                 }
@@ -1222,9 +1125,7 @@ impl Stateful for Instance {
         Snapshot {
             token_hash: self.compiled.token_hash,
             phase,
-            time: self.time,
-            start_time: self.start_time,
-            stop_time: self.stop_time,
+            times: self.times,
             clock_active: self.clock_active,
             ticks: self.ticks,
             model: self.model.clone_box(),
@@ -1240,9 +1141,7 @@ impl Stateful for Instance {
             SavedPhase::Error => Phase::Error,
             SavedPhase::EventMode => Phase::EventMode,
         };
-        self.time = s.time;
-        self.start_time = s.start_time;
-        self.stop_time = s.stop_time;
+        self.times = s.times;
         self.clock_active = s.clock_active;
         self.ticks = s.ticks;
         self.model = s.model.clone_box();
@@ -1361,31 +1260,8 @@ pub unsafe fn do_step(
             if last_successful_time.is_null() {
                 return Err("lastSuccessfulTime is NULL".into());
             }
-            *last_successful_time = inst.time;
-            if !t.is_finite() {
-                return Err(format!("currentCommunicationPoint = {t} is not finite"));
-            }
-            if !h.is_finite() || h <= 0.0 {
-                return Err(format!(
-                    "communicationStepSize = {h} must be finite and > 0"
-                ));
-            }
-            if (t - inst.time).abs() > time_tol(inst.time) {
-                return Err(format!(
-                    "currentCommunicationPoint = {t:?} is not the current time of the FMU, \
-                     {:?} (the end of the last step)",
-                    inst.time
-                ));
-            }
-            let end = t + h;
-            if let Some(stop) = inst.stop_time
-                && end > stop + time_tol(stop)
-            {
-                return Err(format!(
-                    "the step [{t:?}, {end:?}] goes past the stop time {stop:?} of \
-                     fmi3EnterInitializationMode"
-                ));
-            }
+            *last_successful_time = inst.times.time;
+            let end = inst.times.step_end(t, h, "fmi3EnterInitializationMode")?;
             let mut w = Warnings::default();
             match inst.compiled.clock {
                 None => inst.model.do_step(t, h, &mut w)?,
@@ -1403,9 +1279,9 @@ pub unsafe fn do_step(
                     }
                 }
             }
-            inst.time = end;
+            inst.times.time = end;
             *last_successful_time = end;
-            Ok(warnings_status(inst, "fmi3DoStep", w))
+            Ok(inst.warnings("fmi3DoStep", &w.0))
         })
     }
 }

@@ -5,6 +5,7 @@
 //! the payload, a CRC-32 of everything before it; written and checked by its `seal` and `open`. A state of one standard's FMU is refused by the other's: the
 //! hashes differ. The payload: the phase, the times, then the model's own bytes.
 
+use eka_engine::instance::Times;
 use eka_engine::state::{ByteReader, ByteWriter, open, seal};
 use eka_fmi2::Model;
 
@@ -23,9 +24,7 @@ pub(crate) enum SavedPhase {
 pub struct Snapshot {
     pub(crate) token_hash: u128,
     pub(crate) phase: SavedPhase,
-    pub(crate) time: f64,
-    pub(crate) start_time: f64,
-    pub(crate) stop_time: Option<f64>,
+    pub(crate) times: Times,
     /// A clocked form's clock state: activated and not yet updated; ticks handled.
     pub(crate) clock_active: bool,
     pub(crate) ticks: u64,
@@ -37,13 +36,9 @@ impl Snapshot {
         let mut model_bytes = Vec::new();
         self.model.save_state(&mut model_bytes);
         let mut payload = Vec::new();
-        ByteWriter(&mut payload)
-            .u8(self.phase as u8)
-            .f64(self.time)
-            .f64(self.start_time)
-            .bool(self.stop_time.is_some())
-            .f64(self.stop_time.unwrap_or(0.0))
-            .bool(self.clock_active)
+        let mut w = ByteWriter(&mut payload);
+        self.times.write(w.u8(self.phase as u8));
+        w.bool(self.clock_active)
             .u64(self.ticks)
             .bytes(&model_bytes);
         seal(self.token_hash, &payload)
@@ -67,17 +62,18 @@ impl Snapshot {
             5 => SavedPhase::EventMode,
             p => return Err(format!("serialized FMU state: unknown phase {p}")),
         };
-        let (time, start_time) = (r.f64()?, r.f64()?);
-        let stop_defined = r.bool()?;
-        let stop = r.f64()?;
+        let (times, finite) = Times::read(&mut r)?;
         let (clock_active, ticks) = (r.bool()?, r.u64()?);
         let model_bytes = r.bytes()?;
         r.finish()?;
-        if ![time, start_time, stop].iter().all(|x| x.is_finite()) {
+        if !finite {
             return Err("serialized FMU state: non-finite time".into());
         }
+        let Times {
+            time, start_time, ..
+        } = times;
         let tol = crate::api::time_tol(time);
-        if time < start_time - tol || (stop_defined && time > stop + tol) {
+        if time < start_time - tol || times.stop_time.is_some_and(|stop| time > stop + tol) {
             return Err(format!(
                 "serialized FMU state: time {time} outside [start time {start_time}, stop time]"
             ));
@@ -89,9 +85,7 @@ impl Snapshot {
         Ok(Snapshot {
             token_hash,
             phase,
-            time,
-            start_time,
-            stop_time: stop_defined.then_some(stop),
+            times,
             clock_active,
             ticks,
             model: fresh,

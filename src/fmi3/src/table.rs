@@ -10,6 +10,7 @@
 //! Every other variable is a scalar of the same value reference. FMI 3.0 also needs the
 //! independent variable: `time`, on the value reference after the table's largest.
 
+use eka_engine::instance::VrIndex;
 use eka_fmi2::{Causality, Enumeration, Initial, Kind, ModelInfo, Variability, Variable};
 
 /// The FMI 3.0 type of a variable, as the fmi3Get/Set families see it.
@@ -132,9 +133,9 @@ impl Var {
 #[derive(Debug)]
 pub struct Table {
     pub vars: Vec<Var>,
-    /// `by_vr[vr]` is the index into `vars` of the variable of FMI 3.0 value reference vr, or
-    /// `u32::MAX` (a look-up allocates nothing and costs one load).
-    by_vr: Vec<u32>,
+    /// The index into `vars` by FMI 3.0 value reference (a look-up allocates nothing and costs
+    /// a load or two).
+    by_vr: VrIndex,
     /// The value reference of `time`.
     pub time_vr: u32,
     /// The value reference of the input clock, if the form has one (after `time`'s).
@@ -338,10 +339,8 @@ impl Table {
             });
             time_vr + 1
         });
-        let mut by_vr = vec![u32::MAX; time_vr as usize + 2];
-        for (k, v) in vars.iter().enumerate() {
-            by_vr[v.vr as usize] = k as u32;
-        }
+        let vrs: Vec<u32> = vars.iter().map(|v| v.vr).collect();
+        let by_vr = VrIndex::build(&vrs);
         Table {
             vars,
             by_vr,
@@ -353,8 +352,7 @@ impl Table {
     /// The variable of FMI 3.0 value reference `vr`, if any.
     #[inline]
     pub fn get(&self, vr: u32) -> Option<&Var> {
-        let k = *self.by_vr.get(vr as usize)?;
-        self.vars.get(k as usize)
+        self.vars.get(self.by_vr.get(vr)?)
     }
 }
 

@@ -361,6 +361,19 @@ impl Model for EkfAllocator {
         Ok(())
     }
 
+    fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
+        for (v, &vr) in values.iter_mut().zip(vrs) {
+            *v = self.reals[vr as usize];
+        }
+    }
+
+    fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), (usize, String)> {
+        for (&vr, &x) in vrs.iter().zip(values) {
+            self.reals[vr as usize] = x;
+        }
+        Ok(())
+    }
+
     fn get_integer(&self, vr: u32) -> i32 {
         self.enums[slot(self.layout.enums, vr)]
     }

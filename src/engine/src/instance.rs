@@ -1,0 +1,228 @@
+//! What an instance of either FMI layer holds and checks the same way: the index of its model's
+//! variables by value reference ([`VrIndex`]), its log categories' switches ([`Logging`]), and
+//! its times with the checks of the experiment and of a step ([`Times`]).
+
+use crate::fmi::{CAT_ERROR, CAT_FATAL, LogCategory, time_tol};
+use crate::state::{ByteReader, ByteWriter};
+use std::ffi::c_char;
+
+/// A model table's variables by value reference, in O(1): built once per table and kept for the
+/// process (as the table is).
+#[derive(Debug)]
+pub enum VrIndex {
+    /// `slots[vr]` is 1 + the variable's position in the table, 0 where no variable has `vr`:
+    /// for value references below a few times the number of variables (every shipped model).
+    Dense(Box<[u32]>),
+    /// (vr, position), sorted by vr, for sparser value references: a binary search.
+    Sorted(Box<[(u32, u32)]>),
+}
+
+impl VrIndex {
+    /// The index of a table whose variable at position i has value reference `vrs[i]`; a value
+    /// reference of several variables finds the first.
+    pub fn build(vrs: &[u32]) -> VrIndex {
+        let max = vrs.iter().copied().max().unwrap_or(0) as usize;
+        if max <= 4 * vrs.len() + 1024 {
+            let mut slots = vec![0u32; max + 1];
+            for (i, &vr) in vrs.iter().enumerate() {
+                let slot = &mut slots[vr as usize];
+                if *slot == 0 {
+                    *slot = i as u32 + 1;
+                }
+            }
+            VrIndex::Dense(slots.into_boxed_slice())
+        } else {
+            let mut pairs: Vec<(u32, u32)> = (vrs.iter().enumerate())
+                .map(|(i, &vr)| (vr, i as u32))
+                .collect();
+            pairs.sort(); // by vr, then position: the first of a vr comes first
+            pairs.dedup_by_key(|p| p.0);
+            VrIndex::Sorted(pairs.into_boxed_slice())
+        }
+    }
+
+    /// The position in the table of the (first) variable with value reference `vr`.
+    #[inline(always)]
+    pub fn get(&self, vr: u32) -> Option<usize> {
+        match self {
+            VrIndex::Dense(slots) => match slots.get(vr as usize) {
+                Some(&k) if k != 0 => Some(k as usize - 1),
+                _ => None,
+            },
+            VrIndex::Sorted(pairs) => {
+                (pairs.binary_search_by_key(&vr, |p| p.0).ok()).map(|k| pairs[k].1 as usize)
+            }
+        }
+    }
+}
+
+/// Which of the log categories (`LOG_CATEGORIES`, in the order of [`crate::log_categories!`])
+/// are on: errors and fatal errors always at instantiation, the others as `loggingOn` says;
+/// fmi2SetDebugLogging / fmi3SetDebugLogging change them.
+#[derive(Clone, Copy, Debug)]
+pub struct Logging([bool; 5]);
+
+impl Logging {
+    pub fn new(on: bool) -> Logging {
+        let mut enabled = [on; 5];
+        enabled[CAT_ERROR] = true;
+        enabled[CAT_FATAL] = true;
+        Logging(enabled)
+    }
+
+    /// Whether category `cat` is on.
+    #[inline(always)]
+    pub fn on(&self, cat: usize) -> bool {
+        self.0[cat]
+    }
+
+    /// fmi2SetDebugLogging / fmi3SetDebugLogging ([`crate::fmi::set_debug_logging`]).
+    ///
+    /// # Safety
+    /// `categories` is NULL or points to `n` pointers, each NULL or NUL-terminated.
+    pub unsafe fn set(
+        &mut self,
+        all: &[LogCategory; 5],
+        on: bool,
+        n: usize,
+        categories: *const *const c_char,
+    ) -> Result<(), String> {
+        unsafe { crate::fmi::set_debug_logging(&mut self.0, all, on, n, categories) }
+    }
+}
+
+/// An instance's time, the start time and the stop time of its experiment (fmi2SetupExperiment,
+/// fmi3EnterInitializationMode), with the checks both standards make of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Times {
+    pub time: f64,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+}
+
+impl Times {
+    /// The times of an experiment from `start_time` (finite), to `stop_time` if defined (finite
+    /// and not before the start).
+    pub fn experiment(
+        start_time: f64,
+        stop_defined: bool,
+        stop_time: f64,
+    ) -> Result<Times, String> {
+        if !start_time.is_finite() {
+            return Err(format!("startTime = {start_time} is not finite"));
+        }
+        let stop = if stop_defined {
+            if !stop_time.is_finite() || stop_time < start_time {
+                return Err(format!(
+                    "stopTime = {stop_time} must be finite and >= startTime = {start_time}"
+                ));
+            }
+            Some(stop_time)
+        } else {
+            None
+        };
+        Ok(Times {
+            time: start_time,
+            start_time,
+            stop_time: stop,
+        })
+    }
+
+    /// The end of a step from `t` of size `h`, checked: both finite, h > 0, t the current time
+    /// and the end not past the stop time that `set_by` (the function that sets it) set.
+    #[inline]
+    pub fn step_end(&self, t: f64, h: f64, set_by: &str) -> Result<f64, String> {
+        if !t.is_finite() {
+            return Err(format!("currentCommunicationPoint = {t} is not finite"));
+        }
+        if !h.is_finite() || h <= 0.0 {
+            return Err(format!(
+                "communicationStepSize = {h} must be finite and > 0"
+            ));
+        }
+        if (t - self.time).abs() > time_tol(self.time) {
+            return Err(format!(
+                "currentCommunicationPoint = {t:?} is not the current time of the FMU, \
+                 {:?} (the end of the last step)",
+                self.time
+            ));
+        }
+        let end = t + h;
+        if let Some(stop) = self.stop_time
+            && end > stop + time_tol(stop)
+        {
+            return Err(format!(
+                "the step [{t:?}, {end:?}] goes past the stop time {stop:?} of {set_by}"
+            ));
+        }
+        Ok(end)
+    }
+
+    /// The times in an FMU state's payload: time, start time, whether a stop time is defined,
+    /// the stop time (0 when not).
+    pub fn write(&self, w: &mut ByteWriter<'_>) {
+        w.f64(self.time)
+            .f64(self.start_time)
+            .bool(self.stop_time.is_some())
+            .f64(self.stop_time.unwrap_or(0.0));
+    }
+
+    /// What [`Times::write`] wrote, and whether its three times were finite (checked by the
+    /// caller once the whole payload is read).
+    pub fn read(r: &mut ByteReader<'_>) -> Result<(Times, bool), String> {
+        let (time, start_time) = (r.f64()?, r.f64()?);
+        let stop_defined = r.bool()?;
+        let stop = r.f64()?;
+        let finite = [time, start_time, stop].iter().all(|x| x.is_finite());
+        let stop_time = stop_defined.then_some(stop);
+        Ok((
+            Times {
+                time,
+                start_time,
+                stop_time,
+            },
+            finite,
+        ))
+    }
+}
+
+/// The check of an instantiation's instanceName: given, UTF-8 (`name`, None if not) and not
+/// empty.
+pub fn check_instance_name(name: Option<&str>, raw: *const c_char) -> Result<(), String> {
+    match name {
+        Some(n) if !n.is_empty() => Ok(()),
+        Some(_) => Err("instanceName is empty".into()),
+        None if raw.is_null() => Err("instanceName is NULL".into()),
+        None => Err("instanceName is not valid UTF-8".into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_index_finds_the_first_variable_of_a_value_reference() {
+        for vrs in [vec![3, 1, 3, 0], vec![3, 1_000_000, 3, 0]] {
+            let ix = VrIndex::build(&vrs);
+            assert_eq!(ix.get(3), Some(0));
+            assert_eq!(ix.get(1), if vrs[1] == 1 { Some(1) } else { None });
+            assert_eq!(ix.get(0), Some(3));
+            assert_eq!(ix.get(2), None);
+            assert_eq!(ix.get(u32::MAX), None);
+        }
+    }
+
+    #[test]
+    fn a_step_is_checked_against_the_times() {
+        let t = Times::experiment(0.0, true, 1.0).unwrap();
+        assert_eq!(t.step_end(0.0, 0.5, "f").unwrap(), 0.5);
+        assert!(
+            t.step_end(0.0, 0.0, "f")
+                .unwrap_err()
+                .contains("must be finite and > 0")
+        );
+        assert!(t.step_end(0.0, 2.0, "f").unwrap_err().ends_with("of f"));
+        assert!(Times::experiment(1.0, true, 0.5).is_err());
+    }
+}
