@@ -481,3 +481,73 @@ pub unsafe fn free_instance<I: crate::Framed + Stateful>(c: *mut std::ffi::c_voi
         crate::boundary::drop_in_turn(states, boxed);
     })
 }
+
+/// Defines a layer's six FMU-state functions over its instance `$instance` (the get / set / free
+/// / size / serialize / deserialize of this module, each in the layer's call frame with its
+/// function's name and mask): `get_fmu_state`, `set_fmu_state` (which recovers the instance: a
+/// panic in it leaves the instance fatal), `free_fmu_state`, `serialized_fmu_state_size`,
+/// `serialize_fmu_state` and `$deserialize` (FMI 2.0 spells it `de_serialize_fmu_state`).
+#[macro_export]
+macro_rules! state_functions {
+    ($instance:ty, $state:ty, $byte:ty, $deserialize:ident, [
+        $get:literal: $get_mask:expr, $set:literal: $set_mask:expr, $free:literal: $free_mask:expr,
+        $size:literal, $serialize:literal, $de:literal: $ser_mask:expr $(,)?
+    ]) => {
+        type Status = <$instance as $crate::Framed>::Status;
+        const OK: Status = <$instance as $crate::Framed>::OK;
+
+        pub unsafe fn get_fmu_state(c: *mut ::std::ffi::c_void, state: *mut $state) -> Status {
+            unsafe {
+                call(c, $get, $get_mask, |i| {
+                    $crate::state::get(i, state).map(|()| OK)
+                })
+            }
+        }
+
+        pub unsafe fn set_fmu_state(c: *mut ::std::ffi::c_void, state: $state) -> Status {
+            let set = |i: &mut $instance| $crate::state::set(i, state).map(|()| OK);
+            unsafe { $crate::call_frame::<$instance>(c, $set, $set_mask, true, set) }
+        }
+
+        pub unsafe fn free_fmu_state(c: *mut ::std::ffi::c_void, state: *mut $state) -> Status {
+            unsafe {
+                call(c, $free, $free_mask, |i| {
+                    $crate::state::free(i, state).map(|()| OK)
+                })
+            }
+        }
+
+        pub unsafe fn serialized_fmu_state_size(
+            c: *mut ::std::ffi::c_void,
+            state: $state,
+            size: *mut usize,
+        ) -> Status {
+            let f = |i: &mut $instance| $crate::state::size(i, state, size).map(|()| OK);
+            unsafe { call(c, $size, $ser_mask, f) }
+        }
+
+        pub unsafe fn serialize_fmu_state(
+            c: *mut ::std::ffi::c_void,
+            state: $state,
+            bytes: *mut $byte,
+            size: usize,
+        ) -> Status {
+            let f = |i: &mut $instance| {
+                $crate::state::serialize(i, state, bytes as *mut u8, size).map(|()| OK)
+            };
+            unsafe { call(c, $serialize, $ser_mask, f) }
+        }
+
+        pub unsafe fn $deserialize(
+            c: *mut ::std::ffi::c_void,
+            bytes: *const $byte,
+            size: usize,
+            state: *mut $state,
+        ) -> Status {
+            let f = |i: &mut $instance| {
+                $crate::state::deserialize(i, bytes as *const u8, size, state).map(|()| OK)
+            };
+            unsafe { call(c, $de, $ser_mask, f) }
+        }
+    };
+}

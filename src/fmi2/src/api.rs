@@ -12,7 +12,8 @@
 
 use super::LOG_CATEGORIES;
 use super::model::{BaseType, Kind, ModelEntry, ModelInfo, SetWhen, Variable, Warnings};
-use super::state::{SavedPhase, Snapshot};
+/// What an `fmi2FMUstate` points to: its extra the last successful time.
+type Snapshot = super::state::Snapshot<f64>;
 use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
@@ -271,17 +272,6 @@ impl LogStatus for fmi2Status {
 impl Instance {
     pub fn phase(&self) -> Phase {
         self.phase
-    }
-
-    fn saved_phase(&self) -> Option<SavedPhase> {
-        match self.phase {
-            Phase::Instantiated => Some(SavedPhase::Instantiated),
-            Phase::InitializationMode => Some(SavedPhase::InitializationMode),
-            Phase::StepComplete => Some(SavedPhase::StepComplete),
-            Phase::Terminated => Some(SavedPhase::Terminated),
-            Phase::Error => Some(SavedPhase::Error),
-            Phase::StepInProgress | Phase::Fatal => None,
-        }
     }
 }
 
@@ -941,6 +931,16 @@ pub unsafe fn set_string(
 // ------------------------------------------------------------------------------------------------
 // FMU states: the engine's ([`eka_engine::state`]), each inside this layer's call frame.
 
+/// The phases an FMU state holds, each at its position in the serialized payload (never
+/// stepInProgress or fatal: the mask excludes them).
+const SAVED_PHASES: [Phase; 5] = [
+    Phase::Instantiated,
+    Phase::InitializationMode,
+    Phase::StepComplete,
+    Phase::Terminated,
+    Phase::Error,
+];
+
 impl Stateful for Instance {
     type Snapshot = Snapshot;
     const STATE: &'static str = "FMUstate";
@@ -960,25 +960,20 @@ impl Stateful for Instance {
     }
 
     fn take(&self) -> Snapshot {
+        let phase = SAVED_PHASES.iter().position(|&p| p == self.phase);
         Snapshot {
-            guid_hash: self.guid_hash,
-            phase: (self.saved_phase()).expect("the mask excludes stepInProgress and fatal"),
+            hash: self.guid_hash,
+            phase: phase.expect("the mask excludes stepInProgress and fatal") as u8,
             times: self.times,
-            last_successful_time: self.last_successful_time,
+            extra: self.last_successful_time,
             model: self.model.clone_box(),
         }
     }
 
     fn restore(&mut self, s: &Snapshot) {
-        self.phase = match s.phase {
-            SavedPhase::Instantiated => Phase::Instantiated,
-            SavedPhase::InitializationMode => Phase::InitializationMode,
-            SavedPhase::StepComplete => Phase::StepComplete,
-            SavedPhase::Terminated => Phase::Terminated,
-            SavedPhase::Error => Phase::Error,
-        };
+        self.phase = SAVED_PHASES[s.phase as usize];
         self.times = s.times;
-        self.last_successful_time = s.last_successful_time;
+        self.last_successful_time = s.extra;
         self.model = s.model.clone_box();
     }
 
@@ -987,76 +982,20 @@ impl Stateful for Instance {
     }
 
     fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot, String> {
-        Snapshot::deserialize(bytes, self.guid_hash, self.info, self.entry.create())
+        let (hash, phases) = ((self.guid_hash, "GUID"), SAVED_PHASES.len());
+        Snapshot::deserialize(bytes, hash, phases, self.info, self.entry.create())
     }
 }
 
-pub unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2GetFMUstate", mask::GET_FMU_STATE, |inst| {
-            fmu_state::get(inst, state).map(|()| fmi2Status::fmi2OK)
-        })
-    }
-}
-
-pub unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
-    unsafe {
-        eka_engine::call_frame::<Instance>(
-            c,
-            "fmi2SetFMUstate",
-            mask::SET_FMU_STATE,
-            true,
-            |inst| fmu_state::set(inst, state).map(|()| fmi2Status::fmi2OK),
-        )
-    }
-}
-
-pub unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2FreeFMUstate", mask::FREE_FMU_STATE, |inst| {
-            fmu_state::free(inst, state).map(|()| fmi2Status::fmi2OK)
-        })
-    }
-}
-
-pub unsafe fn serialized_fmu_state_size(
-    c: fmi2Component,
-    state: fmi2FMUstate,
-    size: *mut usize,
-) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2SerializedFMUstateSize", mask::SERIALIZE, |inst| {
-            fmu_state::size(inst, state, size).map(|()| fmi2Status::fmi2OK)
-        })
-    }
-}
-
-pub unsafe fn serialize_fmu_state(
-    c: fmi2Component,
-    state: fmi2FMUstate,
-    bytes: *mut fmi2Byte,
-    size: usize,
-) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2SerializeFMUstate", mask::SERIALIZE, |inst| {
-            fmu_state::serialize(inst, state, bytes as *mut u8, size).map(|()| fmi2Status::fmi2OK)
-        })
-    }
-}
-
-pub unsafe fn de_serialize_fmu_state(
-    c: fmi2Component,
-    bytes: *const fmi2Byte,
-    size: usize,
-    state: *mut fmi2FMUstate,
-) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2DeSerializeFMUstate", mask::SERIALIZE, |inst| {
-            fmu_state::deserialize(inst, bytes as *const u8, size, state)
-                .map(|()| fmi2Status::fmi2OK)
-        })
-    }
-}
+// The six FMU-state functions: the engine's, each in this layer's call frame.
+eka_engine::state_functions!(Instance, fmi2FMUstate, fmi2Byte, de_serialize_fmu_state, [
+    "fmi2GetFMUstate": mask::GET_FMU_STATE,
+    "fmi2SetFMUstate": mask::SET_FMU_STATE,
+    "fmi2FreeFMUstate": mask::FREE_FMU_STATE,
+    "fmi2SerializedFMUstateSize",
+    "fmi2SerializeFMUstate",
+    "fmi2DeSerializeFMUstate": mask::SERIALIZE,
+]);
 
 // ------------------------------------------------------------------------------------------------
 // Unsupported optional functions.
@@ -1160,21 +1099,41 @@ fn not_provided(inst: &Instance, func: &str, kind: fmi2StatusKind) -> fmi2Status
     fmi2Status::fmi2Discard
 }
 
+/// fmi2Get*Status: the kind and the pointer checked, then `answer`'s value of the kind, or
+/// fmi2Discard for a kind this function does not provide.
+unsafe fn get_status_of<T>(
+    c: fmi2Component,
+    func: &'static str,
+    kind: fmi2StatusKind,
+    value: *mut T,
+    answer: impl FnOnce(&Instance, fmi2StatusKind) -> Option<T>,
+) -> fmi2Status {
+    unsafe {
+        call(c, func, mask::GET_STATUS, |inst| {
+            check_kind(kind)?;
+            if value.is_null() {
+                return Err("value is NULL".into());
+            }
+            Ok(match answer(inst, kind) {
+                Some(v) => {
+                    *value = v;
+                    fmi2Status::fmi2OK
+                }
+                None => not_provided(inst, func, kind),
+            })
+        })
+    }
+}
+
+// fmi2DoStepStatus and fmi2PendingStatus are only defined after fmi2Pending, which this FMU
+// never returns; it never asks to end the simulation (fmi2Terminated is false).
+
 pub unsafe fn get_status(
     c: fmi2Component,
     kind: fmi2StatusKind,
     value: *mut fmi2Status,
 ) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2GetStatus", mask::GET_STATUS, |inst| {
-            check_kind(kind)?;
-            if value.is_null() {
-                return Err("value is NULL".into());
-            }
-            // fmi2DoStepStatus is only defined after fmi2Pending, which this FMU never returns.
-            Ok(not_provided(inst, "fmi2GetStatus", kind))
-        })
-    }
+    unsafe { get_status_of(c, "fmi2GetStatus", kind, value, |_, _| None) }
 }
 
 pub unsafe fn get_real_status(
@@ -1182,20 +1141,8 @@ pub unsafe fn get_real_status(
     kind: fmi2StatusKind,
     value: *mut fmi2Real,
 ) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2GetRealStatus", mask::GET_STATUS, |inst| {
-            check_kind(kind)?;
-            if value.is_null() {
-                return Err("value is NULL".into());
-            }
-            if kind == fmi2LastSuccessfulTime {
-                *value = inst.last_successful_time;
-                Ok(fmi2Status::fmi2OK)
-            } else {
-                Ok(not_provided(inst, "fmi2GetRealStatus", kind))
-            }
-        })
-    }
+    let answer = |i: &Instance, k| (k == fmi2LastSuccessfulTime).then_some(i.last_successful_time);
+    unsafe { get_status_of(c, "fmi2GetRealStatus", kind, value, answer) }
 }
 
 pub unsafe fn get_integer_status(
@@ -1203,15 +1150,7 @@ pub unsafe fn get_integer_status(
     kind: fmi2StatusKind,
     value: *mut fmi2Integer,
 ) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2GetIntegerStatus", mask::GET_STATUS, |inst| {
-            check_kind(kind)?;
-            if value.is_null() {
-                return Err("value is NULL".into());
-            }
-            Ok(not_provided(inst, "fmi2GetIntegerStatus", kind))
-        })
-    }
+    unsafe { get_status_of(c, "fmi2GetIntegerStatus", kind, value, |_, _| None) }
 }
 
 pub unsafe fn get_boolean_status(
@@ -1219,20 +1158,8 @@ pub unsafe fn get_boolean_status(
     kind: fmi2StatusKind,
     value: *mut fmi2Boolean,
 ) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2GetBooleanStatus", mask::GET_STATUS, |inst| {
-            check_kind(kind)?;
-            if value.is_null() {
-                return Err("value is NULL".into());
-            }
-            if kind == fmi2Terminated {
-                *value = fmi2False; // this FMU never asks to end the simulation
-                Ok(fmi2Status::fmi2OK)
-            } else {
-                Ok(not_provided(inst, "fmi2GetBooleanStatus", kind))
-            }
-        })
-    }
+    let answer = |_: &Instance, k| (k == fmi2Terminated).then_some(fmi2False);
+    unsafe { get_status_of(c, "fmi2GetBooleanStatus", kind, value, answer) }
 }
 
 pub unsafe fn get_string_status(
@@ -1240,14 +1167,5 @@ pub unsafe fn get_string_status(
     kind: fmi2StatusKind,
     value: *mut fmi2String,
 ) -> fmi2Status {
-    unsafe {
-        call(c, "fmi2GetStringStatus", mask::GET_STATUS, |inst| {
-            check_kind(kind)?;
-            if value.is_null() {
-                return Err("value is NULL".into());
-            }
-            // fmi2PendingStatus is only defined after fmi2Pending, which this FMU never returns.
-            Ok(not_provided(inst, "fmi2GetStringStatus", kind))
-        })
-    }
+    unsafe { get_status_of(c, "fmi2GetStringStatus", kind, value, |_, _| None) }
 }

@@ -1,4 +1,5 @@
-//! FMU states (fmi2GetFMUstate & co.): the FMI 2.0 snapshot and its payload. The envelope
+//! FMU states (fmi2GetFMUstate & co.): the snapshot of both layers and its payload (the FMI 3.0
+//! layer's adds its clock's state as its [`Extra`]), and the check of a restored model. The envelope
 //! around it (magic, version, model hash, length, CRC-32), the registry of live states and the
 //! six functions' logic are the engine's ([`eka_engine::state`]).
 //!
@@ -10,7 +11,7 @@
 //! | 4  | format version ([`FORMAT_VERSION`]) |
 //! | 16 | the model's GUID hash ([`super::xml::fnv1a_128`] of the GUID text) |
 //! | 8  | payload length n |
-//! | n  | payload: layer state (phase, times) then the model's own bytes |
+//! | n  | payload: phase, times, the layer's [`Extra`], then the model's own bytes |
 //! | 4  | CRC-32 (IEEE) of everything before it |
 //!
 //! Deserialization checks, in order: size, magic, version, length, checksum, model, payload; each
@@ -25,72 +26,86 @@ pub use eka_engine::state::{
     ByteReader, ByteWriter, FORMAT_VERSION, LiveStates, MAGIC, crc32, open, seal,
 };
 
-/// The phase an FMU state restores. A state taken in the error state (the standard allows it)
-/// restores the error state: from there fmi2Reset or another state recovers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum SavedPhase {
-    Instantiated = 0,
-    InitializationMode = 1,
-    StepComplete = 2,
-    Terminated = 3,
-    Error = 4,
+/// What an FMU state holds of its layer besides the phase, the times and the model (FMI 2.0:
+/// the last successful time; FMI 3.0: the state of its clock), written after the times.
+pub trait Extra: Copy + Send + 'static {
+    fn write(&self, w: &mut ByteWriter<'_>);
+    fn read(r: &mut ByteReader<'_>) -> Result<Self, String>;
+    /// The checks of a payload once read, `finite` telling whether its three times were.
+    fn check(&self, times: &Times, finite: bool) -> Result<(), String>;
 }
 
-/// What an `fmi2FMUstate` points to: a full copy of an instance's evolving data.
-pub struct Snapshot {
-    /// Hash of the owning model's GUID: a state of one model is refused by another.
-    pub(crate) guid_hash: u128,
-    pub(crate) phase: SavedPhase,
-    pub(crate) times: Times,
-    pub(crate) last_successful_time: f64,
-    pub(crate) model: Box<dyn Model>,
+/// What an `fmi2FMUstate` (and an `fmi3FMUState`) points to: a full copy of an instance's
+/// evolving data. A state taken in the error state (the standards allow it) restores the error
+/// state: from there a Reset or another state recovers.
+pub struct Snapshot<X> {
+    /// The hash of the owning model's GUID (instantiationToken): a state of one model is refused
+    /// by another.
+    pub hash: u128,
+    /// The phase it restores: its position in the layer's table of the phases a state holds.
+    pub phase: u8,
+    pub times: Times,
+    pub extra: X,
+    pub model: Box<dyn Model>,
 }
 
-impl Snapshot {
-    pub fn serialize(&self) -> Vec<u8> {
-        let mut payload = Vec::new();
-        let mut model_bytes = Vec::new();
-        self.model.save_state(&mut model_bytes);
-        let mut w = ByteWriter(&mut payload);
-        self.times.write(w.u8(self.phase as u8));
-        w.f64(self.last_successful_time).bytes(&model_bytes);
-        seal(self.guid_hash, &payload)
+/// The last successful time of an FMI 2.0 state (fmi2GetRealStatus).
+impl Extra for f64 {
+    fn write(&self, w: &mut ByteWriter<'_>) {
+        w.f64(*self);
     }
-
-    /// Check the envelope and rebuild; `fresh` is a newly constructed model of the expected kind.
-    pub fn deserialize(
-        bytes: &[u8],
-        guid_hash: u128,
-        info: &ModelInfo,
-        mut fresh: Box<dyn Model>,
-    ) -> Result<Snapshot, String> {
-        let mut r = ByteReader::new(open(bytes, guid_hash, "GUID")?);
-        let phase = match r.u8()? {
-            0 => SavedPhase::Instantiated,
-            1 => SavedPhase::InitializationMode,
-            2 => SavedPhase::StepComplete,
-            3 => SavedPhase::Terminated,
-            4 => SavedPhase::Error,
-            p => return Err(format!("serialized FMU state: unknown phase {p}")),
-        };
-        let (times, finite) = Times::read(&mut r)?;
-        let last_successful_time = r.f64()?;
-        let model_bytes = r.bytes()?;
-        r.finish()?;
-        if !finite || !last_successful_time.is_finite() {
+    fn read(r: &mut ByteReader<'_>) -> Result<f64, String> {
+        r.f64()
+    }
+    fn check(&self, times: &Times, finite: bool) -> Result<(), String> {
+        if !finite || !self.is_finite() {
             return Err("serialized FMU state: non-finite time".into());
         }
-        check_times(&times, last_successful_time)?;
-        let time = times.time;
+        check_times(times, *self)
+    }
+}
+
+impl<X: Extra> Snapshot<X> {
+    pub fn serialize(&self) -> Vec<u8> {
+        let mut model_bytes = Vec::new();
+        self.model.save_state(&mut model_bytes);
+        let mut payload = Vec::new();
+        let mut w = ByteWriter(&mut payload);
+        self.times.write(w.u8(self.phase));
+        self.extra.write(&mut w);
+        w.bytes(&model_bytes);
+        seal(self.hash, &payload)
+    }
+
+    /// Checks the envelope (of the model of hash `hash`, named `hash_name` in messages), then
+    /// the payload (a phase below `phases`, the times, the layer's [`Extra`]), and rebuilds;
+    /// `fresh` is a newly constructed model of the expected kind.
+    pub fn deserialize(
+        bytes: &[u8],
+        (hash, hash_name): (u128, &str),
+        phases: usize,
+        info: &ModelInfo,
+        mut fresh: Box<dyn Model>,
+    ) -> Result<Snapshot<X>, String> {
+        let mut r = ByteReader::new(open(bytes, hash, hash_name)?);
+        let phase = r.u8()?;
+        if phase as usize >= phases {
+            return Err(format!("serialized FMU state: unknown phase {phase}"));
+        }
+        let (times, finite) = Times::read(&mut r)?;
+        let extra = X::read(&mut r)?;
+        let model_bytes = r.bytes()?;
+        r.finish()?;
+        extra.check(&times, finite)?;
         fresh
             .load_state(model_bytes)
             .map_err(|e| format!("serialized FMU state rejected by the model: {e}"))?;
-        check_restored(info, &*fresh, time)?;
+        check_restored(info, &*fresh, times.time)?;
         Ok(Snapshot {
-            guid_hash,
+            hash,
             phase,
             times,
-            last_successful_time,
+            extra,
             model: fresh,
         })
     }

@@ -79,6 +79,71 @@ pub fn unit_definitions(o: &mut String, units: &[Unit]) {
     o.push_str("  </UnitDefinitions>\n");
 }
 
+/// The `<TypeDefinitions>` of a table's enumerations, if it has any: each an `element` ("SimpleType"
+/// in FMI 2.0, "EnumerationType" in 3.0) holding its items, in FMI 2.0 inside an `inner`
+/// element ("Enumeration"), one level deeper.
+pub fn type_definitions(o: &mut String, info: &ModelInfo, element: &str, inner: Option<&str>) {
+    let enums = info.enumerations();
+    if enums.is_empty() {
+        return;
+    }
+    o.push_str("  <TypeDefinitions>\n");
+    for e in enums {
+        let _ = write!(o, "    <{element} name=\"{}\"", esc(e.name));
+        if !e.description.is_empty() {
+            let _ = write!(o, " description=\"{}\"", esc(e.description));
+        }
+        o.push_str(">\n");
+        let indent = match inner {
+            Some(inner) => {
+                let _ = writeln!(o, "      <{inner}>");
+                "        "
+            }
+            None => "      ",
+        };
+        for it in e.items {
+            let _ = write!(
+                o,
+                "{indent}<Item name=\"{}\" value=\"{}\"",
+                esc(it.name),
+                it.value
+            );
+            if !it.description.is_empty() {
+                let _ = write!(o, " description=\"{}\"", esc(it.description));
+            }
+            o.push_str("/>\n");
+        }
+        if let Some(inner) = inner {
+            let _ = writeln!(o, "      </{inner}>");
+        }
+        let _ = writeln!(o, "    </{element}>");
+    }
+    o.push_str("  </TypeDefinitions>\n");
+}
+
+/// The `<LogCategories>` of `categories` and the table's `<DefaultExperiment>`, the same
+/// elements in both standards.
+pub fn categories_and_experiment(o: &mut String, info: &ModelInfo, categories: &[LogCategory]) {
+    o.push_str("  <LogCategories>\n");
+    for LogCategory { name, description } in categories {
+        let _ = writeln!(
+            o,
+            "    <Category name=\"{}\" description=\"{}\"/>",
+            esc(name),
+            esc(description)
+        );
+    }
+    o.push_str("  </LogCategories>\n");
+    let e = info.default_experiment;
+    let _ = writeln!(
+        o,
+        "  <DefaultExperiment startTime=\"{}\" stopTime=\"{}\" stepSize=\"{}\"/>",
+        real(e.start_time),
+        real(e.stop_time),
+        real(e.step_size)
+    );
+}
+
 /// `s` escaped for an XML attribute value.
 pub fn esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
@@ -238,49 +303,8 @@ pub fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
         esc(info.model_identifier)
     );
     unit_definitions(&mut o, info.units);
-    let enums = info.enumerations();
-    if !enums.is_empty() {
-        o.push_str("  <TypeDefinitions>\n");
-        for e in enums {
-            let _ = write!(o, "    <SimpleType name=\"{}\"", esc(e.name));
-            if !e.description.is_empty() {
-                let _ = write!(o, " description=\"{}\"", esc(e.description));
-            }
-            o.push_str(">\n      <Enumeration>\n");
-            for it in e.items {
-                let _ = write!(
-                    o,
-                    "        <Item name=\"{}\" value=\"{}\"",
-                    esc(it.name),
-                    it.value
-                );
-                if !it.description.is_empty() {
-                    let _ = write!(o, " description=\"{}\"", esc(it.description));
-                }
-                o.push_str("/>\n");
-            }
-            o.push_str("      </Enumeration>\n    </SimpleType>\n");
-        }
-        o.push_str("  </TypeDefinitions>\n");
-    }
-    o.push_str("  <LogCategories>\n");
-    for LogCategory { name, description } in LOG_CATEGORIES {
-        let _ = writeln!(
-            o,
-            "    <Category name=\"{}\" description=\"{}\"/>",
-            esc(name),
-            esc(description)
-        );
-    }
-    o.push_str("  </LogCategories>\n");
-    let e = info.default_experiment;
-    let _ = writeln!(
-        o,
-        "  <DefaultExperiment startTime=\"{}\" stopTime=\"{}\" stepSize=\"{}\"/>",
-        real(e.start_time),
-        real(e.stop_time),
-        real(e.step_size)
-    );
+    type_definitions(&mut o, info, "SimpleType", Some("Enumeration"));
+    categories_and_experiment(&mut o, info, &LOG_CATEGORIES);
     o.push_str("  <ModelVariables>\n");
     for (i, v) in info.variables.iter().enumerate() {
         let _ = writeln!(o, "    <!-- index {} -->", i + 1);

@@ -12,7 +12,7 @@
 
 use crate::LOG_CATEGORIES;
 use crate::clock::ClockSpec;
-use crate::state::{SavedPhase, Snapshot};
+use crate::state::{ClockState, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
 use eka_engine::fmi::{
@@ -1094,6 +1094,17 @@ pub unsafe fn set_binary(
 // ------------------------------------------------------------------------------------------------
 // FMU states: the engine's ([`eka_engine::state`]), each inside this layer's call frame.
 
+/// The phases an FMU state holds, each at its position in the serialized payload (never the
+/// fatal state: the mask excludes it).
+const SAVED_PHASES: [Phase; 6] = [
+    Phase::Instantiated,
+    Phase::InitializationMode,
+    Phase::StepMode,
+    Phase::Terminated,
+    Phase::Error,
+    Phase::EventMode,
+];
+
 impl Stateful for Instance {
     type Snapshot = Snapshot;
     const STATE: &'static str = "FMUState";
@@ -1113,37 +1124,24 @@ impl Stateful for Instance {
     }
 
     fn take(&self) -> Snapshot {
-        let phase = match self.phase {
-            Phase::Instantiated => SavedPhase::Instantiated,
-            Phase::InitializationMode => SavedPhase::InitializationMode,
-            Phase::StepMode => SavedPhase::StepMode,
-            Phase::Terminated => SavedPhase::Terminated,
-            Phase::Error => SavedPhase::Error,
-            Phase::EventMode => SavedPhase::EventMode,
-            Phase::Fatal => unreachable!("the mask excludes the fatal state"),
-        };
+        let phase = SAVED_PHASES.iter().position(|&p| p == self.phase);
         Snapshot {
-            token_hash: self.compiled.token_hash,
-            phase,
+            hash: self.compiled.token_hash,
+            phase: phase.expect("the mask excludes the fatal state") as u8,
             times: self.times,
-            clock_active: self.clock_active,
-            ticks: self.ticks,
+            extra: ClockState {
+                active: self.clock_active,
+                ticks: self.ticks,
+            },
             model: self.model.clone_box(),
         }
     }
 
     fn restore(&mut self, s: &Snapshot) {
-        self.phase = match s.phase {
-            SavedPhase::Instantiated => Phase::Instantiated,
-            SavedPhase::InitializationMode => Phase::InitializationMode,
-            SavedPhase::StepMode => Phase::StepMode,
-            SavedPhase::Terminated => Phase::Terminated,
-            SavedPhase::Error => Phase::Error,
-            SavedPhase::EventMode => Phase::EventMode,
-        };
+        self.phase = SAVED_PHASES[s.phase as usize];
         self.times = s.times;
-        self.clock_active = s.clock_active;
-        self.ticks = s.ticks;
+        self.clock_active = s.extra.active;
+        self.ticks = s.extra.ticks;
         self.model = s.model.clone_box();
     }
 
@@ -1154,11 +1152,12 @@ impl Stateful for Instance {
     fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot, String> {
         let snap = Snapshot::deserialize(
             bytes,
-            self.compiled.token_hash,
+            (self.compiled.token_hash, "instantiationToken"),
+            SAVED_PHASES.len(),
             self.entry.info(),
             self.entry.create(),
         )?;
-        if snap.phase == SavedPhase::EventMode && !self.event_mode_used {
+        if SAVED_PHASES[snap.phase as usize] == Phase::EventMode && !self.event_mode_used {
             return Err(
                 "serialized FMU state: Event Mode, which this instance does not use \
                  (eventModeUsed = false)"
@@ -1169,68 +1168,15 @@ impl Stateful for Instance {
     }
 }
 
-pub unsafe fn get_fmu_state(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    unsafe {
-        call(c, "fmi3GetFMUState", mask::FMU_STATE, |inst| {
-            fmu_state::get(inst, state).map(|()| fmi3Status::fmi3OK)
-        })
-    }
-}
-
-/// fmi3SetFMUState: a panic in it (restoring the model) leaves the instance fatal.
-pub unsafe fn set_fmu_state(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
-    unsafe {
-        eka_engine::call_frame::<Instance>(c, "fmi3SetFMUState", mask::FMU_STATE, true, |inst| {
-            fmu_state::set(inst, state).map(|()| fmi3Status::fmi3OK)
-        })
-    }
-}
-
-pub unsafe fn free_fmu_state(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    unsafe {
-        call(c, "fmi3FreeFMUState", mask::FMU_STATE, |inst| {
-            fmu_state::free(inst, state).map(|()| fmi3Status::fmi3OK)
-        })
-    }
-}
-
-pub unsafe fn serialized_fmu_state_size(
-    c: fmi3Instance,
-    state: fmi3FMUState,
-    size: *mut usize,
-) -> fmi3Status {
-    unsafe {
-        call(c, "fmi3SerializedFMUStateSize", mask::FMU_STATE, |inst| {
-            fmu_state::size(inst, state, size).map(|()| fmi3Status::fmi3OK)
-        })
-    }
-}
-
-pub unsafe fn serialize_fmu_state(
-    c: fmi3Instance,
-    state: fmi3FMUState,
-    bytes: *mut fmi3Byte,
-    size: usize,
-) -> fmi3Status {
-    unsafe {
-        call(c, "fmi3SerializeFMUState", mask::FMU_STATE, |inst| {
-            fmu_state::serialize(inst, state, bytes, size).map(|()| fmi3Status::fmi3OK)
-        })
-    }
-}
-
-pub unsafe fn deserialize_fmu_state(
-    c: fmi3Instance,
-    bytes: *const fmi3Byte,
-    size: usize,
-    state: *mut fmi3FMUState,
-) -> fmi3Status {
-    unsafe {
-        call(c, "fmi3DeserializeFMUState", mask::FMU_STATE, |inst| {
-            fmu_state::deserialize(inst, bytes, size, state).map(|()| fmi3Status::fmi3OK)
-        })
-    }
-}
+// The six FMU-state functions: the engine's, each in this layer's call frame.
+eka_engine::state_functions!(Instance, fmi3FMUState, fmi3Byte, deserialize_fmu_state, [
+    "fmi3GetFMUState": mask::FMU_STATE,
+    "fmi3SetFMUState": mask::FMU_STATE,
+    "fmi3FreeFMUState": mask::FMU_STATE,
+    "fmi3SerializedFMUStateSize",
+    "fmi3SerializeFMUState",
+    "fmi3DeserializeFMUState": mask::FMU_STATE,
+]);
 
 // ------------------------------------------------------------------------------------------------
 // Stepping.

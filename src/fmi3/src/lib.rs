@@ -16,9 +16,10 @@
 //!   references is ONE array variable `name` of `<Dimension start="n"/>`, its value reference
 //!   that of `name[1]`, mapped to the n scalars of the model; plus the independent `time`.
 //! * [`xml`] writes modelDescription.xml and the instantiationToken from the same table.
-//! * [`state`] holds the FMI 3.0 snapshot, serialized in the engine's envelope
-//!   ([`eka_engine::state`]: magic, version, model hash, length, CRC-32); the six FMU-state
-//!   functions are the engine's, over this layer's instance.
+//! * [`state`] holds what the FMI 3.0 snapshot adds to the FMI 2.0 layer's (the state of its
+//!   clock), serialized in the engine's envelope ([`eka_engine::state`]: magic, version, model
+//!   hash, length, CRC-32); the six FMU-state functions are the engine's, over this layer's
+//!   instance.
 
 pub mod api;
 pub mod clock;

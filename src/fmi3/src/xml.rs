@@ -8,7 +8,10 @@
 use crate::LOG_CATEGORIES;
 use crate::clock::ClockSpec;
 use crate::table::{Table, Var};
-use eka_fmi2::xml::{causality, esc, guid_of, initial, real, unit_definitions, variability};
+use eka_fmi2::xml::{
+    categories_and_experiment, causality, esc, guid_of, initial, real, type_definitions,
+    unit_definitions, variability,
+};
 use eka_fmi2::{Causality, Initial, Kind, ModelInfo};
 use std::fmt::Write;
 
@@ -203,49 +206,8 @@ fn with_token(info: &ModelInfo, table: &Table, token: &str, clock: Option<&Clock
         clock.is_some()
     );
     unit_definitions(&mut o, info.units);
-    let enums = info.enumerations();
-    if !enums.is_empty() {
-        o.push_str("  <TypeDefinitions>\n");
-        for e in enums {
-            let _ = write!(o, "    <EnumerationType name=\"{}\"", esc(e.name));
-            if !e.description.is_empty() {
-                let _ = write!(o, " description=\"{}\"", esc(e.description));
-            }
-            o.push_str(">\n");
-            for it in e.items {
-                let _ = write!(
-                    o,
-                    "      <Item name=\"{}\" value=\"{}\"",
-                    esc(it.name),
-                    it.value
-                );
-                if !it.description.is_empty() {
-                    let _ = write!(o, " description=\"{}\"", esc(it.description));
-                }
-                o.push_str("/>\n");
-            }
-            o.push_str("    </EnumerationType>\n");
-        }
-        o.push_str("  </TypeDefinitions>\n");
-    }
-    o.push_str("  <LogCategories>\n");
-    for c in LOG_CATEGORIES {
-        let _ = writeln!(
-            o,
-            "    <Category name=\"{}\" description=\"{}\"/>",
-            esc(c.name),
-            esc(c.description)
-        );
-    }
-    o.push_str("  </LogCategories>\n");
-    let e = info.default_experiment;
-    let _ = writeln!(
-        o,
-        "  <DefaultExperiment startTime=\"{}\" stopTime=\"{}\" stepSize=\"{}\"/>",
-        real(e.start_time),
-        real(e.stop_time),
-        real(e.step_size)
-    );
+    type_definitions(&mut o, info, "EnumerationType", None);
+    categories_and_experiment(&mut o, info, &LOG_CATEGORIES);
     o.push_str("  <ModelVariables>\n");
     for v in &table.vars {
         variable(&mut o, v, clock);
