@@ -43,6 +43,8 @@ mod export;
 pub mod model;
 pub mod resources;
 pub mod state;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 pub mod types;
 pub mod xml;
 

@@ -3,7 +3,6 @@
 use super::api::{self, Phase};
 use super::example::{self, *};
 use super::model::*;
-use super::state::ByteWriter;
 use super::types::*;
 use std::ffi::{CStr, CString, c_char, c_void};
 use std::ptr::{null, null_mut};
@@ -11,87 +10,8 @@ use std::sync::Mutex;
 
 use fmi2Status::*;
 
-// ------------------------------------------------------------------------------------------------
 // A second model, to test panics, model errors and foreign FMU states.
-
-#[derive(Default)]
-struct Faulty {
-    x: f64,
-}
-
-thread_local! {
-    /// Make the next constructions (fmi2Instantiate, fmi2Reset) or copies (fmi2GetFMUstate,
-    /// fmi2SetFMUstate) of a Faulty model in this thread panic: each test runs in its own thread.
-    static PANIC_ON_CREATE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-    static PANIC_ON_CLONE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-impl Clone for Faulty {
-    fn clone(&self) -> Self {
-        if PANIC_ON_CLONE.get() {
-            panic!("cloning forbidden");
-        }
-        Faulty { x: self.x }
-    }
-}
-
-fn create_faulty() -> Box<dyn Model> {
-    if PANIC_ON_CREATE.get() {
-        panic!("construction forbidden");
-    }
-    Box::new(Faulty::default())
-}
-
-const FAULTY_VARS: [Variable; 2] = [
-    Variable::real_input("x", 0, "13 panics in do_step, 7 fails it", 0.0, None),
-    Variable::real_output("y", 1, "x", None),
-];
-
-static FAULTY_INFO: ModelInfo = ModelInfo {
-    model_identifier: "Faulty",
-    model_name: "Faulty",
-    description: "Fails on demand",
-    units: &[],
-    default_experiment: DefaultExperiment {
-        start_time: 0.0,
-        stop_time: 1.0,
-        step_size: 0.1,
-    },
-    variables: &FAULTY_VARS,
-    direct_feedthrough: true,
-};
-
-static FAULTY: ModelEntry = ModelEntry::new(&FAULTY_INFO, create_faulty);
-
-impl Model for Faulty {
-    fn get_real(&self, _vr: u32) -> f64 {
-        self.x
-    }
-    fn set_real(&mut self, _vr: u32, value: f64) -> Result<(), String> {
-        self.x = value;
-        Ok(())
-    }
-    fn exit_initialization(&mut self, _: f64, _: &mut Warnings) -> Result<(), String> {
-        Ok(())
-    }
-    fn do_step(&mut self, _t: f64, _h: f64, _: &mut Warnings) -> Result<(), String> {
-        if self.x == 13.0 {
-            panic!("thirteen");
-        }
-        if self.x == 7.0 {
-            return Err("seven is not allowed".into());
-        }
-        Ok(())
-    }
-    fn save_state(&self, out: &mut Vec<u8>) {
-        ByteWriter(out).f64(self.x);
-    }
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let mut r = super::state::ByteReader::new(bytes);
-        self.x = r.f64()?;
-        r.finish()
-    }
-}
+use super::testing::{FAULTY, FAULTY_INFO, PANIC_ON_CLONE, PANIC_ON_CREATE};
 
 static MODELS: [&ModelEntry; 2] = [&example::ENTRY, &FAULTY];
 static REGISTRY: crate::resources::Registry = crate::resources::Registry::Models(&MODELS);

@@ -6,80 +6,16 @@
 
 use crate::api::{self, Phase};
 use crate::types::*;
-use eka_fmi2::state::{ByteReader, ByteWriter};
-use eka_fmi2::{DefaultExperiment, Model, ModelEntry, ModelInfo, Variable, Warnings};
+use eka_fmi2::{ModelEntry, ModelInfo};
 use std::ffi::{CStr, CString, c_void};
 use std::ptr::{null, null_mut};
 use std::sync::Mutex;
 
 use fmi3Status::*;
 
-// ------------------------------------------------------------------------------------------------
-// A model that fails on demand: x = 13 panics in do_step, x = 7 fails it; its constructor panics
-// once `BREAK_CREATE` is set (for the fatal state, through fmi3Reset).
-
-#[derive(Clone, Default)]
-struct Faulty {
-    x: f64,
-}
-
-const FAULTY_VARS: [Variable; 2] = [
-    Variable::real_input("x", 0, "13 panics in do_step, 7 fails it", 0.0, None),
-    Variable::real_output("y", 1, "x", None),
-];
-
-static FAULTY_INFO: ModelInfo = ModelInfo {
-    model_identifier: "Faulty",
-    model_name: "Faulty",
-    description: "Fails on demand",
-    units: &[],
-    default_experiment: DefaultExperiment {
-        start_time: 0.0,
-        stop_time: 1.0,
-        step_size: 0.1,
-    },
-    variables: &FAULTY_VARS,
-    direct_feedthrough: true,
-};
-
-static BREAK_CREATE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-static FAULTY: ModelEntry = ModelEntry::new(&FAULTY_INFO, || {
-    if BREAK_CREATE.load(std::sync::atomic::Ordering::SeqCst) {
-        panic!("the constructor is broken");
-    }
-    Box::new(Faulty::default())
-});
-
-impl Model for Faulty {
-    fn get_real(&self, _vr: u32) -> f64 {
-        self.x
-    }
-    fn set_real(&mut self, _vr: u32, value: f64) -> Result<(), String> {
-        self.x = value;
-        Ok(())
-    }
-    fn exit_initialization(&mut self, _: f64, _: &mut Warnings) -> Result<(), String> {
-        Ok(())
-    }
-    fn do_step(&mut self, _t: f64, _h: f64, _: &mut Warnings) -> Result<(), String> {
-        if self.x == 13.0 {
-            panic!("thirteen");
-        }
-        if self.x == 7.0 {
-            return Result::Err("seven is not allowed".into());
-        }
-        Ok(())
-    }
-    fn save_state(&self, out: &mut Vec<u8>) {
-        ByteWriter(out).f64(self.x);
-    }
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let mut r = ByteReader::new(bytes);
-        self.x = r.f64()?;
-        r.finish()
-    }
-}
+// A model that fails on demand (x = 13 panics in do_step, x = 7 fails it), whose constructor
+// panics while `PANIC_ON_CREATE` is set (for the fatal state, through fmi3Reset).
+use eka_fmi2::testing::{FAULTY, PANIC_ON_CREATE};
 
 crate::export_fmi3!(&[
     &eka_models::ekf_allocator::ENTRY,
@@ -476,9 +412,9 @@ fn panics_are_errors_and_a_panic_while_recovering_is_fatal() {
     assert_eq!(step(&i, 0.0, 0.1).status, fmi3Error);
     assert!(i.log.text().contains("seven is not allowed"));
 
-    BREAK_CREATE.store(true, std::sync::atomic::Ordering::SeqCst);
+    PANIC_ON_CREATE.set(true);
     let r = unsafe { fmi3Reset(i.c) };
-    BREAK_CREATE.store(false, std::sync::atomic::Ordering::SeqCst);
+    PANIC_ON_CREATE.set(false);
     assert_eq!(r, fmi3Fatal);
     assert_eq!(phase(&i), Phase::Fatal);
     assert_eq!(get_f64(&i, &[0], 1).0, fmi3Error);
