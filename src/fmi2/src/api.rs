@@ -588,38 +588,28 @@ pub unsafe fn reset(c: fmi2Component) -> fmi2Status {
 // ------------------------------------------------------------------------------------------------
 // Getting and setting variable values.
 
-/// The variable `vr[index]` of a get/set call, which must be of type `want` (the check of every
-/// element of every call: O(1), and the message only built on failure).
-#[inline]
+/// The variable `vr[index]` of a get/set call, which must be of type `want`: the checks of the
+/// slow path, made only when the fast one ([`Lookup::get`]) failed, for the message.
+#[cold]
 fn lookup(
     inst: &Instance,
     vr: u32,
     index: usize,
     want: BaseType,
 ) -> Result<&'static Variable, String> {
-    if let Some(i) = inst.lookup.index.get(vr) {
-        let v = &inst.info.variables[i];
-        if v.base_type() == want {
-            return Ok(v);
-        }
-    }
-    Err(lookup_error(inst, vr, index, want))
-}
-
-#[cold]
-fn lookup_error(inst: &Instance, vr: u32, index: usize, want: BaseType) -> String {
     let info = inst.info;
     match inst.lookup.index.get(vr).map(|i| &info.variables[i]) {
-        None => format!(
+        Some(v) if v.base_type() == want => Ok(v),
+        None => Err(format!(
             "vr[{index}] = {vr} is not a value reference of {}",
             info.model_identifier
-        ),
-        Some(v) => format!(
+        )),
+        Some(v) => Err(format!(
             "vr[{index}] = {vr} (\"{}\") is a {} variable, not {}",
             v.name,
             v.base_type().name(),
             want.name()
-        ),
+        )),
     }
 }
 
@@ -769,8 +759,6 @@ pub unsafe fn get_string(
     unsafe { get_values(c, "fmi2GetString", BaseType::String, vr, nvr, value, get) }
 }
 
-use crate::model::check_range as within;
-
 /// Checks every element before setting any: a rejected call changes nothing. The fast path
 /// checks each element by its variable's precomputed [`Checks`] (`pass`: the value's check);
 /// only when one fails are the checks made again, in order, for the message of the first.
@@ -840,15 +828,7 @@ pub unsafe fn set_real(
             nvr,
             value,
             |k, x| x.is_finite() && k.within(x),
-            |v, x: f64| {
-                if !x.is_finite() {
-                    return Err(format!("value {x} is not finite"));
-                }
-                match v.kind {
-                    Kind::Real { min, max, .. } => within(x, min, max),
-                    _ => Ok(()),
-                }
-            },
+            |v, x: f64| v.check_real(x),
             |m, vrs, xs| m.set_reals(vrs, xs),
         )
     }
@@ -869,10 +849,7 @@ pub unsafe fn set_integer(
             nvr,
             value,
             |k, x| k.within(f64::from(x)),
-            |v, x: i32| match v.kind {
-                Kind::Integer { min, max, .. } => within(x, min, max),
-                _ => Ok(()),
-            },
+            |v, x: i32| v.check_integer(x),
             |m, vrs, xs| each_set(vrs, xs, |r, x| m.set_integer(r, x)),
         )
     }

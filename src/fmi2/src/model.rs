@@ -924,6 +924,28 @@ pub fn outside_range<T: PartialOrd + std::fmt::Debug>(
     })
 }
 
+impl Variable {
+    /// The setters' check of a Real value of this variable, in both standards: finite and
+    /// within its range.
+    pub fn check_real(&self, x: f64) -> Result<(), String> {
+        if !x.is_finite() {
+            return Err(format!("value {x} is not finite"));
+        }
+        match self.kind {
+            Kind::Real { min, max, .. } => check_range(x, min, max),
+            _ => Ok(()),
+        }
+    }
+
+    /// The setters' check of an Integer value of this variable: within its range.
+    pub fn check_integer(&self, x: i32) -> Result<(), String> {
+        match self.kind {
+            Kind::Integer { min, max, .. } => check_range(x, min, max),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// [`outside_range`] as the setters' check: the refusal's message, `value … is outside […]`.
 pub fn check_range<T: PartialOrd + std::fmt::Debug>(
     x: T,

@@ -4,7 +4,7 @@
 //! UUID. Any change to the table (a variable, a start value, a unit, a description) changes the
 //! GUID, so an FMU whose modelDescription.xml and binary disagree fails at fmi2Instantiate.
 
-use super::model::{Causality, Initial, Kind, ModelInfo, Unit, Variability, Variable};
+use super::model::{Causality, Enumeration, Initial, Kind, ModelInfo, Unit, Variability, Variable};
 use super::{LOG_CATEGORIES, LogCategory};
 use std::fmt::Write;
 
@@ -194,25 +194,80 @@ pub fn initial(i: Initial) -> &'static str {
     }
 }
 
-fn scalar_variable(out: &mut String, v: &Variable) {
+/// The attributes every variable has in both standards, after `<{element} `: name, value
+/// reference, description (if any), causality, variability, initial (if any).
+pub fn variable_head(
+    o: &mut String,
+    element: &str,
+    name: &str,
+    vr: u32,
+    description: &str,
+    (c, v, i): (Causality, Variability, Option<Initial>),
+) {
     let _ = write!(
-        out,
-        "    <ScalarVariable name=\"{}\" valueReference=\"{}\"",
-        esc(v.name),
-        v.value_reference
+        o,
+        "    <{element} name=\"{}\" valueReference=\"{vr}\"",
+        esc(name)
     );
-    if !v.description.is_empty() {
-        let _ = write!(out, " description=\"{}\"", esc(v.description));
+    if !description.is_empty() {
+        let _ = write!(o, " description=\"{}\"", esc(description));
     }
     let _ = write!(
-        out,
+        o,
         " causality=\"{}\" variability=\"{}\"",
-        causality(v.causality),
-        variability(v.variability)
+        causality(c),
+        variability(v)
     );
-    if let Some(i) = v.initial {
-        let _ = write!(out, " initial=\"{}\"", initial(i));
+    if let Some(i) = i {
+        let _ = write!(o, " initial=\"{}\"", initial(i));
     }
+}
+
+/// A Real's unit, min and max attributes, those it has.
+pub fn real_range(o: &mut String, unit: Option<&str>, min: Option<f64>, max: Option<f64>) {
+    if let Some(u) = unit {
+        let _ = write!(o, " unit=\"{}\"", esc(u));
+    }
+    if let Some(m) = min {
+        let _ = write!(o, " min=\"{}\"", real(m));
+    }
+    if let Some(m) = max {
+        let _ = write!(o, " max=\"{}\"", real(m));
+    }
+}
+
+/// An Integer's min and max attributes, those it has; of an enumeration only a range narrower
+/// than its items' (the items bound the values already).
+pub fn integer_range(
+    o: &mut String,
+    min: Option<i32>,
+    max: Option<i32>,
+    enumeration: Option<&Enumeration>,
+) {
+    let values = || {
+        enumeration
+            .into_iter()
+            .flat_map(|e| e.items.iter().map(|i| i.value))
+    };
+    let (lo, hi) = (values().min(), values().max());
+    if let Some(m) = min.filter(|m| Some(*m) != lo) {
+        let _ = write!(o, " min=\"{m}\"");
+    }
+    if let Some(m) = max.filter(|m| Some(*m) != hi) {
+        let _ = write!(o, " max=\"{m}\"");
+    }
+}
+
+fn scalar_variable(out: &mut String, v: &Variable) {
+    let head = (v.causality, v.variability, v.initial);
+    variable_head(
+        out,
+        "ScalarVariable",
+        v.name,
+        v.value_reference,
+        v.description,
+        head,
+    );
     out.push_str(">\n      ");
     match v.kind {
         Kind::Real {
@@ -225,49 +280,24 @@ fn scalar_variable(out: &mut String, v: &Variable) {
             if let Some(s) = start {
                 let _ = write!(out, " start=\"{}\"", real(s));
             }
-            if let Some(u) = unit {
-                let _ = write!(out, " unit=\"{}\"", esc(u));
-            }
-            if let Some(m) = min {
-                let _ = write!(out, " min=\"{}\"", real(m));
-            }
-            if let Some(m) = max {
-                let _ = write!(out, " max=\"{}\"", real(m));
-            }
+            real_range(out, unit, min, max);
         }
         Kind::Integer {
             start,
             min,
             max,
-            enumeration: Some(e),
+            enumeration,
         } => {
-            let _ = write!(out, "<Enumeration declaredType=\"{}\"", esc(e.name));
+            match enumeration {
+                Some(e) => {
+                    let _ = write!(out, "<Enumeration declaredType=\"{}\"", esc(e.name));
+                }
+                None => out.push_str("<Integer"),
+            }
             if let Some(s) = start {
                 let _ = write!(out, " start=\"{s}\"");
             }
-            // The items bound the values already; a narrower range is written out.
-            let lo = e.items.iter().map(|i| i.value).min();
-            let hi = e.items.iter().map(|i| i.value).max();
-            if min.is_some() && min != lo {
-                let _ = write!(out, " min=\"{}\"", min.unwrap_or_default());
-            }
-            if max.is_some() && max != hi {
-                let _ = write!(out, " max=\"{}\"", max.unwrap_or_default());
-            }
-        }
-        Kind::Integer {
-            start, min, max, ..
-        } => {
-            out.push_str("<Integer");
-            if let Some(s) = start {
-                let _ = write!(out, " start=\"{s}\"");
-            }
-            if let Some(m) = min {
-                let _ = write!(out, " min=\"{m}\"");
-            }
-            if let Some(m) = max {
-                let _ = write!(out, " max=\"{m}\"");
-            }
+            integer_range(out, min, max, enumeration);
         }
         Kind::Boolean { start } => {
             out.push_str("<Boolean");

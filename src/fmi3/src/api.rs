@@ -829,21 +829,13 @@ pub trait Value: Copy {
     fn set(m: &mut dyn Model, vr: u32, x: Self) -> Result<(), String>;
 }
 
-use eka_fmi2::model::check_range as within;
-
 impl Value for f64 {
     const TY: Ty = Ty::Float64;
     fn get(m: &dyn Model, vr: u32) -> f64 {
         m.get_real(vr)
     }
     fn check(v: &Variable, x: f64) -> Result<(), String> {
-        if !x.is_finite() {
-            return Err(format!("value {x} is not finite"));
-        }
-        match v.kind {
-            Kind::Real { min, max, .. } => within(x, min, max),
-            _ => Ok(()),
-        }
+        v.check_real(x)
     }
     fn set(m: &mut dyn Model, vr: u32, x: f64) -> Result<(), String> {
         m.set_real(vr, x)
@@ -856,10 +848,7 @@ impl Value for i32 {
         m.get_integer(vr)
     }
     fn check(v: &Variable, x: i32) -> Result<(), String> {
-        match v.kind {
-            Kind::Integer { min, max, .. } => within(x, min, max),
-            _ => Ok(()),
-        }
+        v.check_integer(x)
     }
     fn set(m: &mut dyn Model, vr: u32, x: i32) -> Result<(), String> {
         m.set_integer(vr, x)
@@ -876,20 +865,13 @@ impl Value for i64 {
         let Ok(y) = i32::try_from(x) else {
             return Err(format!("value {x} is no item of the enumeration"));
         };
+        v.check_integer(y)?;
         match v.kind {
             Kind::Integer {
-                min,
-                max,
-                enumeration,
+                enumeration: Some(e),
                 ..
-            } => {
-                within(y, min, max)?;
-                match enumeration {
-                    Some(e) if !e.items.iter().any(|i| i.value == y) => {
-                        Err(format!("value {x} is no item of {}", e.name))
-                    }
-                    _ => Ok(()),
-                }
+            } if !e.items.iter().any(|i| i.value == y) => {
+                Err(format!("value {x} is no item of {}", e.name))
             }
             _ => Ok(()),
         }

@@ -9,8 +9,8 @@ use crate::LOG_CATEGORIES;
 use crate::clock::ClockSpec;
 use crate::table::{Table, Var};
 use eka_fmi2::xml::{
-    categories_and_experiment, causality, esc, guid_of, initial, real, type_definitions,
-    unit_definitions, variability,
+    categories_and_experiment, esc, guid_of, integer_range, real, real_range, type_definitions,
+    unit_definitions, variable_head,
 };
 use eka_fmi2::{Causality, Initial, Kind, ModelInfo};
 use std::fmt::Write;
@@ -96,59 +96,20 @@ fn variable(o: &mut String, v: &Var, clock: Option<&ClockSpec>) {
         (_, Some(_)) => "Enumeration",
         (ty, None) => ty.name(),
     };
-    let _ = write!(
-        o,
-        "    <{tag} name=\"{}\" valueReference=\"{}\"",
-        esc(v.name),
-        v.vr
-    );
-    if !v.description.is_empty() {
-        let _ = write!(o, " description=\"{}\"", esc(&v.description));
-    }
-    let _ = write!(
-        o,
-        " causality=\"{}\" variability=\"{}\"",
-        causality(v.causality()),
-        variability(v.variability())
-    );
-    if let Some(i) = v.initial() {
-        let _ = write!(o, " initial=\"{}\"", initial(i));
-    }
+    let head = (v.causality(), v.variability(), v.initial());
+    variable_head(o, tag, v.name, v.vr, &v.description, head);
     match v.head().map(|h| h.kind) {
-        Some(Kind::Real { min, max, .. }) => {
-            if let Some(u) = v.unit() {
-                let _ = write!(o, " unit=\"{}\"", esc(u));
-            }
-            if let Some(m) = min {
-                let _ = write!(o, " min=\"{}\"", real(m));
-            }
-            if let Some(m) = max {
-                let _ = write!(o, " max=\"{}\"", real(m));
-            }
-        }
+        Some(Kind::Real { min, max, .. }) => real_range(o, v.unit(), min, max),
         Some(Kind::Integer {
             min,
             max,
             enumeration,
             ..
         }) => {
-            let (lo, hi) = match enumeration {
-                Some(e) => {
-                    let _ = write!(o, " declaredType=\"{}\"", esc(e.name));
-                    // The items bound the values already; only a narrower range is written.
-                    (
-                        e.items.iter().map(|i| i.value).min(),
-                        e.items.iter().map(|i| i.value).max(),
-                    )
-                }
-                None => (None, None),
-            };
-            if let Some(m) = min.filter(|m| Some(*m) != lo) {
-                let _ = write!(o, " min=\"{m}\"");
+            if let Some(e) = enumeration {
+                let _ = write!(o, " declaredType=\"{}\"", esc(e.name));
             }
-            if let Some(m) = max.filter(|m| Some(*m) != hi) {
-                let _ = write!(o, " max=\"{m}\"");
-            }
+            integer_range(o, min, max, enumeration);
         }
         _ => {}
     }
