@@ -8,7 +8,10 @@
 use crate::LOG_CATEGORIES;
 use crate::clock::ClockSpec;
 use crate::table::{Table, Var};
-use eka_fmi2::xml::{causality, esc, guid_of, initial, real, unit_definitions, variability};
+use eka_fmi2::xml::{
+    categories_and_experiment, esc, guid_of, integer_range, real, real_range, type_definitions,
+    unit_definitions, variable_head,
+};
 use eka_fmi2::{Causality, Initial, Kind, ModelInfo};
 use std::fmt::Write;
 
@@ -93,59 +96,20 @@ fn variable(o: &mut String, v: &Var, clock: Option<&ClockSpec>) {
         (_, Some(_)) => "Enumeration",
         (ty, None) => ty.name(),
     };
-    let _ = write!(
-        o,
-        "    <{tag} name=\"{}\" valueReference=\"{}\"",
-        esc(v.name),
-        v.vr
-    );
-    if !v.description.is_empty() {
-        let _ = write!(o, " description=\"{}\"", esc(&v.description));
-    }
-    let _ = write!(
-        o,
-        " causality=\"{}\" variability=\"{}\"",
-        causality(v.causality()),
-        variability(v.variability())
-    );
-    if let Some(i) = v.initial() {
-        let _ = write!(o, " initial=\"{}\"", initial(i));
-    }
+    let head = (v.causality(), v.variability(), v.initial());
+    variable_head(o, tag, v.name, v.vr, &v.description, head);
     match v.head().map(|h| h.kind) {
-        Some(Kind::Real { min, max, .. }) => {
-            if let Some(u) = v.unit() {
-                let _ = write!(o, " unit=\"{}\"", esc(u));
-            }
-            if let Some(m) = min {
-                let _ = write!(o, " min=\"{}\"", real(m));
-            }
-            if let Some(m) = max {
-                let _ = write!(o, " max=\"{}\"", real(m));
-            }
-        }
+        Some(Kind::Real { min, max, .. }) => real_range(o, v.unit(), min, max),
         Some(Kind::Integer {
             min,
             max,
             enumeration,
             ..
         }) => {
-            let (lo, hi) = match enumeration {
-                Some(e) => {
-                    let _ = write!(o, " declaredType=\"{}\"", esc(e.name));
-                    // The items bound the values already; only a narrower range is written.
-                    (
-                        e.items.iter().map(|i| i.value).min(),
-                        e.items.iter().map(|i| i.value).max(),
-                    )
-                }
-                None => (None, None),
-            };
-            if let Some(m) = min.filter(|m| Some(*m) != lo) {
-                let _ = write!(o, " min=\"{m}\"");
+            if let Some(e) = enumeration {
+                let _ = write!(o, " declaredType=\"{}\"", esc(e.name));
             }
-            if let Some(m) = max.filter(|m| Some(*m) != hi) {
-                let _ = write!(o, " max=\"{m}\"");
-            }
+            integer_range(o, min, max, enumeration);
         }
         _ => {}
     }
@@ -203,49 +167,8 @@ fn with_token(info: &ModelInfo, table: &Table, token: &str, clock: Option<&Clock
         clock.is_some()
     );
     unit_definitions(&mut o, info.units);
-    let enums = info.enumerations();
-    if !enums.is_empty() {
-        o.push_str("  <TypeDefinitions>\n");
-        for e in enums {
-            let _ = write!(o, "    <EnumerationType name=\"{}\"", esc(e.name));
-            if !e.description.is_empty() {
-                let _ = write!(o, " description=\"{}\"", esc(e.description));
-            }
-            o.push_str(">\n");
-            for it in e.items {
-                let _ = write!(
-                    o,
-                    "      <Item name=\"{}\" value=\"{}\"",
-                    esc(it.name),
-                    it.value
-                );
-                if !it.description.is_empty() {
-                    let _ = write!(o, " description=\"{}\"", esc(it.description));
-                }
-                o.push_str("/>\n");
-            }
-            o.push_str("    </EnumerationType>\n");
-        }
-        o.push_str("  </TypeDefinitions>\n");
-    }
-    o.push_str("  <LogCategories>\n");
-    for c in LOG_CATEGORIES {
-        let _ = writeln!(
-            o,
-            "    <Category name=\"{}\" description=\"{}\"/>",
-            esc(c.name),
-            esc(c.description)
-        );
-    }
-    o.push_str("  </LogCategories>\n");
-    let e = info.default_experiment;
-    let _ = writeln!(
-        o,
-        "  <DefaultExperiment startTime=\"{}\" stopTime=\"{}\" stepSize=\"{}\"/>",
-        real(e.start_time),
-        real(e.stop_time),
-        real(e.step_size)
-    );
+    type_definitions(&mut o, info, "EnumerationType", None);
+    categories_and_experiment(&mut o, info, &LOG_CATEGORIES);
     o.push_str("  <ModelVariables>\n");
     for v in &table.vars {
         variable(&mut o, v, clock);
