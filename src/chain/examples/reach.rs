@@ -80,9 +80,19 @@ fn main() {
     let mut q0 = chain.default_configuration();
     // The robot allocators' defaults (eka_chain::robot, paper-notes §15), as the FMUs and the
     // C API start from them.
-    let mut cfg = RobotSettings::defaults(&chain)
-        .to_config(n)
-        .expect("the defaults are valid");
+    // `--method` and `--norm` through the settings, which map a method to the loop's EKF order
+    // or baseline as the FMUs do.
+    let mut settings = RobotSettings::defaults(&chain);
+    let name = arg(&args, "--method", "ekf2".to_string());
+    let Some(method) = eka_core::alloc::Method::from_name(&name) else {
+        eprintln!("unknown method {name}");
+        std::process::exit(2);
+    };
+    settings.tuning.method = method;
+    if args.iter().any(|a| a == "--norm") {
+        settings.tuning.alloc.w_saturation = eka_core::alloc::WSaturation::Norm;
+    }
+    let mut cfg = settings.to_config(n).expect("the defaults are valid");
     cfg.mass_scaled = Some(tv);
     let headroom: f64 = arg(&args, "--headroom", 1.0);
     cfg.qd_sat = Some(
@@ -100,20 +110,6 @@ fn main() {
     let gain: f64 = arg(&args, "--limit-gain", 0.0);
     if gain > 0.0 {
         cfg.limit_gain = Some(vec![gain; n]);
-    }
-    match arg(&args, "--method", "ekf2".to_string()).as_str() {
-        "ekf2" => cfg.order = eka_core::alloc::EkfOrder::Second,
-        "ekf1" => cfg.order = eka_core::alloc::EkfOrder::First,
-        name => match eka_core::alloc::Method::from_name(name) {
-            Some(m) => cfg.baseline = Some(m),
-            None => {
-                eprintln!("unknown method {name}");
-                std::process::exit(2);
-            }
-        },
-    }
-    if args.iter().any(|a| a == "--norm") {
-        cfg.alloc.w_saturation = eka_core::alloc::WSaturation::Norm;
     }
     let only: usize = arg(&args, "--only", 0);
     let trace: usize = arg(&args, "--trace", 0);

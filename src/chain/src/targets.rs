@@ -69,46 +69,21 @@ pub struct SingularStart {
     pub iterations: usize,
 }
 
-/// The rows of the geometric Jacobian that `task` constrains (the planar task's x and y, the
-/// position, or all six).
-fn task_rows(task: Task) -> usize {
-    match task {
-        Task::Planar => 2,
-        Task::Position => 3,
-        Task::Pose => 6,
-    }
-}
-
-/// σ_min, u and v of the task rows of J at the configuration in `kin`.
-fn smallest_singular(kin: &Kinematics, rows: usize) -> (f64, Vec<f64>, Vec<f64>) {
-    let j = kin.jacobian().rows(0, rows).into_owned();
-    // The Gram matrix J Jᵀ (rows × rows) has σ² as its eigenvalues and u as their vectors:
-    // enough for σ_min and u, and v = Jᵀ u / σ (σ > 0), or the null vector of J for σ = 0.
+/// σ_min of the task's rows of J at the configuration in `kin` (its first `rows`: the planar
+/// task's x and y, the position, or all six, as many as the task's error has) and u, its left
+/// singular vector.
+fn smallest_singular(kin: &Kinematics, rows: usize) -> (f64, Vec<f64>) {
+    let j = kin.jacobian();
     let svd = nalgebra::SVD::new(
         nalgebra::DMatrix::from_fn(rows, j.ncols(), |a, i| j[(a, i)]),
         true,
-        true,
+        false,
     );
     let k = (0..svd.singular_values.len())
         .min_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]))
         .expect("a task has rows");
-    let u = svd
-        .u
-        .as_ref()
-        .expect("asked for")
-        .column(k)
-        .iter()
-        .copied()
-        .collect();
-    let v = svd
-        .v_t
-        .as_ref()
-        .expect("asked for")
-        .row(k)
-        .iter()
-        .copied()
-        .collect();
-    (svd.singular_values[k], u, v)
+    let u = svd.u.as_ref().expect("asked for").column(k);
+    (svd.singular_values[k], u.iter().copied().collect())
 }
 
 /// The singular configuration that Gauss–Newton reaches from `seed`: the roots of
@@ -129,7 +104,7 @@ pub fn singular_start(chain: &Chain, task: Task, seed: &[f64], margin: f64) -> S
         "the seed has {} entries for {n} joints",
         seed.len()
     );
-    let m = task_rows(task);
+    let m = task.error_dim();
     let clip = |q: &mut [f64]| {
         for (x, j) in q.iter_mut().zip(chain.joints()) {
             let (lo, hi) = (j.limits.lower, j.limits.upper);
@@ -145,7 +120,6 @@ pub fn singular_start(chain: &Chain, task: Task, seed: &[f64], margin: f64) -> S
     let mut u = smallest_singular(&kin, m).1;
     let mut iterations = 0;
     loop {
-        kin.update(chain, &q);
         let j = kin.jacobian();
         // F = (Jᵀ u, uᵀu − 1) and DF, (n + 1) × (n + m).
         let mut f = nalgebra::DVector::zeros(n + 1);
@@ -165,25 +139,10 @@ pub fn singular_start(chain: &Chain, task: Task, seed: &[f64], margin: f64) -> S
             df[(n, n + a)] = 2.0 * u[a];
         }
         if f.norm() < 1e-15 || iterations == 100 {
-            let (sigma, lost, _) = smallest_singular(&kin, m);
-            return SingularStart {
-                q,
-                lost,
-                sigma_min: sigma,
-                iterations,
-            };
+            break;
         }
-        let step = match df.svd(true, true).solve(&(-f), 1e-12) {
-            Ok(s) => s,
-            Err(_) => {
-                let (sigma, lost, _) = smallest_singular(&kin, m);
-                return SingularStart {
-                    q,
-                    lost,
-                    sigma_min: sigma,
-                    iterations,
-                };
-            }
+        let Ok(step) = df.svd(true, true).solve(&(-f), 1e-12) else {
+            break;
         };
         for (i, x) in q.iter_mut().enumerate() {
             *x += step[i].clamp(-0.1, 0.1);
@@ -192,7 +151,15 @@ pub fn singular_start(chain: &Chain, task: Task, seed: &[f64], margin: f64) -> S
         for (a, x) in u.iter_mut().enumerate() {
             *x += step[n + a];
         }
+        kin.update(chain, &q);
         iterations += 1;
+    }
+    let (sigma_min, lost) = smallest_singular(&kin, m);
+    SingularStart {
+        q,
+        lost,
+        sigma_min,
+        iterations,
     }
 }
 
@@ -208,7 +175,7 @@ pub fn singular_target(chain: &Chain, task: Task, q: &[f64], lost: &[f64], delta
     let displaced = |d: f64| {
         let mut y = vec![0.0; task.output_dim()];
         task.output(&kin, &mut y);
-        let k = task_rows(task).min(3);
+        let k = task.error_dim().min(3);
         for a in 0..k {
             y[a] += d * lost[a];
         }
@@ -228,7 +195,7 @@ pub fn singular_target(chain: &Chain, task: Task, q: &[f64], lost: &[f64], delta
     };
     let (a, b) = (displaced(delta), displaced(-delta));
     let norm = |y: &[f64]| {
-        y[..task_rows(task).min(3)]
+        y[..task.error_dim().min(3)]
             .iter()
             .map(|x| x * x)
             .sum::<f64>()

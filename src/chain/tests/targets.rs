@@ -11,14 +11,6 @@ fn shipped(name: &str, tip: &str) -> Chain {
     Chain::from_urdf_file(&path, tip).expect("a shipped URDF")
 }
 
-fn rows(task: Task) -> usize {
-    match task {
-        Task::Planar => 2,
-        Task::Position => 3,
-        Task::Pose => 6,
-    }
-}
-
 /// |Jᵀ u| for the task rows of the geometric Jacobian at q.
 fn left_null_residual(chain: &Chain, task: Task, q: &[f64], u: &[f64]) -> f64 {
     let mut kin = Kinematics::new(chain);
@@ -26,7 +18,7 @@ fn left_null_residual(chain: &Chain, task: Task, q: &[f64], u: &[f64]) -> f64 {
     let j = kin.jacobian();
     (0..chain.n())
         .map(|i| {
-            (0..rows(task))
+            (0..task.error_dim())
                 .map(|a| j[(a, i)] * u[a])
                 .sum::<f64>()
                 .powi(2)
