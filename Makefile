@@ -18,8 +18,18 @@ PYTHON_MIN := 3.11
 PYTEST_ARGS ?=
 # The platforms of every FMU's libraries, and aarch64 Linux for FMI 3.0 only (docs/fmi3.md).
 # PLATFORMS=linux64 needs no mingw or wine; AARCH64= (empty) builds and tests no aarch64.
+# `make demo` and `make test` alone build for this machine only (linux64, no aarch64), unless
+# given PLATFORMS or AARCH64; every other goal (fmus, test-deep, ...) builds them all. Exported,
+# so that the tests' own `make print-platforms` answers the same.
+ifneq ($(MAKECMDGOALS),)
+ifeq ($(filter-out demo test,$(MAKECMDGOALS)),)
+PLATFORMS ?= linux64
+AARCH64   ?=
+endif
+endif
 PLATFORMS ?= linux64 win64
 AARCH64   ?= aarch64-linux
+export PLATFORMS AARCH64
 PLATFORMS3 = $(PLATFORMS) $(AARCH64)
 FMU_DIR   := target/fmu
 FMU3_DIR  := target/fmu3
@@ -69,6 +79,15 @@ VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indir
 # scripts/build.sh's tools: these three exported; CC, CXX and CFLAGS it defaults as make does.
 export CARGO VENV_PY VALGRIND
 RUN := scripts/build.sh
+# Every run's temporary files go under target/tmpdir (tools fall back to /tmp when TMPDIR is
+# missing, so it is made first; cargo's own target/tmp holds its tests' lasting files); `make
+# test` ends by checking that no run left anything there.
+export TMPDIR := $(CURDIR)/target/tmpdir
+$(shell mkdir -p target/tmpdir)
+# pytest keeps no cache in the tree, and of its temporary folders only a failed test's, in
+# target/pytest (emptied by the next run).
+PYTEST := $(VENV_PY) -m pytest -p no:cacheprovider --basetemp=$(CURDIR)/target/pytest \
+  -o tmp_path_retention_policy=failed
 KDL_PEER := target/robot-bench/kdl_peer
 PIN_PEER := target/robot-bench/pin_peer
 ROBUST_ENV    = FMU_DIR=$(FMU_DIR) ABI_LOGGER=target/c/libabi_logger.so
@@ -77,7 +96,7 @@ FMUSIM_BIN   := $(IMPORTERS)/fmusim-build/fmusim
 OMS_LIB      := $(IMPORTERS)/omsimulator-build/src/OMSimulatorLib/libOMSimulator.so
 
 # ---- Python: the venv, checked before anything is built for the goals that need it
-PYTHON_GOALS := venv ssp pytest test-pinocchio demo test validate fmus test-platforms test-win64 \
+PYTHON_GOALS := venv ssp pytest pytest-deep test-deep test-pinocchio demo test validate fmus test-platforms test-win64 \
   check-binaries test-importers study bench-study test-study-dask
 ifneq ($(filter $(PYTHON_GOALS),$(MAKECMDGOALS)),)
 PY_ERROR := $(shell scripts/build.sh python-check '$(PYTHON)' $(PYTHON_MIN) $(MAKECMDGOALS))
@@ -105,8 +124,8 @@ $(BUILD_STAMP): requirements-build.txt
 help:
 	@cat mk/help.txt
 clean:
-	rm -rf target out .venv
-	find tests packaging scripts -name __pycache__ -type d -prune -exec rm -rf {} +
+	rm -rf target out .venv .pytest_cache
+	find . -path ./.git -prune -o \( -name __pycache__ -o -name .pytest_cache \) -type d -prune -exec rm -rf {} +
 venv: $(VENV_STAMP)
 venv-stale:
 	@echo "$(VENV_STALE)"
@@ -214,13 +233,19 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
 	$(CC) $(CFLAGS) $(WARN) -I$(@D) -o $@ $< -L$(@D) -lekf_allocator
 
 # ---- Tests: `make test` is everything CI runs (.ci/run)
-.PHONY: test check mutation-check test-c memcheck-c test-c-native test-first-header validate test-fmi3 \
+.PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c test-c-native test-first-header validate test-fmi3 \
   test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 test-platforms \
   check-binaries test-win64 pytest test-robot-c robot-c-installed test-robot-examples test-robust \
   memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio \
   test-study-dask test-importers importers-src fmusim omsimulator
-test: check mutation-check test-c memcheck-c test-c-native test-fmi3 memcheck-fmi3 memcheck-c3 \
-  test-fuzz3 $(if $(AARCH64),test-aarch64) test-platforms pytest test-robot-c test-robot-examples test-robust
+# `make test` is the README's test command: every layer's tests on this machine's platform.
+# `make test-deep` adds the heavy checks that change rarely: the other platforms' builds under
+# wine and qemu, valgrind, the fuzzers, the mutants and the CMake examples. CI runs both.
+test: check test-c test-c-native test-fmi3 test-c3 pytest test-robot-c
+	@$(RUN) leftovers
+test-deep: mutation-check memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \
+  $(if $(AARCH64),test-aarch64) test-platforms pytest-deep test-robot-examples test-robust
+	@$(RUN) leftovers
 check:
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
@@ -245,7 +270,7 @@ test-fmi3-headers: $(VENV_STAMP)
 	$(CARGO) test -p eka-fmi3 --test signatures -- --ignored
 test-fmi3: fmus test-fmi3-headers
 	$(CARGO) test -p eka-fmi3
-	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(VENV_PY) -m pytest -q tests/python/test_fmi3.py
+	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(PYTEST) -q tests/python/test_fmi3.py
 test-c3: fmus target/c/fmi3_driver
 	@set -e; for m in $(C_MODELS3); do target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
 memcheck-c3: fmus target/c/fmi3_driver valgrind-installed
@@ -260,13 +285,20 @@ test-aarch64: fmus target/c/fmi3_driver target/c/aarch64/fmi3_driver target/c/fm
 test-platforms: check-binaries $(if $(filter win64,$(PLATFORMS)),test-win64)
 check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS="$(PLATFORMS)" PLATFORMS3="$(PLATFORMS3)" \
-	  $(VENV_PY) -m pytest tests/platforms -q -s
+	  $(PYTEST) tests/platforms -q -s
 test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
 	@$(RUN) test-win64 $(FMU_DIR)
 # ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.
 pytest: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
 	@$(RUN) debs libtbb12
-	$(VENV_PY) -m pytest tests/python -q $(PYTEST_ARGS)
+	$(PYTEST) tests/python -q -m 'not deep' $(PYTEST_ARGS)
+# The pytest cases marked deep (tests/python/conftest.py says which, and why).
+pytest-deep: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
+	@$(RUN) debs libtbb12
+	$(PYTEST) tests/python -q -m deep $(PYTEST_ARGS)
+# A new user's first run in CI's form: clone, make demo, make test, make clean; nothing left.
+test-fresh-clone:
+	@$(RUN) test-fresh-clone target/fresh-clone
 # The robot API as its users build it: against `make install` into a private prefix.
 robot-c-installed: lib | pkg-config-tool
 	@$(MAKE) --no-print-directory install PREFIX=$(abspath target/robot-capi/prefix) >/dev/null
@@ -290,9 +322,9 @@ chain-probe:
 test-chain:
 	$(CARGO) test --release -p eka-chain
 test-pinocchio: chain-probe $(VENV_STAMP)
-	CHAIN_PROBE=target/release/examples/probe $(VENV_PY) -m pytest tests/python/test_chain_pinocchio.py -q -p no:cacheprovider $(PYTEST_ARGS)
+	CHAIN_PROBE=target/release/examples/probe $(PYTEST) tests/python/test_chain_pinocchio.py -q $(PYTEST_ARGS)
 test-study-dask: study-bin $(VENV_STAMP)
-	$(VENV_PY) -m pytest tests/python/test_study_dask.py -q
+	$(PYTEST) tests/python/test_study_dask.py -q
 # Optional: fmusim and OMSimulator built from the source folders given (README).
 test-importers: importers-src fmus ssp venv fmusim omsimulator
 	$(VENV_PY) tests/importers/check_importers.py --fmu-dir $(FMU_DIR) --work $(IMPORTERS)/run \

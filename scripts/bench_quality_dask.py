@@ -29,7 +29,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from study import StudyError, check_scheduler, make_client, progress  # noqa: E402
+from study import StudyError, check_scheduler, close_client, make_client, progress  # noqa: E402
 
 BINARY = HERE.parent / "target" / "release" / "bench-quality"
 
@@ -113,9 +113,7 @@ def main(argv=None) -> int:
                 progress(n, a.cases, t0, name="bench-quality")
         progress(n, a.cases, t0, final=True, name="bench-quality")
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        close_client(client, cluster)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(a.results or tmp)
         out.mkdir(parents=True, exist_ok=True)

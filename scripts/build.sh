@@ -25,7 +25,7 @@ VENV_PY=${VENV_PY:-.venv/bin/python}
 : "${PANDA_URDF=packaging/robots/panda.urdf}" "${PANDA_TIP=panda_hand_tcp}"
 : "${UR5_URDF=packaging/robots/ur5.urdf}" "${UR5_TIP=tool0}"
 : "${ROBOT_CALLS=20000}" "${ROBOT_BATCHES=15}" "${ROBOT_TARGETS=50}" "${IK_POSES=10000}" "${ROBOT_BENCH_ARGS=}"
-# test-importers: the fetched source folders (README), built niced under target/importers/.
+# test-importers: the fetched source folders (docs/fmus.md), built niced under target/importers/.
 : "${FMUSIM_SRC=}" "${OMSIMULATOR_SRC=}" "${IMPORTERS_JOBS=2}" "${IMPORTERS_NICE=nice -n 15}"
 read -ra VALGRIND <<< "${VALGRIND:-valgrind -q --error-exitcode=9}"
 read -ra CFLAGS_ <<< "$CFLAGS"
@@ -278,7 +278,7 @@ cmd_memcheck_robust() {
 }
 
 # test-robot-examples: examples/robot and the C++ driver against `make install` into a private
-# prefix (help.txt and README say what is checked); a step's output goes to a log there, shown
+# prefix (help.txt and docs/robot-api.md say what is checked); a step's output goes to a log there, shown
 # only when the step fails.
 quiet() {
   local log=$EX/$1.log; shift
@@ -348,8 +348,23 @@ cmd_test_win64() {
   cmd_need $wine wine64 'leave Windows out with PLATFORMS=linux64'
   echo "target/release/fmu-package --scenario > $s"; target/release/fmu-package --scenario > $s
   run target/c/scenario run "$1" linux64 target/c/scenario-linux64.bin $s
-  run env WINEPREFIX="$PWD/target/wine" WINEDEBUG=-all WINEDLLOVERRIDES='mscoree,mshtml=' $wine \
-    target/win64/scenario.exe run "$1" win64 target/c/scenario-win64.bin $s
+  # wineserver keeps its socket in a wine-XXXXXX folder of TMPDIR that outlives it: it gets a
+  # folder of its own, removed once the server has exited.
+  local w=(env WINEPREFIX="$PWD/target/wine" TMPDIR="$PWD/target/wine-tmp" WINEDEBUG=-all
+    WINEDLLOVERRIDES='mscoree,mshtml=')
+  mkdir -p target/wine-tmp
+  if [ ! -f target/wine/system.reg ]; then
+    # Making the prefix, wine says so in two lines, and that wineboot could not start the 32-bit
+    # rundll32 (c0000135: Debian's wine64 has no 32-bit half, which a 64-bit program never
+    # needs). Those three lines are dropped; anything else it prints is shown.
+    echo "wineboot --init: the wine prefix target/wine"
+    { "${w[@]}" $wine wineboot --init && "${w[@]}" /usr/lib/wine/wineserver -w; } 2>&1 |
+      { grep -v -F -e "created the configuration directory" -e 'syswow64\\rundll32.exe": c0000135' \
+          -e "has been updated" >&2 || true; }
+  fi
+  run "${w[@]}" $wine target/win64/scenario.exe run "$1" win64 target/c/scenario-win64.bin $s
+  "${w[@]}" /usr/lib/wine/wineserver -w
+  rm -rf target/wine-tmp
   run target/c/scenario compare target/c/scenario-linux64.bin target/c/scenario-win64.bin "$SCENARIO_TOL"
 }
 
@@ -378,7 +393,7 @@ cmd_importers_src() {
   local v
   for v in FMUSIM_SRC OMSIMULATOR_SRC; do
     [ -n "${!v}" ] && [ -d "${!v}" ] ||
-      { echo "$v must name a source folder (see README, make test-importers)"; exit 2; }
+      { echo "$v must name a source folder (see docs/fmus.md, make test-importers)"; exit 2; }
   done
   grep -v '^#' tests/importers/pins.sha256 | while read -r hash var path; do
     case $var in FMUSIM_SRC) echo "$hash  $FMUSIM_SRC/$path" ;; *) echo "$hash  $OMSIMULATOR_SRC/$path" ;; esac
@@ -425,9 +440,9 @@ cmd_importer() {
 
 # bench-quality [SCHEDULER]: the quality harness's QUALITY_CASES random cases per method on both
 # cores, or with a Dask scheduler on that cluster in chunks of cases (the workers need this
-# repository, built, at the same path); the tables into docs/benchmarks.md and README.md.
+# repository, built, at the same path); the tables into docs/benchmarks.md.
 cmd_bench_quality() {
-  local md=(--markdown docs/benchmarks.md --markdown README.md) args; read -ra args <<< "$QUALITY_ARGS"
+  local md=(--markdown docs/benchmarks.md) args; read -ra args <<< "$QUALITY_ARGS"
   if [ -z "$1" ]; then
     run $CARGO run --release --bin bench-quality -- --cases "$QUALITY_CASES" "${md[@]}" "${args[@]}"
   else
@@ -444,15 +459,50 @@ read -ra ROBOT_BENCH_ARGS_ <<< "$ROBOT_BENCH_ARGS"
 cmd_bench_robots() {
   run "${BENCH_ROBOTS[@]}" --speed --robot "$PANDA" --robot "$UR5:position" --kdl-peer $KDL \
     --pin-peer target/robot-bench/pin_peer --peer-cxxflags "$ROBOT_CXXFLAGS" --calls "$ROBOT_CALLS" \
-    --batches "$ROBOT_BATCHES" --markdown docs/benchmarks.md --markdown README.md "${ROBOT_BENCH_ARGS_[@]}"
+    --batches "$ROBOT_BATCHES" --markdown docs/benchmarks.md "${ROBOT_BENCH_ARGS_[@]}"
 }
 cmd_bench_robot_quality() {
   run "${BENCH_ROBOTS[@]}" --quality --robot "$PANDA" --robot "$UR5:position" --kdl-peer $KDL \
-    --targets "$ROBOT_TARGETS" --markdown docs/benchmarks.md --markdown README.md "${ROBOT_BENCH_ARGS_[@]}"
+    --targets "$ROBOT_TARGETS" --markdown docs/benchmarks.md "${ROBOT_BENCH_ARGS_[@]}"
 }
 cmd_bench_ik() {
   run "${BENCH_ROBOTS[@]}" --ik --robot "$PANDA" --robot "$UR5:pose" --kdl-peer $KDL \
     --poses "$IK_POSES" --markdown docs/benchmarks.md "${ROBOT_BENCH_ARGS_[@]}"
+}
+
+# leftovers: the end of `make test` and `make test-deep`. Every recipe runs with TMPDIR set to
+# target/tmpdir (the Makefile), so what a run made there and did not remove is a leak of that
+# run: name it and fail.
+cmd_leftovers() {
+  local left; left=$(find "${TMPDIR:?}" -mindepth 1 -maxdepth 2 | sort | head -20)
+  [ -z "$left" ] || fail "runs left these in $TMPDIR (every recipe's TMPDIR):
+$left"
+  echo "no run left anything in $TMPDIR"
+}
+
+# test-fresh-clone DIR: a new user's first run, in CI's form. HEAD cloned into DIR; there `make
+# demo`, `make test` and `make clean`, each timed with the load average at its start and end; then
+# nothing may be left: `git status --ignored` empty in the clone, and the system's temporary
+# folder (/tmp) holding what it held before (a shared machine's other work shows there too).
+cmd_test_fresh_clone() {
+  local dir=${1:?test-fresh-clone DIR} goal t0 l0 before after new left
+  rm -rf "$dir" "$dir-logs"; mkdir -p "$dir-logs"
+  run git clone --quiet . "$dir"
+  before=$(ls -A /tmp | sort)
+  for goal in demo test clean; do
+    t0=$(date +%s) l0=$(cut -d' ' -f1 /proc/loadavg)
+    echo "make $goal in $dir (log: $dir-logs/$goal.log)"
+    (cd "$dir" && env -u TMPDIR -u MAKEFLAGS -u MAKELEVEL make $goal) > "$dir-logs/$goal.log" 2>&1 ||
+      fail "make $goal failed in $dir: the end of $dir-logs/$goal.log:
+$(tail -20 "$dir-logs/$goal.log")"
+    echo "make $goal: $(( $(date +%s) - t0 )) s, load average $l0 at the start, $(cut -d' ' -f1 /proc/loadavg) at the end"
+  done
+  left=$(git -C "$dir" status --ignored --porcelain)
+  [ -z "$left" ] || fail "make clean left in $dir: $left"
+  after=$(ls -A /tmp | sort)
+  new=$(comm -13 <(echo "$before") <(echo "$after"))
+  [ -z "$new" ] || fail "new in /tmp since the clone: $new"
+  echo "the clone is as cloned after make clean, and /tmp holds what it held before"
 }
 
 c=${1:?usage: scripts/build.sh <command> [args] (the commands are the cmd_ functions)}; shift

@@ -29,9 +29,11 @@ import argparse
 import csv
 import math
 import os
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from urllib.parse import urlparse
@@ -227,9 +229,23 @@ def make_client(a):
     if a.scheduler:
         return Client(a.scheduler, timeout="10s"), None
     n = a.workers or os.cpu_count() or 1
+    # The workers' scratch space: Dask's default (TMPDIR/dask-scratch-space) outlives the cluster.
+    scratch = tempfile.mkdtemp(prefix="study-dask-")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
+                           local_directory=scratch)
+    cluster.scratch = scratch
     return Client(cluster), cluster
+
+
+def close_client(client, cluster):
+    """Closes what make_client opened, the LocalCluster's scratch space included."""
+    try:
+        client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+            shutil.rmtree(cluster.scratch, ignore_errors=True)
 
 
 def progress(n, total, t0, final=False, name="study"):
@@ -281,9 +297,7 @@ def execute(a, work, out: Path, robot=None) -> float:
         progress(n, len(todo), t0, final=True)
         return len(todo) / wall
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        close_client(client, cluster)
 
 
 def fnum(s):

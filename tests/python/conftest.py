@@ -15,6 +15,12 @@ sys.path.insert(0, str(HERE.parents[1] / "packaging"))
 import cosim  # noqa: E402
 
 
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "deep: a slow check that changes rarely; `make pytest-deep` (part of `make "
+        "test-deep`) runs these, `make pytest` (part of `make test`) the others")
+
+
 @pytest.fixture(scope="session")
 def fmu_paths():
     paths = {name: cosim.fmu_path(name) for name in (cosim.ALLOCATOR, cosim.ARM)}

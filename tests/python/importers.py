@@ -24,7 +24,10 @@ Both targets are switched before the step that starts at 31 s, as `cosim.run` do
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -182,7 +185,26 @@ def libcosim(fmu_directory=None, ssp: Path | str | None = None) -> Run:
 
 # --- ecos -----------------------------------------------------------------------------------
 
+@contextlib.contextmanager
+def removing_ecos_unpacked():
+    """ecos unpacks an SSP into ecos_ssp_<uuid> in the temporary folder (the one it found when
+    its library was loaded, whatever TMPDIR says later) and leaves it there: the block's are
+    removed after it."""
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.glob("ecos_ssp_*"))
+    try:
+        yield
+    finally:
+        for d in set(tmp.glob("ecos_ssp_*")) - before:
+            shutil.rmtree(d, ignore_errors=True)
+
+
 def ecos(fmu_directory=None, ssp: Path | str | None = None) -> Run:
+    with removing_ecos_unpacked():
+        return _ecos(fmu_directory, ssp)
+
+
+def _ecos(fmu_directory, ssp) -> Run:
     from ecospy import EcosLib, EcosSimulation, EcosSimulationStructure
 
     EcosLib.set_log_level("warn")

@@ -9,6 +9,7 @@ contract).
 
 import functools
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -41,10 +42,27 @@ def count(md, prefix):
     return sum(1 for v in md.modelVariables if v.name.startswith(prefix + "["))
 
 
+class Slave(FMU2Slave):
+    """An FMU2Slave that removes the folder its FMU was extracted into when it is freed."""
+
+    def freeInstance(self):
+        try:
+            super().freeInstance()
+        finally:
+            shutil.rmtree(self.unzipDirectory, ignore_errors=True)
+
+
 def slave(path, md, guid=None):
-    s = FMU2Slave(guid=guid or md.guid, unzipDirectory=extract(str(path)),
+    """The FMU at `path` extracted and instantiated; `freeInstance()` removes the extraction
+    (as it does when instantiate fails)."""
+    unzipped = extract(str(path))
+    try:
+        s = Slave(guid=guid or md.guid, unzipDirectory=unzipped,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
-    s.instantiate()
+        s.instantiate()
+    except BaseException:
+        shutil.rmtree(unzipped, ignore_errors=True)
+        raise
     return s
 
 

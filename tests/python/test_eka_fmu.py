@@ -384,7 +384,7 @@ def test_fmi3_pairs_validate_and_declare_arrays(fmi3_pairs):
             with zipfile.ZipFile(p) as z:
                 tuples = sorted(n.split("/")[1] for n in z.namelist() if n.startswith("binaries/"))
             assert tuples == sorted(eka_fmu("platforms", "--fmi", "3").stdout.split())
-            assert "x86_64-linux" in tuples and "aarch64-linux" in tuples, tuples
+            assert "x86_64-linux" in tuples, tuples  # (aarch64: make test-aarch64)
 
 
 @pytest.mark.parametrize("name", ["P", "U"])

@@ -116,7 +116,8 @@ def test_ssp_bindings_reach_ecos_on_a_plain_init(ssp_path, segments, tmp_path):
     seen = {}
     for name, path, pset in (("as made", ssp_path, None), ("stripped", stripped, None),
                              ("stripped, set named", stripped, cosim.PAPER_SYSTEM)):
-        with EcosSimulation(ssp_path=str(path), step_size=importers.STEP) as sim:
+        with importers.removing_ecos_unpacked(), \
+                EcosSimulation(ssp_path=str(path), step_size=importers.STEP) as sim:
             assert sim.init(parameter_set=pset)
             sim.step()
             seen[name] = [sim.get_real(f"{cosim.ALLOCATOR}::{n}") for n in importers.Y_REF]

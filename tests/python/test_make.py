@@ -104,13 +104,24 @@ def test_help_lists_every_target():
     assert not listed - phony_targets(), f"help lists unknown targets {sorted(listed - phony_targets())}"
 
 
+def ignored_here() -> list[str]:
+    """What `git status --ignored` shows as ignored in this work tree now, as files: a folder
+    (shown with its trailing slash) as one file inside it. Inside `make test` that is what the
+    build and the runs before this test made."""
+    out = subprocess.run(["git", "status", "--ignored", "--porcelain=v1"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    paths = [line[3:] for line in out.splitlines() if line.startswith("!! ")]
+    return [p + "made-by-a-run" if p.endswith("/") else p for p in paths]
+
+
 def test_clean_removes_what_the_build_made(tmp_path):
-    # A copy of the tracked files, plus what a build makes.
+    # A copy of the tracked files, plus what a build makes, plus whatever git ignores here now.
     clone = tmp_path / "clone"
     kept = copy_tree(clone)
     made = ["target/release/libekf_allocator.so", "target/fmu/EkfAllocator.fmu",
             "out/results.csv", ".venv/bin/python", "tests/python/__pycache__/cosim.pyc",
-            "scripts/__pycache__/study.pyc"]
+            "scripts/__pycache__/study.pyc", ".pytest_cache/v/cache/lastfailed",
+            "src/generator/python/ekf_allocator/__pycache__/__init__.pyc"] + ignored_here()
     for f in made:
         (clone / f).parent.mkdir(parents=True, exist_ok=True)
         (clone / f).write_text("built\n")

@@ -24,6 +24,7 @@ from fmpy.ssp.ssd import read_ssd
 from lxml import etree
 
 import cosim
+from importers import removing_ecos_unpacked
 from robotloop import chain_model, errors, task_pose
 from test_eka_fmu import PANDA, UR10, eka_fmu
 from test_ssp import ssp_run_args
@@ -126,7 +127,7 @@ def final_y(importer, path, arm, m, step=None):
     from ecospy import EcosLib, EcosSimulation
 
     EcosLib.set_log_level("warn")
-    with EcosSimulation(ssp_path=str(path), step_size=h) as sim:
+    with removing_ecos_unpacked(), EcosSimulation(ssp_path=str(path), step_size=h) as sim:
         assert sim.init(), EcosLib.get_last_error()  # plain: the target from the ecos scenario
         for _ in range(int(round(stop / h))):
             sim.step()

@@ -55,7 +55,8 @@ class Cluster:
         for name in ("worker-a", "worker-b"):
             p = subprocess.Popen(
                 [DASK, "worker", self.address, "--name", name, "--host", "127.0.0.1",
-                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--death-timeout", "30"],
+                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--death-timeout", "30",
+                 "--local-directory", str(tmp / name)],
                 **common)
             self.procs.append(p)
             self.workers[name] = p
