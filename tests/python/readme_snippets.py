@@ -1,4 +1,4 @@
-"""The shell snippets of README.md, as the README's readers see them.
+"""The shell snippets of README.md and docs/*.md, as their readers see them.
 
 A snippet is a fenced block whose info string is `sh`. The HTML comment on the line before a
 fence (blank lines between are allowed) marks it:
@@ -23,10 +23,12 @@ class Snippet:
     code: str
     skip: str | None = None  # the reason, when marked skip
     expected: str | None = None  # its stdout, when a marked text block follows
+    where: str = ""  # the file, as README.md or docs/fmus.md
 
 
 def parse(path: Path) -> list[Snippet]:
     lines = path.read_text(encoding="utf-8").splitlines()
+    where = f"{path.parent.name}/{path.name}" if path.parent.name == "docs" else path.name
     snippets: list[Snippet] = []
     mark = None
     i = 0
@@ -43,7 +45,7 @@ def parse(path: Path) -> list[Snippet]:
                 j += 1
             body = "\n".join(lines[i + 1 : j]) + "\n"
             if f.group(1) == "sh":
-                s = Snippet(line=i + 1, code=body)
+                s = Snippet(line=i + 1, code=body, where=where)
                 if mark is not None:
                     if not mark.startswith("skip"):
                         raise ValueError(f"{path.name}:{i}: unknown snippet mark {mark!r}")

@@ -15,8 +15,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 QUICKSTART = ROOT / "examples" / "c" / "quickstart.c"
-# The CMake user's whole project, as README.md shows it.
-CMAKELISTS = (ROOT / "README.md").read_text(encoding="utf-8").split("```cmake\n", 1)[1] \
+# The CMake user's whole project, as docs/c-api.md shows it.
+CMAKELISTS = (ROOT / "docs" / "c-api.md").read_text(encoding="utf-8").split("```cmake\n", 1)[1] \
     .split("```", 1)[0]
 
 

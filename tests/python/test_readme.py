@@ -1,6 +1,7 @@
-"""Every shell snippet of README.md works when pasted into a shell at the repository's root
-(after `make demo` or `make test` built the venv and the library), and prints what the README
-says it prints. The venv is not activated: a snippet that needs it names .venv/bin/python."""
+"""Every shell snippet of README.md and docs/*.md works when pasted into a shell at the
+repository's root (after `make demo` or `make test` built the venv and the library), and prints
+what the text says it prints. The venv is not activated: a snippet that needs it names
+.venv/bin/python."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ from readme_snippets import parse
 
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
-SNIPPETS = parse(README)
+DOCS = [README] + sorted((ROOT / "docs").glob("*.md"))
+SNIPPETS = [s for doc in DOCS for s in parse(doc)]
 
 
 def user_env() -> dict:
@@ -28,22 +30,23 @@ def user_env() -> dict:
 
 
 def test_readme_has_snippets_to_run():
-    assert any(s.skip is None for s in SNIPPETS), "README.md has no runnable sh snippet"
-    assert any(s.expected is not None for s in SNIPPETS), "README.md shows no expected output"
+    own = parse(README)
+    assert any(s.skip is None for s in own), "README.md has no runnable sh snippet"
+    assert any(s.expected is not None for s in own), "README.md shows no expected output"
 
 
-@pytest.mark.parametrize("snippet", SNIPPETS, ids=[f"README.md:{s.line}" for s in SNIPPETS])
+@pytest.mark.parametrize("snippet", SNIPPETS, ids=[f"{s.where}:{s.line}" for s in SNIPPETS])
 def test_snippet(snippet):
     if snippet.skip:
         pytest.skip(snippet.skip)
     r = subprocess.run(["bash", "-e", "-o", "pipefail", "-c", snippet.code], cwd=ROOT,
                        env=user_env(), capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, (
-        f"README.md:{snippet.line} failed ({r.returncode}):\n{snippet.code}\n"
+        f"{snippet.where}:{snippet.line} failed ({r.returncode}):\n{snippet.code}\n"
         f"--- stdout\n{r.stdout[-3000:]}\n--- stderr\n{r.stderr[-3000:]}")
     if snippet.expected is not None:
         assert r.stdout == snippet.expected, (
-            f"README.md:{snippet.line} printed\n{r.stdout}\ninstead of\n{snippet.expected}")
+            f"{snippet.where}:{snippet.line} printed\n{r.stdout}\ninstead of\n{snippet.expected}")
 
 
 def test_marks_are_read(tmp_path):
