@@ -100,7 +100,7 @@ $(BUILD_STAMP): requirements-build.txt
 	touch $@
 
 .PHONY: help clean venv venv-stale lib lib-linux64 lib-win64 lib3-linux64 lib3-win64 \
-  lib3-aarch64-linux fmus fmus3 eka-fmu robot-fmus shipped-robot-fmus print-shipped-robots \
+  lib3-aarch64-linux fmus fmus3 eka-fmu robot-fmus robots-list shipped-robot-fmus print-shipped-robots \
   print-platforms wheel ssp demo install uninstall header model-description
 help:
 	@cat mk/help.txt
@@ -143,6 +143,10 @@ print-shipped-robots:
 	@$(RUN) print-shipped-robots $(SHIPPED_ROBOTS)
 print-platforms:
 	@echo $(PLATFORMS)
+# Only the executable: listing the tips needs none of the libraries it carries.
+robots-list: $(VENV_STAMP)
+	$(CARGO) build --quiet --release -p eka-fmu
+	@$(RUN) robots-list
 # make exports command-line variables to every recipe, expanding them: a `$(shell ...)` in one
 # would run then. These are read only unexpanded ($(value)) and single-quoted, by `arg`: a quote,
 # a space or a `$(...)` in a value is a character of it, and eka-fmu refuses what is not valid.

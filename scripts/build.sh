@@ -353,6 +353,14 @@ cmd_test_win64() {
   run target/c/scenario compare target/c/scenario-linux64.bin target/c/scenario-win64.bin "$SCENARIO_TOL"
 }
 
+# robots-list: every URDF of example-robot-data (the venv's wheel: `import example_robot_data`
+# fails there, its files are under cmeel.prefix) and the tips eka-fmu would make a pair of.
+cmd_robots_list() {
+  local dir; dir=$(cmd_cmeel)/cmeel.prefix/share/example-robot-data/robots
+  [ -d "$dir" ] || fail "$dir: no example-robot-data in $VENV_PY's environment (requirements.txt)"
+  target/release/eka-fmu tips "$dir"
+}
+
 # pin-peer OUT SRC: the Pinocchio peer, compiled with the wheel's own headers and libraries
 # (cmeel.prefix in the venv) and the definitions that its pinocchioTargets.cmake exports for
 # pinocchio_headers, pinocchio_default and pinocchio_parsers (generator expressions dropped);

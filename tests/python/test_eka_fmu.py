@@ -18,6 +18,8 @@ issue 23 they close, through the FMUs as a user gets them:
 """
 
 import hashlib
+import itertools
+import os
 import shutil
 import subprocess
 import sysconfig
@@ -225,6 +227,27 @@ def test_every_number_of_the_urdf_is_in_the_guid_and_states_do_not_cross(tmp_pat
     finally:
         a.freeInstance()
         b.freeInstance()
+
+
+def test_make_robots_list_lists_example_robot_datas_panda_with_its_tip(tmp_path):
+    """`make robots-list` (eka-fmu tips on the venv's example-robot-data, whose
+    `import example_robot_data` fails): the folder, then each URDF with its tips; the Panda's
+    hand is one (7 joints, pose), its mimic finger is said to be unusable, and eka-fmu makes a
+    pair of every tip listed for the Panda."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    r = subprocess.run(["make", "--no-print-directory", "-s", "robots-list"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith(f"{ROBOTS_DIR}: ") and " URDF files, " in lines[0], lines[0]
+    start = lines.index("panda_description/urdf/panda.urdf")
+    block = list(itertools.takewhile(lambda line: line.startswith("  "), lines[start + 1:]))
+    rows = [b.split() for b in block if not b.startswith("  not usable")]
+    assert ["panda_hand_tcp", "7", "joints", "pose"] in rows, block
+    assert any(b.startswith("  not usable: panda_rightfinger: ") and "mimic" in b for b in block), block
+    for tip, _, _, task in rows:
+        make_pair(tmp_path, "ErdPanda", ROBOTS_DIR / "panda_description/urdf/panda.urdf", tip, task)
+    print("\n".join([lines[0], lines[start], *block]))
 
 
 @pytest.mark.parametrize("var", ["NAME", "TIP", "TASK", "URDF"])

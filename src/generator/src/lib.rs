@@ -69,6 +69,11 @@ pub const USAGE: &str = "usage:
       the FMU pair <Name>Allocator.fmu and <Name>Arm.fmu of the chain of <file> from its root
       to <link> (FMI 2.0 into target/fmu by default); --ssp also <Name>System.ssp, the pair
       connected (FMI 2.0 only); --check reads and checks everything and writes nothing
+  eka-fmu tips <folder>
+      every *.urdf below <folder>, each with its tips worth a pair: the leaf links whose chain
+      from the root has 2 or more moving joints and passes every check of `robot`, with the
+      joints and the task that fits (pose from 6 joints, else position); and the files that
+      give no chain, with the reason
   eka-fmu platforms [--fmi 3]
       the platforms whose libraries this executable carries for FMI 2.0 pairs (folder names),
       or with --fmi 3 for FMI 3.0 pairs (platform tuples)";
@@ -167,6 +172,7 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<Pair, String> 
         name: req.name.clone(),
     };
     let robot = std::sync::Arc::new(d.robot().map_err(|e| format!("{path}: {e}"))?);
+    let [alloc_info, arm_info] = tables(&robot).map_err(|e| format!("{path}: {e}"))?;
     for side in [Side::Allocator, Side::Arm] {
         let id = robot.id(side);
         if eka_models::find(&id).is_some() {
@@ -191,11 +197,7 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<Pair, String> 
         );
     }
     let salt = d.salt();
-    let fmus = [Side::Allocator, Side::Arm].map(|side| {
-        let info = robot.info(side);
-        if let Err(p) = eka_fmi2::validate_info(&info) {
-            unreachable!("a robot's table is valid by construction: {}", p.join("; "));
-        }
+    let fmus = [(Side::Allocator, alloc_info), (Side::Arm, arm_info)].map(|(side, info)| {
         let (guid, xml) = if req.fmi == 3 {
             let token = eka_fmi3::xml::salted_token(&info, Some(&salt));
             let xml = eka_fmi3::xml::model_description_with_token(&info, &token);
@@ -237,6 +239,26 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<Pair, String> 
         }
     });
     Ok(Pair { fmus, robot })
+}
+
+/// The tables of the robot's two FMUs, allocator and arm, each checked as every FMU's table is
+/// ([`eka_fmi2::validate_info`]). A table is refused, not written, when a default computed from
+/// the chain falls outside its variable's range: a chain of zero reach (its joints' origins and
+/// the tip at one point, as the Panda cut at `panda_link2`) gives R_model = 0.
+pub fn tables(robot: &eka_models::robot::Robot) -> Result<[eka_fmi2::ModelInfo; 2], String> {
+    let check = |side| {
+        let info = robot.info(side);
+        eka_fmi2::validate_info(&info).map(|()| info).map_err(|p| {
+            format!(
+                "the chain from `{}` to `{}` gives {} a table that is not valid: {}",
+                robot.chain.root_link(),
+                robot.chain.tip_link(),
+                robot.id(side),
+                p.join("; ")
+            )
+        })
+    };
+    Ok([check(Side::Allocator)?, check(Side::Arm)?])
 }
 
 /// Writes both FMUs of the pair into `out`; their paths, sizes and GUIDs.
@@ -338,4 +360,184 @@ pub fn write_system(pair: &Pair, name: &str, out: &Path) -> Result<(PathBuf, usi
     let path = out.join(format!("{system_name}.ssp"));
     let len = eka_tools::ssp::write(&system, &path)?;
     Ok((path, len))
+}
+
+/// The fewest moving joints a tip's chain needs to be listed by [`list_tips`].
+pub const MIN_TIP_JOINTS: usize = 2;
+
+/// A tip worth using: a leaf link whose chain from the URDF's root passes every check of
+/// `eka-fmu robot`, with its moving joints and the task that fits them (pose from 6 joints on,
+/// else position).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tip {
+    pub link: String,
+    pub joints: usize,
+    pub task: eka_chain::Task,
+}
+
+/// What a URDF gives: its tips, and the leaves whose chains `eka-fmu robot` would refuse (the
+/// leaf, the reason).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Tips {
+    pub tips: Vec<Tip>,
+    pub refused: Vec<(String, String)>,
+}
+
+/// One URDF file's [`Tips`], or why the file gives no chain at all.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UrdfTips {
+    pub path: PathBuf,
+    pub tips: Result<Tips, String>,
+}
+
+/// The tips of a URDF text: for every leaf link (a link that is no joint's parent) whose chain
+/// from the root has at least [`MIN_TIP_JOINTS`] moving joints. A fault of the tree itself (a
+/// cycle, several roots, ...) or of the XML is the error.
+pub fn tips_of(xml: &str) -> Result<Tips, String> {
+    use eka_chain::{ChainError as E, Task};
+    let robot = eka_chain::urdf::parse(xml).map_err(|e| e.to_string())?;
+    let parents: std::collections::HashSet<&str> =
+        robot.joints.iter().map(|j| j.parent.as_str()).collect();
+    let mut out = Tips::default();
+    for leaf in robot
+        .links
+        .iter()
+        .filter(|l| !parents.contains(l.name.as_str()))
+    {
+        let chain = match eka_chain::Chain::from_robot(&robot, None, &leaf.name) {
+            Ok(c) => c,
+            Err(
+                e @ (E::DuplicateLink(_)
+                | E::DuplicateJoint(_)
+                | E::UnknownLink { .. }
+                | E::SeveralParents { .. }
+                | E::Cycle(_)
+                | E::SeveralRoots(_)
+                | E::NoRoot),
+            ) => return Err(e.to_string()),
+            Err(E::NoJoints { .. }) => continue,
+            Err(e) => {
+                out.refused.push((leaf.name.clone(), e.to_string()));
+                continue;
+            }
+        };
+        if chain.n() < MIN_TIP_JOINTS {
+            continue;
+        }
+        // Every check of `eka-fmu robot` on the chain: its ranges, then both FMUs' tables.
+        let (joints, task) = (
+            chain.n(),
+            if chain.n() >= 6 {
+                Task::Pose
+            } else {
+                Task::Position
+            },
+        );
+        let checked = eka_chain::robot::check_ranges(&chain).and_then(|()| {
+            let name = "Robot".into();
+            tables(&eka_models::robot::Robot { name, chain, task })
+        });
+        match checked {
+            Ok(_) => out.tips.push(Tip {
+                link: leaf.name.clone(),
+                joints,
+                task,
+            }),
+            Err(e) => out.refused.push((leaf.name.clone(), e)),
+        }
+    }
+    Ok(out)
+}
+
+/// Every `*.urdf` below `dir` (symbolic links not followed), sorted, with its tips ([`tips_of`]).
+/// Only an unreadable `dir` is an error; a file or subfolder that cannot be read is a row.
+pub fn list_tips(dir: &Path) -> Result<Vec<UrdfTips>, String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let entries = match std::fs::read_dir(&d) {
+            Ok(e) => e,
+            Err(e) if d == dir => return Err(format!("{}: {e}", dir.display())),
+            Err(e) => {
+                out.push(UrdfTips {
+                    path: d,
+                    tips: Err(e.to_string()),
+                });
+                continue;
+            }
+        };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            match entry.file_type() {
+                Ok(t) if t.is_dir() => stack.push(path),
+                Ok(t) if t.is_file() && path.extension().is_some_and(|x| x == "urdf") => {
+                    let tips = read_urdf(&path).and_then(|xml| tips_of(&xml));
+                    out.push(UrdfTips { path, tips });
+                }
+                _ => {}
+            }
+        }
+    }
+    out.sort_by(|a, b| a.path.cmp(&b.path));
+    Ok(out)
+}
+
+/// A URDF's text, refused as `eka-fmu robot` refuses it: too large, unreadable, not UTF-8.
+fn read_urdf(path: &Path) -> Result<String, String> {
+    let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    if len > MAX_URDF_BYTES {
+        return Err(format!(
+            "{len} bytes, more than the {MAX_URDF_BYTES} a robot FMU reads"
+        ));
+    }
+    std::fs::read_to_string(path).map_err(|e| e.to_string())
+}
+
+/// The text `eka-fmu tips` prints for `dir`: each URDF (relative to `dir`) and its tips, one a
+/// line; the count of leaves refused with the first reason; then the files that give no chain,
+/// one a line with the reason; and how to make a pair of a tip.
+pub fn format_tips(dir: &Path, rows: &[UrdfTips]) -> String {
+    use std::fmt::Write;
+    let rel = |p: &Path| p.strip_prefix(dir).unwrap_or(p).display().to_string();
+    let with_tips = rows
+        .iter()
+        .filter(|r| r.tips.as_ref().is_ok_and(|t| !t.tips.is_empty()))
+        .count();
+    let mut s = format!(
+        "{}: {} URDF files, {with_tips} with a tip of {MIN_TIP_JOINTS} or more moving joints\n",
+        dir.display(),
+        rows.len()
+    );
+    for r in rows {
+        let Ok(Tips { tips, refused }) = &r.tips else {
+            continue;
+        };
+        let _ = writeln!(s, "{}", rel(&r.path));
+        if tips.is_empty() {
+            let _ = writeln!(s, "  (no tip of {MIN_TIP_JOINTS} or more moving joints)");
+        }
+        let width = tips.iter().map(|t| t.link.len()).max().unwrap_or(0);
+        for t in tips {
+            let (link, n, task) = (&t.link, t.joints, t.task.name());
+            let _ = writeln!(s, "  {link:<width$}  {n:>2} joints  {task}");
+        }
+        if let Some((leaf, why)) = refused.first() {
+            let more = match refused.len() {
+                1 => String::new(),
+                2 => " (and 1 more leaf)".into(),
+                k => format!(" (and {} more leaves)", k - 1),
+            };
+            let _ = writeln!(s, "  not usable: {leaf}: {why}{more}");
+        }
+    }
+    for r in rows {
+        if let Err(e) = &r.tips {
+            let _ = writeln!(s, "cannot use {}: {e}", rel(&r.path));
+        }
+    }
+    s.push_str(
+        "a pair of one: eka-fmu robot --urdf <file> --tip <link> --task <task> --name <Name> \
+         (or make robot-fmus URDF=... TIP=... TASK=... NAME=...)\n",
+    );
+    s
 }

@@ -1,6 +1,8 @@
 //! `eka-fmu`: see the library's documentation ([`eka_fmu`]) and `eka-fmu --help`.
 
-use eka_fmu::{LIBRARIES, RobotRequest, USAGE, robot_pair, write_pair, write_system};
+use eka_fmu::{
+    LIBRARIES, RobotRequest, USAGE, format_tips, list_tips, robot_pair, write_pair, write_system,
+};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -31,6 +33,14 @@ fn run(args: &[String]) -> Result<(), String> {
                 let (path, len) = write_system(&pair, &req.name, &out)?;
                 println!("{} ({len} bytes)", path.display());
             }
+            Ok(())
+        }
+        Some("tips") => {
+            let [dir] = &args[1..] else {
+                return Err(format!("tips takes one folder\n{USAGE}"));
+            };
+            let dir = std::path::Path::new(dir);
+            print!("{}", format_tips(dir, &list_tips(dir)?));
             Ok(())
         }
         Some("platforms") => {
