@@ -83,16 +83,19 @@ ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" /
 UR10 = ROBOTS_DIR / "ur_description/urdf/ur10_robot.urdf"
 
 
-def four_joint_urdf():
-    """A 4-joint arm written here (axes z, y, y, x; 0.3 m links of 2 kg), for the position task."""
+FOUR_JOINTS = [("j1", "base", "l1", "0 0 0.1", "0 0 1"), ("j2", "l1", "l2", "0 0 0.3", "0 1 0"),
+               ("j3", "l2", "l3", "0 0 0.3", "0 1 0"), ("j4", "l3", "l4", "0 0 0.3", "1 0 0")]
+
+
+def four_joint_urdf(joints=FOUR_JOINTS):
+    """A 4-joint arm written here (axes z, y, y, x; 0.3 m links of 2 kg), for the position task;
+    or the arm of `joints` (name, parent, child, origin, axis), the tip 0.2 m above the last."""
     def link(name, mass):
         return (f'<link name="{name}"><inertial><origin xyz="0 0 0.15"/><mass value="{mass}"/>'
                 '<inertia ixx="0.02" iyy="0.02" izz="0.005" ixy="0" ixz="0" iyz="0"/></inertial></link>')
-    joints = [("j1", "base", "l1", "0 0 0.1", "0 0 1"), ("j2", "l1", "l2", "0 0 0.3", "0 1 0"),
-              ("j3", "l2", "l3", "0 0 0.3", "0 1 0"), ("j4", "l3", "l4", "0 0 0.3", "1 0 0")]
     body = link("base", 5) + "".join(link(c, 2) for _, _, c, _, _ in joints)
-    body += '<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="l4"/><child link="tip"/>' \
-            '<origin xyz="0 0 0.2"/></joint>'
+    body += f'<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="{joints[-1][2]}"/>' \
+            '<child link="tip"/><origin xyz="0 0 0.2"/></joint>'
     for name, parent, child, xyz, axis in joints:
         body += (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
                  f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
@@ -227,6 +230,49 @@ def test_every_number_of_the_urdf_is_in_the_guid_and_states_do_not_cross(tmp_pat
     finally:
         a.freeInstance()
         b.freeInstance()
+
+
+def test_a_chain_with_fewer_joints_than_its_task_is_written_with_a_warning(tmp_path):
+    """Issue 24: a 1-joint chain (axis y, the tip 0.2 m from it) on a pose or a position task is
+    written, with one warning line on stderr that says what the pair does; and it does that: to a
+    target off its circle the tip goes to the circle's nearest point (the least-squares point of
+    the position error), not to the target. The 4-joint arm's position task has no warning."""
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(four_joint_urdf([("j1", "base", "l1", "0 0 0.1", "0 1 0")]))
+    for task, m in (("pose", 6), ("position", 3)):
+        r = eka_fmu("robot", "--urdf", urdf, "--tip", "tip", "--task", task, "--name", "One",
+                    "--out", tmp_path / task)
+        assert r.returncode == 0, r.stderr
+        assert r.stderr.splitlines() == [
+            f"eka-fmu: warning: the chain from `base` to `tip` has 1 moving joint, fewer than the {m} "
+            f"degrees of freedom of the {task} task: the allocator is under-actuated and, for a "
+            "target the chain cannot reach exactly, converges to the least-squares point of the "
+            "task error, not to the target"], r.stderr
+    paths = (tmp_path / "position" / "OneAllocator.fmu", tmp_path / "position" / "OneArm.fmu")
+    # The tip is (0.2 sin q, 0, 0.1 + 0.2 cos q); the target (0.3, 0.1, 0.1) is nearest to q = π/2.
+    qs, ys, _, _ = close_loop(paths, [0.3, 0.1, 0.1], 10.0)
+    print(f"1 joint, position: q = {qs[-1][0]:.6f}, tip {ys[-1]}")
+    assert qs[-1][0] == pytest.approx(np.pi / 2, abs=1e-3)
+    assert ys[-1] == pytest.approx([0.2, 0.0, 0.1], abs=1e-3)
+    four = tmp_path / "four.urdf"
+    four.write_text(four_joint_urdf())
+    r = eka_fmu("robot", "--urdf", four, "--tip", "tip", "--task", "position", "--name", "Four",
+                "--out", tmp_path / "four", "--check")
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+
+
+def test_robot_fmus_of_the_python_package_passes_the_warning_on(tmp_path, monkeypatch):
+    """ekf_allocator.robot_fmus (the wheel's) raises eka-fmu's warning as a UserWarning."""
+    monkeypatch.syspath_prepend(str(ROOT / "src" / "generator" / "python"))
+    monkeypatch.setenv("PATH", f"{EKA_FMU.parent}:{os.environ['PATH']}")
+    import ekf_allocator
+    if Path(ekf_allocator.eka_fmu()).resolve() != EKA_FMU.resolve():
+        pytest.skip(f"another eka-fmu comes first: {ekf_allocator.eka_fmu()}")
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(four_joint_urdf(FOUR_JOINTS[:2]))
+    with pytest.warns(UserWarning, match=r"has 2 moving joints, fewer than the 6 degrees of freedom"):
+        paths = ekf_allocator.robot_fmus(urdf, "tip", "pose", "Two", out=tmp_path)
+    assert all(p.is_file() for p in paths)
 
 
 def test_make_robots_list_lists_example_robot_datas_panda_with_its_tip(tmp_path):

@@ -362,6 +362,27 @@ pub fn write_system(pair: &Pair, name: &str, out: &Path) -> Result<(PathBuf, usi
     Ok((path, len))
 }
 
+/// A warning for a chain with fewer moving joints than its task has degrees of freedom, or
+/// `None`. Such a pair is written (a 2-joint arm on a position task, a 5-joint one on a pose
+/// task, are legitimate machines), but it reaches only the targets of its n-dimensional
+/// workspace: elsewhere the allocator's iteration settles where its weighted task error is
+/// least, which is not the target the user gave.
+pub fn under_actuated(robot: &eka_models::robot::Robot) -> Option<String> {
+    let (n, m) = (robot.chain.n(), robot.task.error_dim());
+    (n < m).then(|| {
+        format!(
+            "warning: the chain from `{}` to `{}` has {n} moving joint{}, fewer than the {m} \
+             degrees of freedom of the {} task: the allocator is under-actuated and, for a target \
+             the chain cannot reach exactly, converges to the least-squares point of the task \
+             error, not to the target",
+            robot.chain.root_link(),
+            robot.chain.tip_link(),
+            if n == 1 { "" } else { "s" },
+            robot.task.name()
+        )
+    })
+}
+
 /// The fewest moving joints a tip's chain needs to be listed by [`list_tips`].
 pub const MIN_TIP_JOINTS: usize = 2;
 

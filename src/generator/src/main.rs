@@ -1,7 +1,8 @@
 //! `eka-fmu`: see the library's documentation ([`eka_fmu`]) and `eka-fmu --help`.
 
 use eka_fmu::{
-    LIBRARIES, RobotRequest, USAGE, format_tips, list_tips, robot_pair, write_pair, write_system,
+    LIBRARIES, RobotRequest, USAGE, format_tips, list_tips, robot_pair, under_actuated, write_pair,
+    write_system,
 };
 use std::process::ExitCode;
 
@@ -22,6 +23,9 @@ fn run(args: &[String]) -> Result<(), String> {
         Some("robot") => {
             let req = RobotRequest::parse(&args[1..])?;
             let pair = robot_pair(&req, LIBRARIES)?;
+            if let Some(w) = under_actuated(&pair.robot) {
+                eprintln!("eka-fmu: {w}");
+            }
             if req.check {
                 return Ok(());
             }

@@ -1,8 +1,8 @@
 //! `eka-fmu tips`: the listing of a folder of URDFs ([`eka_fmu::list_tips`]), on a tree written
-//! here.
+//! here, and the warning of an under-actuated chain ([`eka_fmu::under_actuated`]).
 
 use eka_chain::Task;
-use eka_fmu::{Tip, Tips, format_tips, list_tips, tips_of};
+use eka_fmu::{Tip, Tips, format_tips, list_tips, tips_of, under_actuated};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -188,4 +188,31 @@ fn a_folder_is_walked_for_urdf_files_and_each_unusable_file_gets_its_reason() {
         err.starts_with("eka-fmu: ") && err.contains("nowhere") && err.lines().count() == 1,
         "{err}"
     );
+}
+
+#[test]
+fn a_chain_with_fewer_joints_than_the_task_has_degrees_of_freedom_is_warned_of() {
+    let robot = |tip: &str, task: &str| {
+        eka_models::robot::Robot::from_urdf_str(&tree(), tip, task, "T").unwrap()
+    };
+    let w = under_actuated(&robot("wheel", "pose")).expect("1 joint, pose");
+    assert!(
+        w.contains("from `base` to `wheel` has 1 moving joint, fewer than the 6 degrees of freedom of the pose task")
+            && w.contains("least-squares"),
+        "{w}"
+    );
+    let w = under_actuated(&robot("l2", "position")).expect("2 joints, position");
+    assert!(w.contains("has 2 moving joints, fewer than the 3"), "{w}");
+    assert!(
+        under_actuated(&robot("tip_a", "pose")).is_some(),
+        "3 joints, pose"
+    );
+    for (tip, task) in [
+        ("tip_a", "position"),
+        ("b6", "pose"),
+        ("l2", "planar"),
+        ("b6", "position"),
+    ] {
+        assert_eq!(under_actuated(&robot(tip, task)), None, "{tip} {task}");
+    }
 }

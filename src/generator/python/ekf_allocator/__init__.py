@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sysconfig
+import warnings
 from pathlib import Path
 
 __all__ = ["eka_fmu", "robot_fmus", "simulate_pair"]
@@ -40,7 +41,10 @@ def robot_fmus(urdf, tip: str, task: str, name: str, out=None, fmi: int = 2) -> 
     the link `tip`, with `task` one of "planar", "position", "pose", as FMI `fmi` (2 or 3), into
     `out` (default: target/fmu for FMI 2.0, target/fmu3 for FMI 3.0, relative to the working
     directory). Returns the two paths. A wrong URDF, tip, task or name raises ValueError with
-    eka-fmu's one-line message (the file, the element and the rule); nothing is written then."""
+    eka-fmu's one-line message (the file, the element and the rule); nothing is written then.
+    A chain with fewer moving joints than the task has degrees of freedom (pose 6, position 3)
+    is written, with eka-fmu's warning as a UserWarning: it reaches only the targets its joints
+    can, and elsewhere settles at the least-squares point."""
     if fmi not in (2, 3):
         raise ValueError(f"fmi = {fmi!r}: 2 or 3")
     out = Path(out) if out is not None else Path("target/fmu" if fmi == 2 else "target/fmu3")
@@ -49,6 +53,9 @@ def robot_fmus(urdf, tip: str, task: str, name: str, out=None, fmi: int = 2) -> 
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise ValueError(r.stderr.strip())
+    for line in r.stderr.splitlines():
+        if line.startswith("eka-fmu: warning: "):
+            warnings.warn(line.removeprefix("eka-fmu: "), UserWarning, stacklevel=2)
     return out / f"{name}Allocator.fmu", out / f"{name}Arm.fmu"
 
 
