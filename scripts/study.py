@@ -53,6 +53,8 @@ COLUMNS = ["key", "method", "uncertainty", "level", "index", "start", "seed", "h
 # A method "breaks" at the first level whose success rate falls below this share of its
 # success rate at the uncertainty's first (nominal) level.
 BREAK_SHARE = 0.9
+# The standard normal's 97.5 % quantile: the z of a 95 % two-sided interval.
+Z95 = 1.959963984540054
 
 
 class StudyError(Exception):
@@ -316,6 +318,7 @@ def aggregate(rows, info):
                 ok = [r for r in rs if r[8] == "1"]
                 agg[(name, v, m)] = {
                     "n": len(rs),
+                    "k": len(ok),
                     "success": len(ok) / len(rs) if rs else math.nan,
                     "t_conv": [fnum(r[9]) for r in ok],
                     "final_err": median([fnum(r[10]) for r in rs]),
@@ -349,7 +352,9 @@ def summary_md(agg, info, a) -> str:
             "1e-4 m of the target and stays there. ")
          + f"A method "
          f"*breaks* at the first level whose success rate is below {BREAK_SHARE:g} × its rate at "
-         f"the first (nominal) level.\n",
+         f"the first (nominal) level (on the point rates: with few cases a break is within the "
+         f"sampling noise). A success rate is given with its 95 % Wilson score interval in "
+         f"brackets (`wilson` in scripts/study.py).\n",
          "## First level at which each method breaks\n",
          "| method | " + " | ".join(f"{n} ({UNITS[n]})" for n in info["levels"]) + " |",
          "|---" * (len(info["levels"]) + 1) + "|"]
@@ -357,16 +362,44 @@ def summary_md(agg, info, a) -> str:
         s.append(f"| {m} | " + " | ".join(breaks(agg, info, n, m) for n in info["levels"]) + " |")
     for name, vals in info["levels"].items():
         s += [f"\n## {name} ({UNITS[name]})\n",
-              "| method | level | success | t_conv median (s) | t_conv p90 (s) | final error median (m) "
+              "| method | level | success (95 % interval) | t_conv median (s) | t_conv p90 (s) | final error median (m) "
               "| excursion median (m) | max \\|q̇\\| (rad/s) |",
               "|---|---|---|---|---|---|---|---|"]
         for m in meth:
             for v in vals:
                 c = agg[(name, v, m)]
-                s.append(f"| {m} | {v:g} | {100 * c['success']:.0f} % | {median(c['t_conv']):.2f} | "
+                s.append(f"| {m} | {v:g} | {rate_text(c)} | {median(c['t_conv']):.2f} | "
                          f"{quantile(c['t_conv'], 0.9):.2f} | {c['final_err']:.2e} | "
                          f"{c['excursion']:.3f} | {c['max_rate']:.2f} |")
     return "\n".join(s) + "\n"
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a rate of k successes in n cases (95 % at the default z):
+    (centre ∓ half) with centre = (p + z²/2n) / (1 + z²/n) and half = z √(p(1 − p)/n + z²/4n²)
+    / (1 + z²/n). Unlike p ± z √(p(1 − p)/n) it stays inside [0, 1] and is not empty at 0/n
+    or n/n. NaN, NaN for n = 0."""
+    if n <= 0:
+        return math.nan, math.nan
+    p, d = k / n, 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def rate_text(c) -> str:
+    """A cell's success rate and its 95 % Wilson interval, in percent: "80 % (58–92)"."""
+    if not c["n"]:
+        return "nan"
+    lo, hi = wilson(c["k"], c["n"])
+    return f"{100 * c['success']:.0f} % ({100 * lo:.0f}–{100 * hi:.0f})"
+
+
+# One marker and line style per method (the colours alone are lost where lines coincide).
+MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">"]
+STYLES = ["-", "--", "-.", ":"]
+# The span of the methods' horizontal dodge around each level, in level steps.
+DODGE = 0.6
 
 
 def figures(agg, info, out: Path):
@@ -377,32 +410,51 @@ def figures(agg, info, out: Path):
     names = list(info["levels"])
     cols = min(2, len(names))
     rows_n = math.ceil(len(names) / cols)
+    meths = info["methods"]
+    counts = sorted({c["n"] for c in agg.values()})
+    n_text = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}–{counts[-1]}"
+    half = wilson(counts[0] // 2, counts[0]) if counts[0] else (math.nan, math.nan)
+    noise = (f"{n_text} cases per point: a rate of {100 * (counts[0] // 2) / max(counts[0], 1):.0f} % "
+             f"is known to {100 * half[0]:.0f}–{100 * half[1]:.0f} % (95 % Wilson interval)")
+    step = DODGE / max(len(meths), 1)
     for what in ("success", "tconv"):
-        fig, axes = plt.subplots(rows_n, cols, figsize=(6.5 * cols, 4 * rows_n), squeeze=False)
+        fig, axes = plt.subplots(rows_n, cols, figsize=(6.5 * cols, 4 * rows_n + 0.4), squeeze=False)
         for ax, name in zip(axes.flat, names):
             vals = info["levels"][name]
             x = list(range(len(vals)))
-            for j, m in enumerate(info["methods"]):
+            for j, m in enumerate(meths):
                 cs = [agg[(name, v, m)] for v in vals]
+                off = [xi + step * (j - (len(meths) - 1) / 2) for xi in x]
+                style = dict(marker=MARKERS[j % len(MARKERS)], capsize=2, label=m, markersize=4)
                 if what == "success":
-                    ax.plot(x, [100 * c["success"] for c in cs], marker="o", label=m)
+                    p = [100 * c["success"] for c in cs]
+                    ci = [wilson(c["k"], c["n"]) for c in cs]
+                    ax.errorbar(off, p, yerr=[[pi - 100 * lo for pi, (lo, _) in zip(p, ci)],
+                                               [100 * hi - pi for pi, (_, hi) in zip(p, ci)]],
+                                linestyle=STYLES[j % len(STYLES)], linewidth=1, elinewidth=0.8,
+                                **style)
                 else:
-                    off = [xi + 0.08 * (j - (len(info["methods"]) - 1) / 2) for xi in x]
                     med = [median(c["t_conv"]) for c in cs]
                     lo = [med[i] - quantile(c["t_conv"], 0.1) for i, c in enumerate(cs)]
                     hi = [quantile(c["t_conv"], 0.9) - med[i] for i, c in enumerate(cs)]
-                    ax.errorbar(off, med, yerr=[lo, hi], fmt="o", capsize=2, label=m)
+                    ax.errorbar(off, med, yerr=[lo, hi], linestyle="none", **style)
             ax.set_xticks(x, [f"{v:g}" for v in vals])
             ax.set_xlabel(f"{name} ({UNITS[name]})")
-            ax.set_ylabel("success (%)" if what == "success"
+            ax.set_ylabel(f"success (%), 95 % interval, n = {n_text}" if what == "success"
                           else "time to converge (s): median, p10–p90")
+            if what == "success":
+                ax.set_ylim(-5, 105)
             ax.grid(alpha=0.3)
         for ax in list(axes.flat)[len(names):]:
             ax.axis("off")
-        axes.flat[0].legend(fontsize=7)
-        fig.suptitle("Success rate against each uncertainty" if what == "success"
-                     else "Time to converge of the successful cases")
-        fig.tight_layout()
+        # One legend for all panels, below them, where it hides no point.
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=min(len(meths), 7), fontsize=8,
+                   frameon=False)
+        fig.suptitle("Success rate against each uncertainty\n" + noise if what == "success"
+                     else f"Time to converge of the successful cases\n{n_text} cases per point, "
+                          "each point over those that succeeded (none: no point)", fontsize=10)
+        fig.tight_layout(rect=(0, 0.05, 1, 1))
         fig.savefig(out / f"{what}.png", dpi=110)
         plt.close(fig)
 
