@@ -236,15 +236,14 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
 	ln -sf libekf_allocator.so $(@D)/libekf_allocator.so.0.1
 	$(CC) $(CFLAGS) $(WARN) -I$(@D) -o $@ $< -L$(@D) -lekf_allocator
 
-# ---- Tests: `make test` is everything CI runs (.ci/run)
-.PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c test-c-native test-first-header validate test-fmi3 \
-  test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 test-platforms \
+# ---- Tests: `make test` (the README's test command) and `make test-deep`, what CI runs (.ci/run)
+.PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c \
+  test-c-native test-first-header validate test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 test-platforms \
   check-binaries test-win64 pytest test-robot-c robot-c-installed test-robot-examples test-robust \
   memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio \
   test-study-dask test-importers importers-src fmusim omsimulator
-# `make test` is the README's test command: every layer's tests on this machine's platform.
-# `make test-deep` adds the heavy checks that change rarely: the other platforms' builds under
-# wine and qemu, valgrind, the fuzzers, the mutants and the CMake examples. CI runs both.
+# test: every layer's tests on this machine's platform. test-deep: the heavy checks that change
+# rarely: the other platforms under wine and qemu, valgrind, the fuzzers, the mutants, CMake.
 test: check test-c test-c-native test-fmi3 test-c3 pytest test-robot-c
 	@$(RUN) leftovers
 test-deep: mutation-check memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \

@@ -42,8 +42,9 @@ def count(md, prefix):
     return sum(1 for v in md.modelVariables if v.name.startswith(prefix + "["))
 
 
-class Slave(FMU2Slave):
-    """An FMU2Slave that removes the folder its FMU was extracted into when it is freed."""
+class FMU2ExtractedSlave(FMU2Slave):
+    """An FMU2Slave that removes the folder its FMU was extracted into when it is freed. (The
+    name starts with FMU2: fmpy reads the FMI version of a slave's functions from its class name.)"""
 
     def freeInstance(self):
         try:
@@ -57,7 +58,7 @@ def slave(path, md, guid=None):
     (as it does when instantiate fails)."""
     unzipped = extract(str(path))
     try:
-        s = Slave(guid=guid or md.guid, unzipDirectory=unzipped,
+        s = FMU2ExtractedSlave(guid=guid or md.guid, unzipDirectory=unzipped,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
         s.instantiate()
     except BaseException:
