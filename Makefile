@@ -75,7 +75,9 @@ WARN         := -Wall -Wextra -Werror -pedantic
 FMI_HEADERS   = $$(scripts/build.sh fmi-headers)
 # Linked as -lekf_allocator: the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
-VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9
+# The suppression: Rust std's thread handle, reported "possibly lost" (the file says why).
+VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9 \
+  --suppressions=$(CURDIR)/tests/valgrind/rust-std.supp
 # scripts/build.sh's tools: these three exported; CC, CXX and CFLAGS it defaults as make does.
 export CARGO VENV_PY VALGRIND
 RUN := scripts/build.sh
@@ -134,19 +136,14 @@ venv-stale:
 lib:
 	$(CARGO) build --release -p ekf_allocator --lib
 # linux64 and aarch64 for glibc 2.17 by cargo-zigbuild; win64 by mingw, importing system DLLs only.
-lib-linux64: $(BUILD_STAMP)
-	$(ZIGBUILD) $(FMU_CRATES) --target $(ZIG_TARGET)
-lib3-linux64: $(BUILD_STAMP)
-	$(ZIGBUILD) $(FMU3_CRATES) --target $(ZIG_TARGET)
+lib-linux64 lib3-linux64: $(BUILD_STAMP)
+	$(ZIGBUILD) $(if $(filter lib3-%,$@),$(FMU3_CRATES),$(FMU_CRATES)) --target $(ZIG_TARGET)
 lib3-aarch64-linux: $(BUILD_STAMP)
 	@$(RUN) rust-target aarch64-unknown-linux-gnu
 	$(ZIGBUILD) $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
-lib-win64: mingw
+lib-win64 lib3-win64: mingw
 	@$(RUN) rust-target $(WIN64_TARGET)
-	$(CARGO) build --quiet --release $(FMU_CRATES) --target $(WIN64_TARGET)
-lib3-win64: mingw
-	@$(RUN) rust-target $(WIN64_TARGET)
-	$(CARGO) build --quiet --release $(FMU3_CRATES) --target $(WIN64_TARGET)
+	$(CARGO) build --quiet --release $(if $(filter lib3-%,$@),$(FMU3_CRATES),$(FMU_CRATES)) --target $(WIN64_TARGET)
 
 fmus: lib fmus3 $(addprefix lib-,$(PLATFORMS)) shipped-robot-fmus
 	$(FMU_PACKAGE) $(addprefix --platform ,$(PLATFORMS)) --out $(FMU_DIR)
@@ -255,10 +252,9 @@ check:
 	$(CARGO) test
 mutation-check:
 	CARGO=$(CARGO) scripts/mutation-check.sh
-test-c: fmus target/c/fmu_driver
-	@set -e; for m in $(C_MODELS); do target/c/fmu_driver $(FMU_DIR)/$$m $$m; done
-memcheck-c: fmus target/c/fmu_driver valgrind-installed
-	@set -e; for m in $(C_MODELS); do $(VALGRIND) target/c/fmu_driver $(FMU_DIR)/$$m $$m; done
+# The C drivers on every packaged FMU of each standard; memcheck-: under valgrind.
+test-c memcheck-c: fmus target/c/fmu_driver valgrind-installed
+	@set -e; for m in $(C_MODELS); do $(if $(filter memcheck-%,$@),$(VALGRIND)) target/c/fmu_driver $(FMU_DIR)/$$m $$m; done
 test-c-native: target/c/native_driver target/c/native_driver_cxx target/c/quickstart \
   target/c/older_header_driver valgrind-installed test-first-header
 	target/c/native_driver
@@ -274,10 +270,8 @@ test-fmi3-headers: $(VENV_STAMP)
 test-fmi3: fmus test-fmi3-headers
 	$(CARGO) test -p eka-fmi3
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(PYTEST) -q tests/python/test_fmi3.py
-test-c3: fmus target/c/fmi3_driver
-	@set -e; for m in $(C_MODELS3); do target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
-memcheck-c3: fmus target/c/fmi3_driver valgrind-installed
-	@set -e; for m in $(C_MODELS3); do $(VALGRIND) target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
+test-c3 memcheck-c3: fmus target/c/fmi3_driver valgrind-installed
+	@set -e; for m in $(C_MODELS3); do $(if $(filter memcheck-%,$@),$(VALGRIND)) target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
 memcheck-fmi3: valgrind-installed
 	FMI3_FUZZ_SEQUENCES=2000 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$(VALGRIND)" $(CARGO) test -p eka-fmi3 --lib -- --test-threads=1
 test-fuzz3: fmus
@@ -292,14 +286,10 @@ check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
 test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
 	@$(RUN) test-win64 $(FMU_DIR)
 # ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.
-pytest: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
+# pytest-deep: the cases marked deep (tests/python/conftest.py); pytest all the others.
+pytest pytest-deep: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
 	@$(RUN) debs libtbb12
-	$(PYTEST) tests/python -q -m 'not deep' $(PYTEST_ARGS)
-# The pytest cases marked deep (tests/python/conftest.py says which, and why).
-pytest-deep: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
-	@$(RUN) debs libtbb12
-	$(PYTEST) tests/python -q -m deep $(PYTEST_ARGS)
-# A new user's first run in CI's form: clone, make demo, make test, make clean; nothing left.
+	$(PYTEST) tests/python -q -m '$(if $(filter pytest,$@),not )deep' $(PYTEST_ARGS)
 test-fresh-clone:
 	@$(RUN) test-fresh-clone target/fresh-clone
 # The robot API as its users build it: against `make install` into a private prefix.

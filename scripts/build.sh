@@ -489,18 +489,19 @@ $left"
 }
 
 # test-fresh-clone DIR: a new user's first run, in CI's form. HEAD cloned into DIR; there `make
-# demo`, `make test` and `make clean`, each timed with the load average at its start and end; then
-# nothing may be left: `git status --ignored` empty in the clone, and the system's temporary
-# folder (/tmp) holding what it held before (a shared machine's other work shows there too).
+# demo`, `make test` (FRESH_GOALS: those two by default) and `make clean`, each timed with the
+# load average at its start and end; then nothing may be left: `git status --ignored` empty in the
+# clone, and the system's temporary folder (/tmp) holding what it held before (a shared machine's
+# other work shows there too).
 cmd_test_fresh_clone() {
   local dir=${1:?test-fresh-clone DIR} goal t0 l0 before after new left
   rm -rf "$dir" "$dir-logs"; mkdir -p "$dir-logs"
   run git clone --quiet . "$dir"
   before=$(ls -A /tmp | sort)
-  for goal in demo test clean; do
+  for goal in ${FRESH_GOALS:-demo test} clean; do
     t0=$(date +%s) l0=$(cut -d' ' -f1 /proc/loadavg)
     echo "make $goal in $dir (log: $dir-logs/$goal.log)"
-    (cd "$dir" && env -u TMPDIR -u MAKEFLAGS -u MAKELEVEL make $goal) > "$dir-logs/$goal.log" 2>&1 ||
+    (cd "$dir" && env -u TMPDIR -u MAKEFLAGS -u MAKELEVEL -u PLATFORMS -u AARCH64 -u FRESH_GOALS make $goal) > "$dir-logs/$goal.log" 2>&1 ||
       fail "make $goal failed in $dir: the end of $dir-logs/$goal.log:
 $(tail -20 "$dir-logs/$goal.log")"
     echo "make $goal: $(( $(date +%s) - t0 )) s, load average $l0 at the start, $(cut -d' ' -f1 /proc/loadavg) at the end"
