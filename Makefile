@@ -69,7 +69,9 @@ FMU3_CRATES := -p 'eka-*-fmi3'
 ZIG_TARGET   := x86_64-unknown-linux-gnu.2.17
 WIN64_TARGET := x86_64-pc-windows-gnu
 # cargo-zigbuild (requirements-build.txt) finds zig as `python3 -m ziglang`: the venv first on PATH.
-ZIGBUILD     := PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CARGO) zigbuild --quiet --release
+# Its own target directory: for x86-64 it links the host's build scripts and proc macros with zig
+# too, which in the shared one made the next plain build rebuild them and everything above.
+ZIGBUILD     := PATH="$(CURDIR)/$(VENV)/bin:$$PATH" CARGO_TARGET_DIR=target/zig $(CARGO) zigbuild --quiet --release
 WARN         := -Wall -Wextra -Werror -pedantic
 # The FMI headers as the fmpy pinned in requirements.txt ships them in the venv (never copied).
 FMI_HEADERS   = $$(scripts/build.sh fmi-headers)
@@ -151,7 +153,7 @@ fmus3: $(addprefix lib3-,$(PLATFORMS3))
 	$(FMU_PACKAGE) --fmi3 $(addprefix --platform ,$(PLATFORMS3)) --out $(FMU3_DIR)
 # eka-fmu carries the generic robot libraries built, and writes a robot's pair with no compiler.
 eka-fmu: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
-	$(CARGO) build --quiet --release -p eka-fmu
+	EKA_FMU_PLATFORMS="$(PLATFORMS3)" $(CARGO) build --quiet --release -p eka-fmu
 # Written on every `make fmus`, so a `make robot-fmus NAME=Panda` into target/fmu is undone.
 shipped-robot-fmus: eka-fmu
 	@$(RUN) shipped-robot-fmus $(FMU_DIR) $(FMU3_DIR) $(SHIPPED_ROBOTS)
@@ -161,7 +163,7 @@ print-platforms:
 	@echo $(PLATFORMS)
 # Only the executable: listing the tips needs none of the libraries it carries.
 robots-list: $(VENV_STAMP)
-	$(CARGO) build --quiet --release -p eka-fmu
+	EKA_FMU_PLATFORMS="$(PLATFORMS3)" $(CARGO) build --quiet --release -p eka-fmu
 	@$(RUN) robots-list
 # make exports command-line variables to every recipe, expanding them: a `$(shell ...)` in one
 # would run then. These are read only unexpanded ($(value)) and single-quoted, by `arg`: a quote,
@@ -172,9 +174,11 @@ ROBOT_OUT = $(if $(filter command line,$(origin FMU_DIR)),$(call arg,FMU_DIR),$(
 robot-fmus: eka-fmu
 	@$(RUN) robot-fmus $(call arg,URDF) $(call arg,TIP) $(call arg,TASK) $(call arg,NAME) \
 	  $(if $(value FMI),$(call arg,FMI),2) $(ROBOT_OUT)
+# maturin links with a zig of its own: its own target directory too (target/zig's would rebuild).
 wheel: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/maturin build --quiet --release \
-	  --zig --compatibility manylinux2014 -m src/generator/Cargo.toml --out target/wheels
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" EKA_FMU_PLATFORMS="$(PLATFORMS3)" $(VENV)/bin/maturin build \
+	  --quiet --release --zig --compatibility manylinux2014 -m src/generator/Cargo.toml \
+	  --target-dir target/wheel --out target/wheels
 # The SSP wraps the FMUs, so it is rebuilt whenever `fmus` runs.
 ssp: fmus
 	$(FMU_PACKAGE) --ssp --fmu-dir target/fmu --out $(SSP)

@@ -17,8 +17,9 @@ import cosim  # noqa: E402
 
 def pytest_configure(config):
     config.addinivalue_line(
-        "markers", "deep: a slow check that changes rarely; `make pytest-deep` (part of `make "
-        "test-deep`) runs these, `make pytest` (part of `make test`) the others")
+        "markers", "deep: a slow check of a third party that changes rarely (the importers "
+        "libcosim and ecos, real Dask clusters, the wheel in a fresh venv); `make pytest-deep` "
+        "(part of `make test-deep`) runs these, `make pytest` (part of `make test`) the others")
 
 
 @pytest.fixture(scope="session")

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+# The quality harness on a real Dask cluster: deep (make pytest-deep, in make test-deep).
+pytestmark = pytest.mark.deep
+
 pytest.importorskip("distributed")
 from test_study_dask import cluster  # noqa: E402,F401  (the fixture)
 

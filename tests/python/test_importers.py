@@ -18,6 +18,9 @@ from lxml import etree
 import cosim
 import importers
 
+# The paper's scenario through libcosim and ecos: deep (make pytest-deep, in make test-deep).
+pytestmark = pytest.mark.deep
+
 AGREE = 1e-9  # m, largest |Δy| from fmpy's run of the same master, at any step
 
 

@@ -29,6 +29,9 @@ from robotloop import chain_model, errors, task_pose
 from test_eka_fmu import PANDA, UR10, eka_fmu
 from test_ssp import ssp_run_args
 
+# The robot SSP systems through fmpy, libcosim and ecos: deep (make pytest-deep).
+pytestmark = pytest.mark.deep
+
 NS = cosim.SSP_NS
 QUARTER = 0.25  # eka_fmu::SYSTEM_TARGET_FRACTION
 P_TOL, O_TOL = 1e-4, 1e-3  # m, rad at the stop time, as test_eka_fmu's reachable targets

@@ -14,6 +14,9 @@ from pathlib import Path
 
 import pytest
 
+# A real Dask scheduler and worker processes: deep (make pytest-deep, in make test-deep).
+pytestmark = pytest.mark.deep
+
 distributed = pytest.importorskip("distributed")
 
 REPO = Path(__file__).resolve().parents[2]

@@ -16,6 +16,9 @@ import pytest
 
 from robotloop import chain_model, task_pose
 
+# The wheel installed into a fresh venv: deep (make pytest-deep, in make test-deep).
+pytestmark = pytest.mark.deep
+
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 UR10 = ROBOTS_DIR / "ur_description/urdf/ur10_robot.urdf"

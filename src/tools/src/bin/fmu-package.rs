@@ -295,19 +295,21 @@ fn library_file(platform: &str, id: &str) -> String {
 }
 
 /// Where `make lib-<platform>` (and `lib3-<platform>`) has cargo build a platform's libraries:
-/// `--platform P` is `--lib-dir P=target/<P's target triple>/release`.
+/// `--platform P` is `--lib-dir P=target/<P's target triple>/release`, under `target/zig` for
+/// the platforms cargo-zigbuild builds (the Makefile's ZIGBUILD: a target directory of its own,
+/// so that its zig-linked host build scripts and proc macros do not replace the plain build's).
 fn built_in(platform: &str) -> Result<String, String> {
-    let triple = match platform {
-        "linux64" => "x86_64-unknown-linux-gnu",
+    let dir = match platform {
+        "linux64" => "zig/x86_64-unknown-linux-gnu",
         "win64" => "x86_64-pc-windows-gnu",
-        "aarch64-linux" => "aarch64-unknown-linux-gnu",
+        "aarch64-linux" => "zig/aarch64-unknown-linux-gnu",
         p => {
             return Err(format!(
                 "--platform {p}: no build of it (linux64, win64, aarch64-linux)"
             ));
         }
     };
-    Ok(format!("target/{triple}/release"))
+    Ok(format!("target/{dir}/release"))
 }
 
 /// `PLATFORM=DIR`, or a bare DIR (linux64's).
@@ -350,6 +352,10 @@ mod tests {
         assert_eq!(
             built_in("win64").as_deref(),
             Ok("target/x86_64-pc-windows-gnu/release")
+        );
+        assert_eq!(
+            built_in("linux64").as_deref(),
+            Ok("target/zig/x86_64-unknown-linux-gnu/release")
         );
         assert!(built_in("darwin64").is_err());
         assert_eq!(extension("darwin64"), "dylib");
