@@ -32,7 +32,7 @@ use crate::robot::RobotSettings;
 use crate::targets::random_configuration;
 use crate::{Chain, Kinematics, Task};
 use eka_core::rng::Rng;
-use eka_core::study::{Outcome, Sensor, TOL, Uncertainty};
+use eka_core::study::{Outcome, Sensor, TOL, Tracker, Uncertainty};
 use nalgebra::Vector3;
 
 /// Success on the orientation of a pose task (rad), as the robot checks' (`reach`).
@@ -58,12 +58,6 @@ pub fn make_case(chain: &Chain, task: Task, seed: u64, index: u64) -> (Vec<f64>,
 
 /// One robot case to run: its target is the task's y_ref.
 pub type RobotSpec = eka_core::study::Spec<Vec<f64>>;
-
-fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let d = b - a;
-    let s = ((p - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
-    (p - (a + d * s)).norm()
-}
 
 /// Runs one case on `chain` (the true arm) for at most `horizon` seconds.
 pub fn run_case(
@@ -129,14 +123,9 @@ pub fn run_case(
             _ => 100.0,
         })
         .collect();
-    let settle = (0.5 / ts).round() as usize;
+    let mut track = Tracker::new(p0, pt, (0.5 / ts).round() as usize);
     let steps = (horizon / ts).round() as usize;
-    let (mut below_since, mut settled_for) = (None, 0usize);
-    let mut left_limits = false;
-    let mut out = Outcome {
-        final_err: f64::INFINITY,
-        ..Outcome::default()
-    };
+    let (mut err, mut left_limits) = (f64::INFINITY, false);
     for k in 0..=steps {
         kin.update(chain, &q);
         task.residual(&kin, &spec.target, &mut r);
@@ -147,31 +136,14 @@ pub fn run_case(
             .zip(&runaway_rate)
             .any(|(v, lim)| v.is_nan() || v.abs() > *lim);
         if !(p.is_finite() && o.is_finite()) || runaway {
-            out.final_err = f64::INFINITY;
-            below_since = None;
+            (err, track.below_since) = (f64::INFINITY, None);
             break;
         }
-        out.excursion = out
-            .excursion
-            .max(segment_distance(&planar(kin.tip_position()), &p0, &pt));
-        let rate = qd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-        out.max_rate = out.max_rate.max(rate);
-        out.final_err = p;
-        out.steps = k;
+        track.track(k, planar(kin.tip_position()), &qd, p < TOL && o < TOL_O);
+        err = p;
         left_limits |=
             (q.iter().zip(chain.joints())).any(|(x, j)| *x < j.limits.lower || *x > j.limits.upper);
-        let ok = p < TOL && o < TOL_O;
-        if ok {
-            below_since.get_or_insert(k);
-        } else {
-            below_since = None;
-        }
-        settled_for = if ok && rate < 1e-3 {
-            settled_for + 1
-        } else {
-            0
-        };
-        if settled_for >= settle || k == steps {
+        if track.settled() || k == steps {
             break;
         }
         meas[..n].copy_from_slice(&q);
@@ -181,16 +153,10 @@ pub fn run_case(
             .sample(&meas[..n], &meas[n..], &spec.target, &mut tau)
             .is_err()
         {
-            out.final_err = f64::INFINITY;
-            below_since = None;
+            (err, track.below_since) = (f64::INFINITY, None);
             break;
         }
         plant.integrate(&mut q, &mut qd, &tau, ts);
     }
-    out.success = out.final_err < TOL && below_since.is_some() && !left_limits;
-    out.t_conv = match below_since {
-        Some(k) if out.success => k as f64 * ts,
-        _ => f64::NAN,
-    };
-    Ok(out)
+    Ok(track.outcome(err, !left_limits, ts))
 }

@@ -32,7 +32,7 @@ use crate::control::ControllerConfig;
 use crate::kinematics::PlanarArm;
 use crate::rng::Rng;
 use crate::scenario::{self, RunError, Sample, Scenario};
-use nalgebra::Vector2;
+use nalgebra::{SVector, Vector2};
 use std::collections::VecDeque;
 use std::f64::consts::PI;
 use std::ops::ControlFlow;
@@ -91,23 +91,34 @@ pub fn make_case(seed: u64, i: usize, arm: &PlanarArm) -> Case {
     Case { start, q0, target }
 }
 
-/// The distance from y to the segment a–b.
-pub fn segment_distance(y: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+/// The distance from y to the segment a–b (from a, if the segment is a point), in the plane or
+/// in space.
+pub fn segment_distance<const D: usize>(
+    y: SVector<f64, D>,
+    a: SVector<f64, D>,
+    b: SVector<f64, D>,
+) -> f64 {
     let d = b - a;
-    let s = ((y - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+    let l2 = d.norm_squared();
+    let s = if l2 > 0.0 {
+        ((y - a).dot(&d) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     (y - (a + d * s)).norm()
 }
 
-/// What the study and the quality harness record at every sample of a run: the distance to the
-/// straight segment start–target, the largest true |q̇_i|, and since when the error is below
-/// [`TOL`] (and, with every |q̇_i| below 10⁻³ rad/s, settled).
+/// What the study and the quality harness record at every sample of a run, in the plane (the
+/// planar arm, `D` = 2) or in space (a robot's tip, `eka_chain::study`, `D` = 3): the distance
+/// to the straight segment start–target, the largest true |q̇_i|, and since when the error is
+/// within tolerance (and, with every |q̇_i| below 10⁻³ rad/s, settled).
 #[derive(Clone, Debug)]
-pub struct Tracker {
-    y0: Vector2<f64>,
-    target: Vector2<f64>,
+pub struct Tracker<const D: usize = 2> {
+    y0: SVector<f64, D>,
+    target: SVector<f64, D>,
     settle: usize,
     settled_for: usize,
-    /// The first sample from which the error stayed below [`TOL`].
+    /// The first sample from which the error stayed within tolerance.
     pub below_since: Option<usize>,
     pub excursion: f64,
     pub max_rate: f64,
@@ -115,9 +126,9 @@ pub struct Tracker {
     pub steps: usize,
 }
 
-impl Tracker {
+impl<const D: usize> Tracker<D> {
     /// From the start y0 to `target`; settled after `settle` samples settled in a row.
-    pub fn new(y0: Vector2<f64>, target: Vector2<f64>, settle: usize) -> Self {
+    pub fn new(y0: SVector<f64, D>, target: SVector<f64, D>, settle: usize) -> Self {
         Self {
             y0,
             target,
@@ -130,30 +141,56 @@ impl Tracker {
         }
     }
 
-    /// Sample k, at the true end effector y and joint rates qd: returns (error, largest |q̇_i|).
-    pub fn observe(&mut self, k: usize, y: Vector2<f64>, qd: &[f64]) -> (f64, f64) {
-        let err = (y - self.target).norm();
+    /// Sample k, at the true end effector y and joint rates qd, `ok` if its error is within
+    /// tolerance: returns the largest |q̇_i|.
+    pub fn track(&mut self, k: usize, y: SVector<f64, D>, qd: &[f64], ok: bool) -> f64 {
         self.excursion = self
             .excursion
             .max(segment_distance(y, self.y0, self.target));
         let rate = qd.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         self.max_rate = self.max_rate.max(rate);
         self.steps = k;
-        if err < TOL {
+        if ok {
             self.below_since.get_or_insert(k);
         } else {
             self.below_since = None;
         }
-        self.settled_for = if err < TOL && rate < 1e-3 {
+        self.settled_for = if ok && rate < 1e-3 {
             self.settled_for + 1
         } else {
             0
         };
-        (err, rate)
+        rate
     }
 
     pub fn settled(&self) -> bool {
         self.settled_for >= self.settle
+    }
+
+    /// The outcome of a run whose final error is `err`, sampled every `ts` seconds: a success
+    /// if it ended below [`TOL`] within tolerance and `ok` (the caller's further conditions).
+    pub fn outcome(&self, err: f64, ok: bool, ts: f64) -> Outcome {
+        let success = ok && err < TOL && self.below_since.is_some();
+        Outcome {
+            success,
+            t_conv: match self.below_since {
+                Some(k) if success => k as f64 * ts,
+                _ => f64::NAN,
+            },
+            final_err: err,
+            excursion: self.excursion,
+            max_rate: self.max_rate,
+            steps: self.steps,
+        }
+    }
+}
+
+impl Tracker {
+    /// Sample k of the planar arm, within tolerance when |y − target| < [`TOL`]: returns (error,
+    /// largest |q̇_i|).
+    pub fn observe(&mut self, k: usize, y: Vector2<f64>, qd: &[f64]) -> (f64, f64) {
+        let err = (y - self.target).norm();
+        (err, self.track(k, y, qd, err < TOL))
     }
 }
 
@@ -345,29 +382,16 @@ pub fn run_case(spec: &Spec, horizon: f64) -> Result<Outcome, String> {
         Err(RunError::Diverged { .. }) => true,
         Err(RunError::Config(e)) => return Err(e),
     };
-    let below_since = if diverged {
-        err = f64::INFINITY;
-        None
-    } else {
-        track.below_since
-    };
-    let success = err < TOL && below_since.is_some();
-    Ok(Outcome {
-        success,
-        t_conv: match below_since {
-            Some(k) if success => k as f64 * ts,
-            _ => f64::NAN,
-        },
-        final_err: err,
-        excursion: track.excursion,
-        max_rate: track.max_rate,
-        steps: track.steps,
-    })
+    if diverged {
+        (err, track.below_since) = (f64::INFINITY, None);
+    }
+    Ok(track.outcome(err, true, ts))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     fn spec(method: Method, u: Uncertainty, level: f64) -> Spec {
         let arm = PlanarArm::new(&true_lengths(3)).unwrap();
@@ -400,6 +424,16 @@ mod tests {
         assert_eq!(format!("{noisy:?}"), format!("{again:?}"));
         let short = run_case(&spec(Method::Ekf2, Uncertainty::Noise, 0.0), 2.0).unwrap();
         assert_ne!(noisy.final_err, short.final_err);
+    }
+
+    #[test]
+    fn the_segment_distance_is_that_of_the_nearest_point() {
+        let (a, b) = (Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0));
+        assert_eq!(segment_distance(Vector3::new(0.5, 2.0, 0.0), a, b), 2.0);
+        assert_eq!(segment_distance(Vector3::new(-3.0, 4.0, 0.0), a, b), 5.0);
+        assert_eq!(segment_distance(Vector3::new(4.0, 0.0, 4.0), a, b), 5.0);
+        // A point for a segment: the distance from it.
+        assert_eq!(segment_distance(Vector3::new(3.0, 4.0, 0.0), a, a), 5.0);
     }
 
     #[test]

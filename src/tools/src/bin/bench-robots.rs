@@ -44,6 +44,7 @@ use eka_chain::task::orientation_error;
 use eka_chain::{Chain, Dynamics, JointKind, Kinematics, Task};
 use eka_core::alloc::TaskKinematics;
 use eka_core::alloc::task::{clamp_step_per_joint, saturate_slice};
+use eka_core::study::segment_distance;
 use eka_fmi2::{Kind, Model, Warnings};
 use eka_models::robot::{Robot, RobotAllocator, allocator_table};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -1086,18 +1087,6 @@ struct Outcome {
     final_limit_distance: f64,
 }
 
-/// Distance of p from the segment [a, b].
-fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let d = b - a;
-    let l2 = d.norm_squared();
-    let s = if l2 > 0.0 {
-        ((p - a).dot(&d) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p - (a + d * s)).norm()
-}
-
 /// The Δq source of a run: the allocator model (its own velocity loop gives τ), or a KDL solver
 /// whose Δq goes into the same velocity loop.
 enum Controller {
@@ -1254,7 +1243,7 @@ fn run_case(
         }
         let tip = kin.tip_position();
         let tip = Vector3::new(tip.x, tip.y, if task == Task::Planar { 0.0 } else { tip.z });
-        out.excursion = out.excursion.max(segment_distance(&tip, &start, &goal));
+        out.excursion = out.excursion.max(segment_distance(tip, start, goal));
         for (i, j) in chain.joints().iter().enumerate() {
             let over = (j.limits.lower - q[i]).max(q[i] - j.limits.upper);
             out.overshoot = out.overshoot.max(over);
@@ -1998,13 +1987,5 @@ mod tests {
         let e = quality(&args(&["--set", "Q=1e-5"]), &robots, false).unwrap_err();
         assert!(e.contains("--set Q") && e.contains("NAME[i]"), "{e}");
         assert!(quality(&args(&["--set", "Q[1]=1e-5"]), &robots, false).is_ok());
-    }
-
-    #[test]
-    fn the_segment_distance_is_that_of_the_nearest_point() {
-        let (a, b) = (Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0));
-        assert_eq!(segment_distance(&Vector3::new(0.5, 2.0, 0.0), &a, &b), 2.0);
-        assert_eq!(segment_distance(&Vector3::new(-3.0, 4.0, 0.0), &a, &b), 5.0);
-        assert_eq!(segment_distance(&Vector3::new(4.0, 0.0, 4.0), &a, &b), 5.0);
     }
 }
