@@ -56,6 +56,115 @@ impl VrIndex {
     }
 }
 
+/// What a get or set checks of one variable, precomputed for the fast path of every call: its
+/// type (the layer's `B`), the states it may be set in (their bits), the range of its values
+/// (infinite where open; an i32 is exact as an f64) and how many of the model's scalars it holds
+/// (one, but for an FMI 3.0 array, whose elements share their range and settability).
+#[derive(Clone, Copy, Debug)]
+pub struct Checks<B> {
+    /// None for a value reference of no variable (in [`Lookup`]'s table by value reference).
+    pub base: Option<B>,
+    pub settable: u32,
+    pub lo: f64,
+    pub hi: f64,
+    pub len: u32,
+}
+
+impl<B> Checks<B> {
+    #[inline(always)]
+    pub fn within(&self, x: f64) -> bool {
+        x >= self.lo && x <= self.hi
+    }
+}
+
+/// A table's variables by value reference ([`VrIndex`]) and their [`Checks`]: by value
+/// reference where the index is dense (`by_vr[vr]`, one load), else in table order behind the
+/// index. Built once per table and kept for the process (as the table is). Its fast paths only
+/// say yes or no: a layer that hears no makes its full checks, in order, to word the refusal.
+#[derive(Debug)]
+pub struct Lookup<B> {
+    pub index: VrIndex,
+    by_vr: Box<[Checks<B>]>,
+    checks: Box<[Checks<B>]>,
+}
+
+impl<B: Copy + PartialEq> Lookup<B> {
+    /// The look-up of a table whose variable at position i has value reference `vrs[i]` and
+    /// the checks `checks[i]`.
+    pub fn new(vrs: &[u32], checks: Box<[Checks<B>]>) -> Lookup<B> {
+        let index = VrIndex::build(vrs);
+        let none = Checks {
+            base: None,
+            settable: 0,
+            lo: 0.0,
+            hi: 0.0,
+            len: 0,
+        };
+        let by_vr = match &index {
+            VrIndex::Dense(slots) => (0..slots.len() as u32)
+                .map(|vr| index.get(vr).map_or(none, |i| checks[i]))
+                .collect(),
+            VrIndex::Sorted(_) => Box::default(),
+        };
+        Lookup {
+            index,
+            by_vr,
+            checks,
+        }
+    }
+
+    /// The checks of the (first) variable of value reference `vr`, if it has type `want`.
+    #[inline(always)]
+    pub fn get(&self, vr: u32, want: B) -> Option<&Checks<B>> {
+        let c = match self.by_vr.get(vr as usize) {
+            Some(c) => c,
+            None => self.checks.get(self.index.get(vr)?)?,
+        };
+        (c.base == Some(want)).then_some(c)
+    }
+
+    /// The fast path of a get: whether every variable of `vrs` is of type `want` and together
+    /// they hold `n` values.
+    #[inline(always)]
+    pub fn can_get(&self, vrs: &[u32], want: B, n: usize) -> bool {
+        (vrs.iter()).try_fold(0, |k, &r| Some(k + self.get(r, want)?.len as usize)) == Some(n)
+    }
+
+    /// The fast path of a set in the state of bit `phase`: whether every variable of `vrs` is
+    /// of type `want` and settable then, together they hold the `n` values at `values`, and each
+    /// value passes `pass` (its variable's check).
+    ///
+    /// # Safety
+    /// `values` points to `n` values (it is not read when `n` = 0).
+    #[inline(always)]
+    pub unsafe fn can_set<T: Copy>(
+        &self,
+        vrs: &[u32],
+        want: B,
+        phase: u32,
+        values: *const T,
+        n: usize,
+        pass: impl Fn(&Checks<B>, T) -> bool,
+    ) -> bool {
+        let mut k = 0;
+        for &r in vrs {
+            let Some(c) = self.get(r, want) else {
+                return false;
+            };
+            let len = c.len as usize;
+            if c.settable & phase == 0 || len > n - k {
+                return false;
+            }
+            // SAFETY: k + len <= n values, the caller's promise.
+            if !(k..k + len).all(|j| pass(c, unsafe { *values.add(j) })) {
+                return false;
+            }
+            k += len;
+        }
+        k == n
+    }
+}
+
 /// Which of the log categories (`LOG_CATEGORIES`, in the order of [`crate::log_categories!`])
 /// are on: errors and fatal errors always at instantiation, the others as `loggingOn` says;
 /// fmi2SetDebugLogging / fmi3SetDebugLogging change them.

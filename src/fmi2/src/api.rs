@@ -11,7 +11,7 @@
 #![allow(clippy::missing_safety_doc)]
 
 use super::LOG_CATEGORIES;
-use super::model::{BaseType, Kind, ModelEntry, ModelInfo, SetWhen, Variable, Warnings};
+use super::model::{BaseType, ModelEntry, ModelInfo, SetWhen, Variable, Warnings};
 /// What an `fmi2FMUstate` points to: its extra the last successful time.
 type Snapshot = super::state::Snapshot<f64>;
 use super::types::*;
@@ -20,7 +20,7 @@ use crate::resources::{Registry as Models, resource_dir};
 use eka_engine::fmi::{
     CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
 };
-use eka_engine::instance::{Logging, Times, VrIndex, check_instance_name};
+use eka_engine::instance::{Checks, Logging, Lookup, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, Panicked, frame};
 use std::cell::OnceCell;
@@ -121,7 +121,7 @@ pub struct Instance {
     entry: &'static ModelEntry,
     /// `entry.info()` and its index by value reference, looked up once at instantiation.
     info: &'static ModelInfo,
-    lookup: &'static Lookup,
+    lookup: &'static Lookup<BaseType>,
     guid_hash: u128,
     name: CString,
     logger: Option<fmi2CallbackLogger>,
@@ -133,101 +133,27 @@ pub struct Instance {
     model: Box<dyn super::Model>,
 }
 
-/// What a get or set checks of a variable, precomputed per table for the fast path of every
-/// element: its type, the states it may be set in (their bits: [`SetWhen`]), and the range of a
-/// Real or an Integer (infinite where open; an i32 is exact as an f64).
-#[derive(Clone, Copy)]
-struct Checks {
-    /// None for a value reference of no variable (in [`Lookup::by_vr`]).
-    base: Option<BaseType>,
-    settable: u32,
-    lo: f64,
-    hi: f64,
-}
-
-impl Checks {
-    fn of(v: &Variable) -> Checks {
-        let when = [
-            (INST, SetWhen::Instantiated),
-            (INIT, SetWhen::Initialization),
-            (STEP, SetWhen::Stepping),
-        ];
-        let settable = (when.iter().filter(|(_, w)| w.allows(v))).fold(0, |m, (bit, _)| m | bit);
-        let range = |lo: Option<f64>, hi: Option<f64>| {
-            (lo.unwrap_or(f64::NEG_INFINITY), hi.unwrap_or(f64::INFINITY))
-        };
-        let (lo, hi) = match v.kind {
-            Kind::Real { min, max, .. } => range(min, max),
-            Kind::Integer { min, max, .. } => range(min.map(f64::from), max.map(f64::from)),
-            Kind::Boolean { .. } => range(None, None),
-        };
-        Checks {
-            base: Some(v.base_type()),
-            settable,
-            lo,
-            hi,
-        }
+/// The look-up of the fast path of every get and set ([`Lookup`]) of a model table, built at
+/// the first instantiation of its model and kept for the process (as the table is).
+fn lookup_of(info: &'static ModelInfo) -> &'static Lookup<BaseType> {
+    type Lookups = Vec<(usize, &'static Lookup<BaseType>)>;
+    static LOOKUPS: Mutex<Lookups> = Mutex::new(Vec::new());
+    let key = info as *const ModelInfo as usize;
+    // Consistent after any panic (one push).
+    let mut all = LOOKUPS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(&(_, l)) = all.iter().find(|(k, _)| *k == key) {
+        return l;
     }
-
-    #[inline(always)]
-    fn within(&self, x: f64) -> bool {
-        x >= self.lo && x <= self.hi
-    }
-}
-
-/// A model table's variables by value reference ([`VrIndex`]) and their [`Checks`]: by value
-/// reference where the index is dense (`by_vr[vr]`, one load), else in table order behind the
-/// index. Built at the first instantiation of its model and kept for the process (as the table
-/// is).
-struct Lookup {
-    index: VrIndex,
-    by_vr: Box<[Checks]>,
-    checks: Box<[Checks]>,
-}
-
-impl Lookup {
-    fn of(info: &'static ModelInfo) -> &'static Lookup {
-        type Lookups = Vec<(usize, &'static Lookup)>;
-        static LOOKUPS: Mutex<Lookups> = Mutex::new(Vec::new());
-        let key = info as *const ModelInfo as usize;
-        // Consistent after any panic (one push).
-        let mut all = LOOKUPS.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(&(_, l)) = all.iter().find(|(k, _)| *k == key) {
-            return l;
-        }
-        let vrs: Vec<u32> = info.variables.iter().map(|v| v.value_reference).collect();
-        let index = VrIndex::build(&vrs);
-        let checks: Box<[Checks]> = info.variables.iter().map(Checks::of).collect();
-        let none = Checks {
-            base: None,
-            settable: 0,
-            lo: 0.0,
-            hi: 0.0,
-        };
-        let by_vr = match &index {
-            VrIndex::Dense(slots) => (0..slots.len() as u32)
-                .map(|vr| index.get(vr).map_or(none, |i| checks[i]))
-                .collect(),
-            VrIndex::Sorted(_) => Box::default(),
-        };
-        let l: &'static Lookup = Box::leak(Box::new(Lookup {
-            index,
-            by_vr,
-            checks,
-        }));
-        all.push((key, l));
-        l
-    }
-
-    /// The checks of the (first) variable of value reference `vr`, if it has type `want`.
-    #[inline(always)]
-    fn get(&self, vr: u32, want: BaseType) -> Option<&Checks> {
-        let c = match self.by_vr.get(vr as usize) {
-            Some(c) => c,
-            None => self.checks.get(self.index.get(vr)?)?,
-        };
-        (c.base == Some(want)).then_some(c)
-    }
+    let vrs: Vec<u32> = info.variables.iter().map(|v| v.value_reference).collect();
+    let when = [
+        (INST, SetWhen::Instantiated),
+        (INIT, SetWhen::Initialization),
+        (STEP, SetWhen::Stepping),
+    ];
+    let checks = (info.variables.iter()).map(|v| v.checks(v.base_type(), 1, &when));
+    let l: &'static Lookup<BaseType> = Box::leak(Box::new(Lookup::new(&vrs, checks.collect())));
+    all.push((key, l));
+    l
 }
 
 /// Call the host's logger, the text as the argument of a `"%s"` format.
@@ -469,7 +395,7 @@ unsafe fn new_instance(
         magic: <Instance as Framed>::MAGIC,
         entry,
         info,
-        lookup: Lookup::of(info),
+        lookup: lookup_of(info),
         guid_hash: fnv1a_128(entry.guid().as_bytes()),
         name: name.clone(),
         logger: f.logger,
@@ -682,7 +608,7 @@ unsafe fn get_values<T>(
         call(c, func, mask::GET, |inst| {
             let vrs = arrays(vr, nvr, value as *const T)?;
             // The fast path: every element found, of its type; else the message of the first not.
-            if !vrs.iter().all(|&r| inst.lookup.get(r, base).is_some()) {
+            if !inst.lookup.can_get(vrs, base, nvr) {
                 for (i, &r) in vrs.iter().enumerate() {
                     lookup(inst, r, i, base)?;
                 }
@@ -770,19 +696,17 @@ unsafe fn set_values<T: Copy>(
     vr: *const fmi2ValueReference,
     nvr: usize,
     value: *const T,
-    pass: impl Fn(&Checks, T) -> bool,
+    pass: impl Fn(&Checks<BaseType>, T) -> bool,
     check: impl Fn(&Variable, T) -> Result<(), String>,
     set: impl Fn(&mut dyn super::Model, &[u32], &[T]) -> Result<(), (usize, String)>,
 ) -> fmi2Status {
     unsafe {
         call(c, func, mask::SET, |inst| {
             let vrs = arrays(vr, nvr, value)?;
-            let bit = inst.phase as u32;
-            let fast = (vrs.iter().enumerate()).all(|(i, &r)| {
-                (inst.lookup.get(r, base))
-                    .is_some_and(|k| k.settable & bit != 0 && pass(k, *value.add(i)))
-            });
-            if !fast {
+            if !inst
+                .lookup
+                .can_set(vrs, base, inst.phase as u32, value, nvr, pass)
+            {
                 for (i, &r) in vrs.iter().enumerate() {
                     let v = lookup(inst, r, i, base)?;
                     check_settable(v, inst.phase)?;

@@ -2,6 +2,7 @@
 //! of [`Model`] holding only its values and equations. Everything FMI (state machine, argument
 //! checks, logging, time, FMU states) is done by the layer, once, for every model.
 
+use eka_engine::instance::Checks;
 use std::sync::OnceLock;
 
 /// `causality` of a ScalarVariable (FMI 2.0 §2.2.7).
@@ -942,6 +943,27 @@ impl Variable {
         match self.kind {
             Kind::Integer { min, max, .. } => check_range(x, min, max),
             _ => Ok(()),
+        }
+    }
+}
+
+impl Variable {
+    /// The fast path's [`Checks`] of this variable as one of type `base` holding `len` scalars:
+    /// settable in the states whose bits `when` pairs with a [`SetWhen`] that allows it, in the
+    /// range of a Real or an Integer.
+    pub fn checks<B>(&self, base: B, len: u32, when: &[(u32, SetWhen)]) -> Checks<B> {
+        let settable = (when.iter().filter(|(_, w)| w.allows(self))).fold(0, |m, (bit, _)| m | bit);
+        let (lo, hi) = match self.kind {
+            Kind::Real { min, max, .. } => (min, max),
+            Kind::Integer { min, max, .. } => (min.map(f64::from), max.map(f64::from)),
+            Kind::Boolean { .. } => (None, None),
+        };
+        Checks {
+            base: Some(base),
+            settable,
+            lo: lo.unwrap_or(f64::NEG_INFINITY),
+            hi: hi.unwrap_or(f64::INFINITY),
+            len,
         }
     }
 }

@@ -18,7 +18,7 @@ use crate::types::*;
 use eka_engine::fmi::{
     CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
 };
-use eka_engine::instance::{Logging, Times, check_instance_name};
+use eka_engine::instance::{Checks, Logging, Lookup, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
 use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, Panicked, frame, guard};
 use eka_fmi2::xml::fnv1a_128;
@@ -108,6 +108,8 @@ pub struct Compiled {
     /// The clock of a clocked form: its value reference, its interval and the value reference of
     /// the parameter the interval is the start value of.
     pub clock: Option<ClockInfo>,
+    /// The fast path of every get and set, by FMI 3.0 value reference.
+    pub lookup: Lookup<Ty>,
 }
 
 #[derive(Clone, Copy)]
@@ -169,7 +171,24 @@ fn compiled_form(
             spec,
         }
     });
+    let when = [
+        (INST, SetWhen::Instantiated),
+        (INIT, SetWhen::Initialization),
+        (EVENT | STEP, SetWhen::Stepping),
+    ];
+    let checks = (table.vars.iter()).map(|v| match v.head() {
+        Some(e) => e.checks(v.ty(), v.len, &when),
+        None => Checks {
+            base: Some(v.ty()),
+            settable: 0,
+            lo: f64::NEG_INFINITY,
+            hi: f64::INFINITY,
+            len: v.len,
+        },
+    });
+    let vrs: Vec<u32> = table.vars.iter().map(|v| v.vr).collect();
     let c: &'static Compiled = Box::leak(Box::new(Compiled {
+        lookup: Lookup::new(&vrs, checks.collect()),
         table,
         token_hash: fnv1a_128(token.as_bytes()),
         token,
@@ -617,7 +636,8 @@ pub unsafe fn set_clock(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3SetClock", mask::CLOCK, |inst| {
-            let vrs = checked_vrs(inst, Ty::Clock, vr, nvr, values as *const u8, nvr)?;
+            let vrs = value_refs(vr, nvr, values as *const u8, nvr)?;
+            check_vrs(inst, Ty::Clock, vrs, nvr)?;
             let clock = inst.compiled.clock.ok_or(NO_CLOCKS)?;
             for (i, _) in vrs.iter().enumerate() {
                 let x = *(values as *const u8).add(i);
@@ -651,7 +671,12 @@ pub unsafe fn get_clock(
 ) -> fmi3Status {
     unsafe {
         call(c, "fmi3GetClock", mask::CLOCK, |inst| {
-            checked_vrs(inst, Ty::Clock, vr, nvr, values as *const u8, nvr)?;
+            check_vrs(
+                inst,
+                Ty::Clock,
+                value_refs(vr, nvr, values as *const u8, nvr)?,
+                nvr,
+            )?;
             if nvr > 0 {
                 return Err(
                     "the clock of this FMU is an input clock: fmi3GetClock is for \
@@ -783,11 +808,8 @@ fn check_settable(var: &Var, phase: Phase) -> Result<(), String> {
     ))
 }
 
-/// The value references of a get/set call, after the NULL checks, and the number of values they
-/// hold, which must be `n_values` (FMI 3.0: the sum of the variables' sizes).
-unsafe fn checked_vrs<'a, T>(
-    inst: &Instance,
-    want: Ty,
+/// The value references of a get/set call, after the NULL checks.
+unsafe fn value_refs<'a, T>(
     vr: *const fmi3ValueReference,
     nvr: usize,
     values: *const T,
@@ -801,22 +823,29 @@ unsafe fn checked_vrs<'a, T>(
     if n_values > 0 && values.is_null() {
         return Err(format!("values is NULL but nValues = {n_values}"));
     }
-    let vrs: &[u32] = if nvr == 0 {
-        &[]
-    } else {
-        // SAFETY: non-NULL, nvr elements per the contract.
-        unsafe { std::slice::from_raw_parts(vr, nvr) }
-    };
+    if nvr == 0 {
+        return Ok(&[]);
+    }
+    // SAFETY: non-NULL, nvr elements per the contract.
+    Ok(unsafe { std::slice::from_raw_parts(vr, nvr) })
+}
+
+/// The checks of the slow path, made only when the fast one ([`Lookup`]) failed, for the
+/// message: every value reference of a variable of type `want`, and the number of values they
+/// hold `n_values` (FMI 3.0: the sum of the variables' sizes).
+#[cold]
+fn check_vrs(inst: &Instance, want: Ty, vrs: &[u32], n_values: usize) -> Result<(), String> {
     let mut total = 0usize;
     for (i, &r) in vrs.iter().enumerate() {
         total += lookup(inst, r, i, want)?.len as usize;
     }
     if total != n_values {
         return Err(format!(
-            "nValues = {n_values}, but the {nvr} value references hold {total} values"
+            "nValues = {n_values}, but the {} value references hold {total} values",
+            vrs.len()
         ));
     }
-    Ok(vrs)
+    Ok(())
 }
 
 /// A value type of the fmi3Get/Set families: how it is read from and written to a model.
@@ -826,6 +855,11 @@ pub trait Value: Copy {
     fn get(m: &dyn Model, vr: u32) -> Self;
     /// Checks `x` against the element's attributes.
     fn check(v: &Variable, x: Self) -> Result<(), String>;
+    /// The fast path's check of `x` ([`Lookup::can_set`]): true only if [`Value::check`] holds
+    /// (false leaves it to that check).
+    fn pass(_: &Checks<Ty>, _: Self) -> bool {
+        false
+    }
     fn set(m: &mut dyn Model, vr: u32, x: Self) -> Result<(), String>;
 }
 
@@ -836,6 +870,9 @@ impl Value for f64 {
     }
     fn check(v: &Variable, x: f64) -> Result<(), String> {
         v.check_real(x)
+    }
+    fn pass(c: &Checks<Ty>, x: f64) -> bool {
+        x.is_finite() && c.within(x)
     }
     fn set(m: &mut dyn Model, vr: u32, x: f64) -> Result<(), String> {
         m.set_real(vr, x)
@@ -849,6 +886,9 @@ impl Value for i32 {
     }
     fn check(v: &Variable, x: i32) -> Result<(), String> {
         v.check_integer(x)
+    }
+    fn pass(c: &Checks<Ty>, x: i32) -> bool {
+        c.within(f64::from(x))
     }
     fn set(m: &mut dyn Model, vr: u32, x: i32) -> Result<(), String> {
         m.set_integer(vr, x)
@@ -894,6 +934,9 @@ impl Value for u8 {
         } else {
             Err(format!("value {x} is neither true (1) nor false (0)"))
         }
+    }
+    fn pass(_: &Checks<Ty>, x: u8) -> bool {
+        x <= 1
     }
     fn set(m: &mut dyn Model, vr: u32, x: u8) -> Result<(), String> {
         m.set_boolean(vr, x == 1)
@@ -953,7 +996,10 @@ pub unsafe fn get_values<T: Value>(
 ) -> fmi3Status {
     unsafe {
         call(c, func, mask::GET, |inst| {
-            let vrs = checked_vrs(inst, T::TY, vr, nvr, values as *const T, n_values)?;
+            let vrs = value_refs(vr, nvr, values as *const T, n_values)?;
+            if !inst.compiled.lookup.can_get(vrs, T::TY, n_values) {
+                check_vrs(inst, T::TY, vrs, n_values)?;
+            }
             let table = inst.table();
             let mut k = 0;
             for &r in vrs {
@@ -986,21 +1032,25 @@ pub unsafe fn set_values<T: Value>(
 ) -> fmi3Status {
     unsafe {
         call(c, func, mask::SET, |inst| {
-            let vrs = checked_vrs(inst, T::TY, vr, nvr, values, n_values)?;
+            let vrs = value_refs(vr, nvr, values, n_values)?;
             let table = inst.table();
-            let mut k = 0;
-            for (i, &r) in vrs.iter().enumerate() {
-                let var = table.get(r).expect("checked");
-                check_settable(var, inst.phase)?;
-                for (j, e) in var.elements.iter().enumerate() {
-                    T::check(e, *values.add(k)).map_err(|m| {
-                        format!(
-                            "valueReferences[{i}] = {r} (\"{}\"), element {}: {m}",
-                            var.name,
-                            j + 1
-                        )
-                    })?;
-                    k += 1;
+            let (lookup, bit) = (&inst.compiled.lookup, inst.phase as u32);
+            if !lookup.can_set(vrs, T::TY, bit, values, n_values, T::pass) {
+                check_vrs(inst, T::TY, vrs, n_values)?;
+                let mut k = 0;
+                for (i, &r) in vrs.iter().enumerate() {
+                    let var = table.get(r).expect("checked");
+                    check_settable(var, inst.phase)?;
+                    for (j, e) in var.elements.iter().enumerate() {
+                        T::check(e, *values.add(k)).map_err(|m| {
+                            format!(
+                                "valueReferences[{i}] = {r} (\"{}\"), element {}: {m}",
+                                var.name,
+                                j + 1
+                            )
+                        })?;
+                        k += 1;
+                    }
                 }
             }
             let mut k = 0;

@@ -155,7 +155,11 @@ fn step(i: &Inst, t: f64, h: f64) -> StepOut {
 use crate::machine::{S, S::*, STATES, draw, next_state};
 
 fn drive(s: S) -> Inst {
-    let i = alloc();
+    drive_model(&eka_models::ekf_allocator::ENTRY, s)
+}
+
+fn drive_model(entry: &'static ModelEntry, s: S) -> Inst {
+    let i = new(entry);
     match s {
         Inst => {}
         Init => assert_eq!(enter_init(&i, None), fmi3OK),
@@ -515,8 +519,15 @@ fn get_and_set_check_value_references_types_counts_and_values() {
     assert_eq!(set_f64(&i, &[q + 1], &[0.0]), fmi3Error);
     assert!(i.log.text().contains("first element only"));
     unsafe { fmi3Reset(i.c) };
-    // nValues must be the sum of the sizes
+    // nValues must be the sum of the sizes, neither fewer nor more
     assert_eq!(set_f64(&i, &[q], &[0.0, 0.0]), fmi3Error);
+    unsafe { fmi3Reset(i.c) };
+    assert_eq!(set_f64(&i, &[ts], &[2e-3, 0.0]), fmi3Error);
+    assert!(
+        i.log
+            .text()
+            .contains("nValues = 2, but the 1 value references hold 1 values")
+    );
     unsafe { fmi3Reset(i.c) };
     // the wrong type
     assert_eq!(
@@ -561,6 +572,99 @@ fn get_and_set_check_value_references_types_counts_and_values() {
     assert_eq!(set_f64(&i, &[q], &[0.1, 0.2, 0.3]), fmi3OK);
     assert_eq!(set_f64(&i, &[ts], &[2e-3]), fmi3Error);
     assert!(i.log.text().contains("cannot be set in state StepMode"));
+}
+
+/// Every variable of both models, set in every state that allows sets to values at and past
+/// the edges of its range: accepted exactly when the standard's table lets it be set then and
+/// every value passes its element's check (what the fast path of the engine's `Lookup` must
+/// agree with, for scalars and arrays, Float64, Int32, Int64 and Boolean).
+#[test]
+fn a_set_is_accepted_exactly_when_its_variable_and_values_pass_the_full_checks() {
+    use crate::api::Value;
+    use crate::table::Ty;
+    use eka_fmi2::{Kind, SetWhen, Variable};
+    fn edges(lo: Option<f64>, hi: Option<f64>, start: f64) -> Vec<f64> {
+        let mut xs = vec![start, f64::NAN, f64::INFINITY];
+        for x in lo.into_iter().chain(hi) {
+            xs.extend([x, x.next_down(), x.next_up(), x - 1.0, x + 1.0]);
+        }
+        xs
+    }
+    fn candidates(v: &Variable) -> Vec<f64> {
+        match v.kind {
+            Kind::Real {
+                min, max, start, ..
+            } => edges(min, max, start.unwrap_or(0.0)),
+            Kind::Integer {
+                min, max, start, ..
+            } => {
+                let xs = edges(
+                    min.map(f64::from),
+                    max.map(f64::from),
+                    start.unwrap_or(0) as f64,
+                );
+                let ints = xs.into_iter().filter(|x| x.is_finite() && x.fract() == 0.0);
+                ints.chain([99.0, -1.0, f64::from(i32::MAX)]).collect()
+            }
+            Kind::Boolean { .. } => vec![0.0, 1.0, 2.0, 255.0],
+        }
+    }
+    /// Sets `x` to every element of variable `name` (vr) with `set`; the status and whether
+    /// the full checks accept it.
+    fn probe<T: Value>(
+        entry: &'static ModelEntry,
+        s: S,
+        var: &crate::table::Var,
+        x: T,
+        set: unsafe extern "C" fn(fmi3Instance, *const u32, usize, *const T, usize) -> fmi3Status,
+    ) {
+        let i = drive_model(entry, s);
+        let when = match s {
+            Inst => SetWhen::Instantiated,
+            Init => SetWhen::Initialization,
+            _ => SetWhen::Stepping,
+        };
+        let values = vec![x; var.len as usize];
+        let ok = var
+            .elements
+            .iter()
+            .all(|e| when.allows(e) && T::check(e, x).is_ok());
+        let st = unsafe { set(i.c, &var.vr, 1, values.as_ptr(), values.len()) };
+        let expect = if ok { fmi3OK } else { fmi3Error };
+        assert_eq!(st, expect, "{} in {s:?}: {}", var.name, i.log.text());
+    }
+    unsafe extern "C" fn set_bool(
+        c: fmi3Instance,
+        vr: *const u32,
+        nvr: usize,
+        x: *const u8,
+        n: usize,
+    ) -> fmi3Status {
+        // fmi3Boolean is a byte: the layer checks it is 0 or 1 before reading it as bool.
+        unsafe { fmi3SetBoolean(c, vr, nvr, x as *const bool, n) }
+    }
+    let mut probes = 0;
+    for entry in [
+        &eka_models::ekf_allocator::ENTRY,
+        &eka_models::planar_arm::ENTRY,
+    ] {
+        for var in &api::compiled(entry).table.vars {
+            let Some(head) = var.head() else { continue };
+            for s in [Inst, Init, Step] {
+                for x in candidates(head) {
+                    match var.ty() {
+                        Ty::Float64 => probe(entry, s, var, x, fmi3SetFloat64),
+                        Ty::Int32 => probe(entry, s, var, x as i32, fmi3SetInt32),
+                        Ty::Int64 => probe(entry, s, var, x as i64, fmi3SetInt64),
+                        Ty::Boolean => probe(entry, s, var, x as u8, set_bool),
+                        other => panic!("{}: a {other:?} variable", var.name),
+                    }
+                    probes += 1;
+                }
+            }
+        }
+    }
+    assert!(probes > 500, "{probes} probes");
 }
 
 #[test]
