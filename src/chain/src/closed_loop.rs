@@ -26,7 +26,7 @@ use eka_core::alloc::{
     AllocConfig, ConfigError, EkfOrder, JointLimits, Method, TaskBaseline, TaskDls, TaskEkf,
     TaskKinematics,
 };
-use eka_core::dynamics::{MAX_SUBSTEP, MIN_SUBSTEP, SUBSTEP_RATE_BOUND};
+use eka_core::dynamics::Rk4;
 use nalgebra::{DMatrix, Matrix6xX, Quaternion, UnitQuaternion, Vector3};
 
 use crate::task::orientation_error;
@@ -642,11 +642,7 @@ impl Clone for ChainController {
 pub struct ChainPlant {
     chain: Chain,
     dynamics: Dynamics,
-    stage_q: Vec<f64>,
-    stage_qd: Vec<f64>,
-    stage_qdd: Vec<f64>,
-    sum_q: Vec<f64>,
-    sum_qd: Vec<f64>,
+    rk4: Rk4,
 }
 
 impl ChainPlant {
@@ -657,11 +653,7 @@ impl ChainPlant {
         Self {
             chain,
             dynamics,
-            stage_q: vec![0.0; n],
-            stage_qd: vec![0.0; n],
-            stage_qdd: vec![0.0; n],
-            sum_q: vec![0.0; n],
-            sum_qd: vec![0.0; n],
+            rk4: Rk4::new(n),
         }
     }
 
@@ -674,50 +666,11 @@ impl ChainPlant {
     /// Sub-steps: dt = h / ⌈h / dt*⌉ with dt* = clamp(1e-2 / ω, 1e-7, 1e-4),
     /// ω = ‖q̇‖₁ + √‖q̈‖₁ (as [`eka_core::dynamics::ArmDynamics::integrate`]).
     pub fn integrate(&mut self, q: &mut [f64], qd: &mut [f64], tau: &[f64], h: f64) -> usize {
-        let n = self.chain.n();
-        let mut remaining = h;
-        let mut taken = 0;
-        while remaining > 0.0 {
-            taken += 1;
-            self.dynamics
-                .aba(&self.chain, q, qd, tau, &mut self.stage_qdd);
-            let rate = qd.iter().map(|x| x.abs()).sum::<f64>()
-                + self.stage_qdd.iter().map(|x| x.abs()).sum::<f64>().sqrt();
-            let target = (SUBSTEP_RATE_BOUND / rate).clamp(MIN_SUBSTEP, MAX_SUBSTEP);
-            let steps = (remaining / target * (1.0 - 1e-12)).ceil().max(1.0);
-            let dt = if steps <= 1.0 {
-                remaining
-            } else {
-                remaining / steps
-            };
-            remaining = if steps <= 1.0 { 0.0 } else { remaining - dt };
-            self.sum_q.copy_from_slice(qd);
-            self.sum_qd.copy_from_slice(&self.stage_qdd);
-            for (stage, c) in [(2, 0.5 * dt), (3, 0.5 * dt), (4, dt)] {
-                for i in 0..n {
-                    let v_prev = if stage == 2 { qd[i] } else { self.stage_qd[i] };
-                    self.stage_q[i] = q[i] + c * v_prev;
-                    self.stage_qd[i] = qd[i] + c * self.stage_qdd[i];
-                }
-                self.dynamics.aba(
-                    &self.chain,
-                    &self.stage_q,
-                    &self.stage_qd,
-                    tau,
-                    &mut self.stage_qdd,
-                );
-                let w = if stage == 4 { 1.0 } else { 2.0 };
-                for i in 0..n {
-                    self.sum_q[i] += w * self.stage_qd[i];
-                    self.sum_qd[i] += w * self.stage_qdd[i];
-                }
-            }
-            for i in 0..n {
-                q[i] += dt / 6.0 * self.sum_q[i];
-                qd[i] += dt / 6.0 * self.sum_qd[i];
-            }
-        }
-        taken
+        let (chain, dynamics) = (&self.chain, &mut self.dynamics);
+        let taken = (self.rk4).integrate(q, qd, h, usize::MAX, |q, qd, qdd| {
+            dynamics.aba(chain, q, qd, tau, qdd)
+        });
+        taken.unwrap_or(usize::MAX) // an unbounded budget does not run out
     }
 }
 

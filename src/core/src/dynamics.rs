@@ -235,13 +235,92 @@ pub const MAX_STEP: f64 = 100.0;
 pub struct ArmDynamics {
     model: Model,
     rho: f64,
-    /// RK4 buffers: stage position and velocity, stage acceleration, weighted sums of the stage
-    /// derivatives of q and q̇.
+    rk4: Rk4,
+}
+
+/// The classical RK4 of (q, q̇) under an acceleration q̈(q, q̇), with its sub-steps (see
+/// [`ArmDynamics::integrate`]) and its buffers: the planar arm's and a chain's
+/// (`eka_chain::closed_loop::ChainPlant`), bit for bit the same steps.
+#[derive(Clone, Debug)]
+pub struct Rk4 {
+    /// Stage position and velocity, stage acceleration, weighted sums of the stage derivatives
+    /// of q and q̇.
     stage_q: Vec<f64>,
     stage_qd: Vec<f64>,
     stage_qdd: Vec<f64>,
     sum_q: Vec<f64>,
     sum_qd: Vec<f64>,
+}
+
+impl Rk4 {
+    /// The buffers for `n` joints.
+    pub fn new(n: usize) -> Rk4 {
+        Rk4 {
+            stage_q: vec![0.0; n],
+            stage_qd: vec![0.0; n],
+            stage_qdd: vec![0.0; n],
+            sum_q: vec![0.0; n],
+            sum_qd: vec![0.0; n],
+        }
+    }
+
+    /// Advances (q, q̇) by `h` with `accel(q, q̇, q̈)` in at most `max_substeps` sub-steps:
+    /// `Ok(sub-steps taken)`, or `Err(max_substeps)` part of the way.
+    pub fn integrate(
+        &mut self,
+        q: &mut [f64],
+        qd: &mut [f64],
+        h: f64,
+        max_substeps: usize,
+        mut accel: impl FnMut(&[f64], &[f64], &mut [f64]),
+    ) -> Result<usize, usize> {
+        let n = q.len();
+        let mut remaining = h;
+        let mut taken = 0usize;
+        while remaining > 0.0 {
+            if taken == max_substeps {
+                return Err(max_substeps);
+            }
+            taken += 1;
+            // Stage 1, which also sets the sub-step.
+            accel(q, qd, &mut self.stage_qdd);
+            let rate = qd.iter().map(|x| x.abs()).sum::<f64>()
+                + self.stage_qdd.iter().map(|x| x.abs()).sum::<f64>().sqrt();
+            let target = (SUBSTEP_RATE_BOUND / rate).clamp(MIN_SUBSTEP, MAX_SUBSTEP);
+            // The relative slack keeps e.g. 1e-3 / 1e-4 from rounding up to 11 sub-steps.
+            let steps = (remaining / target * (1.0 - 1e-12)).ceil().max(1.0);
+            let dt = if steps <= 1.0 {
+                remaining
+            } else {
+                remaining / steps
+            };
+            remaining = if steps <= 1.0 { 0.0 } else { remaining - dt };
+
+            self.sum_q.copy_from_slice(qd);
+            self.sum_qd.copy_from_slice(&self.stage_qdd);
+            // Stages 2 and 3 at the midpoint, stage 4 at the end.
+            for (stage, c) in [(2, 0.5 * dt), (3, 0.5 * dt), (4, dt)] {
+                for i in 0..n {
+                    // Per entry, the stage position uses the previous stage velocity before it is
+                    // overwritten (stage 1's is q̇ itself).
+                    let v_prev = if stage == 2 { qd[i] } else { self.stage_qd[i] };
+                    self.stage_q[i] = q[i] + c * v_prev;
+                    self.stage_qd[i] = qd[i] + c * self.stage_qdd[i];
+                }
+                accel(&self.stage_q, &self.stage_qd, &mut self.stage_qdd);
+                let w = if stage == 4 { 1.0 } else { 2.0 };
+                for i in 0..n {
+                    self.sum_q[i] += w * self.stage_qd[i];
+                    self.sum_qd[i] += w * self.stage_qdd[i];
+                }
+            }
+            for i in 0..n {
+                q[i] += dt / 6.0 * self.sum_q[i];
+                qd[i] += dt / 6.0 * self.sum_qd[i];
+            }
+        }
+        Ok(taken)
+    }
 }
 
 impl ArmDynamics {
@@ -286,11 +365,7 @@ impl ArmDynamics {
                 rhs: vec![0.0; n],
             },
             rho,
-            stage_q: vec![0.0; n],
-            stage_qd: vec![0.0; n],
-            stage_qdd: vec![0.0; n],
-            sum_q: vec![0.0; n],
-            sum_qd: vec![0.0; n],
+            rk4: Rk4::new(n),
         })
     }
 
@@ -408,52 +483,10 @@ impl ArmDynamics {
         let n = self.n();
         assert_eq!(q.len(), n, "q has {} entries for {} joints", q.len(), n);
         assert_eq!(qd.len(), n, "q̇ has {} entries for {} joints", qd.len(), n);
-        let mut remaining = h;
-        let mut taken = 0usize;
-        while remaining > 0.0 {
-            if taken == max_substeps {
-                return Err(max_substeps);
-            }
-            taken += 1;
-            // Stage 1, which also sets the sub-step.
-            self.model.acceleration(q, qd, u, &mut self.stage_qdd);
-            let rate = qd.iter().map(|x| x.abs()).sum::<f64>()
-                + self.stage_qdd.iter().map(|x| x.abs()).sum::<f64>().sqrt();
-            let target = (SUBSTEP_RATE_BOUND / rate).clamp(MIN_SUBSTEP, MAX_SUBSTEP);
-            // The relative slack keeps e.g. 1e-3 / 1e-4 from rounding up to 11 sub-steps.
-            let steps = (remaining / target * (1.0 - 1e-12)).ceil().max(1.0);
-            let dt = if steps <= 1.0 {
-                remaining
-            } else {
-                remaining / steps
-            };
-            remaining = if steps <= 1.0 { 0.0 } else { remaining - dt };
-
-            self.sum_q.copy_from_slice(qd);
-            self.sum_qd.copy_from_slice(&self.stage_qdd);
-            // Stages 2 and 3 at the midpoint, stage 4 at the end.
-            for (stage, c) in [(2, 0.5 * dt), (3, 0.5 * dt), (4, dt)] {
-                for i in 0..n {
-                    // Per entry, the stage position uses the previous stage velocity before it is
-                    // overwritten (stage 1's is q̇ itself).
-                    let v_prev = if stage == 2 { qd[i] } else { self.stage_qd[i] };
-                    self.stage_q[i] = q[i] + c * v_prev;
-                    self.stage_qd[i] = qd[i] + c * self.stage_qdd[i];
-                }
-                self.model
-                    .acceleration(&self.stage_q, &self.stage_qd, u, &mut self.stage_qdd);
-                let w = if stage == 4 { 1.0 } else { 2.0 };
-                for i in 0..n {
-                    self.sum_q[i] += w * self.stage_qd[i];
-                    self.sum_qd[i] += w * self.stage_qdd[i];
-                }
-            }
-            for i in 0..n {
-                q[i] += dt / 6.0 * self.sum_q[i];
-                qd[i] += dt / 6.0 * self.sum_qd[i];
-            }
-        }
-        Ok(taken)
+        let model = &mut self.model;
+        (self.rk4).integrate(q, qd, h, max_substeps, |q, qd, qdd| {
+            model.acceleration(q, qd, u, qdd)
+        })
     }
 }
 
