@@ -131,19 +131,26 @@ class FmiError(RuntimeError):
 
 
 class Unit:
-    """One FMU: model description, variables by name, and (once started) an FMU2Slave."""
+    """One FMU: model description, variables by name, and (once started) an FMU2Slave. The
+    FMI 3.0 master's Unit3 (cosim3.py) is one too, but for its life cycle and its values."""
+
+    MAKE = "make fmus"
 
     def __init__(self, path: Path | str, instance_name: str | None = None):
         self.path = Path(path)
         if not self.path.is_file():
-            raise FileNotFoundError(f"{self.path} not found: build it with `make fmus`")
+            raise FileNotFoundError(f"{self.path} not found: build it with `{self.MAKE}`")
         self.md = read_model_description(str(self.path))
-        if self.md.coSimulation is None:
-            raise FmiError(f"{self.path.name} has no Co-Simulation interface")
+        if (why := self.unusable()) is not None:
+            raise FmiError(f"{self.path.name} {why}")
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.instance_name = instance_name or self.md.coSimulation.modelIdentifier
         self.unzipdir: str | None = None
-        self.slave: FMU2Slave | None = None
+        self.slave = None
+
+    def unusable(self) -> str | None:
+        """Why this master cannot run the FMU, if it cannot."""
+        return None if self.md.coSimulation is not None else "has no Co-Simulation interface"
 
     # --- look-ups ---------------------------------------------------------------------------
     def var(self, name: str):

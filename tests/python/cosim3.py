@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import ctypes
 import os
-import shutil
 import sys
 import time as _time
 import xml.etree.ElementTree as ET
@@ -27,7 +26,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import extract
 from fmpy.fmi3 import FMU3Slave
 
 HERE = Path(__file__).resolve().parent
@@ -46,28 +45,16 @@ def fmu3_path(name: str, directory: Path | str | None = None) -> Path:
     return Path(directory or fmu3_dir()) / f"{name}.fmu"
 
 
-class Unit3:
-    """One FMI 3.0 FMU: its model description, variables by name, and an FMU3Slave."""
+class Unit3(cosim.Unit):
+    """One FMI 3.0 FMU: cosim.Unit (its model description, variables by name, close) with an
+    FMU3Slave, arrays and FMI 3.0's life cycle."""
 
-    def __init__(self, path: Path | str, instance_name: str | None = None):
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"{self.path} not found: build it with `make fmus3`")
-        self.md = read_model_description(str(self.path))
+    MAKE = "make fmus3"
+
+    def unusable(self) -> str | None:
         if self.md.fmiVersion != "3.0" or self.md.coSimulation is None:
-            raise cosim.FmiError(f"{self.path.name} is not an FMI 3.0 Co-Simulation FMU")
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.instance_name = instance_name or self.md.coSimulation.modelIdentifier
-        self.unzipdir: str | None = None
-        self.slave: FMU3Slave | None = None
-
-    def var(self, name: str):
-        try:
-            return self.vars[name]
-        except KeyError:
-            raise KeyError(
-                f"{self.path.name} has no variable {name!r}; it has: {', '.join(self.vars)}"
-            ) from None
+            return "is not an FMI 3.0 Co-Simulation FMU"
+        return None
 
     def attributes(self, name: str) -> dict:
         """The XML attributes of a variable, as written (fmpy does not read every one of them,
@@ -128,23 +115,7 @@ class Unit3:
                 raise cosim.FmiError(f"{name}: type {v.type} not handled by this master")
 
     def get_float64(self, names) -> list[float]:
-        vrs = [self.var(n).valueReference for n in names]
-        return self.slave.getFloat64(vrs, sum(self.size(n) for n in names))
-
-    def close(self):
-        if self.slave is not None:
-            try:
-                self.slave.terminate()
-            finally:
-                self.slave.freeInstance()
-                self.slave = None
-        if self.unzipdir:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
-            self.unzipdir = None
-
-    def raw(self, fname: str):
-        """The bare ctypes entry point (argtypes set by fmpy), status checked by the caller."""
-        return self.slave._functions[fname]
+        return self.slave.getFloat64(self.vrs(names), sum(self.size(n) for n in names))
 
 
 class _Port:
