@@ -79,6 +79,36 @@ pub fn guard<R: PanicOrDefault>(body: impl FnOnce() -> R) -> R {
     frame(body, |_| Panicked::Error)
 }
 
+/// The frame of an instantiation (fmi2Instantiate, fmi3InstantiateCoSimulation): `host` reads
+/// where a refusal can be told (None: nobody can be, and NULL is returned), `make` checks the
+/// arguments in order and makes the instance, and `tell` logs a refusal, or a panic caught after
+/// `host`, to that host.
+pub fn instantiate<H, I>(
+    host: impl FnOnce() -> Option<H>,
+    make: impl FnOnce(&H) -> Result<*mut I, String>,
+    tell: impl Fn(&H, &str),
+) -> *mut I {
+    let told: std::cell::OnceCell<H> = std::cell::OnceCell::new();
+    frame(
+        || {
+            let Some(h) = host() else {
+                return std::ptr::null_mut();
+            };
+            let h = told.get_or_init(|| h);
+            make(h).unwrap_or_else(|msg| {
+                tell(h, &msg);
+                std::ptr::null_mut()
+            })
+        },
+        |text| {
+            if let Some(h) = told.get() {
+                tell(h, &format!("internal error (panic caught): {text}"));
+            }
+            Panicked::Error
+        },
+    )
+}
+
 /// The bit in the masks of allowed states of the error state, the same in both standards' state
 /// machines (the layers' `Phase::Error`).
 pub const ERROR_STATE: u32 = 1 << 5;

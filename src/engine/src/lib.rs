@@ -23,7 +23,7 @@ pub mod state;
 
 pub use boundary::{
     ERROR_STATE, FATAL_STATE, Framed, LogStatus, PanicOrDefault, Panicked, call_frame, find, frame,
-    guard, panic_text,
+    guard, instantiate, panic_text,
 };
 
 // Catching panics at the FFI boundary is the last line of defence: it needs unwinding.

@@ -22,10 +22,8 @@ use eka_engine::fmi::{
 };
 use eka_engine::instance::{Checks, Logging, Lookup, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
-use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, Panicked, frame};
-use std::cell::OnceCell;
+use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus};
 use std::ffi::{CStr, CString, c_char};
-use std::fmt;
 use std::sync::{Mutex, MutexGuard};
 
 // ------------------------------------------------------------------------------------------------
@@ -280,137 +278,93 @@ pub unsafe fn instantiate(
     _visible: fmi2Boolean,
     logging_on: fmi2Boolean,
 ) -> fmi2Component {
-    // The host's callbacks and the instance name, once read: where a refusal or a caught panic
-    // is told (before, nobody can be).
-    let host: OnceCell<(fmi2CallbackFunctions, CString)> = OnceCell::new();
-    let error = |msg: fmt::Arguments<'_>| {
-        if let Some((f, name)) = host.get() {
-            let text = format!("fmi2Instantiate: {msg}");
-            emit(
-                f.logger,
-                f.componentEnvironment,
-                name,
-                fmi2Status::fmi2Error,
-                CAT_ERROR,
-                &text,
-            );
+    // The host's callbacks and the instance name: where a refusal or a caught panic is told.
+    let host = || {
+        if functions.is_null() {
+            return None; // nobody to tell
         }
+        // SAFETY: non-NULL, a struct of the C layout per the contract; copied, not kept.
+        let f = unsafe { *functions };
+        let raw_name = unsafe { c_str(instance_name) };
+        Some((f, c_string_lossy(raw_name.unwrap_or("")), raw_name))
     };
-    frame(
-        || {
-            if functions.is_null() {
-                return std::ptr::null_mut(); // nobody to tell
+    let tell = |(f, name, _): &(fmi2CallbackFunctions, CString, _), msg: &str| {
+        let text = format!("fmi2Instantiate: {msg}");
+        let (logger, env) = (f.logger, f.componentEnvironment);
+        emit(logger, env, name, fmi2Status::fmi2Error, CAT_ERROR, &text);
+    };
+    // The checks of fmi2Instantiate, in order, and the new instance.
+    let make = |(f, name, raw_name): &(fmi2CallbackFunctions, CString, Option<&str>)| {
+        check_instance_name(*raw_name, instance_name)?;
+        if fmu_type != fmi2CoSimulation {
+            return Err(format!(
+                "fmuType {fmu_type} is not supported: this FMU implements Co-Simulation \
+                 (fmi2CoSimulation = 1) only"
+            ));
+        }
+        let Some(guid) = (unsafe { c_str(fmu_guid) }) else {
+            return Err("fmuGUID is NULL or not valid UTF-8".into());
+        };
+        let entry = match registry {
+            Models::Models(models) => {
+                let Some(entry) = models.iter().copied().find(|e| e.guid() == guid) else {
+                    let known: Vec<String> = models
+                        .iter()
+                        .map(|e| format!("{} {}", e.info().model_identifier, e.guid()))
+                        .collect();
+                    return Err(format!(
+                        "fmuGUID \"{guid}\" matches no model of this binary (its models: {}); \
+                         the modelDescription.xml and the binary do not belong together",
+                        known.join(", ")
+                    ));
+                };
+                entry
             }
-            // SAFETY: non-NULL, a struct of the C layout per the contract; copied, not kept.
-            let f = unsafe { *functions };
-            let raw_name = unsafe { c_str(instance_name) };
-            let (_, name) = host.get_or_init(|| (f, c_string_lossy(raw_name.unwrap_or(""))));
-            let made = unsafe {
-                new_instance(
-                    registry,
-                    instance_name,
-                    raw_name,
-                    fmu_type,
-                    fmu_guid,
-                    resource_location,
-                    f,
-                    name,
-                    logging_on,
-                )
-            };
-            made.unwrap_or_else(|msg| {
-                error(format_args!("{msg}"));
-                std::ptr::null_mut()
-            })
-        },
-        |text| {
-            error(format_args!("internal error (panic caught): {text}"));
-            Panicked::Error
-        },
-    )
-}
-
-/// The checks of fmi2Instantiate, in order, and the new instance.
-#[allow(clippy::too_many_arguments)]
-unsafe fn new_instance(
-    registry: &'static Models,
-    instance_name: fmi2String,
-    raw_name: Option<&str>,
-    fmu_type: fmi2Type,
-    fmu_guid: fmi2String,
-    resource_location: fmi2String,
-    f: fmi2CallbackFunctions,
-    name: &CString,
-    logging_on: fmi2Boolean,
-) -> Result<fmi2Component, String> {
-    check_instance_name(raw_name, instance_name)?;
-    if fmu_type != fmi2CoSimulation {
-        return Err(format!(
-            "fmuType {fmu_type} is not supported: this FMU implements Co-Simulation \
-             (fmi2CoSimulation = 1) only"
-        ));
-    }
-    let Some(guid) = (unsafe { c_str(fmu_guid) }) else {
-        return Err("fmuGUID is NULL or not valid UTF-8".into());
-    };
-    let entry = match registry {
-        Models::Models(models) => {
-            let Some(entry) = models.iter().copied().find(|e| e.guid() == guid) else {
-                let known: Vec<String> = models
-                    .iter()
-                    .map(|e| format!("{} {}", e.info().model_identifier, e.guid()))
-                    .collect();
-                return Err(format!(
-                    "fmuGUID \"{guid}\" matches no model of this binary (its models: {}); \
-                     the modelDescription.xml and the binary do not belong together",
-                    known.join(", ")
-                ));
-            };
-            entry
-        }
-        Models::Resources(load) => {
-            let Some(uri) = (unsafe { c_str(resource_location) }) else {
-                return Err(
-                    "fmuResourceLocation is NULL or not valid UTF-8: this library reads its \
-                     model from the FMU's resources"
-                        .into(),
-                );
-            };
-            let entry = load(&resource_dir(uri)?)?;
-            if entry.guid() != guid {
-                return Err(format!(
-                    "fmuGUID \"{guid}\" matches no model of this binary: the model in \
-                     {uri} is {} with GUID {}; the modelDescription.xml and the resources do \
-                     not belong together",
-                    entry.info().model_identifier,
-                    entry.guid()
-                ));
+            Models::Resources(load) => {
+                let Some(uri) = (unsafe { c_str(resource_location) }) else {
+                    return Err(
+                        "fmuResourceLocation is NULL or not valid UTF-8: this library reads its \
+                         model from the FMU's resources"
+                            .into(),
+                    );
+                };
+                let entry = load(&resource_dir(uri)?)?;
+                if entry.guid() != guid {
+                    return Err(format!(
+                        "fmuGUID \"{guid}\" matches no model of this binary: the model in \
+                         {uri} is {} with GUID {}; the modelDescription.xml and the resources do \
+                         not belong together",
+                        entry.info().model_identifier,
+                        entry.guid()
+                    ));
+                }
+                entry
             }
-            entry
-        }
+        };
+        let info = entry.info();
+        super::check_table(info)?;
+        let inst = Box::new(Instance {
+            magic: <Instance as Framed>::MAGIC,
+            entry,
+            info,
+            lookup: lookup_of(info),
+            guid_hash: fnv1a_128(entry.guid().as_bytes()),
+            name: name.clone(),
+            logger: f.logger,
+            env: f.componentEnvironment,
+            logging: Logging::new(logging_on != fmi2False),
+            phase: Phase::Instantiated,
+            times: Times::default(),
+            last_successful_time: 0.0,
+            model: entry.create(),
+        });
+        inst.log(
+            fmi2Status::fmi2OK,
+            format_args!("fmi2Instantiate: {} instantiated", info.model_identifier),
+        );
+        Ok(Box::into_raw(inst) as fmi2Component)
     };
-    let info = entry.info();
-    super::check_table(info)?;
-    let inst = Box::new(Instance {
-        magic: <Instance as Framed>::MAGIC,
-        entry,
-        info,
-        lookup: lookup_of(info),
-        guid_hash: fnv1a_128(entry.guid().as_bytes()),
-        name: name.clone(),
-        logger: f.logger,
-        env: f.componentEnvironment,
-        logging: Logging::new(logging_on != fmi2False),
-        phase: Phase::Instantiated,
-        times: Times::default(),
-        last_successful_time: 0.0,
-        model: entry.create(),
-    });
-    inst.log(
-        fmi2Status::fmi2OK,
-        format_args!("fmi2Instantiate: {} instantiated", info.model_identifier),
-    );
-    Ok(Box::into_raw(inst) as fmi2Component)
+    eka_engine::instantiate(host, make, tell)
 }
 
 pub unsafe fn free_instance(c: fmi2Component) {

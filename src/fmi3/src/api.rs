@@ -20,10 +20,9 @@ use eka_engine::fmi::{
 };
 use eka_engine::instance::{Checks, Logging, Lookup, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
-use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, Panicked, frame, guard};
+use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, guard};
 use eka_fmi2::xml::fnv1a_128;
 use eka_fmi2::{Kind, Model, ModelEntry, SetWhen, Variable, Warnings};
-use std::cell::OnceCell;
 use std::ffi::{CString, c_char};
 use std::sync::{Mutex, MutexGuard};
 
@@ -351,144 +350,108 @@ pub unsafe fn instantiate_co_simulation(
     log_message: fmi3LogMessageCallback,
     _intermediate_update: fmi3IntermediateUpdateCallback,
 ) -> fmi3Instance {
-    // The instance name, once read: where a refusal or a caught panic is told.
-    let host: OnceCell<CString> = OnceCell::new();
-    let error = |msg: &str| {
-        let name = host.get().map(|n| n.to_string_lossy()).unwrap_or_default();
+    // The instance name: where a refusal or a caught panic is told.
+    let host = || {
+        let raw_name = unsafe { c_str(instance_name) };
+        Some((c_string_lossy(raw_name.unwrap_or("")), raw_name))
+    };
+    let tell = |(name, _): &(CString, _), msg: &str| {
+        let name = name.to_string_lossy();
         let text = format!("{name}: fmi3InstantiateCoSimulation: {msg}");
         emit(log_message, env, fmi3Status::fmi3Error, CAT_ERROR, &text);
-        std::ptr::null_mut()
     };
-    frame(
-        || {
-            let raw_name = unsafe { c_str(instance_name) };
-            let name = host.get_or_init(|| c_string_lossy(raw_name.unwrap_or("")));
-            let made = unsafe {
-                new_instance(
-                    forms,
-                    instance_name,
-                    raw_name,
-                    name,
-                    token,
-                    resource_path,
-                    logging_on,
-                    event_mode_used,
-                    n_required_intermediate,
-                    env,
-                    log_message,
-                )
-            };
-            made.unwrap_or_else(|msg| error(&msg))
-        },
-        |text| {
-            error(&format!("internal error (panic caught): {text}"));
-            Panicked::Error
-        },
-    )
-}
-
-/// The checks of fmi3InstantiateCoSimulation, in order, and the new instance.
-unsafe fn new_instance(
-    forms: &'static Forms,
-    instance_name: fmi3String,
-    raw_name: Option<&str>,
-    name: &CString,
-    token: fmi3String,
-    resource_path: fmi3String,
-    logging_on: fmi3Boolean,
-    event_mode_used: fmi3Boolean,
-    n_required_intermediate: usize,
-    env: fmi3InstanceEnvironment,
-    log_message: fmi3LogMessageCallback,
-) -> Result<fmi3Instance, String> {
-    check_instance_name(raw_name, instance_name)?;
-    let Some(token) = (unsafe { c_str(token) }) else {
-        return Err("instantiationToken is NULL or not valid UTF-8".into());
-    };
-    let candidates: Vec<(&'static ModelEntry, &'static Compiled, &str)> = match forms {
-        Forms::Plain(registry) => (registry.iter())
-            .map(|e| (*e, compiled(e), e.info().model_identifier))
-            .collect(),
-        Forms::Clocked(spec) => {
-            vec![(spec.entry, compiled_clocked(spec), spec.model_identifier)]
-        }
-        Forms::Resources(load) => {
-            let Some(dir) = (unsafe { c_str(resource_path) }) else {
-                return Err(
-                    "resourcePath is NULL or not valid UTF-8: this library reads \
-                     its model from the FMU's resources"
-                        .into(),
-                );
-            };
-            let e = load(std::path::Path::new(dir))?;
-            vec![(e, compiled(e), e.info().model_identifier)]
-        }
-    };
-    let Some(&(entry, form, _)) = candidates.iter().find(|(_, c, _)| c.token == token) else {
-        let known: Vec<String> = (candidates.iter())
-            .map(|(_, c, id)| format!("{id} {}", c.token))
-            .collect();
-        let other = match forms {
-            Forms::Resources(_) => "the resources",
-            _ => "the binary",
+    // The checks of fmi3InstantiateCoSimulation, in order, and the new instance.
+    let make = |(name, raw_name): &(CString, Option<&str>)| {
+        check_instance_name(*raw_name, instance_name)?;
+        let Some(token) = (unsafe { c_str(token) }) else {
+            return Err("instantiationToken is NULL or not valid UTF-8".into());
         };
-        return Err(format!(
-            "instantiationToken \"{token}\" matches no model of this binary (its models: {}); \
-             the modelDescription.xml and {other} do not belong together",
-            known.join(", ")
-        ));
+        let candidates: Vec<(&'static ModelEntry, &'static Compiled, &str)> = match forms {
+            Forms::Plain(registry) => (registry.iter())
+                .map(|e| (*e, compiled(e), e.info().model_identifier))
+                .collect(),
+            Forms::Clocked(spec) => {
+                vec![(spec.entry, compiled_clocked(spec), spec.model_identifier)]
+            }
+            Forms::Resources(load) => {
+                let Some(dir) = (unsafe { c_str(resource_path) }) else {
+                    return Err(
+                        "resourcePath is NULL or not valid UTF-8: this library reads \
+                         its model from the FMU's resources"
+                            .into(),
+                    );
+                };
+                let e = load(std::path::Path::new(dir))?;
+                vec![(e, compiled(e), e.info().model_identifier)]
+            }
+        };
+        let Some(&(entry, form, _)) = candidates.iter().find(|(_, c, _)| c.token == token) else {
+            let known: Vec<String> = (candidates.iter())
+                .map(|(_, c, id)| format!("{id} {}", c.token))
+                .collect();
+            let other = match forms {
+                Forms::Resources(_) => "the resources",
+                _ => "the binary",
+            };
+            return Err(format!(
+                "instantiationToken \"{token}\" matches no model of this binary (its models: {}); \
+                 the modelDescription.xml and {other} do not belong together",
+                known.join(", ")
+            ));
+        };
+        match (event_mode_used, form.clock) {
+            (true, None) => {
+                return Err("eventModeUsed = true, but this FMU has no event mode \
+                     (hasEventMode=\"false\")"
+                    .into());
+            }
+            (false, Some(c)) => {
+                return Err(format!(
+                    "eventModeUsed = false, but this FMU has the clock `{}`, whose ticks are \
+                     handled in Event Mode (FMI 3.0: FMUs with clocks need eventModeUsed = true)",
+                    c.spec.clock
+                ));
+            }
+            (true, Some(c)) if !c.interval.is_finite() => {
+                return Err(format!(
+                    "the clock's interval: {:?}",
+                    c.spec.interval_of().err()
+                ));
+            }
+            _ => {}
+        }
+        if n_required_intermediate != 0 {
+            return Err(format!(
+                "nRequiredIntermediateVariables = {n_required_intermediate}, but this FMU \
+                 provides no intermediate update (providesIntermediateUpdate=\"false\")"
+            ));
+        }
+        eka_fmi2::check_table(entry.info())?;
+        let inst = Box::new(Instance {
+            magic: <Instance as Framed>::MAGIC,
+            entry,
+            compiled: form,
+            name: name.clone(),
+            logger: log_message,
+            env,
+            logging: Logging::new(logging_on),
+            phase: Phase::Instantiated,
+            times: Times::default(),
+            model: entry.create(),
+            event_mode_used,
+            clock_active: false,
+            ticks: 0,
+        });
+        inst.log(
+            fmi3Status::fmi3OK,
+            format_args!(
+                "fmi3InstantiateCoSimulation: {} instantiated",
+                entry.info().model_identifier
+            ),
+        );
+        Ok(Box::into_raw(inst) as fmi3Instance)
     };
-    match (event_mode_used, form.clock) {
-        (true, None) => {
-            return Err("eventModeUsed = true, but this FMU has no event mode \
-                 (hasEventMode=\"false\")"
-                .into());
-        }
-        (false, Some(c)) => {
-            return Err(format!(
-                "eventModeUsed = false, but this FMU has the clock `{}`, whose ticks are \
-                 handled in Event Mode (FMI 3.0: FMUs with clocks need eventModeUsed = true)",
-                c.spec.clock
-            ));
-        }
-        (true, Some(c)) if !c.interval.is_finite() => {
-            return Err(format!(
-                "the clock's interval: {:?}",
-                c.spec.interval_of().err()
-            ));
-        }
-        _ => {}
-    }
-    if n_required_intermediate != 0 {
-        return Err(format!(
-            "nRequiredIntermediateVariables = {n_required_intermediate}, but this FMU \
-             provides no intermediate update (providesIntermediateUpdate=\"false\")"
-        ));
-    }
-    eka_fmi2::check_table(entry.info())?;
-    let inst = Box::new(Instance {
-        magic: <Instance as Framed>::MAGIC,
-        entry,
-        compiled: form,
-        name: name.clone(),
-        logger: log_message,
-        env,
-        logging: Logging::new(logging_on),
-        phase: Phase::Instantiated,
-        times: Times::default(),
-        model: entry.create(),
-        event_mode_used,
-        clock_active: false,
-        ticks: 0,
-    });
-    inst.log(
-        fmi3Status::fmi3OK,
-        format_args!(
-            "fmi3InstantiateCoSimulation: {} instantiated",
-            entry.info().model_identifier
-        ),
-    );
-    Ok(Box::into_raw(inst) as fmi3Instance)
+    eka_engine::instantiate(host, make, tell)
 }
 
 /// fmi3InstantiateModelExchange and fmi3InstantiateScheduledExecution: NULL, with the reason

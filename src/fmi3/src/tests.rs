@@ -432,6 +432,31 @@ fn panics_are_errors_and_a_panic_while_recovering_is_fatal() {
         assert_eq!(probe(&i), fmi3Error, "{name} in the fatal state");
         assert_eq!(phase(&i), Phase::Fatal, "{name}: fatal stays fatal");
     }
+
+    // A panic while instantiating: NULL, and the host told with the instance name.
+    let (log, tok) = (Box::<Log>::default(), token(&FAULTY));
+    let env = &*log as *const Log as *mut c_void;
+    PANIC_ON_CREATE.set(true);
+    let c = unsafe {
+        fmi3InstantiateCoSimulation(
+            c"faulty".as_ptr(),
+            tok.as_ptr(),
+            null(),
+            false,
+            false,
+            false,
+            false,
+            null(),
+            0,
+            env,
+            Some(record),
+            None,
+        )
+    };
+    PANIC_ON_CREATE.set(false);
+    assert!(c.is_null());
+    let want = "faulty: fmi3InstantiateCoSimulation: internal error (panic caught): construction";
+    assert!(log.text().contains(want), "{}", log.text());
 }
 
 // ------------------------------------------------------------------------------------------------
