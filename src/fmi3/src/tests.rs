@@ -70,11 +70,10 @@ impl Drop for Inst {
     }
 }
 
-fn new(entry: &'static ModelEntry) -> Inst {
-    let log = Box::<Log>::default();
-    let name = c"test";
-    let tok = token(entry);
-    let c = unsafe {
+/// fmi3InstantiateCoSimulation of `entry`, named `name`, logging to `log`.
+fn instantiate(entry: &'static ModelEntry, name: &CStr, log: &Log) -> fmi3Instance {
+    let (tok, env) = (token(entry), log as *const Log as *mut c_void);
+    unsafe {
         fmi3InstantiateCoSimulation(
             name.as_ptr(),
             tok.as_ptr(),
@@ -85,11 +84,16 @@ fn new(entry: &'static ModelEntry) -> Inst {
             false,
             null(),
             0,
-            &*log as *const Log as *mut c_void,
+            env,
             Some(record),
             None,
         )
-    };
+    }
+}
+
+fn new(entry: &'static ModelEntry) -> Inst {
+    let log = Box::<Log>::default();
+    let c = instantiate(entry, c"test", &log);
     assert!(!c.is_null(), "instantiation failed: {}", log.text());
     Inst {
         c,
@@ -434,25 +438,9 @@ fn panics_are_errors_and_a_panic_while_recovering_is_fatal() {
     }
 
     // A panic while instantiating: NULL, and the host told with the instance name.
-    let (log, tok) = (Box::<Log>::default(), token(&FAULTY));
-    let env = &*log as *const Log as *mut c_void;
+    let log = Log::default();
     PANIC_ON_CREATE.set(true);
-    let c = unsafe {
-        fmi3InstantiateCoSimulation(
-            c"faulty".as_ptr(),
-            tok.as_ptr(),
-            null(),
-            false,
-            false,
-            false,
-            false,
-            null(),
-            0,
-            env,
-            Some(record),
-            None,
-        )
-    };
+    let c = instantiate(&FAULTY, c"faulty", &log);
     PANIC_ON_CREATE.set(false);
     assert!(c.is_null());
     let want = "faulty: fmi3InstantiateCoSimulation: internal error (panic caught): construction";
