@@ -354,6 +354,16 @@ def method_label(alloc: Unit, method: int | None) -> str:
     return f"method {m}"
 
 
+def steps_and_schedule(segments, stop_time: float, h: float) -> tuple[int, list]:
+    """The number of steps of h to stop_time (a multiple of h), and the sample index at which
+    each target of `segments` (end time, target) takes over: (index, target)."""
+    n_steps = int(round(stop_time / h))
+    if abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
+        raise ValueError(f"stop time {stop_time} is not a multiple of Ts = {h}")
+    starts = [0] + [int(round(t_end / h)) for t_end, _ in segments[:-1]]
+    return n_steps, [(k, target) for k, (_, target) in zip(starts, segments)]
+
+
 def run(
     fmu_directory: Path | str | None = None,
     method: int | None = None,
@@ -375,15 +385,7 @@ def run(
     arm_params = {**{n: v for n, v in zip(arr("q0", N_JOINTS), q0)}, **(arm_params or {})}
     if segments is None:
         segments = paper_segments([arm_params.get(n, arm.start(n)) for n in arr("l", N_JOINTS)])
-    n_steps = int(round(stop_time / h))
-    if abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
-        raise ValueError(f"stop time {stop_time} is not a multiple of Ts = {h}")
-    # sample index at which each target takes over
-    schedule = []
-    k_start = 0
-    for t_end, target in segments:
-        schedule.append((k_start, target))
-        k_start = int(round(t_end / h))
+    n_steps, schedule = steps_and_schedule(segments, stop_time, h)
 
     data = np.full((n_steps + 1, len(COLUMNS)), np.nan)
     row = np.full(len(COLUMNS), np.nan)

@@ -212,13 +212,7 @@ def run(fmu_directory=None, method: int | None = None, stop_time: float = cosim.
     else:
         h = float(alloc.start("Ts"))
     segments = cosim.paper_segments(arm.start("l"))
-    n_steps = int(round(stop_time / h))
-    if abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
-        raise ValueError(f"stop time {stop_time} is not a multiple of Ts = {h}")
-    schedule, k_start = [], 0
-    for t_end, target in segments:
-        schedule.append((k_start, target))
-        k_start = int(round(t_end / h))
+    n_steps, schedule = cosim.steps_and_schedule(segments, stop_time, h)
     c = cosim.COL
     data = np.full((n_steps + 1, len(cosim.COLUMNS)), np.nan)
     row = np.full(len(cosim.COLUMNS), np.nan)
