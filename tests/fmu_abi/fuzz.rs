@@ -369,38 +369,16 @@ impl Run<'_> {
                 let vp = if pv { std::ptr::null() } else { vr.as_ptr() };
                 let mut out = vec![0f64; vr.len()];
                 let mut outi = vec![0i32; vr.len()];
+                let (po, pi) = if pr {
+                    (std::ptr::null_mut(), std::ptr::null_mut())
+                } else {
+                    (out.as_mut_ptr(), outi.as_mut_ptr())
+                };
                 let s = unsafe {
                     match ty {
-                        "Real" => (l.get_real)(
-                            x,
-                            vp,
-                            vr.len(),
-                            if pr {
-                                std::ptr::null_mut()
-                            } else {
-                                out.as_mut_ptr()
-                            },
-                        ),
-                        "Integer" => (l.get_integer)(
-                            x,
-                            vp,
-                            vr.len(),
-                            if pr {
-                                std::ptr::null_mut()
-                            } else {
-                                outi.as_mut_ptr()
-                            },
-                        ),
-                        _ => (l.get_boolean)(
-                            x,
-                            vp,
-                            vr.len(),
-                            if pr {
-                                std::ptr::null_mut()
-                            } else {
-                                outi.as_mut_ptr()
-                            },
-                        ),
+                        "Real" => (l.get_real)(x, vp, vr.len(), po),
+                        "Integer" => (l.get_integer)(x, vp, vr.len(), pi),
+                        _ => (l.get_boolean)(x, vp, vr.len(), pi),
                     }
                 };
                 let ok = vr.is_empty() || (!pv && !pr && self.elements_ok(&vr, ty, None));
@@ -458,38 +436,16 @@ impl Run<'_> {
                 let pval = null;
                 let vp = if pv { std::ptr::null() } else { vr.as_ptr() };
                 let ints: Vec<i32> = vals.iter().map(|v| *v as i32).collect();
+                let (pr, pi) = if pval {
+                    (std::ptr::null(), std::ptr::null())
+                } else {
+                    (vals.as_ptr(), ints.as_ptr())
+                };
                 let s = unsafe {
                     match ty {
-                        "Real" => (l.set_real)(
-                            x,
-                            vp,
-                            vr.len(),
-                            if pval {
-                                std::ptr::null()
-                            } else {
-                                vals.as_ptr()
-                            },
-                        ),
-                        "Integer" => (l.set_integer)(
-                            x,
-                            vp,
-                            vr.len(),
-                            if pval {
-                                std::ptr::null()
-                            } else {
-                                ints.as_ptr()
-                            },
-                        ),
-                        _ => (l.set_boolean)(
-                            x,
-                            vp,
-                            vr.len(),
-                            if pval {
-                                std::ptr::null()
-                            } else {
-                                ints.as_ptr()
-                            },
-                        ),
+                        "Real" => (l.set_real)(x, vp, vr.len(), pr),
+                        "Integer" => (l.set_integer)(x, vp, vr.len(), pi),
+                        _ => (l.set_boolean)(x, vp, vr.len(), pi),
                     }
                 };
                 let ok = vr.is_empty() || (!pv && !pval && self.elements_ok(&vr, ty, Some(&vals)));
