@@ -124,20 +124,23 @@ impl<B: Copy + PartialEq> Lookup<B> {
     }
 
     /// The fast path of a get: whether every variable of `vrs` is of type `want` and together
-    /// they hold `n` values.
+    /// they hold `n` values. `ARRAYS`: whether a variable may hold several values (FMI 3.0),
+    /// else each holds one (FMI 2.0): known at compile time, so that FMI 2.0's calls, one value
+    /// a value reference, cost no more than before FMI 3.0 shared them.
     #[inline(always)]
-    pub fn can_get(&self, vrs: &[u32], want: B, n: usize) -> bool {
-        (vrs.iter()).try_fold(0, |k, &r| Some(k + self.get(r, want)?.len as usize)) == Some(n)
+    pub fn can_get<const ARRAYS: bool>(&self, vrs: &[u32], want: B, n: usize) -> bool {
+        let len = |c: &Checks<B>| if ARRAYS { c.len as usize } else { 1 };
+        (vrs.iter()).try_fold(0, |k, &r| Some(k + len(self.get(r, want)?))) == Some(n)
     }
 
     /// The fast path of a set in the state of bit `phase`: whether every variable of `vrs` is
     /// of type `want` and settable then, together they hold the `n` values at `values`, and each
-    /// value passes `pass` (its variable's check).
+    /// value passes `pass` (its variable's check). `ARRAYS` as for [`Lookup::can_get`].
     ///
     /// # Safety
     /// `values` points to `n` values (it is not read when `n` = 0).
     #[inline(always)]
-    pub unsafe fn can_set<T: Copy>(
+    pub unsafe fn can_set<const ARRAYS: bool, T: Copy>(
         &self,
         vrs: &[u32],
         want: B,
@@ -151,7 +154,7 @@ impl<B: Copy + PartialEq> Lookup<B> {
             let Some(c) = self.get(r, want) else {
                 return false;
             };
-            let len = c.len as usize;
+            let len = if ARRAYS { c.len as usize } else { 1 };
             if c.settable & phase == 0 || len > n - k {
                 return false;
             }

@@ -562,7 +562,7 @@ unsafe fn get_values<T>(
         call(c, func, mask::GET, |inst| {
             let vrs = arrays(vr, nvr, value as *const T)?;
             // The fast path: every element found, of its type; else the message of the first not.
-            if !inst.lookup.can_get(vrs, base, nvr) {
+            if !inst.lookup.can_get::<false>(vrs, base, nvr) {
                 for (i, &r) in vrs.iter().enumerate() {
                     lookup(inst, r, i, base)?;
                 }
@@ -659,7 +659,7 @@ unsafe fn set_values<T: Copy>(
             let vrs = arrays(vr, nvr, value)?;
             if !inst
                 .lookup
-                .can_set(vrs, base, inst.phase as u32, value, nvr, pass)
+                .can_set::<false, _>(vrs, base, inst.phase as u32, value, nvr, pass)
             {
                 for (i, &r) in vrs.iter().enumerate() {
                     let v = lookup(inst, r, i, base)?;

@@ -960,7 +960,7 @@ pub unsafe fn get_values<T: Value>(
     unsafe {
         call(c, func, mask::GET, |inst| {
             let vrs = value_refs(vr, nvr, values as *const T, n_values)?;
-            if !inst.compiled.lookup.can_get(vrs, T::TY, n_values) {
+            if !inst.compiled.lookup.can_get::<true>(vrs, T::TY, n_values) {
                 check_vrs(inst, T::TY, vrs, n_values)?;
             }
             let table = inst.table();
@@ -998,7 +998,7 @@ pub unsafe fn set_values<T: Value>(
             let vrs = value_refs(vr, nvr, values, n_values)?;
             let table = inst.table();
             let (lookup, bit) = (&inst.compiled.lookup, inst.phase as u32);
-            if !lookup.can_set(vrs, T::TY, bit, values, n_values, T::pass) {
+            if !lookup.can_set::<true, _>(vrs, T::TY, bit, values, n_values, T::pass) {
                 check_vrs(inst, T::TY, vrs, n_values)?;
                 let mut k = 0;
                 for (i, &r) in vrs.iter().enumerate() {
