@@ -24,28 +24,7 @@ const EXPORTS_H: &str = include_str!(concat!(env!("OUT_DIR"), "/fmi2_exports.h")
 
 /// The folder of fmi2Functions.h: $FMI_HEADERS, else fmpy's c-code/ in the project's .venv.
 fn headers() -> PathBuf {
-    let dir = match std::env::var_os("FMI_HEADERS") {
-        Some(d) => PathBuf::from(d),
-        None => {
-            let py = ffi::root().join(".venv/bin/python");
-            let code = "import fmpy, os; print(os.path.dirname(fmpy.__file__))";
-            let out = Command::new(&py).args(["-c", code]).output();
-            let out = out.unwrap_or_else(|e| {
-                panic!(
-                    "{}: {e}: run `make test-robust` (it makes the venv)",
-                    py.display()
-                )
-            });
-            assert!(out.status.success(), "{} cannot import fmpy", py.display());
-            PathBuf::from(String::from_utf8(out.stdout).unwrap().trim()).join("c-code")
-        }
-    };
-    assert!(
-        dir.join("fmi2Functions.h").is_file(),
-        "no fmi2Functions.h in {}",
-        dir.display()
-    );
-    dir
+    eka_testkit::fmi_headers(&ffi::root(), "fmi2Functions.h", "make test-robust")
 }
 
 /// A fresh folder for one compilation.

@@ -20,28 +20,7 @@ fn root() -> PathBuf {
 
 /// The folder of fmi3Functions.h: $FMI_HEADERS, else fmpy's c-code/ in the project's .venv.
 fn headers() -> PathBuf {
-    let dir = match std::env::var_os("FMI_HEADERS") {
-        Some(d) => PathBuf::from(d),
-        None => {
-            let py = root().join(".venv/bin/python");
-            let code = "import fmpy, os; print(os.path.dirname(fmpy.__file__))";
-            let out = Command::new(&py).args(["-c", code]).output();
-            let out = out.unwrap_or_else(|e| {
-                panic!(
-                    "{}: {e}: run `make test-fmi3-headers` (it makes the venv)",
-                    py.display()
-                )
-            });
-            assert!(out.status.success(), "{} cannot import fmpy", py.display());
-            PathBuf::from(String::from_utf8(out.stdout).unwrap().trim()).join("c-code")
-        }
-    };
-    assert!(
-        dir.join("fmi3Functions.h").is_file(),
-        "no fmi3Functions.h in {}",
-        dir.display()
-    );
-    dir
+    eka_testkit::fmi_headers(&root(), "fmi3Functions.h", "make test-fmi3-headers")
 }
 
 /// Compiles tests/c/fmi3_signatures.c (syntax and types only) with `exports` as fmi3_exports.h,
