@@ -25,6 +25,7 @@ import shutil
 import subprocess
 import sys
 import time as _time
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -177,8 +178,15 @@ class Unit:
         return v.start
 
     # --- life cycle -------------------------------------------------------------------------
-    def instantiate(self, start_time: float, stop_time: float | None):
+    def extract(self) -> str:
+        """The FMU extracted for an instance: close() removes the folder, and so does the unit's
+        end (garbage collection, or the interpreter's exit) when nobody called close()."""
         self.unzipdir = extract(str(self.path))
+        weakref.finalize(self, shutil.rmtree, self.unzipdir, True)
+        return self.unzipdir
+
+    def instantiate(self, start_time: float, stop_time: float | None):
+        self.extract()
         self.slave = FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=self.unzipdir,

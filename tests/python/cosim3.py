@@ -26,7 +26,6 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract
 from fmpy.fmi3 import FMU3Slave
 
 HERE = Path(__file__).resolve().parent
@@ -81,7 +80,7 @@ class Unit3(cosim.Unit):
         return values if v.shape else values[0]
 
     def instantiate(self, start_time: float, stop_time: float | None, event_mode: bool = False):
-        self.unzipdir = extract(str(self.path))
+        self.extract()
         self.slave = FMU3Slave(
             guid=self.md.guid,
             unzipDirectory=self.unzipdir,

@@ -10,6 +10,7 @@ contract).
 import functools
 import math
 import shutil
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +65,7 @@ def slave(path, md, guid=None):
     except BaseException:
         shutil.rmtree(unzipped, ignore_errors=True)
         raise
+    weakref.finalize(s, shutil.rmtree, unzipped, True)  # when freeInstance() is never reached
     return s
 
 

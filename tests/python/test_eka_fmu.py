@@ -187,7 +187,7 @@ EDITS = {
 def test_an_edited_missing_or_malformed_resource_is_refused_with_the_reason(two_robots, tmp_path):
     path = two_robots["P"][0]
     md = read_model_description(str(path))
-    s, _ = instantiate(extract(str(path)), md)
+    s, _ = instantiate(extract(str(path), unzipdir=str(tmp_path / "as-made")), md)
     assert s is not None
     s.freeInstance()
     urdf = PANDA.read_text()
@@ -362,9 +362,10 @@ def close_loop3(paths, target, steps, start):
     mds = [read_model_description(str(p)) for p in paths]
     by = [{v.name: v for v in md.modelVariables} for md in mds]
     n = len(start) // 2
-    s = [FMU3Slave(guid=md.guid, unzipDirectory=extract(str(p)),
+    dirs = [extract(str(p)) for p in paths]
+    s = [FMU3Slave(guid=md.guid, unzipDirectory=d,
                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
-         for p, md in zip(paths, mds)]
+         for p, md, d in zip(paths, mds, dirs)]
     alloc, arm = s
     vr = lambda k, *names: [by[k][x].valueReference for x in names]  # noqa: E731
     rows = []
@@ -391,6 +392,8 @@ def close_loop3(paths, target, steps, start):
         for x in s:
             x.terminate()
             x.freeInstance()
+        for d in dirs:
+            shutil.rmtree(d, ignore_errors=True)
     return np.array(rows)
 
 

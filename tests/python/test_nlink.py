@@ -2,6 +2,7 @@
 generic models as the paper's pair, closed through fmpy to reachable targets."""
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -37,9 +38,9 @@ def close_loop(paths, target, seconds, q0=None):
     mds = [read_model_description(str(p)) for p in paths]
     n = n_links(mds[1])
     assert n == n_links(mds[0]) == 5
-    units = []
-    for p, md in zip(paths, mds):
-        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(p)),
+    units, dirs = [], [extract(str(p)) for p in paths]
+    for p, md, d in zip(paths, mds, dirs):
+        s = FMU2Slave(guid=md.guid, unzipDirectory=d,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
         s.instantiate()
         s.setupExperiment(startTime=0.0)
@@ -73,6 +74,8 @@ def close_loop(paths, target, seconds, q0=None):
         for s in units:
             s.terminate()
             s.freeInstance()
+        for d in dirs:
+            shutil.rmtree(d, ignore_errors=True)
     return np.array(rows), qd_sat
 
 

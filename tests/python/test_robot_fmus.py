@@ -84,10 +84,11 @@ def test_generated_pairs_validate(pairs):
             assert sorted(supported_platforms(str(p))) == sorted(platforms), "a library for every platform"
 
 
-def test_libraries_export_only_fmi2_functions(pairs):
+def test_libraries_export_only_fmi2_functions(pairs, tmp_path):
     for name, paths in pairs.items():
         for p in paths:
-            lib = Path(extract(str(p))) / "binaries" / "linux64" / f"{p.stem}.so"
+            unzipped = Path(extract(str(p), unzipdir=str(tmp_path / p.stem)))
+            lib = unzipped / "binaries" / "linux64" / f"{p.stem}.so"
             out = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True,
                                  text=True, check=True).stdout
             symbols = [line.split()[-1] for line in out.splitlines() if line.strip()]

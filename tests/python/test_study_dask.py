@@ -51,7 +51,9 @@ class Cluster:
         self.procs = []
         self.workers = {}
         log = open(tmp / "dask.log", "w")
-        common = dict(stdout=log, stderr=subprocess.STDOUT, cwd=tmp)
+        # Dask's scratch space in tmp: its default (TMPDIR/dask-scratch-space) outlives the run.
+        env = {**os.environ, "DASK_TEMPORARY_DIRECTORY": str(tmp / "dask-scratch")}
+        common = dict(stdout=log, stderr=subprocess.STDOUT, cwd=tmp, env=env)
         self.procs.append(subprocess.Popen(
             [DASK, "scheduler", "--host", "127.0.0.1", "--port", self.address.rsplit(":", 1)[1],
              "--no-dashboard"], **common))
