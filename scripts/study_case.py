@@ -81,7 +81,7 @@ def _unit(name: str, fmu_dir):
     key = (name, str(fmu_dir))
     if key not in _UNITS:
         u = cosim.Unit(cosim.fmu_path(name, fmu_dir))
-        u.unzipdir = cosim.extract(str(u.path))
+        u.extract()
         _UNITS[key] = u
     return _UNITS[key]
 
@@ -224,7 +224,12 @@ def run_fmu(line: str, horizon: float = HORIZON, fmu_dir=None, pair=DEFAULT_PAIR
 
 def run_fmu_batch(lines: list[str], horizon: float = HORIZON, fmu_dir=None,
                   pair=DEFAULT_PAIR) -> list:
-    return [run_fmu(line, horizon, fmu_dir, tuple(pair)) for line in lines]
+    """The cases of `lines` through the FMUs; their extraction is removed afterwards (a Dask
+    worker's process may end without running its finalizers)."""
+    try:
+        return [run_fmu(line, horizon, fmu_dir, tuple(pair)) for line in lines]
+    finally:
+        cleanup()
 
 
 def pair_links(pair, fmu_dir=None) -> int:
