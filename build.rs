@@ -176,7 +176,8 @@ const ROBOT_CONFIG: StructSpec = StructSpec {
         (
             "t_v",
             "    /// Time constant (s) of the mass-scaled velocity loop tau = M(q)(dq/Ts - qd)/T_v + g(q),\n\
-             \x20   /// finite and >= 0; 0: the diagonal gain tau_i = Kw (dq_i/Ts - qd_i) + g_i(q).\n\
+             \x20   /// finite and above Ts/2 (the loop is unstable for Ts/T_v >= 2); 0: the diagonal gain\n\
+             \x20   /// tau_i = Kw (dq_i/Ts - qd_i) + g_i(q). The default is 1.25 Ts at the default Ts (1 ms).\n\
              \x20   pub t_v: f64,\n",
         ),
         (

@@ -444,7 +444,8 @@ typedef struct EkaRobotConfig {
   double gravity[3];
   /**
    * Time constant (s) of the mass-scaled velocity loop tau = M(q)(dq/Ts - qd)/T_v + g(q),
-   * finite and >= 0; 0: the diagonal gain tau_i = Kw (dq_i/Ts - qd_i) + g_i(q).
+   * finite and above Ts/2 (the loop is unstable for Ts/T_v >= 2); 0: the diagonal gain
+   * tau_i = Kw (dq_i/Ts - qd_i) + g_i(q). The default is 1.25 Ts at the default Ts (1 ms).
    */
   double t_v;
   /**

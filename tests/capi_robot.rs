@@ -658,6 +658,9 @@ fn nulls_sizes_and_bad_inputs_are_refused_and_change_nothing() {
         "gravity[1] must be finite",
     );
     refused(&|c| c.t_v = -1.0, "T_v = -1");
+    // Ts/T_v >= 2: the velocity loop held over a sample is unstable (the default T_v is 1.25 Ts).
+    refused(&|c| c.ts = 2.0 * c.t_v, "unstable for Ts/T_v >= 2");
+    refused(&|c| c.ts = 5e-3, "set T_v above Ts/2 = 0.0025 s");
     refused(&|c| c.limit_margin = f64::NAN, "limit_margin");
     refused(&|c| c.joint_limits = 2, "joint_limits = 2 is not 0 or 1");
     refused(&|c| c.clamp_state = 7, "clamp_state = 7 is not 0 or 1");

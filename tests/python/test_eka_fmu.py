@@ -136,19 +136,17 @@ def test_every_robot_carries_the_same_libraries_and_its_own_urdf(robots):
     assert sorted(platforms) == sorted(p for p, _ in bins)
 
 
-@pytest.mark.parametrize("name", ["P", "U", "UR10", "Four"])
-def test_each_pair_reaches_random_reachable_targets(robots, name):
+def reaches_random_reachable_targets(name, urdf, tip, task, paths, count=3):
     """Through fmpy, as the shipped pairs do: targets the forward kinematics (by Pinocchio) of
     configurations drawn in the middle half of the joint ranges, from rest at the midpoints with
     gravity on, reached within 10 s to 1e-4 m and 1e-3 rad, no joint outside its limits."""
     pin = pytest.importorskip("pinocchio")
-    urdf, tip, task, paths = robots[name]
     model, fid = chain_model(pin, urdf, tip)
     data = model.createData()
     lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
     mid, half = (lo + hi) / 2, (hi - lo) / 2
     rng = np.random.default_rng(19)
-    for k in range(3):
+    for k in range(count):
         q_star = mid + 0.5 * half * rng.uniform(-1, 1, model.nq)
         target = task_pose(pin, model, data, fid, q_star, task)
         qs, ys, _, _ = close_loop(paths, target, 10.0)
@@ -157,6 +155,54 @@ def test_each_pair_reaches_random_reachable_targets(robots, name):
         print(f"{name} target {k}: {p:.2e} m, {o:.2e} rad at 10 s; closest to a limit {inside:.3f}")
         assert p < 1e-4 and o < 1e-3, (k, p, o)
         assert inside >= 0, f"target {k}: a joint left its limits by {-inside}"
+
+
+@pytest.mark.parametrize("name", ["P", "U", "UR10", "Four"])
+def test_each_pair_reaches_random_reachable_targets(robots, name):
+    reaches_random_reachable_targets(name, *robots[name])
+
+
+def start_values(md, *names):
+    by = {v.name: v for v in md.modelVariables}
+    return [float(by[k].start) for k in names]
+
+
+@pytest.mark.parametrize("name", ["P", "U"])
+def test_a_pair_made_for_another_ts_derives_its_defaults_and_reaches(robots, name, tmp_path):
+    """Issue 22: `eka-fmu robot --ts 0.005` derives the allocator's defaults for a sample period
+    of 5 ms (T_v = 1.25 Ts; R_model and F[1] from the joints' rates, as at 1 ms), writes the Ts
+    into robot.txt (so into the GUID) and the values as start values, and the pair reaches
+    random reachable targets at that Ts. The default pair with Ts set to 5 ms keeps T_v at
+    1.25 ms, where the velocity loop held over a sample (gain Ts/T_v = 4) is unstable:
+    fmi2ExitInitializationMode refuses it with the rule."""
+    urdf, tip, task, default = robots[name]
+    r = eka_fmu("robot", "--urdf", urdf, "--tip", tip, "--task", task, "--name", name,
+                "--ts", "0.005", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    paths = tmp_path / f"{name}Allocator.fmu", tmp_path / f"{name}Arm.fmu"
+    md, md0 = (read_model_description(str(p)) for p in (paths[0], default[0]))
+    assert md.guid != md0.guid
+    with zipfile.ZipFile(paths[0]) as z:
+        assert "ts = 0.005\n" in z.read("resources/robot.txt").decode()
+    ts, t_v, r_model, f1 = start_values(md, "Ts", "T_v", "R_model", "F[1]")
+    ts0, t_v0, r_model0, f10 = start_values(md0, "Ts", "T_v", "R_model", "F[1]")
+    assert (ts0, t_v0, ts, t_v) == (1e-3, 1.25e-3, 5e-3, 1.25 * 5e-3)
+    # The rule compares rates: R_model and f1 as at 1 ms.
+    assert (r_model, f1) == (r_model0, f10)
+    reaches_random_reachable_targets(f"{name} at Ts = 5 ms", urdf, tip, task, paths)
+    # The default pair asked for Ts = 5 ms, T_v left at its default.
+    s, messages = instantiate(extract(str(default[0]), unzipdir=str(tmp_path / "default")), md0)
+    assert s is not None
+    try:
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal(vrs(md0, ["Ts"]), [5e-3])
+        with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+            s.exitInitializationMode()
+    finally:
+        s.freeInstance()
+    text = " ".join(messages)
+    assert "unstable for Ts/T_v >= 2" in text and "T_v = 0.00125" in text, messages
 
 
 def test_a_copy_of_eka_fmu_elsewhere_writes_the_same_pair(two_robots, tmp_path):
@@ -262,17 +308,25 @@ def test_a_chain_with_fewer_joints_than_its_task_is_written_with_a_warning(tmp_p
 
 
 def test_robot_fmus_of_the_python_package_passes_the_warning_on(tmp_path, monkeypatch):
-    """ekf_allocator.robot_fmus (the wheel's) raises eka-fmu's warning as a UserWarning."""
-    monkeypatch.syspath_prepend(str(ROOT / "src" / "generator" / "python"))
-    monkeypatch.setenv("PATH", f"{EKA_FMU.parent}:{os.environ['PATH']}")
-    import ekf_allocator
-    if Path(ekf_allocator.eka_fmu()).resolve() != EKA_FMU.resolve():
-        pytest.skip(f"another eka-fmu comes first: {ekf_allocator.eka_fmu()}")
+    """ekf_allocator.robot_fmus (the wheel's, from this tree's sources, driving this tree's
+    eka-fmu whatever the venv has installed) raises eka-fmu's warning as a UserWarning."""
+    import importlib.util
+    src = ROOT / "src" / "generator" / "python" / "ekf_allocator" / "__init__.py"
+    spec = importlib.util.spec_from_file_location("ekf_allocator_of_this_tree", src)
+    ekf_allocator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ekf_allocator)
+    monkeypatch.setattr(ekf_allocator, "eka_fmu", lambda: str(EKA_FMU))
     urdf = tmp_path / "two.urdf"
     urdf.write_text(four_joint_urdf(FOUR_JOINTS[:2]))
     with pytest.warns(UserWarning, match=r"has 2 moving joints, fewer than the 6 degrees of freedom"):
         paths = ekf_allocator.robot_fmus(urdf, "tip", "pose", "Two", out=tmp_path)
     assert all(p.is_file() for p in paths)
+    # ts is eka-fmu's --ts: the Ts the allocator's defaults are derived for.
+    paths = ekf_allocator.robot_fmus(PANDA, "panda_hand_tcp", "pose", "P2", out=tmp_path, ts=2e-3)
+    md = read_model_description(str(paths[0]))
+    assert start_values(md, "Ts", "T_v") == [2e-3, 2.5e-3]
+    with pytest.raises(ValueError, match=r"Ts = -0.001 must be finite and > 0"):
+        ekf_allocator.robot_fmus(PANDA, "panda_hand_tcp", "pose", "P3", out=tmp_path, ts=-1e-3)
 
 
 def test_make_robots_list_lists_example_robot_datas_panda_with_its_tip(tmp_path):

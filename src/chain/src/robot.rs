@@ -27,16 +27,23 @@ pub fn tuning_params() -> impl Iterator<Item = &'static params::RealParam> {
         .map(|name| params::REAL.iter().find(|p| p.name == *name).unwrap())
 }
 
-/// The default velocity-loop time constant T_v (s) of the mass-scaled gain (0: the diagonal
-/// K_w of `EkfAllocator`): a real arm's mass matrix is too spread for one diagonal gain
-/// ([`ChainControlConfig::mass_scaled`]). 1.25 samples of the default Ts: the allocator asks for
-/// the whole correction Δq within one sample, so the velocity loop must follow within about one.
-/// Behind a Jacobi master (τ a quarter of a sample late: the robot SSP systems) the loop with the
-/// rule's larger f1 ([`RobotSettings::robot_rule`]) cycles at the rate bound with T_v = 1.75 or
-/// 2 ms and converges with 1.25 ms (f1 up to 0.99 tried) and 1 ms (up to 0.9 tried); with τ a
-/// whole sample late it cycles at about 9 mm with 1.25 ms and more, and with 1 ms the arm
-/// diverges (docs/paper-notes.md §15).
+/// The velocity loop's time constant T_v in samples: the robot defaults set T_v = T_V_PER_TS · Ts
+/// ([`RobotSettings::defaults_at`]). The allocator asks for the whole correction Δq within one
+/// sample, so the velocity loop must follow within about one. Behind a Jacobi master (τ a
+/// quarter of a sample late: the robot SSP systems) the loop with the rule's larger f1
+/// ([`RobotSettings::robot_rule`]) cycles at the rate bound with T_v = 1.75 or 2 ms at Ts = 1 ms
+/// and converges with 1.25 ms (f1 up to 0.99 tried) and 1 ms (up to 0.9 tried); with τ a whole
+/// sample late it cycles at about 9 mm with 1.25 ms and more, and with 1 ms the arm diverges
+/// (docs/paper-notes.md §15).
+pub const T_V_PER_TS: f64 = 1.25;
+/// The default velocity-loop time constant T_v (s) of the mass-scaled gain at the default Ts of
+/// 1 ms (0: the diagonal K_w of `EkfAllocator`): a real arm's mass matrix is too spread for one
+/// diagonal gain ([`ChainControlConfig::mass_scaled`]). [`T_V_PER_TS`] samples.
 pub const DEFAULT_T_V: f64 = 0.00125;
+/// The largest Ts / T_v a robot allocator accepts (exclusive): held over a sample, the velocity
+/// loop τ = M(q)(Δq/Ts − q̇)/T_v + g(q) gives q̇_{k+1} = q̇_k + (Ts/T_v)(u − q̇_k), whose pole
+/// 1 − Ts/T_v leaves the unit circle at Ts/T_v = 2 (docs/paper-notes.md §15).
+pub const MAX_TS_OVER_T_V: f64 = 2.0;
 /// The default distance kept from each finite position limit by the EKF's limit rows.
 pub const DEFAULT_LIMIT_MARGIN: f64 = 0.01;
 /// The default gravity (m/s², root frame) of the compensation and of the arm.
@@ -53,7 +60,8 @@ pub struct RobotSettings {
     pub qd_sat: Vec<f64>,
     /// Gravity of the compensation (m/s², root frame); zero: none.
     pub gravity: [f64; 3],
-    /// [`DEFAULT_T_V`]; 0 for the diagonal gain.
+    /// The mass-scaled velocity loop's time constant (s), above Ts / [`MAX_TS_OVER_T_V`]; 0 for
+    /// the diagonal gain.
     pub t_v: f64,
     pub limit_margin: f64,
     /// The EKF's joint-limit rows on (the baselines have none).
@@ -63,11 +71,22 @@ pub struct RobotSettings {
 impl RobotSettings {
     /// The defaults: the tuning tables' (the paper's) with R_model and f1 at the robot's scale
     /// ([`RobotSettings::robot_rule`]), each joint's URDF velocity limit as its q̇_sat (the
-    /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`],
-    /// [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
+    /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`] (the
+    /// tables' Ts of 1 ms), [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
     /// no velocity limits in its URDF) these are the paper's values exactly.
     pub fn defaults(chain: &Chain) -> Self {
-        let tuning = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+        let ts = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc.ts;
+        Self::defaults_at(chain, ts)
+    }
+
+    /// The defaults for the sample period `ts` (s): [`RobotSettings::defaults`] with Ts = `ts`
+    /// and T_v = [`T_V_PER_TS`] · `ts`; the rule of [`RobotSettings::robot_rule`] compares rates
+    /// and gives the same R_model and f1 at every Ts ([`RobotSettings::scales`]). At the tables'
+    /// Ts of 1 ms they are [`RobotSettings::defaults`] to the bit. `ts` is checked by
+    /// [`RobotSettings::to_config`].
+    pub fn defaults_at(chain: &Chain, ts: f64) -> Self {
+        let mut tuning = params::defaults(params::DEFAULT_LENGTHS.to_vec());
+        tuning.alloc.ts = ts;
         let qd_sat = chain
             .joints()
             .iter()
@@ -84,7 +103,7 @@ impl RobotSettings {
             tuning,
             qd_sat,
             gravity: DEFAULT_GRAVITY,
-            t_v: DEFAULT_T_V,
+            t_v: T_V_PER_TS * ts,
             limit_margin: DEFAULT_LIMIT_MARGIN,
             joint_limits: true,
         };
@@ -115,6 +134,18 @@ impl RobotSettings {
         }
         if !(self.t_v.is_finite() && self.t_v >= 0.0) {
             return Err(format!("T_v = {} must be finite and >= 0", self.t_v));
+        }
+        let ts = c.alloc.ts;
+        if self.t_v > 0.0 && ts >= MAX_TS_OVER_T_V * self.t_v {
+            return Err(format!(
+                "T_v = {} s with Ts = {ts} s: the velocity loop is unstable for Ts/T_v >= \
+                 {MAX_TS_OVER_T_V} (here {}); set T_v above Ts/{MAX_TS_OVER_T_V} = {} s (the \
+                 robot default is T_v = {T_V_PER_TS} Ts = {} s)",
+                self.t_v,
+                ts / self.t_v,
+                ts / MAX_TS_OVER_T_V,
+                T_V_PER_TS * ts
+            ));
         }
         if !(self.limit_margin.is_finite() && self.limit_margin >= 0.0) {
             return Err(format!(
@@ -157,15 +188,18 @@ fn reach(suffix: impl Iterator<Item = f64>) -> f64 {
 }
 
 impl RobotSettings {
-    /// This robot's scales against the paper's arm, (s_q, s_y): Δq per sample at the rate
-    /// bounds, d_q = Ts · mean q̇_sat,i, over the paper's d_q⁰ = 10⁻² rad, and Δy per sample,
-    /// d_y = ρ d_q (`reach`), over the paper's d_y⁰ = 1.497 · 10⁻² m. Both are 1 exactly on
-    /// the paper's arm.
+    /// This robot's scales against the paper's arm, (s_q, s_y): Δq per paper sample at the
+    /// rate bounds, d_q = Ts⁰ · mean q̇_sat,i, over the paper's d_q⁰ = 10⁻² rad, and Δy per
+    /// paper sample, d_y = ρ d_q (`reach`), over the paper's d_y⁰ = 1.497 · 10⁻² m. Both are 1
+    /// exactly on the paper's arm. Ts⁰ is the paper's 1 ms whatever this robot's Ts: the scales
+    /// compare rates, and R_model and f1 derived from a robot's Ts (d_q = Ts · mean q̇_sat)
+    /// reached 4 and 6 of 20 targets at Ts = 5 ms on the Panda and the UR5, where these reach
+    /// 17 and 18 (docs/paper-notes.md §15).
     pub fn scales(&self, chain: &Chain) -> (f64, f64) {
         let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         let d_q0 = paper.alloc.ts * paper.alloc.qd_sat;
         let rho0 = reach(params::DEFAULT_LENGTHS.iter().rev().copied());
-        let ts = self.tuning.alloc.ts;
+        let ts = paper.alloc.ts;
         let n = self.qd_sat.len() as f64;
         let d_q = ts * self.qd_sat.iter().sum::<f64>() / n;
         // Link lengths from the tip back: the tip's offset, then each joint's origin.

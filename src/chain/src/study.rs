@@ -76,14 +76,18 @@ pub fn run_case(
         Uncertainty::Mismatch => chain.scaled(1.0 + spec.level, 1.0 + spec.level),
         _ => chain.clone(),
     };
-    let mut settings = RobotSettings::defaults(&model);
+    // A robot run at another Ts gets the defaults derived for it (T_v = 1.25 Ts, R_model and
+    // f1: `RobotSettings::defaults_at`), as `eka-fmu robot --ts` makes its FMUs.
+    let mut settings = match spec.uncertainty {
+        Uncertainty::Ts => RobotSettings::defaults_at(&model, spec.level),
+        _ => RobotSettings::defaults(&model),
+    };
     settings.tuning.method = spec.method;
     let (mut sigma, mut delay) = (0.0, 0usize);
     match spec.uncertainty {
         Uncertainty::Noise => sigma = spec.level,
         Uncertainty::Delay => delay = spec.level as usize,
-        Uncertainty::Ts => settings.tuning.alloc.ts = spec.level,
-        Uncertainty::Mismatch => {}
+        Uncertainty::Ts | Uncertainty::Mismatch => {}
     }
     let cfg = settings.to_config(n)?;
     let ts = cfg.alloc.ts;

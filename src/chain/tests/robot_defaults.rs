@@ -70,3 +70,49 @@ fn a_faster_arm_keeps_the_papers_f1() {
     assert_eq!(d.tuning.alloc.ekf.f, paper.ekf.f);
     assert_eq!(d.tuning.alloc.ekf.r_model, paper.ekf.r_model * 4.0);
 }
+
+/// At the tables' Ts the defaults for a Ts are the defaults to the bit; at another Ts only Ts
+/// and T_v = 1.25 Ts change: the rule compares rates, so R_model and f1 are those of 1 ms
+/// (derived from a sample's motion at 5 ms they reached 4 and 6 of 20 targets, paper-notes §15).
+#[test]
+fn the_defaults_follow_the_sample_period() {
+    use eka_chain::robot::{DEFAULT_T_V, T_V_PER_TS};
+    let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
+    for chain in [
+        Chain::from_urdf_str(&planar_urdf(), "tip").unwrap(),
+        shipped("panda.urdf", "panda_hand_tcp"),
+        shipped("ur5.urdf", "tool0"),
+    ] {
+        let d = RobotSettings::defaults(&chain);
+        assert_eq!(RobotSettings::defaults_at(&chain, paper.ts), d);
+        assert_eq!(d.t_v, DEFAULT_T_V);
+        assert_eq!(T_V_PER_TS * paper.ts, DEFAULT_T_V);
+        for ts in [2e-3, 5e-3, 2e-4] {
+            let mut d2 = RobotSettings::defaults_at(&chain, ts);
+            assert_eq!((d2.tuning.alloc.ts, d2.t_v), (ts, T_V_PER_TS * ts));
+            assert_eq!(d2.scales(&chain), d.scales(&chain));
+            d2.to_config(chain.n()).unwrap();
+            (d2.tuning.alloc.ts, d2.t_v) = (paper.ts, DEFAULT_T_V);
+            assert_eq!(d2, d);
+        }
+    }
+}
+
+/// Held over a sample, the velocity loop q̇ ← q̇ + (Ts/T_v)(u − q̇) is unstable for
+/// Ts/T_v ≥ 2: such settings are refused with the rule, just inside are accepted, and the
+/// diagonal gain (T_v = 0) has no such bound.
+#[test]
+fn a_velocity_loop_slower_than_half_a_sample_is_refused() {
+    let chain = shipped("panda.urdf", "panda_hand_tcp");
+    let mut s = RobotSettings::defaults(&chain);
+    let n = chain.n();
+    s.tuning.alloc.ts = 2.0 * s.t_v;
+    let e = s.to_config(n).unwrap_err();
+    assert!(e.contains("unstable") && e.contains("Ts/T_v >= 2"), "{e}");
+    s.tuning.alloc.ts = 1.999 * s.t_v;
+    s.to_config(n).unwrap();
+    s.tuning.alloc.ts = 8.0 * s.t_v;
+    assert!(s.to_config(n).is_err());
+    s.t_v = 0.0;
+    s.to_config(n).unwrap();
+}

@@ -54,6 +54,8 @@ pub struct RobotRequest {
     pub tip: String,
     pub task: String,
     pub name: String,
+    /// The allocator's sample period (s) its defaults are derived for; `None`: 1 ms.
+    pub ts: Option<f64>,
     /// 2 or 3.
     pub fmi: u8,
     pub out: Option<PathBuf>,
@@ -65,10 +67,12 @@ pub struct RobotRequest {
 /// The usage text.
 pub const USAGE: &str = "usage:
   eka-fmu robot --urdf <file> --tip <link> --task <planar|position|pose> --name <Name>
-                [--fmi 2|3] [--out <dir>] [--ssp] [--check]
+                [--ts <s>] [--fmi 2|3] [--out <dir>] [--ssp] [--check]
       the FMU pair <Name>Allocator.fmu and <Name>Arm.fmu of the chain of <file> from its root
-      to <link> (FMI 2.0 into target/fmu by default); --ssp also <Name>System.ssp, the pair
-      connected (FMI 2.0 only); --check reads and checks everything and writes nothing
+      to <link> (FMI 2.0 into target/fmu by default); --ts the allocator's sample period, from
+      which its defaults are derived (T_v = 1.25 Ts; default 0.001); --ssp also
+      <Name>System.ssp, the pair connected (FMI 2.0 only); --check reads and checks
+      everything and writes nothing
   eka-fmu tips <folder>
       every *.urdf below <folder>, each with its tips worth a pair: the leaf links whose chain
       from the root has 2 or more moving joints and passes every check of `robot`, with the
@@ -81,8 +85,8 @@ pub const USAGE: &str = "usage:
 impl RobotRequest {
     /// The options after `robot`; every option once, every required one given.
     pub fn parse(args: &[String]) -> Result<Self, String> {
-        let (mut urdf, mut tip, mut task, mut name, mut fmi, mut out) =
-            (None, None, None, None, None, None);
+        let (mut urdf, mut tip, mut task, mut name, mut fmi, mut out, mut ts) =
+            (None, None, None, None, None, None, None);
         let (mut ssp, mut check) = (false, false);
         let mut it = args.iter();
         while let Some(a) = it.next() {
@@ -93,6 +97,7 @@ impl RobotRequest {
                 "--name" => &mut name,
                 "--fmi" => &mut fmi,
                 "--out" => &mut out,
+                "--ts" => &mut ts,
                 "--ssp" => {
                     ssp = true;
                     continue;
@@ -114,11 +119,18 @@ impl RobotRequest {
             Some("3") => 3,
             Some(v) => return Err(format!("--fmi {v}: 2 or 3")),
         };
+        let ts = ts
+            .map(|t| {
+                t.parse::<f64>()
+                    .map_err(|_| format!("--ts {t}: not a number"))
+            })
+            .transpose()?;
         Ok(RobotRequest {
             urdf: need(urdf, "--urdf")?.into(),
             tip: need(tip, "--tip")?,
             task: need(task, "--task")?,
             name: need(name, "--name")?,
+            ts,
             fmi,
             out: out.map(PathBuf::from),
             ssp,
@@ -170,6 +182,7 @@ pub fn robot_pair(req: &RobotRequest, libs: &[Library]) -> Result<Pair, String> 
         tip: req.tip.clone(),
         task: req.task.clone(),
         name: req.name.clone(),
+        ts: req.ts,
     };
     let robot = std::sync::Arc::new(d.robot().map_err(|e| format!("{path}: {e}"))?);
     let [alloc_info, arm_info] = tables(&robot).map_err(|e| format!("{path}: {e}"))?;
@@ -456,7 +469,12 @@ pub fn tips_of(xml: &str) -> Result<Tips, String> {
         );
         let checked = eka_chain::robot::check_ranges(&chain).and_then(|()| {
             let name = "Robot".into();
-            tables(&eka_models::robot::Robot { name, chain, task })
+            tables(&eka_models::robot::Robot {
+                name,
+                chain,
+                task,
+                ts: eka_models::robot::default_ts(),
+            })
         });
         match checked {
             Ok(_) => out.tips.push(Tip {

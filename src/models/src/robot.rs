@@ -55,12 +55,21 @@ fn units() -> &'static [Unit] {
 /// file system's 255-byte name limit (`<NAME>Allocator.fmu.new<pid>` included).
 pub const MAX_NAME_LEN: usize = 64;
 
-/// A robot: the chain from the URDF's root to the tip, the task, and the FMUs' name prefix.
+/// A robot: the chain from the URDF's root to the tip, the task, the FMUs' name prefix, and the
+/// sample period its allocator's defaults are derived for.
 #[derive(Clone, Debug)]
 pub struct Robot {
     pub name: String,
     pub chain: Chain,
     pub task: Task,
+    /// The allocator's default Ts (s), from which its other defaults follow
+    /// ([`RobotSettings::defaults_at`]); [`default_ts`] unless the robot says otherwise.
+    pub ts: f64,
+}
+
+/// The tables' Ts (1 ms): a robot's default sample period unless its description gives one.
+pub fn default_ts() -> f64 {
+    params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc.ts
 }
 
 impl Robot {
@@ -88,7 +97,24 @@ impl Robot {
             name: name.to_string(),
             chain,
             task,
+            ts: default_ts(),
         })
+    }
+
+    /// The same robot with its allocator's defaults derived for the sample period `ts` (s); the
+    /// error says why `ts` is no sample period of the tables' `Ts`.
+    pub fn with_ts(mut self, ts: f64) -> Result<Robot, String> {
+        let p = params::REAL.iter().find(|p| p.name == "Ts").unwrap();
+        if !p.rule.holds(ts) {
+            return Err(format!("Ts = {ts} {}", p.rule.text()));
+        }
+        self.ts = ts;
+        Ok(self)
+    }
+
+    /// Its allocator's defaults ([`RobotSettings::defaults_at`] its chain and Ts).
+    pub fn settings(&self) -> RobotSettings {
+        RobotSettings::defaults_at(&self.chain, self.ts)
     }
 
     /// The robot of a URDF file; errors are prefixed with the file's path.
@@ -165,16 +191,21 @@ pub const MAX_URDF_BYTES: u64 = 16 << 20;
 /// The largest robot.txt.
 const MAX_DESCRIPTION_BYTES: u64 = 4096;
 
-/// Everything a robot's FMUs are made from: the URDF text and the tip, task and name. The
+/// Everything a robot's FMUs are made from: the URDF text, the tip, task and name, and the
+/// allocator's sample period if it is not the default. The
 /// libraries of src/robots/ read it from the FMU's resources at instantiation, and the GUID of
 /// both FMUs (and the FMI 3.0 instantiationToken) is derived from all of it
 /// ([`RobotDescription::salt`]).
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RobotDescription {
     pub urdf: String,
     pub tip: String,
     pub task: String,
     pub name: String,
+    /// The Ts its allocator's defaults are derived for ([`Robot::with_ts`]); `None`: the
+    /// tables' 1 ms (and no `ts` line in robot.txt, so that the FMUs of a description without
+    /// one keep their GUIDs).
+    pub ts: Option<f64>,
 }
 
 /// Which FMU of a robot's pair.
@@ -185,19 +216,21 @@ pub enum Side {
 }
 
 impl RobotDescription {
-    /// The text of `resources/robot.txt`: one `key = value` line each for name, tip and task.
+    /// The text of `resources/robot.txt`: one `key = value` line each for name, tip and task,
+    /// and one for ts if it is given (Rust's shortest text that reads back as the same double).
     pub fn text(&self) -> String {
+        let ts = self.ts.map(|t| format!("ts = {t:?}\n")).unwrap_or_default();
         format!(
             "# The robot of this FMU (eka-fmu robot): {RESOURCE_URDF} from its root to the tip, and the\n\
              # task. The FMU's GUID is derived from this file, {RESOURCE_URDF} and the model's table.\n\
-             name = {}\ntip = {}\ntask = {}\n",
+             name = {}\ntip = {}\ntask = {}\n{ts}",
             self.name, self.tip, self.task
         )
     }
 
     /// The description of a robot.txt text and a URDF text; the error names the line.
     pub fn parse(text: &str, urdf: String) -> Result<Self, String> {
-        let (mut name, mut tip, mut task) = (None, None, None);
+        let (mut name, mut tip, mut task, mut ts) = (None, None, None, None);
         for (i, line) in text.lines().enumerate() {
             let line = line.trim();
             if line.is_empty() || line.starts_with('#') {
@@ -210,6 +243,7 @@ impl RobotDescription {
                 "name" => &mut name,
                 "tip" => &mut tip,
                 "task" => &mut task,
+                "ts" => &mut ts,
                 k => return Err(format!("line {}: unknown key `{k}`", i + 1)),
             };
             if slot.replace(value.trim().to_string()).is_some() {
@@ -217,11 +251,18 @@ impl RobotDescription {
             }
         }
         let need = |v: Option<String>, k: &str| v.ok_or_else(|| format!("no `{k} = ...` line"));
+        let ts = ts
+            .map(|t: String| {
+                t.parse::<f64>()
+                    .map_err(|_| format!("ts = {t}: not a number"))
+            })
+            .transpose()?;
         Ok(RobotDescription {
             name: need(name, "name")?,
             tip: need(tip, "tip")?,
             task: need(task, "task")?,
             urdf,
+            ts,
         })
     }
 
@@ -250,7 +291,11 @@ impl RobotDescription {
     /// The robot it describes; the error names what is wrong (the tip, the task, the name, or
     /// the URDF's element and rule).
     pub fn robot(&self) -> Result<Robot, String> {
-        Robot::from_urdf_str(&self.urdf, &self.tip, &self.task, &self.name)
+        let robot = Robot::from_urdf_str(&self.urdf, &self.tip, &self.task, &self.name)?;
+        match self.ts {
+            Some(ts) => robot.with_ts(ts),
+            None => Ok(robot),
+        }
     }
 
     /// What the identifiers of its FMUs hash after the model description: robot.txt and the
@@ -768,7 +813,7 @@ impl AllocatorLayout {
 pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) {
     let (n, m) = (robot.n(), robot.m());
     let layout = AllocatorLayout::new(n, m);
-    let settings = RobotSettings::defaults(&robot.chain);
+    let settings = robot.settings();
     let defaults = &settings.tuning;
     let mut b = TableBuilder::new();
     let fixed = |name: &'static str, desc: &'static str, start: f64, unit, lo, hi| {
@@ -807,8 +852,8 @@ pub fn allocator_table(robot: &Robot) -> (&'static [Variable], AllocatorLayout) 
         gravity_vector(&mut b),
         b.scalar(fixed(
             "T_v",
-            "Time constant of the mass-scaled velocity loop tau = M(q)(dq/Ts - qd)/T_v + g(q); 0: the diagonal gain tau_i = Kw (dq_i/Ts - qd_i) + g_i(q)",
-            DEFAULT_T_V,
+            "Time constant of the mass-scaled velocity loop tau = M(q)(dq/Ts - qd)/T_v + g(q), above Ts/2 (the default: 1.25 Ts); 0: the diagonal gain tau_i = Kw (dq_i/Ts - qd_i) + g_i(q)",
+            settings.t_v,
             Some("s"),
             0.0,
             None,
@@ -948,7 +993,7 @@ impl RobotAllocator {
     pub fn new(robot: Arc<Robot>) -> Self {
         let (n, m) = (robot.n(), robot.m());
         let layout = AllocatorLayout::new(n, m);
-        let d = RobotSettings::defaults(&robot.chain);
+        let d = robot.settings();
         let mut reals = vec![0.0; layout.n_real as usize];
         for (p, span) in tuning_params().zip(&layout.tuning) {
             reals[span.range()].copy_from_slice((p.get)(&d.tuning));
@@ -1391,6 +1436,84 @@ mod tests {
                 .exit_initialization(0.0, &mut Warnings::default())
                 .unwrap_err();
             assert!(e.contains("method") && e.contains("ChainMethod"), "{e}");
+        }
+    }
+
+    /// Issue 22: a Ts at which the velocity loop is unstable (Ts/T_v >= 2) is refused at
+    /// initialisation with the rule, and T_v above Ts/2 is accepted; the diagonal gain
+    /// (T_v = 0) has no such bound.
+    #[test]
+    fn a_ts_the_velocity_loop_cannot_follow_is_refused_at_initialisation() {
+        let init = |ts: f64, t_v: f64| {
+            let mut a = RobotAllocator::new(robot("pose"));
+            let (l, ts_vr) = (a.layout.clone(), a.layout.tuning[0].first);
+            a.set_real(ts_vr, ts).unwrap();
+            a.set_real(l.t_v.first, t_v).unwrap();
+            a.exit_initialization(0.0, &mut Warnings::default())
+        };
+        assert_eq!(DEFAULT_T_V, 1.25e-3);
+        for ts in [2.5e-3, 5e-3] {
+            let e = init(ts, DEFAULT_T_V).unwrap_err();
+            assert!(e.contains("unstable") && e.contains("Ts/T_v"), "{e}");
+        }
+        init(2.4e-3, DEFAULT_T_V).unwrap();
+        init(5e-3, 1.25 * 5e-3).unwrap();
+        init(5e-3, 0.0).unwrap();
+    }
+
+    /// A robot's description may carry the Ts its allocator's defaults are derived for: the
+    /// table's starts are then `RobotSettings::defaults_at` that Ts (T_v = 1.25 Ts), robot.txt
+    /// reads back as it was written, and a description without one writes no `ts` line.
+    #[test]
+    fn a_description_with_a_ts_derives_the_defaults_for_it() {
+        let d = RobotDescription {
+            urdf: planar_urdf(),
+            tip: "tip".into(),
+            task: "pose".into(),
+            name: "P".into(),
+            ts: None,
+        };
+        assert!(!d.text().contains("ts ="), "{}", d.text());
+        assert_eq!(
+            RobotDescription::parse(&d.text(), d.urdf.clone()).unwrap(),
+            d
+        );
+        let d5 = RobotDescription {
+            ts: Some(5e-3),
+            ..d.clone()
+        };
+        assert!(d5.text().contains("ts = 0.005\n"), "{}", d5.text());
+        assert_eq!(
+            RobotDescription::parse(&d5.text(), d.urdf.clone()).unwrap(),
+            d5
+        );
+        assert_ne!(d5.salt(), d.salt());
+        let r = Arc::new(d5.robot().unwrap());
+        assert_eq!(r.ts, 5e-3);
+        let want = RobotSettings::defaults_at(&r.chain, 5e-3);
+        assert_eq!(want.t_v, 1.25 * 5e-3);
+        let a = RobotAllocator::new(r.clone());
+        let l = &a.layout;
+        assert_eq!(a.reals[l.tuning[0].first as usize], 5e-3);
+        assert_eq!(a.reals[l.t_v.first as usize], want.t_v);
+        assert_eq!(a.to_config().unwrap(), want.to_config(l.n).unwrap());
+        let info = r.allocator_info();
+        let start = |name: &str| {
+            let v = info.variables.iter().find(|v| v.name == name).unwrap();
+            match v.kind {
+                Kind::Real { start, .. } => start,
+                _ => None,
+            }
+        };
+        assert_eq!(start("Ts"), Some(5e-3));
+        assert_eq!(start("T_v"), Some(want.t_v));
+        assert_eq!(start("R_model"), Some(want.tuning.alloc.ekf.r_model));
+        for bad in ["ts = fast", "ts = 0", "ts = -1e-3", "ts = inf"] {
+            let text = d.text() + bad + "\n";
+            let e = RobotDescription::parse(&text, d.urdf.clone())
+                .and_then(|d| d.robot().map(|_| ()))
+                .unwrap_err();
+            assert!(e.contains("ts") || e.contains("Ts"), "{bad}: {e}");
         }
     }
 

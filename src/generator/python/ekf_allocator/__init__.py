@@ -36,11 +36,13 @@ def eka_fmu() -> str:
     return found
 
 
-def robot_fmus(urdf, tip: str, task: str, name: str, out=None, fmi: int = 2) -> tuple[Path, Path]:
+def robot_fmus(urdf, tip: str, task: str, name: str, out=None, fmi: int = 2,
+               ts: float | None = None) -> tuple[Path, Path]:
     """Writes `<name>Allocator.fmu` and `<name>Arm.fmu` for the chain of `urdf` from its root to
     the link `tip`, with `task` one of "planar", "position", "pose", as FMI `fmi` (2 or 3), into
     `out` (default: target/fmu for FMI 2.0, target/fmu3 for FMI 3.0, relative to the working
-    directory). Returns the two paths. A wrong URDF, tip, task or name raises ValueError with
+    directory), with the allocator's defaults derived for the sample period `ts` in seconds
+    (default 1 ms: T_v = 1.25 ts; `eka-fmu robot --ts`). Returns the two paths. A wrong URDF, tip, task or name raises ValueError with
     eka-fmu's one-line message (the file, the element and the rule); nothing is written then.
     A chain with fewer moving joints than the task has degrees of freedom (pose 6, position 3)
     is written, with eka-fmu's warning as a UserWarning: it reaches only the targets its joints
@@ -49,7 +51,8 @@ def robot_fmus(urdf, tip: str, task: str, name: str, out=None, fmi: int = 2) -> 
         raise ValueError(f"fmi = {fmi!r}: 2 or 3")
     out = Path(out) if out is not None else Path("target/fmu" if fmi == 2 else "target/fmu3")
     r = subprocess.run([eka_fmu(), "robot", "--urdf", os.fspath(urdf), "--tip", tip, "--task", task,
-                        "--name", name, "--fmi", str(fmi), "--out", os.fspath(out)],
+                        "--name", name, "--fmi", str(fmi), "--out", os.fspath(out),
+                        *([] if ts is None else ["--ts", repr(float(ts))])],
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise ValueError(r.stderr.strip())
