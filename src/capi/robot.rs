@@ -942,10 +942,11 @@ fn check_robot_config_size(size: usize) -> Result<(), Fail> {
 
 /// Fills `*cfg` with the defaults of an allocator on `r`, those of the robot's `<Name>Allocator`
 /// FMU: method `EKA_METHOD_EKF2` and the paper's tuning with R_model and f1 at the robot's scale
-/// (docs/paper-notes.md §15, computed from the URDF's rates and the default Ts: setting `qd_sat`
-/// or `Ts` afterwards does not move it), each joint's URDF velocity limit as its rate bound,
-/// gravity (0, 0, -9.81), T_v = 0.00125 s, the joint-limit rows on with a margin of
-/// 0.01. Call it as `eka_robot_config_default(r, &cfg, sizeof cfg)`.
+/// (docs/paper-notes.md §15, computed from the URDF's reach and rates, the same at every Ts:
+/// setting `qd_sat` or `Ts` afterwards does not move it), each joint's URDF velocity limit as its
+/// rate bound, gravity (0, 0, -9.81), Ts = 0.001 s and T_v = 1.25 Ts = 0.00125 s (a `ts` set at
+/// or above 2 `t_v` is refused by `eka_robot_allocator_new`: set `t_v` with it), the joint-limit
+/// rows on with a margin of 0.01. Call it as `eka_robot_config_default(r, &cfg, sizeof cfg)`.
 ///
 /// `EKA_NULL_POINTER` if `r` or `cfg` is NULL, `EKA_INVALID_HANDLE` if `r` is not a live robot,
 /// `EKA_INVALID_CONFIG` if `size` is not this library's `sizeof(EkaRobotConfig)`. On failure

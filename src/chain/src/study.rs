@@ -16,8 +16,8 @@
 //! * `noise` (σ): q_m = q + σ z and q̇_m = q̇ + σ z, one normal pair per two values in the order
 //!   q₁ … q_n, q̇₁ … q̇_n, from the planar study's stream (`eka_core::study::Sensor`);
 //! * `delay` (d samples): the controller gets the measurement of sample k − d (sample 0's before);
-//! * `ts`: the controller's and the loop's sample time (the defaults' rule keeps the values it
-//!   derived at the default Ts, as an FMU whose Ts is set).
+//! * `ts`: the controller's and the loop's sample time, with the defaults derived for it
+//!   ([`RobotSettings::defaults_at`]: T_v = 1.25 Ts), as `eka-fmu robot --ts` makes a pair.
 //!
 //! Success: the position error below [`TOL`] (and the orientation error below [`TOL_O`] for the
 //! pose task) from some sample to the end, with no joint outside its limits at any sample (a
