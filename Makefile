@@ -163,8 +163,7 @@ print-platforms:
 	@echo $(PLATFORMS)
 # Only the executable: listing the tips needs none of the libraries it carries.
 robots-list: $(VENV_STAMP)
-	EKA_FMU_PLATFORMS="$(PLATFORMS3)" $(CARGO) build --quiet --release -p eka-fmu
-	@$(RUN) robots-list
+	@$(RUN) robots-list '$(PLATFORMS3)'
 # make exports command-line variables to every recipe, expanding them: a `$(shell ...)` in one
 # would run then. These are read only unexpanded ($(value)) and single-quoted, by `arg`: a quote,
 # a space or a `$(...)` in a value is a character of it, and eka-fmu refuses what is not valid.
@@ -174,11 +173,8 @@ ROBOT_OUT = $(if $(filter command line,$(origin FMU_DIR)),$(call arg,FMU_DIR),$(
 robot-fmus: eka-fmu
 	@$(RUN) robot-fmus $(call arg,URDF) $(call arg,TIP) $(call arg,TASK) $(call arg,NAME) \
 	  $(if $(value FMI),$(call arg,FMI),2) $(ROBOT_OUT)
-# maturin links with a zig of its own: its own target directory too (target/zig's would rebuild).
 wheel: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" EKA_FMU_PLATFORMS="$(PLATFORMS3)" $(VENV)/bin/maturin build \
-	  --quiet --release --zig --compatibility manylinux2014 -m src/generator/Cargo.toml \
-	  --target-dir target/wheel --out target/wheels
+	@$(RUN) wheel '$(PLATFORMS3)'
 # The SSP wraps the FMUs, so it is rebuilt whenever `fmus` runs.
 ssp: fmus
 	$(FMU_PACKAGE) --ssp --fmu-dir target/fmu --out $(SSP)
@@ -189,53 +185,40 @@ install: lib
 install uninstall:
 	@$(RUN) $@
 header:
-	$(CARGO) build --lib
-	cp "$$(ls -t target/debug/build/ekf_allocator-*/out/ekf_allocator.h | head -1)" include/ekf_allocator.h
+	@$(RUN) header
 model-description:
 	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
 
 # ---- C programs. Those that load FMUs (tests/c, tests/platforms) use the venv's FMI headers.
 vpath %.c tests/c tests/platforms
-target/c/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP)
-	@mkdir -p $(@D)
+target/c target/c/aarch64 target/win64 target/robot-bench:
+	mkdir -p $@
+target/c/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | target/c
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
-target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools
-	@mkdir -p $(@D)
+target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools target/c/aarch64
 	aarch64-linux-gnu-gcc $(CFLAGS) $(WARN) -DFMI3_PLATFORM='"aarch64-linux"' -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
-target/c/libabi_logger.so: tests/c/abi_logger.c $(VENV_STAMP)
-	@mkdir -p $(@D)
+target/c/libabi_logger.so: tests/c/abi_logger.c $(VENV_STAMP) | target/c
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
 # -O2: the loops of a master built for speed (the frame's cost is measured, not the C's).
-target/c/bench_%: tests/c/bench_%.c tests/c/bench_fmu.h $(VENV_STAMP) | lib
-	@mkdir -p $(@D)
+target/c/bench_%: tests/c/bench_%.c tests/c/bench_fmu.h $(VENV_STAMP) | lib target/c
 	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -Iinclude -o $@ $< -ldl $(NATIVE_LDFLAGS)
-target/win64/%.exe: %.c $(VENV_STAMP) | mingw
-	@mkdir -p $(@D)
+target/win64/%.exe: %.c $(VENV_STAMP) | mingw target/win64
 	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -I"$(FMI_HEADERS)" -o $@ $<
 # Test only, beside the driver, never in an FMU (tests/platforms/bcryptprimitives.c says why).
-target/win64/bcryptprimitives.dll: tests/platforms/bcryptprimitives.c | mingw
-	@mkdir -p $(@D)
+target/win64/bcryptprimitives.dll: tests/platforms/bcryptprimitives.c | mingw target/win64
 	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -shared -o $@ $< -ladvapi32
 # The C API's programs link the library `lib` (order-only) builds: the driver as C and C++, the
 # README's example, and programs built against older releases' headers (scripts/build.sh).
-target/c/native_driver: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
-	@mkdir -p $(@D)
-	$(CC) $(CFLAGS) $(WARN) -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
-target/c/native_driver_cxx: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib
-	@mkdir -p $(@D)
-	$(CXX) -x c++ $(CXXFLAGS) $(WARN) -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
-target/c/quickstart: examples/c/quickstart.c include/ekf_allocator.h | lib
-	@mkdir -p $(@D)
+target/c/native_driver target/c/native_driver_cxx: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib target/c
+	$(if $(filter %_cxx,$@),$(CXX) -x c++ $(CXXFLAGS),$(CC) $(CFLAGS)) $(WARN) -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
+target/c/quickstart: examples/c/quickstart.c include/ekf_allocator.h | lib target/c
 	$(CC) -std=c99 $(WARN) -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
 target/c/older/ekf_allocator.h target/c/first/ekf_allocator.h: include/ekf_allocator.h
 	$(RUN) old-header $(notdir $(@D)) $< $@
 target/c/older_header_driver: tests/c/older_header_driver.c tests/c/check.h target/c/older/ekf_allocator.h | lib
 	$(CC) $(CFLAGS) $(WARN) -Itarget/c/older -o $@ $< $(NATIVE_LDFLAGS)
 target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_abi_stub.c target/c/first/ekf_allocator.h
-	$(CC) $(CFLAGS) $(WARN) -I$(@D) -shared -fPIC -Wl,-soname,libekf_allocator.so.0.1 \
-	  -o $(@D)/libekf_allocator.so tests/c/first_abi_stub.c
-	ln -sf libekf_allocator.so $(@D)/libekf_allocator.so.0.1
-	$(CC) $(CFLAGS) $(WARN) -I$(@D) -o $@ $< -L$(@D) -lekf_allocator
+	@$(RUN) first-header-driver $@ $< tests/c/first_abi_stub.c
 
 # ---- Tests: `make test` (the README's test command) and `make test-deep`, what CI runs (.ci/run)
 .PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c \
@@ -261,10 +244,7 @@ test-c memcheck-c: fmus target/c/fmu_driver valgrind-installed
 	@set -e; for m in $(C_MODELS); do $(if $(filter memcheck-%,$@),$(VALGRIND)) target/c/fmu_driver $(FMU_DIR)/$$m $$m; done
 test-c-native: target/c/native_driver target/c/native_driver_cxx target/c/quickstart \
   target/c/older_header_driver valgrind-installed test-first-header
-	target/c/native_driver
-	target/c/native_driver_cxx
-	target/c/quickstart
-	$(VALGRIND) target/c/older_header_driver
+	@$(RUN) test-c-native
 test-first-header: target/c/first/first_header_driver | lib
 	@$(RUN) test-first-header
 validate: fmus $(VENV_STAMP)
@@ -305,14 +285,11 @@ test-robot-examples: valgrind-installed pkg-config-tool cmake-installed
 	@$(RUN) test-robot-examples
 # tests/fmu_abi.rs on the packaged FMUs, --release as `make fmus` built them.
 test-robust: fmus target/c/libabi_logger.so $(VENV_STAMP)
-	$(ROBUST_ENV) FUZZ_SEQUENCES=$(FUZZ_SEQUENCES) FUZZ_SEED=$(FUZZ_SEED) FMI_HEADERS="$(FMI_HEADERS)" \
-	  CC="$(CC)" $(CARGO) test --release --test fmu_abi -- --ignored --test-threads=2
+	@$(ROBUST_ENV) FUZZ_SEQUENCES=$(FUZZ_SEQUENCES) FUZZ_SEED=$(FUZZ_SEED) CC="$(CC)" $(RUN) test-robust
 memcheck-robust: fmus target/c/libabi_logger.so
 	@$(ROBUST_ENV) $(RUN) memcheck-robust
 robustness-totals:
-	rm -f target/robustness-totals.txt
-	$(MAKE) --no-print-directory test-robust memcheck-robust ROBUST_ENV='$(ROBUST_ENV) ROBUSTNESS_TOTALS=$(CURDIR)/target/robustness-totals.txt'
-	@cat target/robustness-totals.txt
+	@$(RUN) robustness-totals $(MAKE)
 abi-logger: target/c/libabi_logger.so
 chain-probe:
 	$(CARGO) build --release -p eka-chain --example probe --example reach
@@ -324,8 +301,7 @@ test-study-dask: study-bin $(VENV_STAMP)
 	$(PYTEST) tests/python/test_study_dask.py -q
 # Optional: fmusim and OMSimulator built from the source folders given (README).
 test-importers: importers-src fmus ssp venv fmusim omsimulator
-	$(VENV_PY) tests/importers/check_importers.py --fmu-dir $(FMU_DIR) --work $(IMPORTERS)/run \
-	  --fmusim-loop $(IMPORTERS)/fmusim_loop --fmusim $(FMUSIM_BIN) --oms-loop $(IMPORTERS)/oms_loop --ssp $(SSP)
+	@$(RUN) test-importers $(FMU_DIR) $(IMPORTERS) $(FMUSIM_BIN) $(SSP)
 importers-src:
 	@$(RUN) importers-src
 fmusim: $(FMUSIM_BIN) $(IMPORTERS)/fmusim_loop
@@ -340,10 +316,7 @@ $(IMPORTERS)/oms_loop: tests/importers/oms_loop.c $(OMS_LIB)
 .PHONY: bench bench-step bench-quality bench-eka-fmu bench-study study study-bin bench-robots \
   bench-robot-quality bench-ik robot-bench-peers robot-bench-flags
 bench: bench-step
-	@mkdir -p $(BENCH_OUT)
-	$(CARGO) bench --bench allocate | tee $(BENCH_OUT)/bench-allocate.txt
-	$(CARGO) bench --bench fmu | tee $(BENCH_OUT)/bench-fmu.txt
-	$(BENCH_PYTHON) scripts/bench_plot.py $(BENCH_OUT)/bench-allocate.txt --out $(BENCH_OUT)
+	@$(RUN) bench $(BENCH_OUT) $(BENCH_PYTHON)
 bench-step: fmus target/c/bench_step target/c/bench_frame
 	@$(RUN) bench-step $(BENCH_OUT) $(FMU_DIR)
 bench-eka-fmu: fmus $(VENV_STAMP)
@@ -358,8 +331,7 @@ study: study-bin $(VENV_STAMP) $(if $(STUDY_PAIR),fmus)
 bench-study: study-bin $(VENV_STAMP)
 	$(VENV_PY) scripts/bench_study.py --out $(BENCH_OUT)
 # eka-chain against KDL's and Pinocchio's C++: peers rebuilt when ROBOT_CXXFLAGS changes.
-target/robot-bench/cxxflags: robot-bench-flags
-	@mkdir -p $(@D)
+target/robot-bench/cxxflags: robot-bench-flags | target/robot-bench
 	@echo '$(ROBOT_CXXFLAGS)' | cmp -s - $@ || echo '$(ROBOT_CXXFLAGS)' > $@
 PEER_DEPS := benches/robots/peer.hpp benches/robots/capi.hpp include/ekf_allocator.h target/robot-bench/cxxflags
 $(KDL_PEER): benches/robots/kdl_peer.cpp $(PEER_DEPS) | robot-bench-debs lib

@@ -112,6 +112,28 @@ cmd_old_header() {
   [ "$(diff "$2" "$3" | grep -c '^>')" -eq 1 ] && return
   rm -f "$3"; fail "$3: expected to change exactly the declaration of eka_config_default"
 }
+# header: include/ekf_allocator.h as cbindgen (build.rs) wrote it in the newest debug build.
+cmd_header() {
+  run $CARGO build --lib
+  run cp "$(ls -t target/debug/build/ekf_allocator-*/out/ekf_allocator.h | head -1)" include/ekf_allocator.h
+}
+# first-header-driver OUT SRC STUB: the 0.1 program, linked against a stand-in library of the
+# 0.1 soname (STUB) built beside it.
+cmd_first_header_driver() {
+  local dir; dir=$(dirname "$1")
+  run $CC "${CFLAGS_[@]}" "${WARN[@]}" -I"$dir" -shared -fPIC -Wl,-soname,libekf_allocator.so.0.1 \
+    -o "$dir/libekf_allocator.so" "$3"
+  run ln -sf libekf_allocator.so "$dir/libekf_allocator.so.0.1"
+  run $CC "${CFLAGS_[@]}" "${WARN[@]}" -I"$dir" -o "$1" "$2" -L"$dir" -lekf_allocator
+}
+# test-c-native: the C API's driver as C and C++, the README's quickstart, and the program built
+# against the older header under valgrind.
+cmd_test_c_native() {
+  run target/c/native_driver
+  run target/c/native_driver_cxx
+  run target/c/quickstart
+  run "${VALGRIND[@]}" target/c/older_header_driver
+}
 # The 0.1 program runs with its stand-in library; with the current one the loader refuses it.
 cmd_test_first_header() {
   local dir=target/c/first soname
@@ -207,6 +229,15 @@ cmd_uninstall() {
   [ ! -d "$d$CMAKE_PKG" ] || rmdir --ignore-fail-on-non-empty "$d$CMAKE_PKG"
 }
 
+# bench OUT PYTHON: the allocators' and the FMU's divan benchmarks, and the plot of the first.
+cmd_bench() {
+  mkdir -p "$1"
+  echo "$CARGO bench --bench allocate | tee $1/bench-allocate.txt"
+  $CARGO bench --bench allocate | tee "$1/bench-allocate.txt"
+  echo "$CARGO bench --bench fmu | tee $1/bench-fmu.txt"
+  $CARGO bench --bench fmu | tee "$1/bench-fmu.txt"
+  run "$2" scripts/bench_plot.py "$1/bench-allocate.txt" --out "$1"
+}
 # bench-step OUT FMU_DIR: the divan median of the bare EKF step (ekf2 generic n = 3), the packaged
 # EkfAllocator's step through its C ABI (median of BENCH_STEP_RUNS x BENCH_STEP_STEPS steps of
 # tests/c/bench_step.c), and their difference, the cost of the FMI frame, in µs; then that step
@@ -263,6 +294,18 @@ cmd_test_aarch64() {
     $out/paper.x86_64 $out/paper.aarch64 $out/panda.x86_64 $out/panda.aarch64
 }
 
+# test-robust: tests/fmu_abi.rs on the packaged FMUs (FMU_DIR, ABI_LOGGER, FUZZ_SEQUENCES and
+# FUZZ_SEED from make), with the venv's FMI headers.
+cmd_test_robust() {
+  run env FMI_HEADERS="$(cmd_fmi_headers)" CC="$CC" $CARGO test --release --test fmu_abi -- --ignored --test-threads=2
+}
+# robustness-totals MAKE...: test-robust and memcheck-robust, their totals into one file.
+cmd_robustness_totals() {
+  local totals=$PWD/target/robustness-totals.txt
+  rm -f "$totals"
+  run env ROBUSTNESS_TOTALS="$totals" "$@" --no-print-directory test-robust memcheck-robust
+  cat "$totals"
+}
 # memcheck-robust: tests/fmu_abi.rs's binary under valgrind, LEAK_CYCLES leak cycles, then a
 # shorter fuzz run (MEMCHECK_FUZZ sequences: every path of the fuzzer, at valgrind's speed).
 cmd_memcheck_robust() {
@@ -368,9 +411,18 @@ cmd_test_win64() {
   run target/c/scenario compare target/c/scenario-linux64.bin target/c/scenario-win64.bin "$SCENARIO_TOL"
 }
 
-# robots-list: every URDF of example-robot-data (the venv's wheel: `import example_robot_data`
-# fails there, its files are under cmeel.prefix) and the tips eka-fmu would make a pair of.
+# wheel PLATFORMS: the Python package of src/generator (eka-fmu and the libraries it carries).
+# maturin links with a zig of its own: its own target directory too (target/zig's would rebuild).
+cmd_wheel() {
+  local bin; bin=$PWD/$(dirname "$VENV_PY")
+  PATH="$bin:$PATH" run env EKA_FMU_PLATFORMS="$1" "$bin/maturin" build --quiet --release --zig \
+    --compatibility manylinux2014 -m src/generator/Cargo.toml --target-dir target/wheel --out target/wheels
+}
+# robots-list PLATFORMS: every URDF of example-robot-data (the venv's wheel: `import
+# example_robot_data` fails there, its files are under cmeel.prefix) and the tips eka-fmu would
+# make a pair of.
 cmd_robots_list() {
+  run env EKA_FMU_PLATFORMS="$1" $CARGO build --quiet --release -p eka-fmu
   local dir; dir=$(cmd_cmeel)/cmeel.prefix/share/example-robot-data/robots
   [ -d "$dir" ] || fail "$dir: no example-robot-data in $VENV_PY's environment (requirements.txt)"
   target/release/eka-fmu tips "$dir"
@@ -395,6 +447,11 @@ cmd_pin_peer() {
     -lpinocchio_default -lboost_filesystem -lboost_serialization $NATIVE_LDFLAGS
 }
 
+# test-importers FMU_DIR IMPORTERS FMUSIM SSP: the paper's scenario through fmusim and OMSimulator.
+cmd_test_importers() {
+  run "$VENV_PY" tests/importers/check_importers.py --fmu-dir "$1" --work "$2/run" \
+    --fmusim-loop "$2/fmusim_loop" --fmusim "$3" --oms-loop "$2/oms_loop" --ssp "$4"
+}
 # importers-src: FMUSIM_SRC and OMSIMULATOR_SRC given, at the versions that
 # tests/importers/pins.sha256 fingerprints (the folders are only read).
 cmd_importers_src() {
