@@ -21,7 +21,6 @@ from __future__ import annotations
 import collections
 import math
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -257,8 +256,7 @@ def pair_links(pair, fmu_dir=None) -> int:
 
 def cleanup():
     for u in _UNITS.values():
-        if u.unzipdir:
-            shutil.rmtree(u.unzipdir, ignore_errors=True)
+        u.close()
     _UNITS.clear()
 
 

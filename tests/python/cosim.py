@@ -127,6 +127,16 @@ def arr(prefix: str, n: int) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(1, n + 1)]
 
 
+class Extraction:
+    """An FMU extracted into a folder of its own (`dir`). `remove()` removes the folder; so does
+    the object's end (garbage collection, or the interpreter's exit) when nobody called it: keep
+    the object on whatever uses the folder, for as long as it does."""
+
+    def __init__(self, path: Path | str):
+        self.dir = extract(str(path))
+        self.remove = weakref.finalize(self, shutil.rmtree, self.dir, True)
+
+
 class FmiError(RuntimeError):
     pass
 
@@ -147,6 +157,7 @@ class Unit:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.instance_name = instance_name or self.md.coSimulation.modelIdentifier
         self.unzipdir: str | None = None
+        self._extraction: Extraction | None = None
         self.slave = None
 
     def unusable(self) -> str | None:
@@ -179,10 +190,10 @@ class Unit:
 
     # --- life cycle -------------------------------------------------------------------------
     def extract(self) -> str:
-        """The FMU extracted for an instance: close() removes the folder, and so does the unit's
-        end (garbage collection, or the interpreter's exit) when nobody called close()."""
-        self.unzipdir = extract(str(self.path))
-        weakref.finalize(self, shutil.rmtree, self.unzipdir, True)
+        """The FMU extracted for an instance (an Extraction): close() removes the folder, and so
+        does the unit's end when nobody called close()."""
+        self._extraction = Extraction(self.path)
+        self.unzipdir = self._extraction.dir
         return self.unzipdir
 
     def instantiate(self, start_time: float, stop_time: float | None):
@@ -219,9 +230,9 @@ class Unit:
             finally:
                 self.slave.freeInstance()
                 self.slave = None
-        if self.unzipdir:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
-            self.unzipdir = None
+        if self._extraction is not None:
+            self._extraction.remove()
+            self._extraction = self.unzipdir = None
 
     # --- fast path --------------------------------------------------------------------------
     def raw(self, fname: str):

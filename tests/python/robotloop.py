@@ -9,12 +9,10 @@ contract).
 
 import functools
 import math
-import shutil
-import weakref
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 import cosim
@@ -44,28 +42,32 @@ def count(md, prefix):
 
 
 class FMU2ExtractedSlave(FMU2Slave):
-    """An FMU2Slave that removes the folder its FMU was extracted into when it is freed. (The
-    name starts with FMU2: fmpy reads the FMI version of a slave's functions from its class name.)"""
+    """An FMU2Slave over a cosim.Extraction it keeps, removed when the slave is freed (or, when
+    freeInstance() is never reached, at the slave's end). (The name starts with FMU2: fmpy reads
+    the FMI version of a slave's functions from its class name.)"""
+
+    def __init__(self, extraction: cosim.Extraction, **kwargs):
+        self.extraction = extraction
+        super().__init__(unzipDirectory=extraction.dir, **kwargs)
 
     def freeInstance(self):
         try:
             super().freeInstance()
         finally:
-            shutil.rmtree(self.unzipDirectory, ignore_errors=True)
+            self.extraction.remove()
 
 
 def slave(path, md, guid=None):
     """The FMU at `path` extracted and instantiated; `freeInstance()` removes the extraction
     (as it does when instantiate fails)."""
-    unzipped = extract(str(path))
+    extraction = cosim.Extraction(path)
     try:
-        s = FMU2ExtractedSlave(guid=guid or md.guid, unzipDirectory=unzipped,
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
+        s = FMU2ExtractedSlave(extraction, guid=guid or md.guid,
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
         s.instantiate()
     except BaseException:
-        shutil.rmtree(unzipped, ignore_errors=True)
+        extraction.remove()
         raise
-    weakref.finalize(s, shutil.rmtree, unzipped, True)  # when freeInstance() is never reached
     return s
 
 
