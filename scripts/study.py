@@ -227,19 +227,17 @@ def run_batch(lines, horizon, path, binary, scripts_dir, pair=None, fmu_dir=None
 def make_client(a):
     import logging
 
-    import dask
     from distributed import Client, LocalCluster
     if a.scheduler:
         return Client(a.scheduler, timeout="10s"), None
     n = a.workers or os.cpu_count() or 1
-    # The cluster's scratch space: Dask's default (TMPDIR/dask-scratch-space) outlives it. The
-    # worker processes read it from the environment, this one from its config.
+    # The cluster's scratch space, which close_client removes: Dask's default
+    # (TMPDIR/dask-scratch-space) outlives it. Given to the scheduler (in this process) and to
+    # the workers and their nannies only: this process's environment and Dask config keep none.
     scratch = tempfile.mkdtemp(prefix="study-dask-")
-    os.environ["DASK_TEMPORARY_DIRECTORY"] = scratch
-    dask.config.set({"temporary-directory": scratch})
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
-                           local_directory=scratch)
+                           local_directory=scratch, scheduler_kwargs={"local_directory": scratch})
     cluster.scratch = scratch
     return Client(cluster), cluster
 
