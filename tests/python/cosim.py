@@ -240,6 +240,17 @@ class Unit:
         return self.slave._functions[fname]
 
 
+def _step(unit: Unit, name: str):
+    """A prepared fmi2DoStep(t, h), its status checked."""
+    fn, comp = unit.raw("fmi2DoStep"), unit.slave.component
+
+    def step(t: float, h: float):
+        st = fn(comp, t, h, 1)
+        if st > 1:
+            raise FmiError(f"{name} fmi2DoStep(t={t}) returned status {st}")
+    return step
+
+
 class _RealPort:
     """A prepared fmi2GetReal/fmi2SetReal call: VR array once, values in a numpy view."""
 
@@ -383,6 +394,38 @@ def steps_and_schedule(segments, stop_time: float, h: float) -> tuple[int, list]
     return n_steps, [(k, target) for k, (_, target) in zip(starts, segments)]
 
 
+def gauss_seidel(n_steps: int, h: float, schedule, row: np.ndarray, data: np.ndarray, sample,
+                 arm_in, arm_step, arm_state, arm_y, report=None, report_every: int = 0) -> float:
+    """The closed loop's rows into `data` (see Result), through `row`, which the ports share:
+    at t = k h the target in force goes into `row`, `sample(k, t)` puts the allocator's outputs
+    for [t, t + h] there, `arm_in()` and `arm_step(t, h)` integrate the arm over [t, t + h] with
+    them, the row is recorded, and `arm_state()`, `arm_y()` sample the arm at t + h; the final
+    state is the last row (tau and dq NaN). `report(t, seconds)` every `report_every` steps, if
+    given. Returns the loop's wall time. (cosim3.run drives the FMI 3.0 pair with it too.)"""
+    c = COL
+    switches = dict(schedule)
+    wall0 = _time.perf_counter()
+    for k in range(n_steps):
+        t = k * h
+        row[0] = t
+        tgt = switches.get(k)
+        if tgt is not None:
+            row[c["yref1"]], row[c["yref2"]] = tgt
+        sample(k, t)
+        arm_in()
+        arm_step(t, h)
+        data[k] = row
+        arm_state()
+        arm_y()
+        if report is not None and k and k % report_every == 0:
+            report(t, _time.perf_counter() - wall0)
+    wall = _time.perf_counter() - wall0
+    row[0] = n_steps * h
+    row[c["tau1"] :] = np.nan
+    data[n_steps] = row
+    return wall
+
+
 def run(
     fmu_directory: Path | str | None = None,
     method: int | None = None,
@@ -433,38 +476,22 @@ def run(
         arm_state = _RealPort(arm, arr("q", 3) + arr("qd", 3), row[c["q1"] : c["qd3"] + 1],
                               setter=False)
         arm_y = _RealPort(arm, arr("y", 2), row[c["y1"] : c["y2"] + 1], setter=False)
-        alloc_step, alloc_c = alloc.raw("fmi2DoStep"), alloc.slave.component
-        arm_step, arm_c = arm.raw("fmi2DoStep"), arm.slave.component
+        alloc_step, arm_step = _step(alloc, ALLOCATOR), _step(arm, ARM)
 
-        switches = {k: tgt for k, tgt in schedule}
-        report_every = max(1, int(round(progress_every / h)))
-        label = method_label(alloc, allocator_params.get("method"))
-        wall0 = _time.perf_counter()
-        for k in range(n_steps):
-            t = k * h
-            row[0] = t
-            tgt = switches.get(k)
-            if tgt is not None:
-                row[c["yref1"]], row[c["yref2"]] = tgt
+        def sample(k, t):
             alloc_in()
-            st = alloc_step(alloc_c, t, h, 1)
-            if st > 1:
-                raise FmiError(f"{ALLOCATOR} fmi2DoStep(t={t}) returned status {st}")
+            alloc_step(t, h)
             alloc_out()
-            arm_in()
-            st = arm_step(arm_c, t, h, 1)
-            if st > 1:
-                raise FmiError(f"{ARM} fmi2DoStep(t={t}) returned status {st}")
-            data[k] = row
-            arm_state()
-            arm_y()
-            if progress and k % report_every == 0 and k:
-                print(f"  [{label}] t = {t:5.1f} / {stop_time:g} s, wall {_time.perf_counter() - wall0:5.2f} s",
-                      file=sys.stderr, flush=True)
-        wall = _time.perf_counter() - wall0
-        row[0] = n_steps * h
-        row[c["tau1"] :] = np.nan
-        data[n_steps] = row
+
+        label = method_label(alloc, allocator_params.get("method"))
+
+        def report(t, seconds):
+            print(f"  [{label}] t = {t:5.1f} / {stop_time:g} s, wall {seconds:5.2f} s",
+                  file=sys.stderr, flush=True)
+
+        wall = gauss_seidel(n_steps, h, schedule, row, data, sample, arm_in, arm_step, arm_state,
+                            arm_y, report if progress else None,
+                            max(1, int(round(progress_every / h))))
     finally:
         alloc.close()
         arm.close()

@@ -20,7 +20,6 @@ import argparse
 import ctypes
 import os
 import sys
-import time as _time
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -237,14 +236,8 @@ def run(fmu_directory=None, method: int | None = None, stop_time: float = cosim.
         arm_y = _Port(arm, ["y"], row[c["y1"] : c["y2"] + 1], setter=False)
         alloc_step, arm_step = _Step(alloc), _Step(arm)
         tick = _Tick(alloc, "sample", alloc_in) if clocked else None
-        switches = dict(schedule)
-        wall0 = _time.perf_counter()
-        for k in range(n_steps):
-            t = k * h
-            row[0] = t
-            tgt = switches.get(k)
-            if tgt is not None:
-                row[c["yref1"]], row[c["yref2"]] = tgt
+
+        def sample(k, t):
             if tick is None:
                 alloc_in()
                 alloc_step(t, h)
@@ -253,15 +246,9 @@ def run(fmu_directory=None, method: int | None = None, stop_time: float = cosim.
                 tick(first=k == 0)
                 alloc_out()
                 alloc_step(t, h)
-            arm_in()
-            arm_step(t, h)
-            data[k] = row
-            arm_state()
-            arm_y()
-        wall = _time.perf_counter() - wall0
-        row[0] = n_steps * h
-        row[c["tau1"] :] = np.nan
-        data[n_steps] = row
+
+        wall = cosim.gauss_seidel(n_steps, h, schedule, row, data, sample, arm_in, arm_step,
+                                  arm_state, arm_y)
     finally:
         alloc.close()
         arm.close()
