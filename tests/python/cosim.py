@@ -270,6 +270,11 @@ class _RealPort:
             raise FmiError(f"{self.what} returned status {status}")
 
 
+def _columns(first: str, last: str) -> property:
+    """A property of Result: the columns `first` to `last` of its data (a view)."""
+    return property(lambda self: self.data[:, COL[first] : COL[last] + 1])
+
+
 @dataclass
 class Result:
     """One closed-loop run. `data[k]` is the row at t_k = k h (see COLUMNS): the state sampled
@@ -291,29 +296,12 @@ class Result:
     def t(self):
         return self["t"]
 
-    @property
-    def q(self):
-        return self.data[:, COL["q1"] : COL["q3"] + 1]
-
-    @property
-    def qd(self):
-        return self.data[:, COL["qd1"] : COL["qd3"] + 1]
-
-    @property
-    def y(self):
-        return self.data[:, COL["y1"] : COL["y2"] + 1]
-
-    @property
-    def target(self):
-        return self.data[:, COL["yref1"] : COL["yref2"] + 1]
-
-    @property
-    def tau(self):
-        return self.data[:, COL["tau1"] : COL["tau3"] + 1]
-
-    @property
-    def dq(self):
-        return self.data[:, COL["dq1"] : COL["dq3"] + 1]
+    q = _columns("q1", "q3")
+    qd = _columns("qd1", "qd3")
+    y = _columns("y1", "y2")
+    target = _columns("yref1", "yref2")
+    tau = _columns("tau1", "tau3")
+    dq = _columns("dq1", "dq3")
 
     def index(self, t: float) -> int:
         return int(round(t / self.h))
