@@ -86,9 +86,7 @@ def _unit(name: str, fmu_dir):
 
 
 def _instantiate(u):
-    from fmpy.fmi2 import FMU2Slave
-    s = FMU2Slave(guid=u.md.guid, unzipDirectory=u.unzipdir,
-                  modelIdentifier=u.md.coSimulation.modelIdentifier, instanceName=u.instance_name)
+    s = u.new_slave()
     s.instantiate(loggingOn=False)
     s.setupExperiment(startTime=0.0)
     return s

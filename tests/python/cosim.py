@@ -146,6 +146,7 @@ class Unit:
     FMI 3.0 master's Unit3 (cosim3.py) is one too, but for its life cycle and its values."""
 
     MAKE = "make fmus"
+    SLAVE = FMU2Slave  # Unit3's: FMU3Slave
 
     def __init__(self, path: Path | str, instance_name: str | None = None):
         self.path = Path(path)
@@ -196,14 +197,15 @@ class Unit:
         self.unzipdir = self._extraction.dir
         return self.unzipdir
 
+    def new_slave(self):
+        """A new SLAVE over the folder extract() made (not yet instantiated)."""
+        return self.SLAVE(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                          modelIdentifier=self.md.coSimulation.modelIdentifier,
+                          instanceName=self.instance_name)
+
     def instantiate(self, start_time: float, stop_time: float | None):
         self.extract()
-        self.slave = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=self.unzipdir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=self.instance_name,
-        )
+        self.slave = self.new_slave()
         self.slave.instantiate(loggingOn=False)
         self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
 

@@ -48,6 +48,7 @@ class Unit3(cosim.Unit):
     FMU3Slave, arrays and FMI 3.0's life cycle."""
 
     MAKE = "make fmus3"
+    SLAVE = FMU3Slave
 
     def unusable(self) -> str | None:
         if self.md.fmiVersion != "3.0" or self.md.coSimulation is None:
@@ -80,12 +81,7 @@ class Unit3(cosim.Unit):
 
     def instantiate(self, start_time: float, stop_time: float | None, event_mode: bool = False):
         self.extract()
-        self.slave = FMU3Slave(
-            guid=self.md.guid,
-            unzipDirectory=self.unzipdir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=self.instance_name,
-        )
+        self.slave = self.new_slave()
         self.slave.instantiate(loggingOn=False, eventModeUsed=event_mode)
         self._times = (start_time, stop_time)
 
