@@ -21,11 +21,9 @@
 int main(int argc, char **argv) {
     struct bench_args args;
     parse_args(argc, argv, "[steps per batch] [batches]", 20000, 15, 999, &args);
-    const fmi2ValueReference in0 = args.in0, out0 = args.out0;
-    const double h = args.h;
+    const fmi2ValueReference in0 = args.in0;
     const long steps = args.steps;
     const int batches = args.reps;
-
     fmi2Component c = open_instance(args.path, args.guid);
     EkaConfig cfg;
     CHECK(eka_config_default(&cfg, sizeof cfg));
@@ -42,7 +40,7 @@ int main(int argc, char **argv) {
         vr_q[i] = in0 + 2 + (fmi2ValueReference)i;
         vr_qd[i] = in0 + 5 + (fmi2ValueReference)i;
     }
-    for (int i = 0; i < 6; i++) out_vr[i] = out0 + (fmi2ValueReference)i;
+    for (int i = 0; i < 6; i++) out_vr[i] = args.out0 + (fmi2ValueReference)i;
     fmi2Real out[6];
     double tau[3], dq[3], t = 0.0;
     double fmu_ns[999], native_ns[999];
@@ -53,9 +51,9 @@ int main(int argc, char **argv) {
             CHECK(F.SetReal(c, vr_y, 2, y_ref));
             CHECK(F.SetReal(c, vr_q, 3, q));
             CHECK(F.SetReal(c, vr_qd, 3, qd));
-            CHECK(F.DoStep(c, t, h, fmi2True));
+            CHECK(F.DoStep(c, t, args.h, fmi2True));
             CHECK(F.GetReal(c, out_vr, 6, out));
-            t += h;
+            t += args.h;
         }
         double t1 = clock_s(CLOCK_THREAD_CPUTIME_ID);
         for (long k = 0; k < steps; k++)

@@ -19,25 +19,22 @@
 int main(int argc, char **argv) {
     struct bench_args args;
     parse_args(argc, argv, "[steps] [runs]", 200000, 3, 99, &args);
-    const fmi2ValueReference in0 = args.in0, out0 = args.out0;
     const double h = args.h;
-    const long steps = args.steps;
     const int runs = args.reps;
-
     fmi2Component c = open_instance(args.path, args.guid);
 
     /* y_ref[1..2], q[1..3], qd[1..3]; tau[1..3], dq[1..3] (consecutive value references).
      * The joints hold a configuration away from any singularity, the target 0.3 m away. */
     fmi2ValueReference in_vr[8], out_vr[6];
-    for (int i = 0; i < 8; i++) in_vr[i] = in0 + (fmi2ValueReference)i;
-    for (int i = 0; i < 6; i++) out_vr[i] = out0 + (fmi2ValueReference)i;
+    for (int i = 0; i < 8; i++) in_vr[i] = args.in0 + (fmi2ValueReference)i;
+    for (int i = 0; i < 6; i++) out_vr[i] = args.out0 + (fmi2ValueReference)i;
     fmi2Real in[8] = {0.55, 0.65, 0.3, 0.3 + 0.7 * 0.963558, 0.3 + 0.7 * 0.515501, 0, 0, 0};
     fmi2Real out[6];
     double t = 0.0, sink = 0.0;
     double per_step[99], wall[99];
-    long warm = steps / 10;
+    long warm = args.steps / 10;
     for (int r = -1; r < runs; r++) {
-        long n = r < 0 ? warm : steps;
+        long n = r < 0 ? warm : args.steps;
         double t0 = clock_s(CLOCK_THREAD_CPUTIME_ID), w0 = clock_s(CLOCK_MONOTONIC);
         for (long k = 0; k < n; k++) {
             CHECK(F.SetReal(c, in_vr, 8, in));
