@@ -189,7 +189,7 @@ header:
 model-description:
 	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
 
-# ---- C programs. Those that load FMUs (tests/c, tests/platforms) use the venv's FMI headers.
+# ---- C programs (their folders: the first rule). Those that load FMUs use the venv's FMI headers.
 vpath %.c tests/c tests/platforms
 target/c target/c/aarch64 target/win64 target/robot-bench:
 	mkdir -p $@
@@ -209,7 +209,8 @@ target/win64/bcryptprimitives.dll: tests/platforms/bcryptprimitives.c | mingw ta
 	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -shared -o $@ $< -ladvapi32
 # The C API's programs link the library `lib` (order-only) builds: the driver as C and C++, the
 # README's example, and programs built against older releases' headers (scripts/build.sh).
-target/c/native_driver target/c/native_driver_cxx: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h include/ekf_allocator.h | lib target/c
+target/c/native_driver target/c/native_driver_cxx: tests/c/native_driver.c tests/c/check.h tests/c/eka_check.h \
+  include/ekf_allocator.h | lib target/c
 	$(if $(filter %_cxx,$@),$(CXX) -x c++ $(CXXFLAGS),$(CC) $(CFLAGS)) $(WARN) -Iinclude -o $@ $< -x none $(NATIVE_LDFLAGS)
 target/c/quickstart: examples/c/quickstart.c include/ekf_allocator.h | lib target/c
 	$(CC) -std=c99 $(WARN) -Iinclude -o $@ $< $(NATIVE_LDFLAGS)
