@@ -163,7 +163,8 @@ print-platforms:
 	@echo $(PLATFORMS)
 # Only the executable: listing the tips needs none of the libraries it carries.
 robots-list: $(VENV_STAMP)
-	@$(RUN) robots-list '$(PLATFORMS3)'
+	EKA_FMU_PLATFORMS="$(PLATFORMS3)" $(CARGO) build --quiet --release -p eka-fmu
+	@$(RUN) robots-list
 # make exports command-line variables to every recipe, expanding them: a `$(shell ...)` in one
 # would run then. These are read only unexpanded ($(value)) and single-quoted, by `arg`: a quote,
 # a space or a `$(...)` in a value is a character of it, and eka-fmu refuses what is not valid.
@@ -266,8 +267,7 @@ test-aarch64: fmus target/c/fmi3_driver target/c/aarch64/fmi3_driver target/c/fm
 	@$(RUN) test-aarch64 $(FMU3_DIR) $(C_MODELS3)
 test-platforms: check-binaries $(if $(filter win64,$(PLATFORMS)),test-win64)
 check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
-	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS="$(PLATFORMS)" PLATFORMS3="$(PLATFORMS3)" \
-	  $(PYTEST) tests/platforms -q -s
+	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS3="$(PLATFORMS3)" $(PYTEST) tests/platforms -q -s
 test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
 	@$(RUN) test-win64 $(FMU_DIR)
 # ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.

@@ -418,11 +418,9 @@ cmd_wheel() {
   PATH="$bin:$PATH" run env EKA_FMU_PLATFORMS="$1" "$bin/maturin" build --quiet --release --zig \
     --compatibility manylinux2014 -m src/generator/Cargo.toml --target-dir target/wheel --out target/wheels
 }
-# robots-list PLATFORMS: every URDF of example-robot-data (the venv's wheel: `import
-# example_robot_data` fails there, its files are under cmeel.prefix) and the tips eka-fmu would
-# make a pair of.
+# robots-list: every URDF of example-robot-data (the venv's wheel: `import example_robot_data`
+# fails there, its files are under cmeel.prefix) and the tips eka-fmu would make a pair of.
 cmd_robots_list() {
-  run env EKA_FMU_PLATFORMS="$1" $CARGO build --quiet --release -p eka-fmu
   local dir; dir=$(cmd_cmeel)/cmeel.prefix/share/example-robot-data/robots
   [ -d "$dir" ] || fail "$dir: no example-robot-data in $VENV_PY's environment (requirements.txt)"
   target/release/eka-fmu tips "$dir"
