@@ -116,4 +116,12 @@ static fmi2Component open_instance(const char *path, const char *guid) {
     return c;
 }
 
+/* What both programs start with: argv parsed into `a` (parse_args), and the instance of
+ * open_instance. */
+static fmi2Component bench_open(int argc, char **argv, const char *what, long steps, int reps,
+                                int max_reps, struct bench_args *a) {
+    parse_args(argc, argv, what, steps, reps, max_reps, a);
+    return open_instance(a->path, a->guid);
+}
+
 #endif

@@ -20,11 +20,10 @@
 
 int main(int argc, char **argv) {
     struct bench_args args;
-    parse_args(argc, argv, "[steps per batch] [batches]", 20000, 15, 999, &args);
+    fmi2Component c = bench_open(argc, argv, "[steps per batch] [batches]", 20000, 15, 999, &args);
     const fmi2ValueReference in0 = args.in0;
     const long steps = args.steps;
     const int batches = args.reps;
-    fmi2Component c = open_instance(args.path, args.guid);
     EkaConfig cfg;
     CHECK(eka_config_default(&cfg, sizeof cfg));
     EkaAllocator *a = NULL;

@@ -18,10 +18,8 @@
 
 int main(int argc, char **argv) {
     struct bench_args args;
-    parse_args(argc, argv, "[steps] [runs]", 200000, 3, 99, &args);
-    const double h = args.h;
+    fmi2Component c = bench_open(argc, argv, "[steps] [runs]", 200000, 3, 99, &args);
     const int runs = args.reps;
-    fmi2Component c = open_instance(args.path, args.guid);
 
     /* y_ref[1..2], q[1..3], qd[1..3]; tau[1..3], dq[1..3] (consecutive value references).
      * The joints hold a configuration away from any singularity, the target 0.3 m away. */
@@ -38,9 +36,9 @@ int main(int argc, char **argv) {
         double t0 = clock_s(CLOCK_THREAD_CPUTIME_ID), w0 = clock_s(CLOCK_MONOTONIC);
         for (long k = 0; k < n; k++) {
             CHECK(F.SetReal(c, in_vr, 8, in));
-            CHECK(F.DoStep(c, t, h, fmi2True));
+            CHECK(F.DoStep(c, t, args.h, fmi2True));
             CHECK(F.GetReal(c, out_vr, 6, out));
-            t += h;
+            t += args.h;
             sink += out[0];
         }
         double dt = clock_s(CLOCK_THREAD_CPUTIME_ID) - t0, dw = clock_s(CLOCK_MONOTONIC) - w0;
