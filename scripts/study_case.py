@@ -21,7 +21,6 @@ from __future__ import annotations
 import collections
 import math
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -87,9 +86,7 @@ def _unit(name: str, fmu_dir):
 
 
 def _instantiate(u):
-    from fmpy.fmi2 import FMU2Slave
-    s = FMU2Slave(guid=u.md.guid, unzipDirectory=u.unzipdir,
-                  modelIdentifier=u.md.coSimulation.modelIdentifier, instanceName=u.instance_name)
+    s = u.new_slave()
     s.instantiate(loggingOn=False)
     s.setupExperiment(startTime=0.0)
     return s
@@ -257,8 +254,7 @@ def pair_links(pair, fmu_dir=None) -> int:
 
 def cleanup():
     for u in _UNITS.values():
-        if u.unzipdir:
-            shutil.rmtree(u.unzipdir, ignore_errors=True)
+        u.close()
     _UNITS.clear()
 
 

@@ -127,6 +127,16 @@ def arr(prefix: str, n: int) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(1, n + 1)]
 
 
+class Extraction:
+    """An FMU extracted into a folder of its own (`dir`). `remove()` removes the folder; so does
+    the object's end (garbage collection, or the interpreter's exit) when nobody called it: keep
+    the object on whatever uses the folder, for as long as it does."""
+
+    def __init__(self, path: Path | str):
+        self.dir = extract(str(path))
+        self.remove = weakref.finalize(self, shutil.rmtree, self.dir, True)
+
+
 class FmiError(RuntimeError):
     pass
 
@@ -136,6 +146,7 @@ class Unit:
     FMI 3.0 master's Unit3 (cosim3.py) is one too, but for its life cycle and its values."""
 
     MAKE = "make fmus"
+    SLAVE = FMU2Slave  # Unit3's: FMU3Slave
 
     def __init__(self, path: Path | str, instance_name: str | None = None):
         self.path = Path(path)
@@ -147,6 +158,7 @@ class Unit:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.instance_name = instance_name or self.md.coSimulation.modelIdentifier
         self.unzipdir: str | None = None
+        self._extraction: Extraction | None = None
         self.slave = None
 
     def unusable(self) -> str | None:
@@ -179,20 +191,21 @@ class Unit:
 
     # --- life cycle -------------------------------------------------------------------------
     def extract(self) -> str:
-        """The FMU extracted for an instance: close() removes the folder, and so does the unit's
-        end (garbage collection, or the interpreter's exit) when nobody called close()."""
-        self.unzipdir = extract(str(self.path))
-        weakref.finalize(self, shutil.rmtree, self.unzipdir, True)
+        """The FMU extracted for an instance (an Extraction): close() removes the folder, and so
+        does the unit's end when nobody called close()."""
+        self._extraction = Extraction(self.path)
+        self.unzipdir = self._extraction.dir
         return self.unzipdir
+
+    def new_slave(self):
+        """A new SLAVE over the folder extract() made (not yet instantiated)."""
+        return self.SLAVE(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                          modelIdentifier=self.md.coSimulation.modelIdentifier,
+                          instanceName=self.instance_name)
 
     def instantiate(self, start_time: float, stop_time: float | None):
         self.extract()
-        self.slave = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=self.unzipdir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=self.instance_name,
-        )
+        self.slave = self.new_slave()
         self.slave.instantiate(loggingOn=False)
         self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
 
@@ -219,14 +232,25 @@ class Unit:
             finally:
                 self.slave.freeInstance()
                 self.slave = None
-        if self.unzipdir:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
-            self.unzipdir = None
+        if self._extraction is not None:
+            self._extraction.remove()
+            self._extraction = self.unzipdir = None
 
     # --- fast path --------------------------------------------------------------------------
     def raw(self, fname: str):
         """The bare ctypes entry point (argtypes set by fmpy), status checked by the caller."""
         return self.slave._functions[fname]
+
+
+def _step(unit: Unit, name: str):
+    """A prepared fmi2DoStep(t, h), its status checked."""
+    fn, comp = unit.raw("fmi2DoStep"), unit.slave.component
+
+    def step(t: float, h: float):
+        st = fn(comp, t, h, 1)
+        if st > 1:
+            raise FmiError(f"{name} fmi2DoStep(t={t}) returned status {st}")
+    return step
 
 
 class _RealPort:
@@ -246,6 +270,11 @@ class _RealPort:
         status = self.fn(self.c, self.vr, self.n, self.buf)
         if status > 1:  # fmi2Warning is acceptable, Discard/Error/Fatal are not
             raise FmiError(f"{self.what} returned status {status}")
+
+
+def _columns(first: str, last: str) -> property:
+    """A property of Result: the columns `first` to `last` of its data (a view)."""
+    return property(lambda self: self.data[:, COL[first] : COL[last] + 1])
 
 
 @dataclass
@@ -269,29 +298,12 @@ class Result:
     def t(self):
         return self["t"]
 
-    @property
-    def q(self):
-        return self.data[:, COL["q1"] : COL["q3"] + 1]
-
-    @property
-    def qd(self):
-        return self.data[:, COL["qd1"] : COL["qd3"] + 1]
-
-    @property
-    def y(self):
-        return self.data[:, COL["y1"] : COL["y2"] + 1]
-
-    @property
-    def target(self):
-        return self.data[:, COL["yref1"] : COL["yref2"] + 1]
-
-    @property
-    def tau(self):
-        return self.data[:, COL["tau1"] : COL["tau3"] + 1]
-
-    @property
-    def dq(self):
-        return self.data[:, COL["dq1"] : COL["dq3"] + 1]
+    q = _columns("q1", "q3")
+    qd = _columns("qd1", "qd3")
+    y = _columns("y1", "y2")
+    target = _columns("yref1", "yref2")
+    tau = _columns("tau1", "tau3")
+    dq = _columns("dq1", "dq3")
 
     def index(self, t: float) -> int:
         return int(round(t / self.h))
@@ -372,6 +384,38 @@ def steps_and_schedule(segments, stop_time: float, h: float) -> tuple[int, list]
     return n_steps, [(k, target) for k, (_, target) in zip(starts, segments)]
 
 
+def gauss_seidel(n_steps: int, h: float, schedule, row: np.ndarray, data: np.ndarray, sample,
+                 arm_in, arm_step, arm_state, arm_y, report=None, report_every: int = 0) -> float:
+    """The closed loop's rows into `data` (see Result), through `row`, which the ports share:
+    at t = k h the target in force goes into `row`, `sample(k, t)` puts the allocator's outputs
+    for [t, t + h] there, `arm_in()` and `arm_step(t, h)` integrate the arm over [t, t + h] with
+    them, the row is recorded, and `arm_state()`, `arm_y()` sample the arm at t + h; the final
+    state is the last row (tau and dq NaN). `report(t, seconds)` every `report_every` steps, if
+    given. Returns the loop's wall time. (cosim3.run drives the FMI 3.0 pair with it too.)"""
+    c = COL
+    switches = dict(schedule)
+    wall0 = _time.perf_counter()
+    for k in range(n_steps):
+        t = k * h
+        row[0] = t
+        tgt = switches.get(k)
+        if tgt is not None:
+            row[c["yref1"]], row[c["yref2"]] = tgt
+        sample(k, t)
+        arm_in()
+        arm_step(t, h)
+        data[k] = row
+        arm_state()
+        arm_y()
+        if report is not None and k and k % report_every == 0:
+            report(t, _time.perf_counter() - wall0)
+    wall = _time.perf_counter() - wall0
+    row[0] = n_steps * h
+    row[c["tau1"] :] = np.nan
+    data[n_steps] = row
+    return wall
+
+
 def run(
     fmu_directory: Path | str | None = None,
     method: int | None = None,
@@ -422,38 +466,22 @@ def run(
         arm_state = _RealPort(arm, arr("q", 3) + arr("qd", 3), row[c["q1"] : c["qd3"] + 1],
                               setter=False)
         arm_y = _RealPort(arm, arr("y", 2), row[c["y1"] : c["y2"] + 1], setter=False)
-        alloc_step, alloc_c = alloc.raw("fmi2DoStep"), alloc.slave.component
-        arm_step, arm_c = arm.raw("fmi2DoStep"), arm.slave.component
+        alloc_step, arm_step = _step(alloc, ALLOCATOR), _step(arm, ARM)
 
-        switches = {k: tgt for k, tgt in schedule}
-        report_every = max(1, int(round(progress_every / h)))
-        label = method_label(alloc, allocator_params.get("method"))
-        wall0 = _time.perf_counter()
-        for k in range(n_steps):
-            t = k * h
-            row[0] = t
-            tgt = switches.get(k)
-            if tgt is not None:
-                row[c["yref1"]], row[c["yref2"]] = tgt
+        def sample(k, t):
             alloc_in()
-            st = alloc_step(alloc_c, t, h, 1)
-            if st > 1:
-                raise FmiError(f"{ALLOCATOR} fmi2DoStep(t={t}) returned status {st}")
+            alloc_step(t, h)
             alloc_out()
-            arm_in()
-            st = arm_step(arm_c, t, h, 1)
-            if st > 1:
-                raise FmiError(f"{ARM} fmi2DoStep(t={t}) returned status {st}")
-            data[k] = row
-            arm_state()
-            arm_y()
-            if progress and k % report_every == 0 and k:
-                print(f"  [{label}] t = {t:5.1f} / {stop_time:g} s, wall {_time.perf_counter() - wall0:5.2f} s",
-                      file=sys.stderr, flush=True)
-        wall = _time.perf_counter() - wall0
-        row[0] = n_steps * h
-        row[c["tau1"] :] = np.nan
-        data[n_steps] = row
+
+        label = method_label(alloc, allocator_params.get("method"))
+
+        def report(t, seconds):
+            print(f"  [{label}] t = {t:5.1f} / {stop_time:g} s, wall {seconds:5.2f} s",
+                  file=sys.stderr, flush=True)
+
+        wall = gauss_seidel(n_steps, h, schedule, row, data, sample, arm_in, arm_step, arm_state,
+                            arm_y, report if progress else None,
+                            max(1, int(round(progress_every / h))))
     finally:
         alloc.close()
         arm.close()
