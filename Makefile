@@ -168,12 +168,12 @@ robots-list: $(VENV_STAMP)
 # make exports command-line variables to every recipe, expanding them: a `$(shell ...)` in one
 # would run then. These are read only unexpanded ($(value)) and single-quoted, by `arg`: a quote,
 # a space or a `$(...)` in a value is a character of it, and eka-fmu refuses what is not valid.
-unexport URDF TIP TASK NAME FMI
+unexport URDF TIP TASK NAME FMI TS
 arg = '$(subst ','\'',$(value $(1)))'
 ROBOT_OUT = $(if $(filter command line,$(origin FMU_DIR)),$(call arg,FMU_DIR),$(if $(filter 3,$(value FMI)),$(FMU3_DIR),$(FMU_DIR)))
 robot-fmus: eka-fmu
 	@$(RUN) robot-fmus $(call arg,URDF) $(call arg,TIP) $(call arg,TASK) $(call arg,NAME) \
-	  $(if $(value FMI),$(call arg,FMI),2) $(ROBOT_OUT)
+	  $(if $(value FMI),$(call arg,FMI),2) $(ROBOT_OUT) $(call arg,TS)
 wheel: $(addprefix lib-,$(PLATFORMS)) $(addprefix lib3-,$(PLATFORMS3))
 	@$(RUN) wheel '$(PLATFORMS3)'
 # The SSP wraps the FMUs, so it is rebuilt whenever `fmus` runs.

@@ -171,7 +171,8 @@ cmd_robot_fmus() {
   [ -n "$1" ] && [ -n "$2" ] && [ -n "$3" ] && [ -n "$4" ] || {
     echo "make robot-fmus: give URDF=<file> TIP=<link> TASK=<planar|position|pose> NAME=<Name>" >&2
     exit 2; }
-  target/release/eka-fmu robot --urdf "$1" --tip "$2" --task "$3" --name "$4" --fmi "$5" --out "$6"
+  target/release/eka-fmu robot --urdf "$1" --tip "$2" --task "$3" --name "$4" --fmi "$5" --out "$6" \
+    ${7:+--ts "$7"}
 }
 # shipped-robot-fmus FMU_DIR FMU3_DIR NAME URDF TIP TASK...: each pair as FMI 2.0 (with its SSP
 # system) and FMI 3.0. print-shipped-robots NAME URDF TIP TASK...: one NAME:URDF:TIP:TASK a line.

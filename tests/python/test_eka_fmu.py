@@ -350,7 +350,7 @@ def test_make_robots_list_lists_example_robot_datas_panda_with_its_tip(tmp_path)
     print("\n".join([lines[0], lines[start], *block]))
 
 
-@pytest.mark.parametrize("var", ["NAME", "TIP", "TASK", "URDF"])
+@pytest.mark.parametrize("var", ["NAME", "TIP", "TASK", "URDF", "TS"])
 def test_make_robot_fmus_passes_its_variables_as_values(var, tmp_path):
     marker = tmp_path / "ran"
     values = {"NAME": "Inj", "TIP": "panda_hand_tcp", "TASK": "pose", "URDF": str(PANDA)}
