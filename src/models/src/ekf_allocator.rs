@@ -351,15 +351,82 @@ pub(crate) fn slot(span: Span, vr: u32) -> usize {
         .expect("the layer checked the value reference")
 }
 
-impl Model for EkfAllocator {
-    fn get_real(&self, vr: u32) -> f64 {
-        self.reals[vr as usize]
-    }
+/// The getters and setters of an allocator model (EkfAllocator, the robot allocators) in its
+/// `impl Model`: Reals by value reference into `self.reals`, Enumerations and Booleans by their
+/// slot in `self.layout.enums` and `self.layout.bools`.
+macro_rules! allocator_accessors {
+    () => {
+        fn get_real(&self, vr: u32) -> f64 {
+            self.reals[vr as usize]
+        }
 
-    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
-        self.reals[vr as usize] = value;
-        Ok(())
+        fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
+            self.reals[vr as usize] = value;
+            Ok(())
+        }
+
+        fn get_integer(&self, vr: u32) -> i32 {
+            self.enums[$crate::ekf_allocator::slot(self.layout.enums, vr)]
+        }
+
+        fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
+            self.enums[$crate::ekf_allocator::slot(self.layout.enums, vr)] = value;
+            Ok(())
+        }
+
+        fn get_boolean(&self, vr: u32) -> bool {
+            self.bools[$crate::ekf_allocator::slot(self.layout.bools, vr)]
+        }
+
+        fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), String> {
+            self.bools[$crate::ekf_allocator::slot(self.layout.bools, vr)] = value;
+            Ok(())
+        }
+    };
+}
+pub(crate) use allocator_accessors;
+
+/// The FMU state of an allocator model: its variables' values (Reals, Enumerations, Booleans),
+/// its sample grid, and its controller's state if it has one.
+pub(crate) fn save_allocator(
+    out: &mut Vec<u8>,
+    (reals, enums, bools): (&[f64], &[i32], &[bool]),
+    grid: &SampleGrid,
+    controller: Option<Vec<f64>>,
+) {
+    let mut w = ByteWriter(out);
+    w.f64s(reals);
+    for v in enums {
+        w.i32(*v);
     }
+    for v in bools {
+        w.bool(*v);
+    }
+    grid.write(&mut w);
+    w.bool(controller.is_some());
+    if let Some(c) = &controller {
+        w.f64s(c);
+    }
+}
+
+/// The variables' values of [`save_allocator`]'s state back into `reals`, `enums` and `bools`
+/// (their lengths the saved ones); `r` then at the sample grid.
+pub(crate) fn read_values(
+    r: &mut ByteReader,
+    (reals, enums, bools): (&mut [f64], &mut [i32], &mut [bool]),
+) -> Result<(), String> {
+    reals.copy_from_slice(&r.f64s(reals.len())?);
+    for v in enums.iter_mut() {
+        *v = r.i32()?;
+    }
+    for v in bools.iter_mut() {
+        *v = r.bool()?;
+    }
+    Ok(())
+}
+
+impl Model for EkfAllocator {
+    allocator_accessors!();
 
     fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
         for (v, &vr) in values.iter_mut().zip(vrs) {
@@ -371,24 +438,6 @@ impl Model for EkfAllocator {
         for (&vr, &x) in vrs.iter().zip(values) {
             self.reals[vr as usize] = x;
         }
-        Ok(())
-    }
-
-    fn get_integer(&self, vr: u32) -> i32 {
-        self.enums[slot(self.layout.enums, vr)]
-    }
-
-    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
-        self.enums[slot(self.layout.enums, vr)] = value;
-        Ok(())
-    }
-
-    fn get_boolean(&self, vr: u32) -> bool {
-        self.bools[slot(self.layout.bools, vr)]
-    }
-
-    fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), String> {
-        self.bools[slot(self.layout.bools, vr)] = value;
         Ok(())
     }
 
@@ -430,19 +479,9 @@ impl Model for EkfAllocator {
     }
 
     fn save_state(&self, out: &mut Vec<u8>) {
-        let mut w = ByteWriter(out);
-        w.f64s(&self.reals);
-        for v in &self.enums {
-            w.i32(*v);
-        }
-        for v in &self.bools {
-            w.bool(*v);
-        }
-        self.grid.write(&mut w);
-        w.bool(self.controller.is_some());
-        if let Some(c) = &self.controller {
-            w.f64s(&c.state());
-        }
+        let values = (&self.reals[..], &self.enums[..], &self.bools[..]);
+        let controller = self.controller.as_ref().map(|c| c.state());
+        save_allocator(out, values, &self.grid, controller);
     }
 
     fn check_time(&self, time: f64) -> Result<(), String> {
@@ -455,14 +494,7 @@ impl Model for EkfAllocator {
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let mut r = ByteReader::new(bytes);
         let mut m = EkfAllocator::new(self.layout.n);
-        let n_real = m.reals.len();
-        m.reals.copy_from_slice(&r.f64s(n_real)?);
-        for v in m.enums.iter_mut() {
-            *v = r.i32()?;
-        }
-        for v in m.bools.iter_mut() {
-            *v = r.bool()?;
-        }
+        read_values(&mut r, (&mut m.reals, &mut m.enums, &mut m.bools))?;
         m.grid = SampleGrid::read(&mut r, "EkfAllocator")?;
         if r.bool()? {
             let mut c =

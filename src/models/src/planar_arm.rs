@@ -305,6 +305,25 @@ pub(crate) fn step_state(
     Ok(())
 }
 
+/// The FMU state of an arm model (PlanarArm, the robot arms): its values before the outputs
+/// (parameters, inputs, state) and whether it is built.
+pub(crate) fn save_arm(out: &mut Vec<u8>, values: &[f64], built: bool) {
+    ByteWriter(out).f64s(values).bool(built);
+}
+
+/// [`save_arm`]'s state: the `len` saved values and whether the arm was built; a non-finite value
+/// is refused (`id`: the model's name, for the message).
+pub(crate) fn load_arm(bytes: &[u8], len: usize, id: &str) -> Result<(Vec<f64>, bool), String> {
+    let mut r = ByteReader::new(bytes);
+    let saved = r.f64s(len)?;
+    let built = r.bool()?;
+    r.finish()?;
+    if saved.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{id} state: non-finite value"));
+    }
+    Ok((saved, built))
+}
+
 impl Model for PlanarArmModel {
     fn get_real(&self, vr: u32) -> f64 {
         self.values[vr as usize]
@@ -355,20 +374,12 @@ impl Model for PlanarArmModel {
 
     fn save_state(&self, out: &mut Vec<u8>) {
         let l = self.layout;
-        ByteWriter(out)
-            .f64s(&self.values[..l.y.first as usize])
-            .bool(self.arm.is_some());
+        save_arm(out, &self.values[..l.y.first as usize], self.arm.is_some());
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let l = self.layout;
-        let mut r = ByteReader::new(bytes);
-        let saved = r.f64s(l.y.first as usize)?;
-        let built = r.bool()?;
-        r.finish()?;
-        if saved.iter().any(|x| !x.is_finite()) {
-            return Err("PlanarArm state: non-finite value".into());
-        }
+        let (saved, built) = load_arm(bytes, l.y.first as usize, "PlanarArm")?;
         let mut m = PlanarArmModel::new(l.n);
         m.values[..saved.len()].copy_from_slice(&saved);
         if built {

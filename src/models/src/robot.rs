@@ -16,15 +16,15 @@
 //!
 //! docs/robots.md gives the contract and the semantics.
 
-use crate::ekf_allocator::{SampleGrid, slot};
-use crate::planar_arm::step_state;
+use crate::ekf_allocator::{SampleGrid, allocator_accessors, read_values, save_allocator};
+use crate::planar_arm::{load_arm, save_arm, step_state};
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant};
 pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, ranges};
 use eka_chain::robot::{RobotSettings, advance, check_ranges, tuning_params};
 use eka_chain::{Chain, JointKind, Kinematics, Task};
 use eka_core::alloc::Method;
 use eka_core::params;
-use eka_fmi2::state::{ByteReader, ByteWriter};
+use eka_fmi2::state::ByteReader;
 use eka_fmi2::{
     DefaultExperiment, Enumeration, Item, Model, ModelInfo, Span, SpanCursor, TableBuilder, Unit,
     Variability, Variable, Warnings,
@@ -695,20 +695,17 @@ impl Model for RobotArm {
 
     fn save_state(&self, out: &mut Vec<u8>) {
         let l = self.layout;
-        ByteWriter(out)
-            .f64s(&self.values[..l.y.first as usize])
-            .bool(self.built.is_some());
+        save_arm(
+            out,
+            &self.values[..l.y.first as usize],
+            self.built.is_some(),
+        );
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let l = self.layout;
-        let mut r = ByteReader::new(bytes);
-        let saved = r.f64s(l.y.first as usize)?;
-        let built = r.bool()?;
-        r.finish()?;
-        if saved.iter().any(|x| !x.is_finite()) {
-            return Err(format!("{} state: non-finite value", self.robot.arm_id()));
-        }
+        let id = self.robot.arm_id();
+        let (saved, built) = load_arm(bytes, l.y.first as usize, &id)?;
         let mut m = RobotArm::new(self.robot.clone());
         m.values[..saved.len()].copy_from_slice(&saved);
         if built {
@@ -1054,32 +1051,7 @@ impl RobotAllocator {
 }
 
 impl Model for RobotAllocator {
-    fn get_real(&self, vr: u32) -> f64 {
-        self.reals[vr as usize]
-    }
-
-    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
-        self.reals[vr as usize] = value;
-        Ok(())
-    }
-
-    fn get_integer(&self, vr: u32) -> i32 {
-        self.enums[slot(self.layout.enums, vr)]
-    }
-
-    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
-        self.enums[slot(self.layout.enums, vr)] = value;
-        Ok(())
-    }
-
-    fn get_boolean(&self, vr: u32) -> bool {
-        self.bools[slot(self.layout.bools, vr)]
-    }
-
-    fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), String> {
-        self.bools[slot(self.layout.bools, vr)] = value;
-        Ok(())
-    }
+    allocator_accessors!();
 
     fn exit_initialization(&mut self, t0: f64, _w: &mut Warnings) -> Result<(), String> {
         let cfg = self.to_config()?;
@@ -1122,19 +1094,9 @@ impl Model for RobotAllocator {
     }
 
     fn save_state(&self, out: &mut Vec<u8>) {
-        let mut w = ByteWriter(out);
-        w.f64s(&self.reals);
-        for v in &self.enums {
-            w.i32(*v);
-        }
-        for v in &self.bools {
-            w.bool(*v);
-        }
-        self.grid.write(&mut w);
-        w.bool(self.controller.is_some());
-        if let Some(c) = &self.controller {
-            w.f64s(&c.state());
-        }
+        let values = (&self.reals[..], &self.enums[..], &self.bools[..]);
+        let controller = self.controller.as_ref().map(|c| c.state());
+        save_allocator(out, values, &self.grid, controller);
     }
 
     fn check_time(&self, time: f64) -> Result<(), String> {
@@ -1149,14 +1111,7 @@ impl Model for RobotAllocator {
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let mut r = ByteReader::new(bytes);
         let mut m = RobotAllocator::new(self.robot.clone());
-        let n_real = m.reals.len();
-        m.reals.copy_from_slice(&r.f64s(n_real)?);
-        for v in m.enums.iter_mut() {
-            *v = r.i32()?;
-        }
-        for v in m.bools.iter_mut() {
-            *v = r.bool()?;
-        }
+        read_values(&mut r, (&mut m.reals, &mut m.enums, &mut m.bools))?;
         let id = self.robot.allocator_id();
         m.grid = SampleGrid::read(&mut r, &id)?;
         if m.reals.iter().any(|x| !x.is_finite()) {
