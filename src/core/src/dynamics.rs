@@ -565,6 +565,30 @@ mod tests {
         (x.transpose() * a * &x)[0]
     }
 
+    /// `per_n` random arms of each n = 1…7 from the generator of `seed`, each at a random state
+    /// (q in ±4, q̇ in ±5): (n, arm, q, q̇).
+    fn random_states(
+        seed: u64,
+        per_n: usize,
+    ) -> impl Iterator<Item = (usize, ArmDynamics, Vec<f64>, Vec<f64>)> {
+        let mut rng = Rng::new(seed, 0);
+        (1..=7)
+            .flat_map(move |n| (0..per_n).map(move |_| n))
+            .map(move |n| {
+                let d = random_arm(n, &mut rng);
+                let q = rng.uniform_vec(n, -4.0, 4.0);
+                let qd = rng.uniform_vec(n, -5.0, 5.0);
+                (n, d, q, qd)
+            })
+    }
+
+    /// Ȧ along q̇ at q: the central difference of A between q ± eps q̇.
+    fn mass_rate(d: &mut ArmDynamics, q: &[f64], qd: &[f64], eps: f64) -> DMatrix<f64> {
+        let qp: Vec<f64> = q.iter().zip(qd).map(|(a, b)| a + eps * b).collect();
+        let qm: Vec<f64> = q.iter().zip(qd).map(|(a, b)| a - eps * b).collect();
+        (mass(d, &qp) - mass(d, &qm)) / (2.0 * eps)
+    }
+
     #[test]
     fn rejects_bad_parameters() {
         assert!(ArmDynamics::new(&[], 3.39).is_none());
@@ -584,24 +608,18 @@ mod tests {
     /// centre-of-mass velocities, for n = 1…7 at random configurations.
     #[test]
     fn mass_matrix_spd_and_matches_kinetic_energy() {
-        let mut rng = Rng::new(3, 0);
-        for n in 1..=7 {
-            for _ in 0..20 {
-                let mut d = random_arm(n, &mut rng);
-                let q = rng.uniform_vec(n, -4.0, 4.0);
-                let qd = rng.uniform_vec(n, -5.0, 5.0);
-                let a = mass(&mut d, &q);
-                let scale = a.abs().max();
-                assert!(
-                    (&a - a.transpose()).abs().max() <= 1e-15 * scale,
-                    "A not symmetric, n = {n}"
-                );
-                let eig = a.clone().symmetric_eigen().eigenvalues;
-                assert!(eig.min() > 0.0, "A not positive definite, n = {n}: {eig}");
-                assert!(a.clone().cholesky().is_some());
-                let ke = d.kinetic_energy(&q, &qd);
-                assert!((0.5 * quad(&a, &qd) - ke).abs() <= 1e-13 * ke, "n = {n}");
-            }
+        for (n, mut d, q, qd) in random_states(3, 20) {
+            let a = mass(&mut d, &q);
+            let scale = a.abs().max();
+            assert!(
+                (&a - a.transpose()).abs().max() <= 1e-15 * scale,
+                "A not symmetric, n = {n}"
+            );
+            let eig = a.clone().symmetric_eigen().eigenvalues;
+            assert!(eig.min() > 0.0, "A not positive definite, n = {n}: {eig}");
+            assert!(a.clone().cholesky().is_some());
+            let ke = d.kinetic_energy(&q, &qd);
+            assert!((0.5 * quad(&a, &qd) - ke).abs() <= 1e-13 * ke, "n = {n}");
         }
     }
 
@@ -653,35 +671,28 @@ mod tests {
     /// finite differences of A (Ȧ along q̇).
     #[test]
     fn coriolis_matches_lagrange_by_finite_differences() {
-        let mut rng = Rng::new(13, 0);
         let eps = 1e-6;
-        for n in 1..=7 {
-            for _ in 0..10 {
-                let mut d = random_arm(n, &mut rng);
-                let q = rng.uniform_vec(n, -4.0, 4.0);
-                let qd = rng.uniform_vec(n, -5.0, 5.0);
-                let shifted = |dir: &[f64], s: f64| -> Vec<f64> {
-                    q.iter().zip(dir).map(|(a, b)| a + s * b).collect()
-                };
-                let a_dot = (mass(&mut d, &shifted(&qd, eps)) - mass(&mut d, &shifted(&qd, -eps)))
+        for (n, mut d, q, qd) in random_states(13, 10) {
+            let shifted = |dir: &[f64], s: f64| -> Vec<f64> {
+                q.iter().zip(dir).map(|(a, b)| a + s * b).collect()
+            };
+            let a_dot = mass_rate(&mut d, &q, &qd, eps);
+            let mut expect = &a_dot * nalgebra::DVector::from_column_slice(&qd);
+            for j in 0..n {
+                let mut e = vec![0.0; n];
+                e[j] = 1.0;
+                let dke = (quad(&mass(&mut d, &shifted(&e, eps)), &qd)
+                    - quad(&mass(&mut d, &shifted(&e, -eps)), &qd))
                     / (2.0 * eps);
-                let mut expect = &a_dot * nalgebra::DVector::from_column_slice(&qd);
-                for j in 0..n {
-                    let mut e = vec![0.0; n];
-                    e[j] = 1.0;
-                    let dke = (quad(&mass(&mut d, &shifted(&e, eps)), &qd)
-                        - quad(&mass(&mut d, &shifted(&e, -eps)), &qd))
-                        / (2.0 * eps);
-                    expect[j] -= 0.5 * dke;
-                }
-                let c = cq(&mut d, &q, &qd);
-                let scale = mass(&mut d, &q).abs().max() * qd.iter().map(|x| x * x).sum::<f64>();
-                for j in 0..n {
-                    assert!(
-                        (c[j] - expect[j]).abs() < 1e-7 * scale,
-                        "n = {n}, j = {j}: {c:?} vs {expect}"
-                    );
-                }
+                expect[j] -= 0.5 * dke;
+            }
+            let c = cq(&mut d, &q, &qd);
+            let scale = mass(&mut d, &q).abs().max() * qd.iter().map(|x| x * x).sum::<f64>();
+            for j in 0..n {
+                assert!(
+                    (c[j] - expect[j]).abs() < 1e-7 * scale,
+                    "n = {n}, j = {j}: {c:?} vs {expect}"
+                );
             }
         }
     }
@@ -689,35 +700,27 @@ mod tests {
     /// Ȧ − 2C skew-symmetric (Ȧ by central differences along q̇), and C q̇ = Cq.
     #[test]
     fn a_dot_minus_two_c_is_skew() {
-        let mut rng = Rng::new(17, 0);
         let eps = 1e-6;
-        for n in 1..=7 {
-            for _ in 0..10 {
-                let mut d = random_arm(n, &mut rng);
-                let q = rng.uniform_vec(n, -4.0, 4.0);
-                let qd = rng.uniform_vec(n, -5.0, 5.0);
-                let qp: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a + eps * b).collect();
-                let qm: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a - eps * b).collect();
-                let a_dot = (mass(&mut d, &qp) - mass(&mut d, &qm)) / (2.0 * eps);
-                let mut c = DMatrix::zeros(n, n);
-                d.coriolis_matrix(&q, &qd, &mut c);
-                let nmat = &a_dot - 2.0 * &c;
-                let scale = a_dot.abs().max().max(c.abs().max());
-                let sym = (&nmat + nmat.transpose()).abs().max();
-                assert!(
-                    sym < 1e-8 * scale.max(1e-12),
-                    "n = {n}: |N + Nᵀ| = {sym}, scale {scale}"
-                );
-                // Not vacuous: C is not itself skew, nor Ȧ zero, once n ≥ 2.
-                if n >= 2 {
-                    assert!(scale > 1e-3);
-                }
-                let cqd = &c * nalgebra::DVector::from_column_slice(&qd);
-                let v = cq(&mut d, &q, &qd);
-                let sv = c.abs().max() * qd.iter().map(|x| x.abs()).sum::<f64>();
-                for j in 0..n {
-                    assert!((cqd[j] - v[j]).abs() <= 1e-13 * sv, "C q̇ ≠ Cq at n = {n}");
-                }
+        for (n, mut d, q, qd) in random_states(17, 10) {
+            let a_dot = mass_rate(&mut d, &q, &qd, eps);
+            let mut c = DMatrix::zeros(n, n);
+            d.coriolis_matrix(&q, &qd, &mut c);
+            let nmat = &a_dot - 2.0 * &c;
+            let scale = a_dot.abs().max().max(c.abs().max());
+            let sym = (&nmat + nmat.transpose()).abs().max();
+            assert!(
+                sym < 1e-8 * scale.max(1e-12),
+                "n = {n}: |N + Nᵀ| = {sym}, scale {scale}"
+            );
+            // Not vacuous: C is not itself skew, nor Ȧ zero, once n ≥ 2.
+            if n >= 2 {
+                assert!(scale > 1e-3);
+            }
+            let cqd = &c * nalgebra::DVector::from_column_slice(&qd);
+            let v = cq(&mut d, &q, &qd);
+            let sv = c.abs().max() * qd.iter().map(|x| x.abs()).sum::<f64>();
+            for j in 0..n {
+                assert!((cqd[j] - v[j]).abs() <= 1e-13 * sv, "C q̇ ≠ Cq at n = {n}");
             }
         }
     }
