@@ -335,6 +335,29 @@ macro_rules! instance_call {
     };
 }
 
+/// Inside a layer's `impl Framed for Instance`: the three methods every layer's instance has
+/// alike, its state from the field `phase` (of the layer's enum `$phase`, whose discriminants are
+/// the bits of the masks, with the variants `Error` and `Fatal`) and its log categories from the
+/// field `logging`.
+#[macro_export]
+macro_rules! framed_state {
+    ($phase:ident) => {
+        #[inline(always)]
+        fn phase_bit(&self) -> u32 {
+            self.phase as u32
+        }
+
+        fn set_failed(&mut self, fatal: bool) {
+            self.phase = if fatal { $phase::Fatal } else { $phase::Error };
+        }
+
+        #[inline(always)]
+        fn logging(&self) -> &$crate::instance::Logging {
+            &self.logging
+        }
+    };
+}
+
 /// The text of a panic payload: the message of `panic!`, or a placeholder.
 pub fn panic_text(payload: &(dyn Any + Send)) -> &str {
     if let Some(s) = payload.downcast_ref::<&str>() {

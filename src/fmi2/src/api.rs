@@ -233,19 +233,7 @@ impl Framed for Instance {
     const IN_FATAL: &'static str =
         "the instance is in the fatal state: only fmi2FreeInstance is possible";
 
-    #[inline(always)]
-    fn phase_bit(&self) -> u32 {
-        self.phase as u32
-    }
-
-    fn set_failed(&mut self, fatal: bool) {
-        self.phase = if fatal { Phase::Fatal } else { Phase::Error };
-    }
-
-    #[inline(always)]
-    fn logging(&self) -> &Logging {
-        &self.logging
-    }
+    eka_engine::framed_state!(Phase);
 
     fn emit(&self, status: fmi2Status, category: usize, message: &str) {
         emit(self.logger, self.env, &self.name, status, category, message);

@@ -291,19 +291,7 @@ impl Framed for Instance {
     const IN_FATAL: &'static str =
         "the instance is in the fatal state: only fmi3FreeInstance is possible";
 
-    #[inline(always)]
-    fn phase_bit(&self) -> u32 {
-        self.phase as u32
-    }
-
-    fn set_failed(&mut self, fatal: bool) {
-        self.phase = if fatal { Phase::Fatal } else { Phase::Error };
-    }
-
-    #[inline(always)]
-    fn logging(&self) -> &Logging {
-        &self.logging
-    }
+    eka_engine::framed_state!(Phase);
 
     /// FMI 3.0 has no instance name in the callback: the message starts with it.
     fn emit(&self, status: fmi3Status, category: usize, message: &str) {
