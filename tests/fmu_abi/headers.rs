@@ -32,30 +32,7 @@ fn work_dir(case: &str) -> PathBuf {
     let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
         .join("fmi2_headers")
         .join(case);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Runs the C compiler ($CC, else cc) with the warnings of the project's C as errors.
-fn cc(args: &[&std::ffi::OsStr]) -> Result<(), String> {
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    let out = Command::new(&cc)
-        .args([
-            "-std=c99",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic-errors",
-        ])
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("{cc}: {e}"));
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(String::from_utf8_lossy(&out.stderr).into_owned())
-    }
+    eka_testkit::fresh_dir(d)
 }
 
 /// The C spelling of one type of ffi.rs's table (as `stringify!` writes it).
@@ -108,25 +85,13 @@ fn host_header(signatures: &[(&str, &str, &str)]) -> String {
 /// first with fmi2Functions.h, then with `-DFMI2_EXPORTS_ONLY`; the compiler's errors of the
 /// first pass that fails.
 fn compile_signatures(case: &str, exports: &str, host: &str) -> Result<(), String> {
-    let dir = work_dir(case);
-    std::fs::write(dir.join("fmi2_exports.h"), exports).unwrap();
-    std::fs::write(dir.join("fmi2_host.h"), host).unwrap();
-    let src = ffi::root().join("tests/c/fmi2_signatures.c");
-    let (inc_work, inc_fmi) = (
-        format!("-I{}", dir.display()),
-        format!("-I{}", headers().display()),
-    );
-    for only in [None, Some("-DFMI2_EXPORTS_ONLY")] {
-        let mut args: Vec<&std::ffi::OsStr> = vec![
-            "-fsyntax-only".as_ref(),
-            inc_work.as_ref(),
-            inc_fmi.as_ref(),
-            src.as_os_str(),
-        ];
-        args.extend(only.map(std::ffi::OsStr::new));
-        cc(&args).map_err(|e| format!("{}: {e}", only.unwrap_or("with fmi2Functions.h")))?;
-    }
-    Ok(())
+    eka_testkit::check_signatures(
+        &work_dir(case),
+        &[("fmi2_exports.h", exports), ("fmi2_host.h", host)],
+        &headers(),
+        &ffi::root().join("tests/c/fmi2_signatures.c"),
+        ("with fmi2Functions.h", "-DFMI2_EXPORTS_ONLY"),
+    )
 }
 
 /// `header` with `from` replaced by `to` inside the prototype of `func` (from its name to `;`).
@@ -255,7 +220,7 @@ fn c_layout() -> BTreeMap<String, String> {
     let exe = dir.join("fmi2_layout");
     let src = ffi::root().join("tests/c/fmi2_layout.c");
     let inc = format!("-I{}", headers().display());
-    cc(&[
+    eka_testkit::strict_cc(&[
         inc.as_ref(),
         "-o".as_ref(),
         exe.as_os_str(),

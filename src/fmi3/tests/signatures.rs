@@ -9,7 +9,6 @@
 //! header tests are); `make test-fmi3-headers` makes the venv and runs them.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// The prototypes build.rs generated from `export_fmi3!`.
 const EXPORTS_H: &str = include_str!(concat!(env!("OUT_DIR"), "/fmi3_exports.h"));
@@ -27,39 +26,17 @@ fn headers() -> PathBuf {
 /// first with fmi3Functions.h, then with `-DFMI3_EXPORTS_ONLY`: the compiler's errors of the
 /// first pass that fails, with the pass.
 fn compile(case: &str, exports: &str) -> Result<(), String> {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("fmi3_headers")
-        .join(case);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("fmi3_exports.h"), exports).unwrap();
-    let src = root().join("tests/c/fmi3_signatures.c");
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    for only in [None, Some("-DFMI3_EXPORTS_ONLY")] {
-        let out = Command::new(&cc)
-            .args([
-                "-std=c99",
-                "-Wall",
-                "-Wextra",
-                "-Werror",
-                "-pedantic-errors",
-            ])
-            .arg(format!("-I{}", dir.display()))
-            .arg(format!("-I{}", headers().display()))
-            .args(only)
-            .arg("-fsyntax-only")
-            .arg(&src)
-            .output()
-            .unwrap_or_else(|e| panic!("{cc}: {e}"));
-        if !out.status.success() {
-            return Err(format!(
-                "{}: {}",
-                only.unwrap_or("with fmi3Functions.h"),
-                String::from_utf8_lossy(&out.stderr)
-            ));
-        }
-    }
-    Ok(())
+    eka_testkit::check_signatures(
+        &eka_testkit::fresh_dir(
+            Path::new(env!("CARGO_TARGET_TMPDIR"))
+                .join("fmi3_headers")
+                .join(case),
+        ),
+        &[("fmi3_exports.h", exports)],
+        &headers(),
+        &root().join("tests/c/fmi3_signatures.c"),
+        ("with fmi3Functions.h", "-DFMI3_EXPORTS_ONLY"),
+    )
 }
 
 /// The function names fmi3Functions.h declares (`FMI3_Export fmi3XTYPE fmi3X;`).
