@@ -940,6 +940,29 @@ fn extreme_inputs_give_finite_outputs_or_a_refusal_that_writes_nothing() {
     // (inputs: q, qd, x (qdd, tau) as the function reads them), the call, the output length.
     type Call<'a> = dyn Fn(&[Vec<f64>; 3], &[f64; 3], &[f64], &mut [f64]) -> EkaStatus + 'a;
     let p = r.0;
+    // rnea and aba: (q, qd, x) and gravity in, n values out.
+    type Qqx = unsafe extern "C" fn(
+        *const EkaRobot,
+        *const f64,
+        *const f64,
+        *const f64,
+        usize,
+        *const f64,
+        *mut f64,
+    ) -> EkaStatus;
+    let qqx = |f: Qqx| -> Box<Call> {
+        Box::new(move |i, g, _, o| unsafe {
+            f(
+                p,
+                i[0].as_ptr(),
+                i[1].as_ptr(),
+                i[2].as_ptr(),
+                n,
+                g.as_ptr(),
+                o.as_mut_ptr(),
+            )
+        })
+    };
     let calls: Vec<(&str, usize, Box<Call>)> = vec![
         (
             "pose",
@@ -970,21 +993,7 @@ fn extreme_inputs_give_finite_outputs_or_a_refusal_that_writes_nothing() {
                 eka_robot_mass_matrix(p, i[0].as_ptr(), n, o.as_mut_ptr(), 49)
             }),
         ),
-        (
-            "rnea",
-            7,
-            Box::new(move |i, g, _, o| unsafe {
-                eka_robot_rnea(
-                    p,
-                    i[0].as_ptr(),
-                    i[1].as_ptr(),
-                    i[2].as_ptr(),
-                    n,
-                    g.as_ptr(),
-                    o.as_mut_ptr(),
-                )
-            }),
-        ),
+        ("rnea", 7, qqx(eka_robot_rnea)),
         (
             "gravity",
             7,
@@ -992,21 +1001,7 @@ fn extreme_inputs_give_finite_outputs_or_a_refusal_that_writes_nothing() {
                 eka_robot_gravity(p, i[0].as_ptr(), n, g.as_ptr(), o.as_mut_ptr())
             }),
         ),
-        (
-            "aba",
-            7,
-            Box::new(move |i, g, _, o| unsafe {
-                eka_robot_aba(
-                    p,
-                    i[0].as_ptr(),
-                    i[1].as_ptr(),
-                    i[2].as_ptr(),
-                    n,
-                    g.as_ptr(),
-                    o.as_mut_ptr(),
-                )
-            }),
-        ),
+        ("aba", 7, qqx(eka_robot_aba)),
         (
             "integrate",
             14,
