@@ -351,10 +351,11 @@ pub(crate) fn slot(span: Span, vr: u32) -> usize {
         .expect("the layer checked the value reference")
 }
 
-/// The getters and setters of an allocator model (EkfAllocator, the robot allocators) in its
-/// `impl Model`: Reals by value reference into `self.reals`, Enumerations and Booleans by their
-/// slot in `self.layout.enums` and `self.layout.bools`.
-macro_rules! allocator_accessors {
+/// The getters, the setters and `save_state` of an allocator model (EkfAllocator, the robot
+/// allocators) in its `impl Model`: Reals by value reference into `self.reals`, Enumerations and
+/// Booleans by their slot in `self.layout.enums` and `self.layout.bools`; the state as
+/// [`save_allocator`] writes it.
+macro_rules! allocator_values {
     () => {
         fn get_real(&self, vr: u32) -> f64 {
             self.reals[vr as usize]
@@ -382,9 +383,15 @@ macro_rules! allocator_accessors {
             self.bools[$crate::ekf_allocator::slot(self.layout.bools, vr)] = value;
             Ok(())
         }
+
+        fn save_state(&self, out: &mut Vec<u8>) {
+            let values = (&self.reals[..], &self.enums[..], &self.bools[..]);
+            let controller = self.controller.as_ref().map(|c| c.state());
+            $crate::ekf_allocator::save_allocator(out, values, &self.grid, controller);
+        }
     };
 }
-pub(crate) use allocator_accessors;
+pub(crate) use allocator_values;
 
 /// The FMU state of an allocator model: its variables' values (Reals, Enumerations, Booleans),
 /// its sample grid, and its controller's state if it has one.
@@ -409,6 +416,25 @@ pub(crate) fn save_allocator(
     }
 }
 
+/// Whether the step [t, t + h) of an allocator samples ([`SampleGrid::take`] at its controller's
+/// Ts, `ts`): then its controller and the grid as it was before the step, to put back if the
+/// sample is refused; `None`, the grid unchanged, to hold tau. Not initialised: an error.
+pub(crate) fn due<'a, C>(
+    controller: &'a mut Option<C>,
+    grid: &mut SampleGrid,
+    (t, h): (f64, f64),
+    ts: impl FnOnce(&C) -> f64,
+) -> Result<Option<(&'a mut C, SampleGrid)>, String> {
+    let ctl = controller
+        .as_mut()
+        .ok_or("the allocator is not initialised")?;
+    let before = *grid;
+    if !grid.take(t, h, ts(ctl)) {
+        return Ok(None);
+    }
+    Ok(Some((ctl, before)))
+}
+
 /// The variables' values of [`save_allocator`]'s state back into `reals`, `enums` and `bools`
 /// (their lengths the saved ones); `r` then at the sample grid.
 pub(crate) fn read_values(
@@ -426,7 +452,7 @@ pub(crate) fn read_values(
 }
 
 impl Model for EkfAllocator {
-    allocator_accessors!();
+    allocator_values!();
 
     fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
         for (v, &vr) in values.iter_mut().zip(vrs) {
@@ -453,16 +479,12 @@ impl Model for EkfAllocator {
     }
 
     fn do_step(&mut self, t: f64, h: f64, _warnings: &mut Warnings) -> Result<(), String> {
-        let ctl = self
-            .controller
-            .as_mut()
-            .ok_or("the allocator is not initialised")?;
         // A refused sample leaves the instance as it was before the step: the controller (undone
         // by try_sample), the grid and the outputs.
-        let grid = self.grid;
-        if !self.grid.take(t, h, ctl.config().alloc.ts) {
+        let ts = |c: &Controller| c.config().alloc.ts;
+        let Some((ctl, grid)) = due(&mut self.controller, &mut self.grid, (t, h), ts)? else {
             return Ok(()); // no grid instant in this step: hold tau
-        }
+        };
         let l = &*self.layout;
         let r = &self.reals;
         let y_ref = Vector2::new(r[l.y_ref.range()][0], r[l.y_ref.range()][1]);
@@ -476,12 +498,6 @@ impl Model for EkfAllocator {
         self.reals[l.dq.range()].copy_from_slice(ctl.last_dq());
         self.reals[l.w.range()].copy_from_slice(&[info.w.x, info.w.y]);
         Ok(())
-    }
-
-    fn save_state(&self, out: &mut Vec<u8>) {
-        let values = (&self.reals[..], &self.enums[..], &self.bools[..]);
-        let controller = self.controller.as_ref().map(|c| c.state());
-        save_allocator(out, values, &self.grid, controller);
     }
 
     fn check_time(&self, time: f64) -> Result<(), String> {

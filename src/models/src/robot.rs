@@ -16,7 +16,7 @@
 //!
 //! docs/robots.md gives the contract and the semantics.
 
-use crate::ekf_allocator::{SampleGrid, allocator_accessors, read_values, save_allocator};
+use crate::ekf_allocator::{SampleGrid, allocator_values, due, read_values};
 use crate::planar_arm::{load_arm, save_arm, step_state};
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant};
 pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, ranges};
@@ -1051,7 +1051,7 @@ impl RobotAllocator {
 }
 
 impl Model for RobotAllocator {
-    allocator_accessors!();
+    allocator_values!();
 
     fn exit_initialization(&mut self, t0: f64, _w: &mut Warnings) -> Result<(), String> {
         let cfg = self.to_config()?;
@@ -1066,15 +1066,11 @@ impl Model for RobotAllocator {
     }
 
     fn do_step(&mut self, t: f64, h: f64, _w: &mut Warnings) -> Result<(), String> {
-        let ctl = self
-            .controller
-            .as_mut()
-            .ok_or("the allocator is not initialised")?;
         // EkfAllocator's sample grid.
-        let grid = self.grid;
-        if !self.grid.take(t, h, ctl.config().ts) {
+        let ts = |c: &ChainController| c.config().ts;
+        let Some((ctl, grid)) = due(&mut self.controller, &mut self.grid, (t, h), ts)? else {
             return Ok(());
-        }
+        };
         let l = &*self.layout;
         let r = &self.reals;
         // A refused sample (a target quaternion near zero, a τ that would not be finite)
@@ -1091,12 +1087,6 @@ impl Model for RobotAllocator {
         self.reals[l.dq.range()].copy_from_slice(ctl.last_dq());
         self.reals[l.tau.range()].copy_from_slice(&self.tau);
         Ok(())
-    }
-
-    fn save_state(&self, out: &mut Vec<u8>) {
-        let values = (&self.reals[..], &self.enums[..], &self.bools[..]);
-        let controller = self.controller.as_ref().map(|c| c.state());
-        save_allocator(out, values, &self.grid, controller);
     }
 
     fn check_time(&self, time: f64) -> Result<(), String> {
