@@ -137,8 +137,18 @@ impl Layout {
     }
 }
 
-/// The `<SimpleType>`s of the enumerations, made from the core's tables.
-fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
+/// The `<SimpleType>`s of the enumerations, made from the core's tables (the robot allocators'
+/// too).
+pub(crate) fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
+    enumeration_as(p, p.type_name, p.description)
+}
+
+/// The enumeration of `p` under the type name `name`.
+pub(crate) fn enumeration_as(
+    p: &params::EnumParam,
+    name: &'static str,
+    description: &'static str,
+) -> &'static Enumeration {
     let items: Vec<Item> = p
         .items
         .iter()
@@ -149,8 +159,8 @@ fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
         })
         .collect();
     Box::leak(Box::new(Enumeration {
-        name: p.type_name,
-        description: p.description,
+        name,
+        description,
         items: Box::leak(items.into_boxed_slice()),
     }))
 }

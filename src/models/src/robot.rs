@@ -16,7 +16,9 @@
 //!
 //! docs/robots.md gives the contract and the semantics.
 
-use crate::ekf_allocator::{SampleGrid, allocator_values, due, read_values};
+use crate::ekf_allocator::{
+    SampleGrid, allocator_values, due, enumeration, enumeration_as, read_values,
+};
 use crate::planar_arm::{load_arm, save_arm, step_state};
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant};
 pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, ranges};
@@ -26,8 +28,8 @@ use eka_core::alloc::Method;
 use eka_core::params;
 use eka_fmi2::state::ByteReader;
 use eka_fmi2::{
-    DefaultExperiment, Enumeration, Item, Model, ModelInfo, Span, SpanCursor, TableBuilder, Unit,
-    Variability, Variable, Warnings,
+    DefaultExperiment, Model, ModelInfo, Span, SpanCursor, TableBuilder, Unit, Variability,
+    Variable, Warnings,
 };
 use nalgebra::Vector3;
 use std::sync::Arc;
@@ -725,32 +727,6 @@ impl Model for RobotArm {
 /// The enumerations after `method`, from the core's table.
 fn other_enums() -> impl Iterator<Item = &'static params::EnumParam> {
     params::ENUMS.iter().filter(|p| p.name != "method")
-}
-
-fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
-    enumeration_as(p, p.type_name, p.description)
-}
-
-/// The enumeration of `p` under the type name `name`.
-fn enumeration_as(
-    p: &params::EnumParam,
-    name: &'static str,
-    description: &'static str,
-) -> &'static Enumeration {
-    let items: Vec<Item> = p
-        .items
-        .iter()
-        .map(|i| Item {
-            name: i.name,
-            value: i.value,
-            description: i.description,
-        })
-        .collect();
-    Box::leak(Box::new(Enumeration {
-        name,
-        description,
-        items: Box::leak(items.into_boxed_slice()),
-    }))
 }
 
 /// Where each variable of a robot allocator is: the Reals first (a Real's value reference is
