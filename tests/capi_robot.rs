@@ -40,6 +40,42 @@ fn last_error() -> String {
         .to_owned()
 }
 
+/// eka_robot_rnea and eka_robot_aba: (q, qd, x) and gravity in, n values out.
+type Qqx = unsafe extern "C" fn(
+    *const EkaRobot,
+    *const f64,
+    *const f64,
+    *const f64,
+    usize,
+    *const f64,
+    *mut f64,
+) -> EkaStatus;
+
+/// `f` of the robot `r` at (q, qd, x) under `g` into `out`.
+///
+/// # Safety
+/// `r` is a live robot; q, qd, x and out hold n values, g 3.
+unsafe fn qqx(
+    f: Qqx,
+    r: *const EkaRobot,
+    [q, qd, x]: [&[f64]; 3],
+    n: usize,
+    g: &[f64],
+    out: &mut [f64],
+) -> EkaStatus {
+    unsafe {
+        f(
+            r,
+            q.as_ptr(),
+            qd.as_ptr(),
+            x.as_ptr(),
+            n,
+            g.as_ptr(),
+            out.as_mut_ptr(),
+        )
+    }
+}
+
 /// An owned robot handle.
 struct R(*mut EkaRobot);
 
@@ -177,33 +213,13 @@ fn computations_are_the_chain_librarys_to_the_bit() {
             assert_eq!((st, &y2, &j2), (EKA_OK, &y, &j), "{name} kinematics");
             let (mut want, mut got) = (vec![0.0; n], vec![0.0; n]);
             dynamics.rnea(&chain, &q, &qd, &x, &mut want);
-            let st = unsafe {
-                eka_robot_rnea(
-                    r.0,
-                    q.as_ptr(),
-                    qd.as_ptr(),
-                    x.as_ptr(),
-                    n,
-                    g.as_ptr(),
-                    got.as_mut_ptr(),
-                )
-            };
+            let st = unsafe { qqx(eka_robot_rnea, r.0, [&q, &qd, &x], n, &g, &mut got) };
             assert_eq!((st, &got), (EKA_OK, &want), "{name} RNEA");
             dynamics.gravity_torque(&chain, &q, &mut want);
             let st = unsafe { eka_robot_gravity(r.0, q.as_ptr(), n, g.as_ptr(), got.as_mut_ptr()) };
             assert_eq!((st, &got), (EKA_OK, &want), "{name} gravity");
             dynamics.aba(&chain, &q, &qd, &x, &mut want);
-            let st = unsafe {
-                eka_robot_aba(
-                    r.0,
-                    q.as_ptr(),
-                    qd.as_ptr(),
-                    x.as_ptr(),
-                    n,
-                    g.as_ptr(),
-                    got.as_mut_ptr(),
-                )
-            };
+            let st = unsafe { qqx(eka_robot_aba, r.0, [&q, &qd, &x], n, &g, &mut got) };
             assert_eq!((st, &got), (EKA_OK, &want), "{name} ABA");
             let mut mass = DMatrix::zeros(n, n);
             dynamics.mass_matrix(&chain, &q, &mut mass);
@@ -940,28 +956,8 @@ fn extreme_inputs_give_finite_outputs_or_a_refusal_that_writes_nothing() {
     // (inputs: q, qd, x (qdd, tau) as the function reads them), the call, the output length.
     type Call<'a> = dyn Fn(&[Vec<f64>; 3], &[f64; 3], &[f64], &mut [f64]) -> EkaStatus + 'a;
     let p = r.0;
-    // rnea and aba: (q, qd, x) and gravity in, n values out.
-    type Qqx = unsafe extern "C" fn(
-        *const EkaRobot,
-        *const f64,
-        *const f64,
-        *const f64,
-        usize,
-        *const f64,
-        *mut f64,
-    ) -> EkaStatus;
     let qqx = |f: Qqx| -> Box<Call> {
-        Box::new(move |i, g, _, o| unsafe {
-            f(
-                p,
-                i[0].as_ptr(),
-                i[1].as_ptr(),
-                i[2].as_ptr(),
-                n,
-                g.as_ptr(),
-                o.as_mut_ptr(),
-            )
-        })
+        Box::new(move |i, g, _, o| unsafe { qqx(f, p, [&i[0], &i[1], &i[2]], n, g, o) })
     };
     let calls: Vec<(&str, usize, Box<Call>)> = vec![
         (
