@@ -137,8 +137,18 @@ impl Layout {
     }
 }
 
-/// The `<SimpleType>`s of the enumerations, made from the core's tables.
-fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
+/// The `<SimpleType>`s of the enumerations, made from the core's tables (the robot allocators'
+/// too).
+pub(crate) fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
+    enumeration_as(p, p.type_name, p.description)
+}
+
+/// The enumeration of `p` under the type name `name`.
+pub(crate) fn enumeration_as(
+    p: &params::EnumParam,
+    name: &'static str,
+    description: &'static str,
+) -> &'static Enumeration {
     let items: Vec<Item> = p
         .items
         .iter()
@@ -149,8 +159,8 @@ fn enumeration(p: &params::EnumParam) -> &'static Enumeration {
         })
         .collect();
     Box::leak(Box::new(Enumeration {
-        name: p.type_name,
-        description: p.description,
+        name,
+        description,
         items: Box::leak(items.into_boxed_slice()),
     }))
 }
@@ -351,15 +361,108 @@ pub(crate) fn slot(span: Span, vr: u32) -> usize {
         .expect("the layer checked the value reference")
 }
 
-impl Model for EkfAllocator {
-    fn get_real(&self, vr: u32) -> f64 {
-        self.reals[vr as usize]
-    }
+/// The getters, the setters and `save_state` of an allocator model (EkfAllocator, the robot
+/// allocators) in its `impl Model`: Reals by value reference into `self.reals`, Enumerations and
+/// Booleans by their slot in `self.layout.enums` and `self.layout.bools`; the state as
+/// [`save_allocator`] writes it.
+macro_rules! allocator_values {
+    () => {
+        fn get_real(&self, vr: u32) -> f64 {
+            self.reals[vr as usize]
+        }
 
-    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
-        self.reals[vr as usize] = value;
-        Ok(())
+        fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
+            self.reals[vr as usize] = value;
+            Ok(())
+        }
+
+        fn get_integer(&self, vr: u32) -> i32 {
+            self.enums[$crate::ekf_allocator::slot(self.layout.enums, vr)]
+        }
+
+        fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
+            self.enums[$crate::ekf_allocator::slot(self.layout.enums, vr)] = value;
+            Ok(())
+        }
+
+        fn get_boolean(&self, vr: u32) -> bool {
+            self.bools[$crate::ekf_allocator::slot(self.layout.bools, vr)]
+        }
+
+        fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), String> {
+            self.bools[$crate::ekf_allocator::slot(self.layout.bools, vr)] = value;
+            Ok(())
+        }
+
+        fn save_state(&self, out: &mut Vec<u8>) {
+            let values = (&self.reals[..], &self.enums[..], &self.bools[..]);
+            let controller = self.controller.as_ref().map(|c| c.state());
+            $crate::ekf_allocator::save_allocator(out, values, &self.grid, controller);
+        }
+    };
+}
+pub(crate) use allocator_values;
+
+/// The FMU state of an allocator model: its variables' values (Reals, Enumerations, Booleans),
+/// its sample grid, and its controller's state if it has one.
+pub(crate) fn save_allocator(
+    out: &mut Vec<u8>,
+    (reals, enums, bools): (&[f64], &[i32], &[bool]),
+    grid: &SampleGrid,
+    controller: Option<Vec<f64>>,
+) {
+    let mut w = ByteWriter(out);
+    w.f64s(reals);
+    for v in enums {
+        w.i32(*v);
     }
+    for v in bools {
+        w.bool(*v);
+    }
+    grid.write(&mut w);
+    w.bool(controller.is_some());
+    if let Some(c) = &controller {
+        w.f64s(c);
+    }
+}
+
+/// Whether the step [t, t + h) of an allocator samples ([`SampleGrid::take`] at its controller's
+/// Ts, `ts`): then its controller and the grid as it was before the step, to put back if the
+/// sample is refused; `None`, the grid unchanged, to hold tau. Not initialised: an error.
+pub(crate) fn due<'a, C>(
+    controller: &'a mut Option<C>,
+    grid: &mut SampleGrid,
+    (t, h): (f64, f64),
+    ts: impl FnOnce(&C) -> f64,
+) -> Result<Option<(&'a mut C, SampleGrid)>, String> {
+    let ctl = controller
+        .as_mut()
+        .ok_or("the allocator is not initialised")?;
+    let before = *grid;
+    if !grid.take(t, h, ts(ctl)) {
+        return Ok(None);
+    }
+    Ok(Some((ctl, before)))
+}
+
+/// The variables' values of [`save_allocator`]'s state back into `reals`, `enums` and `bools`
+/// (their lengths the saved ones); `r` then at the sample grid.
+pub(crate) fn read_values(
+    r: &mut ByteReader,
+    (reals, enums, bools): (&mut [f64], &mut [i32], &mut [bool]),
+) -> Result<(), String> {
+    reals.copy_from_slice(&r.f64s(reals.len())?);
+    for v in enums.iter_mut() {
+        *v = r.i32()?;
+    }
+    for v in bools.iter_mut() {
+        *v = r.bool()?;
+    }
+    Ok(())
+}
+
+impl Model for EkfAllocator {
+    allocator_values!();
 
     fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
         for (v, &vr) in values.iter_mut().zip(vrs) {
@@ -371,24 +474,6 @@ impl Model for EkfAllocator {
         for (&vr, &x) in vrs.iter().zip(values) {
             self.reals[vr as usize] = x;
         }
-        Ok(())
-    }
-
-    fn get_integer(&self, vr: u32) -> i32 {
-        self.enums[slot(self.layout.enums, vr)]
-    }
-
-    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
-        self.enums[slot(self.layout.enums, vr)] = value;
-        Ok(())
-    }
-
-    fn get_boolean(&self, vr: u32) -> bool {
-        self.bools[slot(self.layout.bools, vr)]
-    }
-
-    fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), String> {
-        self.bools[slot(self.layout.bools, vr)] = value;
         Ok(())
     }
 
@@ -404,16 +489,12 @@ impl Model for EkfAllocator {
     }
 
     fn do_step(&mut self, t: f64, h: f64, _warnings: &mut Warnings) -> Result<(), String> {
-        let ctl = self
-            .controller
-            .as_mut()
-            .ok_or("the allocator is not initialised")?;
         // A refused sample leaves the instance as it was before the step: the controller (undone
         // by try_sample), the grid and the outputs.
-        let grid = self.grid;
-        if !self.grid.take(t, h, ctl.config().alloc.ts) {
+        let ts = |c: &Controller| c.config().alloc.ts;
+        let Some((ctl, grid)) = due(&mut self.controller, &mut self.grid, (t, h), ts)? else {
             return Ok(()); // no grid instant in this step: hold tau
-        }
+        };
         let l = &*self.layout;
         let r = &self.reals;
         let y_ref = Vector2::new(r[l.y_ref.range()][0], r[l.y_ref.range()][1]);
@@ -429,22 +510,6 @@ impl Model for EkfAllocator {
         Ok(())
     }
 
-    fn save_state(&self, out: &mut Vec<u8>) {
-        let mut w = ByteWriter(out);
-        w.f64s(&self.reals);
-        for v in &self.enums {
-            w.i32(*v);
-        }
-        for v in &self.bools {
-            w.bool(*v);
-        }
-        self.grid.write(&mut w);
-        w.bool(self.controller.is_some());
-        if let Some(c) = &self.controller {
-            w.f64s(&c.state());
-        }
-    }
-
     fn check_time(&self, time: f64) -> Result<(), String> {
         match &self.controller {
             Some(c) => self.grid.check(time, c.config().alloc.ts, "allocator"),
@@ -455,14 +520,7 @@ impl Model for EkfAllocator {
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         let mut r = ByteReader::new(bytes);
         let mut m = EkfAllocator::new(self.layout.n);
-        let n_real = m.reals.len();
-        m.reals.copy_from_slice(&r.f64s(n_real)?);
-        for v in m.enums.iter_mut() {
-            *v = r.i32()?;
-        }
-        for v in m.bools.iter_mut() {
-            *v = r.bool()?;
-        }
+        read_values(&mut r, (&mut m.reals, &mut m.enums, &mut m.bools))?;
         m.grid = SampleGrid::read(&mut r, "EkfAllocator")?;
         if r.bool()? {
             let mut c =
