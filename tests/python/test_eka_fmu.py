@@ -48,9 +48,9 @@ def eka_fmu(*args, exe=EKA_FMU, cwd=ROOT):
     return subprocess.run([str(exe), *map(str, args)], cwd=cwd, capture_output=True, text=True)
 
 
-def make_pair(out, name, urdf, tip, task, exe=EKA_FMU, cwd=ROOT):
+def make_pair(out, name, urdf, tip, task, *options, exe=EKA_FMU, cwd=ROOT):
     r = eka_fmu("robot", "--urdf", urdf, "--tip", tip, "--task", task, "--name", name, "--out", out,
-                exe=exe, cwd=cwd)
+                *options, exe=exe, cwd=cwd)
     assert r.returncode == 0, r.stderr
     return Path(out) / f"{name}Allocator.fmu", Path(out) / f"{name}Arm.fmu"
 
@@ -176,10 +176,7 @@ def test_a_pair_made_for_another_ts_derives_its_defaults_and_reaches(robots, nam
     1.25 ms, where the velocity loop held over a sample (gain Ts/T_v = 4) is unstable:
     fmi2ExitInitializationMode refuses it with the rule."""
     urdf, tip, task, default = robots[name]
-    r = eka_fmu("robot", "--urdf", urdf, "--tip", tip, "--task", task, "--name", name,
-                "--ts", "0.005", "--out", tmp_path)
-    assert r.returncode == 0, r.stderr
-    paths = tmp_path / f"{name}Allocator.fmu", tmp_path / f"{name}Arm.fmu"
+    paths = make_pair(tmp_path, name, urdf, tip, task, "--ts", "0.005")
     md, md0 = (read_model_description(str(p)) for p in (paths[0], default[0]))
     assert md.guid != md0.guid
     with zipfile.ZipFile(paths[0]) as z:

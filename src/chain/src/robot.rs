@@ -40,6 +40,10 @@ pub const T_V_PER_TS: f64 = 1.25;
 /// 1 ms (0: the diagonal K_w of `EkfAllocator`): a real arm's mass matrix is too spread for one
 /// diagonal gain ([`ChainControlConfig::mass_scaled`]). [`T_V_PER_TS`] samples.
 pub const DEFAULT_T_V: f64 = 0.00125;
+/// The tuning tables' Ts (1 ms): a robot's sample period unless it is given another.
+pub fn default_ts() -> f64 {
+    params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc.ts
+}
 /// The largest Ts / T_v a robot allocator accepts (exclusive): held over a sample, the velocity
 /// loop τ = M(q)(Δq/Ts − q̇)/T_v + g(q) gives q̇_{k+1} = q̇_k + (Ts/T_v)(u − q̇_k), whose pole
 /// 1 − Ts/T_v leaves the unit circle at Ts/T_v = 2 (docs/paper-notes.md §15).
@@ -75,8 +79,7 @@ impl RobotSettings {
     /// tables' Ts of 1 ms), [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
     /// no velocity limits in its URDF) these are the paper's values exactly.
     pub fn defaults(chain: &Chain) -> Self {
-        let ts = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc.ts;
-        Self::defaults_at(chain, ts)
+        Self::defaults_at(chain, default_ts())
     }
 
     /// The defaults for the sample period `ts` (s): [`RobotSettings::defaults`] with Ts = `ts`

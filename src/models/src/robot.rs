@@ -21,7 +21,7 @@ use crate::ekf_allocator::{
 };
 use crate::planar_arm::{load_arm, save_arm, step_state};
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant};
-pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, ranges};
+pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, default_ts, ranges};
 use eka_chain::robot::{RobotSettings, advance, check_ranges, tuning_params};
 use eka_chain::{Chain, JointKind, Kinematics, Task};
 use eka_core::alloc::Method;
@@ -67,11 +67,6 @@ pub struct Robot {
     /// The allocator's default Ts (s), from which its other defaults follow
     /// ([`RobotSettings::defaults_at`]); [`default_ts`] unless the robot says otherwise.
     pub ts: f64,
-}
-
-/// The tables' Ts (1 ms): a robot's default sample period unless its description gives one.
-pub fn default_ts() -> f64 {
-    params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc.ts
 }
 
 impl Robot {
