@@ -223,11 +223,11 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
 	@$(RUN) first-header-driver $@ $< tests/c/first_abi_stub.c
 
 # ---- Tests: `make test` (the README's test command) and `make test-deep`, what CI runs (.ci/run)
-.PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c \
-  test-c-native test-first-header validate test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 test-platforms \
-  check-binaries test-win64 pytest test-robot-c robot-c-installed test-robot-examples test-robust \
-  memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio \
-  test-study-dask test-importers importers-src fmusim omsimulator
+.PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c test-c-native \
+  test-first-header validate test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 \
+  test-platforms check-binaries test-win64 pytest test-robot-c robot-c-installed test-robot-examples test-robust \
+  memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio test-study-dask test-importers \
+  importers-src fmusim omsimulator
 # test: every layer's tests on this machine's platform. test-deep: the heavy checks that change
 # rarely: the other platforms under wine and qemu, valgrind, the fuzzers, the mutants, CMake.
 test: check test-c test-c-native test-fmi3 test-c3 pytest test-robot-c
@@ -270,9 +270,9 @@ check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS3="$(PLATFORMS3)" $(PYTEST) tests/platforms -q -s
 test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
 	@$(RUN) test-win64 $(FMU_DIR)
-# ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.
-# pytest-deep: the cases marked deep (tests/python/conftest.py); pytest all the others.
-pytest pytest-deep: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
+# pytest-deep: the deep cases (conftest.py), the only ones using the wheel. libtbb12: ecospy's wheel lacks it.
+pytest-deep: wheel
+pytest pytest-deep: fmus ssp chain-probe $(VENV_STAMP) study-bin | pkg-config-tool
 	@$(RUN) debs libtbb12
 	$(PYTEST) tests/python -q -m '$(if $(filter pytest,$@),not )deep' $(PYTEST_ARGS)
 test-fresh-clone:
