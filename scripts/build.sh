@@ -544,11 +544,27 @@ $left"
   echo "no run left anything in $TMPDIR"
 }
 
+# stamp: each line of stdin with the seconds since its start in front, and a last line at its end.
+stamp() {
+  local t0=$SECONDS line
+  while IFS= read -r line; do printf '%5d %s\n' $((SECONDS - t0)) "$line"; done
+  printf '%5d (end)\n' $((SECONDS - t0))
+}
+# target-times LOG: the wall seconds of each target's own recipe in a stamped `make --trace` log
+# (make runs them one at a time: a target's time runs from its trace line to the next one), most first.
+cmd_target_times() {
+  awk 'match($0, /target \047[^\047]+\047/) { if (name != "") t[name] += $1 - s
+         name = substr($0, RSTART + 8, RLENGTH - 9); s = $1 } { last = $1 }
+       END { if (name != "") t[name] += last - s; for (n in t) if (t[n] > 0) printf "%6d s  %s\n", t[n], n }' \
+    "${1:?target-times LOG}" | sort -rn
+}
+
 # test-fresh-clone DIR: a new user's first run, in CI's form. HEAD cloned into DIR; there `make
 # demo`, `make test` (FRESH_GOALS: those two by default) and `make clean`, each timed with the
-# load average at its start and end; then nothing may be left: `git status --ignored` empty in the
-# clone, and the system's temporary folder (/tmp) holding what it held before (a shared machine's
-# other work shows there too).
+# load average at its start and end, its log stamped with the seconds since the goal's start and
+# the time of each target's recipe (target-times) printed after it; then nothing may be left:
+# `git status --ignored` empty in the clone, and the system's temporary folder (/tmp) holding what
+# it held before (a shared machine's other work shows there too).
 cmd_test_fresh_clone() {
   local dir=${1:?test-fresh-clone DIR} goal t0 l0 before after new left
   rm -rf "$dir" "$dir-logs"; mkdir -p "$dir-logs"
@@ -557,10 +573,12 @@ cmd_test_fresh_clone() {
   for goal in ${FRESH_GOALS:-demo test} clean; do
     t0=$(date +%s) l0=$(cut -d' ' -f1 /proc/loadavg)
     echo "make $goal in $dir (log: $dir-logs/$goal.log)"
-    (cd "$dir" && env -u TMPDIR -u MAKEFLAGS -u MAKELEVEL -u PLATFORMS -u AARCH64 -u FRESH_GOALS make $goal) > "$dir-logs/$goal.log" 2>&1 ||
+    (cd "$dir" && env -u TMPDIR -u MAKEFLAGS -u MAKELEVEL -u PLATFORMS -u AARCH64 -u FRESH_GOALS make --trace $goal 2>&1) |
+      stamp > "$dir-logs/$goal.log" ||
       fail "make $goal failed in $dir: the end of $dir-logs/$goal.log:
 $(tail -20 "$dir-logs/$goal.log")"
-    echo "make $goal: $(( $(date +%s) - t0 )) s, load average $l0 at the start, $(cut -d' ' -f1 /proc/loadavg) at the end"
+    echo "make $goal: $(( $(date +%s) - t0 )) s, load average $l0 at the start, $(cut -d' ' -f1 /proc/loadavg) at the end; the longest recipes:"
+    cmd_target_times "$dir-logs/$goal.log" | head -12
   done
   left=$(git -C "$dir" status --ignored --porcelain)
   [ -z "$left" ] || fail "make clean left in $dir: $left"

@@ -130,3 +130,24 @@ def test_clean_removes_what_the_build_made(tmp_path):
     assert left == kept, f"make clean left {sorted(left - kept)}, removed {sorted(kept - left)}"
     for d in ("target", "out", ".venv", "tests/python/__pycache__"):
         assert not (clone / d).exists(), f"make clean left the directory {d}"
+
+
+def test_target_times_gives_each_recipe_its_own_seconds(tmp_path):
+    # A stamped `make --trace` log (test-fresh-clone's): each target's time runs from its trace
+    # line to the next one, a nested make's targets included, and the last to the end line.
+    log = tmp_path / "test.log"
+    log.write_text("""\
+    0 Makefile:138: target 'lib' does not exist
+    0 cargo build --release -p ekf_allocator --lib
+   95    Compiling eka-core v0.2.1
+  120 make[1]: Makefile:150: update target 'fmus' due to: lib
+  150 Makefile:275: target 'pytest' does not exist
+  160 make[1]: Makefile:138: target 'lib' does not exist
+  161 Makefile:233: update target 'test' due to: lib fmus pytest
+  163 (end)
+""")
+    out = subprocess.run(["scripts/build.sh", "target-times", str(log)], cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout
+    rows = [line.split() for line in out.splitlines()]
+    assert rows == [["121", "s", "lib"], ["30", "s", "fmus"], ["10", "s", "pytest"],
+                    ["2", "s", "test"]], out
