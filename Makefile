@@ -89,9 +89,9 @@ RUN := scripts/build.sh
 export TMPDIR := $(CURDIR)/target/tmpdir
 $(shell mkdir -p target/tmpdir)
 # pytest keeps no cache in the tree, and of its temporary folders only a failed test's, in
-# target/pytest (emptied by the next run).
-PYTEST := $(VENV_PY) -m pytest -p no:cacheprovider --basetemp=$(CURDIR)/target/pytest \
-  -o tmp_path_retention_policy=failed
+# target/pytest (emptied by the next run); the makes its tests run get no test-fresh-clone --trace.
+PYTEST = MAKEFLAGS='$(filter-out --trace,$(MAKEFLAGS))' $(VENV_PY) -m pytest -p no:cacheprovider \
+  --basetemp=$(CURDIR)/target/pytest -o tmp_path_retention_policy=failed
 KDL_PEER := target/robot-bench/kdl_peer
 PIN_PEER := target/robot-bench/pin_peer
 ROBUST_ENV    = FMU_DIR=$(FMU_DIR) ABI_LOGGER=target/c/libabi_logger.so
@@ -270,9 +270,9 @@ check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS3="$(PLATFORMS3)" $(PYTEST) tests/platforms -q -s
 test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
 	@$(RUN) test-win64 $(FMU_DIR)
-# pytest-deep: the deep cases (conftest.py), the only ones using the wheel. libtbb12: ecospy's wheel lacks it.
-pytest-deep: wheel
-pytest pytest-deep: fmus ssp chain-probe $(VENV_STAMP) study-bin | pkg-config-tool
+# ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.
+# pytest-deep: the cases marked deep (tests/python/conftest.py); pytest all the others.
+pytest pytest-deep: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
 	@$(RUN) debs libtbb12
 	$(PYTEST) tests/python -q -m '$(if $(filter pytest,$@),not )deep' $(PYTEST_ARGS)
 test-fresh-clone:
