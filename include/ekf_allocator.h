@@ -791,7 +791,8 @@ enum EkaStatus eka_robot_integrate(const struct EkaRobot *r,
  * Fills `*cfg` with the defaults of an allocator on `r`, those of the robot's `<Name>Allocator`
  * FMU: method `EKA_METHOD_EKF2` and the paper's tuning with R_model and f1 at the robot's scale
  * (docs/paper-notes.md §15, computed from the URDF's reach and rates, the same at every Ts:
- * setting `qd_sat` or `Ts` afterwards does not move it), each joint's URDF velocity limit as its
+ * setting `qd_sat` or `Ts` afterwards does not move it), w saturated by its norm for the
+ * position task and by component for the others (§17), each joint's URDF velocity limit as its
  * rate bound, gravity (0, 0, -9.81), Ts = 0.001 s and T_v = 1.25 Ts = 0.00125 s (a `ts` set at
  * or above 2 `t_v` is refused by `eka_robot_allocator_new`: set `t_v` with it), the joint-limit
  * rows on with a margin of 0.01. Call it as `eka_robot_config_default(r, &cfg, sizeof cfg)`.

@@ -276,12 +276,12 @@ fn defaults_are_the_robot_fmus() {
         );
         assert_eq!(cfg.n_joints as usize, robot.chain.n());
         let chain = Chain::from_urdf_str(xml, tip).unwrap();
-        let ours = RobotSettings::defaults(&chain)
+        let ours = RobotSettings::defaults(&chain, task)
             .to_config(chain.n())
             .unwrap();
         assert_eq!(ours, fmu, "{name}");
         // And the struct says the same: qd_sat from the URDF, gravity, T_v, the limit rows.
-        let d = RobotSettings::defaults(&chain);
+        let d = RobotSettings::defaults(&chain, task);
         assert_eq!(&cfg.qd_sat[..chain.n()], d.qd_sat.as_slice());
         assert!(cfg.qd_sat[chain.n()..].iter().all(|v| *v == 0.0));
         assert_eq!(cfg.gravity, [0.0, 0.0, -9.81]);

@@ -115,9 +115,10 @@ def test_a_singular_start_leaves_the_pseudo_inverse_stuck_and_the_ekf_gets_out(n
     """The paper's claim on a real arm: from an exactly singular configuration, with the target
     along the lost direction, the pseudo-inverse does not move and the EKF gets out and reaches.
 
-    With `w_saturation = norm`, which keeps the direction of the error: the default clamps each
-    component, which turns the error out of the lost direction by itself, so the pseudo-inverse is
-    no longer stuck (it moves at once; the next test is the same start with the defaults)."""
+    With `w_saturation = norm`, which keeps the direction of the error (the UR5's position task's
+    default, docs/paper-notes.md §17): the Panda's pose task's default clamps each component, which
+    turns the error out of the lost direction by itself, so the pseudo-inverse is no longer stuck
+    (it moves at once; the next test is the same start with the defaults)."""
     _, _, task = SHIPPED[name]
     q, u, smin = singular_start(name)
     assert smin < 1e-12, "the start is singular"
@@ -145,8 +146,9 @@ def test_a_singular_start_leaves_the_pseudo_inverse_stuck_and_the_ekf_gets_out(n
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_a_singular_start_is_left_with_every_default(name):
-    """The same start and target with nothing set: the per-component clamp of w and the robot
-    defaults of docs/paper-notes.md §15. The EKF leaves the singularity and reaches, every joint
+    """The same start and target with nothing set: the robot defaults of docs/paper-notes.md §15
+    and §17 (w clamped per component for the Panda's pose task, by its norm for the UR5's
+    position task). The EKF leaves the singularity and reaches, every joint
     inside its limits (with the planar tuning the Panda's stopped at the elbow's near limit,
     0.11 m short, §12)."""
     _, _, task = SHIPPED[name]

@@ -5,7 +5,8 @@ reaches from q = 0 ("zero": the stretched arm of most URDFs) or from the limits'
 ("mid"), 0.01 inside the limits, and the target is 0.1 along the lost direction, the way nearer
 the root (`reach --singular`). The run is the native closed loop of eka-chain (gravity on and
 compensated, the arm integrated by RK4 on the ABA), 10 s, with the robot allocators' defaults
-(`RobotSettings::defaults`: ekf2, the per-component clamp of w, the rule of §15, limit rows).
+(`RobotSettings::defaults`: ekf2, the per-component clamp of w for the pose task and its norm
+for the position task (§17), the rule of §15, limit rows).
 
 Checked: Pinocchio finds the start singular too (σ_min of the task rows of the frame Jacobian,
 LOCAL_WORLD_ALIGNED); no joint leaves its limits; |Δq_i| ≤ q̇_sat,i Ts; the target is reached to

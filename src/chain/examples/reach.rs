@@ -82,7 +82,7 @@ fn main() {
     // C API start from them.
     // `--method` and `--norm` through the settings, which map a method to the loop's EKF order
     // or baseline as the FMUs do.
-    let mut settings = RobotSettings::defaults(&chain);
+    let mut settings = RobotSettings::defaults(&chain, task);
     let name = arg(&args, "--method", "ekf2".to_string());
     let Some(method) = eka_core::alloc::Method::from_name(&name) else {
         eprintln!("unknown method {name}");

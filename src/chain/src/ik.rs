@@ -50,7 +50,7 @@ fn error_of(task: Task, r: &[f64]) -> (f64, f64) {
 impl PositionIk {
     /// The robot allocator of `chain` and `task` with [`RobotSettings::defaults`].
     pub fn new(chain: &Chain, task: Task) -> Result<Self, String> {
-        let cfg = RobotSettings::defaults(chain).to_config(chain.n())?;
+        let cfg = RobotSettings::defaults(chain, task).to_config(chain.n())?;
         let ctl = ChainController::new(chain.clone(), task, &cfg).map_err(|e| e.to_string())?;
         let n = chain.n();
         Ok(PositionIk {

@@ -6,7 +6,8 @@
 
 use crate::Chain;
 use crate::closed_loop::{ChainControlConfig, ChainPlant};
-use eka_core::alloc::{EkfOrder, Method};
+use crate::task::Task;
+use eka_core::alloc::{EkfOrder, Method, WSaturation};
 use eka_core::control::ControllerConfig;
 use eka_core::dynamics::MAX_SUBSTEPS;
 use eka_core::params;
@@ -53,6 +54,17 @@ pub const DEFAULT_LIMIT_MARGIN: f64 = 0.01;
 /// The default gravity (m/s², root frame) of the compensation and of the arm.
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
+/// How w = sat(r) is saturated by default for `task`: by its norm for the position task, which
+/// keeps the error's direction (more targets reached within the limits, on every position-task
+/// arm measured), and the paper's per-component clamp for the planar task (the paper's arm and
+/// its numbers) and the pose task (the Panda reaches more with it); docs/paper-notes.md §17.
+pub fn default_w_saturation(task: Task) -> WSaturation {
+    match task {
+        Task::Position => WSaturation::Norm,
+        Task::Planar | Task::Pose => WSaturation::Componentwise,
+    }
+}
+
 /// Everything a robot allocator takes besides its chain and task: the robot FMU's parameters
 /// and the C API's `EkaRobotConfig`.
 #[derive(Clone, Debug, PartialEq)]
@@ -76,10 +88,11 @@ impl RobotSettings {
     /// The defaults: the tuning tables' (the paper's) with R_model and f1 at the robot's scale
     /// ([`RobotSettings::robot_rule`]), each joint's URDF velocity limit as its q̇_sat (the
     /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`] (the
-    /// tables' Ts of 1 ms), [`DEFAULT_LIMIT_MARGIN`] and the limit rows on. On the paper's arm (three links of 0.4 m,
-    /// no velocity limits in its URDF) these are the paper's values exactly.
-    pub fn defaults(chain: &Chain) -> Self {
-        Self::defaults_at(chain, default_ts())
+    /// tables' Ts of 1 ms), [`DEFAULT_LIMIT_MARGIN`], the limit rows on and the saturation of w
+    /// of `task` ([`default_w_saturation`]). On the paper's arm (three links of 0.4 m, no
+    /// velocity limits in its URDF, the planar task) these are the paper's values exactly.
+    pub fn defaults(chain: &Chain, task: Task) -> Self {
+        Self::defaults_at(chain, task, default_ts())
     }
 
     /// The defaults for the sample period `ts` (s): [`RobotSettings::defaults`] with Ts = `ts`
@@ -87,9 +100,10 @@ impl RobotSettings {
     /// and gives the same R_model and f1 at every Ts ([`RobotSettings::scales`]). At the tables'
     /// Ts of 1 ms they are [`RobotSettings::defaults`] to the bit. `ts` is checked by
     /// [`RobotSettings::to_config`].
-    pub fn defaults_at(chain: &Chain, ts: f64) -> Self {
+    pub fn defaults_at(chain: &Chain, task: Task, ts: f64) -> Self {
         let mut tuning = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         tuning.alloc.ts = ts;
+        tuning.alloc.w_saturation = default_w_saturation(task);
         let qd_sat = chain
             .joints()
             .iter()

@@ -79,8 +79,8 @@ pub fn run_case(
     // A robot run at another Ts gets the defaults derived for it (T_v = 1.25 Ts, R_model and
     // f1: `RobotSettings::defaults_at`), as `eka-fmu robot --ts` makes its FMUs.
     let mut settings = match spec.uncertainty {
-        Uncertainty::Ts => RobotSettings::defaults_at(&model, spec.level),
-        _ => RobotSettings::defaults(&model),
+        Uncertainty::Ts => RobotSettings::defaults_at(&model, task, spec.level),
+        _ => RobotSettings::defaults(&model, task),
     };
     settings.tuning.method = spec.method;
     let (mut sigma, mut delay) = (0.0, 0usize);

@@ -6,6 +6,8 @@ mod common;
 use common::planar_urdf;
 use eka_chain::Chain;
 use eka_chain::robot::RobotSettings;
+use eka_chain::task::Task;
+use eka_core::alloc::WSaturation;
 use eka_core::params;
 
 fn shipped(file: &str, tip: &str) -> Chain {
@@ -19,23 +21,33 @@ fn shipped(file: &str, tip: &str) -> Chain {
 #[test]
 fn the_paper_arm_gets_the_papers_tuning_to_the_bit() {
     let chain = Chain::from_urdf_str(&planar_urdf(), "tip").unwrap();
-    let d = RobotSettings::defaults(&chain);
+    let d = RobotSettings::defaults(&chain, Task::Planar);
     assert_eq!(d.scales(&chain), (1.0, 1.0));
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
     assert_eq!(d.tuning.alloc, paper.alloc);
 }
 
 /// On the shipped Panda and UR5, whose joints move 4 and 3 times less per sample than the
-/// paper's at their URDF rate limits: R_model by s_y², f1 = 1 − (1 − f1⁰) s_q; every other
-/// value the paper's.
+/// paper's at their URDF rate limits: R_model by s_y², f1 = 1 − (1 − f1⁰) s_q, w saturated by
+/// its norm for the UR5's position task; every other value the paper's.
 #[test]
 fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
-    for (chain, s_q) in [
-        (shipped("panda.urdf", "panda_hand_tcp"), 0.2361),
-        (shipped("ur5.urdf", "tool0"), 0.3142),
+    for (chain, s_q, task, w_saturation) in [
+        (
+            shipped("panda.urdf", "panda_hand_tcp"),
+            0.2361,
+            Task::Pose,
+            WSaturation::Componentwise,
+        ),
+        (
+            shipped("ur5.urdf", "tool0"),
+            0.3142,
+            Task::Position,
+            WSaturation::Norm,
+        ),
     ] {
-        let d = RobotSettings::defaults(&chain);
+        let d = RobotSettings::defaults(&chain, task);
         let (q, y) = d.scales(&chain);
         assert!((q - s_q).abs() < 1e-4, "s_q = {q}");
         assert!(y > q && y < 0.5, "s_y = {y}");
@@ -52,6 +64,8 @@ fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
         let mut rest = d.tuning.alloc;
         rest.ekf.r_model = paper.ekf.r_model;
         rest.ekf.f[0] = paper.ekf.f[0];
+        assert_eq!(rest.w_saturation, w_saturation);
+        rest.w_saturation = paper.w_saturation;
         assert_eq!(rest, paper);
     }
 }
@@ -62,7 +76,7 @@ fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
 fn a_faster_arm_keeps_the_papers_f1() {
     let chain = Chain::from_urdf_str(&planar_urdf(), "tip").unwrap();
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
-    let mut d = RobotSettings::defaults(&chain);
+    let mut d = RobotSettings::defaults(&chain, Task::Planar);
     d.qd_sat = vec![2.0 * paper.qd_sat; 3];
     d.robot_rule(&chain);
     let (s_q, s_y) = d.scales(&chain);
@@ -78,17 +92,20 @@ fn a_faster_arm_keeps_the_papers_f1() {
 fn the_defaults_follow_the_sample_period() {
     use eka_chain::robot::{DEFAULT_T_V, T_V_PER_TS};
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
-    for chain in [
-        Chain::from_urdf_str(&planar_urdf(), "tip").unwrap(),
-        shipped("panda.urdf", "panda_hand_tcp"),
-        shipped("ur5.urdf", "tool0"),
+    for (chain, task) in [
+        (
+            Chain::from_urdf_str(&planar_urdf(), "tip").unwrap(),
+            Task::Planar,
+        ),
+        (shipped("panda.urdf", "panda_hand_tcp"), Task::Pose),
+        (shipped("ur5.urdf", "tool0"), Task::Position),
     ] {
-        let d = RobotSettings::defaults(&chain);
-        assert_eq!(RobotSettings::defaults_at(&chain, paper.ts), d);
+        let d = RobotSettings::defaults(&chain, task);
+        assert_eq!(RobotSettings::defaults_at(&chain, task, paper.ts), d);
         assert_eq!(d.t_v, DEFAULT_T_V);
         assert_eq!(T_V_PER_TS * paper.ts, DEFAULT_T_V);
         for ts in [2e-3, 5e-3, 2e-4] {
-            let mut d2 = RobotSettings::defaults_at(&chain, ts);
+            let mut d2 = RobotSettings::defaults_at(&chain, task, ts);
             assert_eq!((d2.tuning.alloc.ts, d2.t_v), (ts, T_V_PER_TS * ts));
             assert_eq!(d2.scales(&chain), d.scales(&chain));
             d2.to_config(chain.n()).unwrap();
@@ -104,7 +121,7 @@ fn the_defaults_follow_the_sample_period() {
 #[test]
 fn a_velocity_loop_slower_than_half_a_sample_is_refused() {
     let chain = shipped("panda.urdf", "panda_hand_tcp");
-    let mut s = RobotSettings::defaults(&chain);
+    let mut s = RobotSettings::defaults(&chain, Task::Pose);
     let n = chain.n();
     s.tuning.alloc.ts = 2.0 * s.t_v;
     let e = s.to_config(n).unwrap_err();

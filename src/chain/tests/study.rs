@@ -54,7 +54,7 @@ fn the_nominal_case_is_the_robot_fmus_loop_and_every_level_zero_is_it() {
     // The same case in closed_loop::run (what the robot FMU pair computes): the same time to
     // converge, from its residuals.
     let s = spec(&chain, Uncertainty::Noise, 0.0);
-    let cfg = RobotSettings::defaults(&chain)
+    let cfg = RobotSettings::defaults(&chain, Task::Pose)
         .to_config(chain.n())
         .unwrap();
     let mut ctl = ChainController::new(chain.clone(), Task::Pose, &cfg).unwrap();

@@ -111,7 +111,7 @@ impl Robot {
 
     /// Its allocator's defaults ([`RobotSettings::defaults_at`] its chain and Ts).
     pub fn settings(&self) -> RobotSettings {
-        RobotSettings::defaults_at(&self.chain, self.ts)
+        RobotSettings::defaults_at(&self.chain, self.task, self.ts)
     }
 
     /// The robot of a URDF file; errors are prefixed with the file's path.
@@ -1406,7 +1406,7 @@ mod tests {
         assert_ne!(d5.salt(), d.salt());
         let r = Arc::new(d5.robot().unwrap());
         assert_eq!(r.ts, 5e-3);
-        let want = RobotSettings::defaults_at(&r.chain, 5e-3);
+        let want = RobotSettings::defaults_at(&r.chain, r.task, 5e-3);
         assert_eq!(want.t_v, 1.25 * 5e-3);
         let a = RobotAllocator::new(r.clone());
         let l = &a.layout;

@@ -510,7 +510,7 @@ fn configured_allocator(robot: &Arc<Robot>, s: LoopSettings) -> RobotAllocator {
     }
     if s.scaled {
         // At the rate bounds just set.
-        let mut rs = eka_chain::robot::RobotSettings::defaults(&robot.chain);
+        let mut rs = eka_chain::robot::RobotSettings::defaults(&robot.chain, robot.task);
         for (vr, j) in l.qd_sat.range().zip(0..) {
             rs.qd_sat[j] = a.get_real(vr as u32);
         }
@@ -747,7 +747,7 @@ fn load_ours(peer: &mut Peer, spec: &RobotSpec) -> Result<(), String> {
 /// The controller the C API's allocator runs, built in Rust: eka_robot_config_default's
 /// settings (the robot FMU's defaults).
 fn default_controller(chain: &Chain, task: Task) -> Result<ChainController, String> {
-    let cfg = RobotSettings::defaults(chain).to_config(chain.n())?;
+    let cfg = RobotSettings::defaults(chain, task).to_config(chain.n())?;
     ChainController::new(chain.clone(), task, &cfg).map_err(|e| e.to_string())
 }
 
