@@ -31,7 +31,8 @@
 //! "q0" and "lost".
 //!
 //! `--method M` runs method M (`ekf2`, the default, `ekf1` or a baseline: `pinv`, `dls`, ...)
-//! instead; `--norm` saturates w by its norm instead of per component.
+//! instead; `--norm` saturates w by its norm instead of per component (the position task's
+//! default already: `eka_chain::robot::default_w_saturation`).
 
 use eka_chain::closed_loop::{ChainController, ChainPlant, run};
 use eka_chain::robot::RobotSettings;
