@@ -83,9 +83,8 @@ VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indir
 # scripts/build.sh's tools: these three exported; CC, CXX and CFLAGS it defaults as make does.
 export CARGO VENV_PY VALGRIND
 RUN := scripts/build.sh
-# Every run's temporary files go under target/tmpdir (tools fall back to /tmp when TMPDIR is
-# missing, so it is made first; cargo's own target/tmp holds its tests' lasting files); `make
-# test` ends by checking that no run left anything there.
+# Every run's temporary files go under target/tmpdir (made first: tools fall back to /tmp without
+# it; cargo's target/tmp holds its tests' lasting files); `make test` checks that none are left.
 export TMPDIR := $(CURDIR)/target/tmpdir
 $(shell mkdir -p target/tmpdir)
 # pytest keeps no cache in the tree, and of its temporary folders only a failed test's, in
@@ -292,12 +291,13 @@ memcheck-robust: fmus target/c/libabi_logger.so
 robustness-totals:
 	@$(RUN) robustness-totals $(MAKE)
 abi-logger: target/c/libabi_logger.so
+# With the library: eka-chain alone resolves other features of syn, and rebuilds all above it.
 chain-probe:
-	$(CARGO) build --release -p eka-chain --example probe --example reach
+	$(CARGO) build --release -p ekf_allocator --lib -p eka-chain --example probe --example reach
 test-chain:
 	$(CARGO) test --release -p eka-chain
 test-pinocchio: chain-probe $(VENV_STAMP)
-	CHAIN_PROBE=target/release/examples/probe $(PYTEST) tests/python/test_chain_pinocchio.py -q $(PYTEST_ARGS)
+	$(PYTEST) tests/python/test_chain_pinocchio.py -q $(PYTEST_ARGS)
 test-study-dask: study-bin $(VENV_STAMP)
 	$(PYTEST) tests/python/test_study_dask.py -q
 # Optional: fmusim and OMSimulator built from the source folders given (README).

@@ -13,6 +13,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parents[1] / "packaging"))
 
 import cosim  # noqa: E402
+from robotloop import chain_example  # noqa: E402
 
 
 def pytest_configure(config):
@@ -56,10 +57,5 @@ def ssp_path(fmu_paths, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def reach():
-    """src/chain/examples/reach.rs's binary (CHAIN_REACH, else target/release/examples/reach),
-    built when missing."""
-    path = Path(os.environ.get("CHAIN_REACH", HERE.parents[1] / "target" / "release" / "examples" / "reach"))
-    if not path.is_file():
-        subprocess.run(["cargo", "build", "--release", "-p", "eka-chain", "--example", "reach"],
-                       cwd=HERE.parents[1], check=True)
-    return path
+    """src/chain/examples/reach.rs's binary (CHAIN_REACH, else target/release/examples/reach)."""
+    return chain_example("reach", "CHAIN_REACH")

@@ -9,6 +9,8 @@ contract).
 
 import functools
 import math
+import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,18 @@ SHIPPED = {
     "Panda": (ROOT / "packaging/robots/panda.urdf", "panda_hand_tcp", "pose"),
     "UR5": (ROOT / "packaging/robots/ur5.urdf", "tool0", "position"),
 }
+
+
+def chain_example(name: str, env_var: str) -> Path:
+    """eka-chain's example `name` (src/chain/examples/): the path in `env_var`, else
+    target/release/examples/<name>, built by `make chain-probe` when missing. Built by make's
+    command only: `cargo build -p eka-chain` alone would resolve other features of syn than the
+    release builds around it, and rebuild nalgebra and everything above it."""
+    path = Path(os.environ.get(env_var, ROOT / "target" / "release" / "examples" / name))
+    if not path.is_file():
+        subprocess.run(["make", "--no-print-directory", "-s", "chain-probe"], cwd=ROOT,
+                       check=True)
+    return path
 
 
 def vrs(md, names):

@@ -19,7 +19,6 @@ Conventions matched here:
 """
 
 import json
-import os
 import subprocess
 import sysconfig
 import zlib
@@ -33,7 +32,6 @@ import robotloop
 pin = pytest.importorskip("pinocchio")
 
 ROOT = Path(__file__).resolve().parents[2]
-PROBE = Path(os.environ.get("CHAIN_PROBE", ROOT / "target" / "release" / "examples" / "probe"))
 ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 
 # The robots `make fmus` ships, from URDFs of our own (robotloop.SHIPPED, checked against
@@ -65,10 +63,7 @@ TOL_FD = 1e-8
 
 @pytest.fixture(scope="module")
 def probe():
-    if not PROBE.is_file():
-        subprocess.run(["cargo", "build", "--release", "-p", "eka-chain", "--example", "probe"],
-                       cwd=ROOT, check=True)
-    return PROBE
+    return robotloop.chain_example("probe", "CHAIN_PROBE")
 
 
 def reduced_model(urdf, joint_names):

@@ -29,11 +29,10 @@ from fmpy import extract, read_model_description, supported_platforms
 from fmpy.validation import validate_fmu
 
 import cosim
-from robotloop import check_arm_against_aba, close_loop, count, errors, method_codes, slave, starts, vrs
+from robotloop import chain_example, check_arm_against_aba, close_loop, count, errors, method_codes, slave, starts, vrs
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-REACH = ROOT / "target" / "release" / "examples" / "reach"
 
 TOL_P = 1e-4
 TOL_O = 1e-3
@@ -148,10 +147,9 @@ def test_a_wrong_urdf_tip_task_or_name_gets_one_error_line_and_writes_nothing(pa
 
 
 def native_runs(urdf, tip, task, targets):
-    subprocess.run(["cargo", "build", "--release", "-p", "eka-chain", "--example", "reach"],
-                   cwd=ROOT, check=True, capture_output=True)
+    reach = chain_example("reach", "CHAIN_REACH")
     out = subprocess.run(
-        [str(REACH), str(urdf), tip, task, "--targets", str(targets), "--horizon", str(HORIZON),
+        [str(reach), str(urdf), tip, task, "--targets", str(targets), "--horizon", str(HORIZON),
          "--tv", str(T_V), "--headroom", str(HEADROOM), "--seed", "1"],
         capture_output=True, text=True, check=True).stdout
     return [json.loads(line) for line in out.splitlines()]
