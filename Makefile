@@ -269,11 +269,11 @@ check-binaries: fmus $(VENV_STAMP) $(if $(AARCH64),aarch64-tools)
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) PLATFORMS3="$(PLATFORMS3)" $(PYTEST) tests/platforms -q -s
 test-win64: fmus target/c/scenario target/win64/scenario.exe target/win64/bcryptprimitives.dll
 	@$(RUN) test-win64 $(FMU_DIR)
-# ecospy's libecosc.so links libtbb.so.12, which its wheel does not carry: Debian's libtbb12.
-# pytest-deep: the cases marked deep (tests/python/conftest.py); pytest all the others.
+# pytest: the cases not marked deep (conftest.py), a file per worker on every core (PYTEST_ARGS=-n0:
+# one at a time); pytest-deep the others, one at a time. ecospy's wheel links libtbb12, not in it.
 pytest pytest-deep: fmus ssp chain-probe wheel $(VENV_STAMP) study-bin | pkg-config-tool
 	@$(RUN) debs libtbb12
-	$(PYTEST) tests/python -q -m '$(if $(filter pytest,$@),not )deep' $(PYTEST_ARGS)
+	$(PYTEST) tests/python -q -m '$(if $(filter pytest,$@),not )deep' $(if $(filter pytest,$@),-n auto --dist loadfile) $(PYTEST_ARGS)
 test-fresh-clone:
 	@$(RUN) test-fresh-clone target/fresh-clone
 # The robot API as its users build it: against `make install` into a private prefix.
