@@ -113,12 +113,12 @@ endif
 $(VENV_STAMP): requirements.txt $(if $(VENV_STALE),venv-stale)
 	$(if $(VENV_STALE),rm -rf $(VENV))
 	$(PYTHON) -m venv $(VENV)
-	$(VENV_PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
 	touch $@
 # The build tools (cargo-zigbuild, zig, maturin), in the same venv.
 $(BUILD_STAMP): requirements-build.txt
 	$(PYTHON) -m venv $(VENV)
-	$(VENV_PY) -m pip install --quiet --disable-pip-version-check -r requirements-build.txt
+	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements-build.txt
 	touch $@
 
 .PHONY: help clean venv venv-stale lib lib-linux64 lib-win64 lib3-linux64 lib3-win64 \
@@ -229,7 +229,7 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
   importers-src fmusim omsimulator
 # test: every layer's tests on this machine's platform. test-deep: the heavy checks that change
 # rarely: the other platforms under wine and qemu, valgrind, the fuzzers, the mutants, CMake.
-test: check test-c test-c-native test-fmi3 test-c3 pytest test-robot-c
+test: check test-c test-c-native test-fmi3-headers test-c3 pytest test-robot-c
 	@$(RUN) leftovers
 test-deep: mutation-check memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \
   $(if $(AARCH64),test-aarch64) test-platforms pytest-deep test-robot-examples test-robust
