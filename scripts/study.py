@@ -345,13 +345,18 @@ def aggregate(rows, info):
 
 
 def breaks(agg, info, name, m):
+    """The first level at which method m breaks (its point rate below BREAK_SHARE × the nominal
+    one), with "(n.s.)", not significant, when that level's 95 % Wilson interval still reaches the
+    nominal one's: a drop that sampling noise alone may make."""
     vals = info["levels"][name]
-    nominal = agg[(name, vals[0], m)]["success"]
-    if not nominal > 0:
+    nominal = agg[(name, vals[0], m)]
+    if not nominal["success"] > 0:
         return "never succeeds"
     for v in vals[1:]:
-        if agg[(name, v, m)]["success"] < BREAK_SHARE * nominal:
-            return f"{v:g}"
+        c = agg[(name, v, m)]
+        if c["success"] < BREAK_SHARE * nominal["success"]:
+            noise = wilson(c["k"], c["n"])[1] >= wilson(nominal["k"], nominal["n"])[0]
+            return f"{v:g}" + (" (n.s.)" if noise else "")
     return f"> {vals[-1]:g}"
 
 
@@ -368,8 +373,9 @@ def summary_md(agg, info, a) -> str:
             "1e-4 m of the target and stays there. ")
          + f"A method "
          f"*breaks* at the first level whose success rate is below {BREAK_SHARE:g} × its rate at "
-         f"the first (nominal) level (on the point rates: with few cases a break is within the "
-         f"sampling noise). A success rate is given with its 95 % Wilson score interval in "
+         f"the first (nominal) level, on the point rates; a break marked (n.s.), not significant, is "
+         f"one whose level's 95 % interval overlaps the nominal level's: a drop sampling noise "
+         f"alone may make. A success rate is given with its 95 % Wilson score interval in "
          f"brackets (`wilson` in scripts/study.py).\n",
          "## First level at which each method breaks\n",
          "| method | " + " | ".join(f"{n} ({UNITS[n]})" for n in info["levels"]) + " |",

@@ -98,6 +98,8 @@ def test_a_robot_pair_is_studied_on_the_robot_its_fmus_carry(tmp_path):
     assert "the robot pair PandaAllocator / PandaArm (7 joints, pose task" in summary
     # 2 of 2 and 0 of 2, with their 95 % Wilson intervals (test_wilson_interval).
     assert "| ekf2 | 0 | 100 % (34–100) |" in summary and "| ekf2 | 0.1 | 0 % (0–66) |" in summary, summary
+    # 0 of 2 is below 0.9 x 2 of 2, and within the noise of two cases (their intervals overlap).
+    assert "| ekf2 | 0.1 (n.s.) |" in summary, summary
     rows = (d / "cases.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * 2
     # The cases are the Rust generator's, with the task's 7 outputs.

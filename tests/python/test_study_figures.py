@@ -46,6 +46,20 @@ def test_wilson_known_values_and_limits():
     assert all(math.isnan(v) for v in study.wilson(0, 0))
 
 
+def test_a_break_within_the_sampling_noise_is_marked():
+    # Nominal 19 of 20 (76-99 %). 16 of 20 (58-92 %) is below 0.9 x 95 % but its interval
+    # reaches the nominal one's: noise. 5 of 20 (11-47 %) is a break beyond it. 20 of 20 on every
+    # level never breaks, and a method that never succeeds at the nominal level says so.
+    def agg(*ks):
+        return {("noise", v, "m"): {"n": 20, "k": k, "success": k / 20}
+                for v, k in zip((0, 0.1, 0.2), ks)}
+    info = {"levels": {"noise": [0, 0.1, 0.2]}}
+    assert study.breaks(agg(19, 16, 5), info, "noise", "m") == "0.1 (n.s.)"
+    assert study.breaks(agg(19, 18, 5), info, "noise", "m") == "0.2"
+    assert study.breaks(agg(20, 20, 20), info, "noise", "m") == "> 0.2"
+    assert study.breaks(agg(0, 5, 5), info, "noise", "m") == "never succeeds"
+
+
 def test_rate_text_gives_the_interval_in_percent():
     assert study.rate_text({"n": 20, "k": 16, "success": 0.8}) == "80 % (58–92)"
     assert study.rate_text({"n": 2, "k": 2, "success": 1.0}) == "100 % (34–100)"
