@@ -400,13 +400,15 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """The Wilson score interval of a rate of k successes in n cases (95 % at the default z):
     (centre ∓ half) with centre = (p + z²/2n) / (1 + z²/n) and half = z √(p(1 − p)/n + z²/4n²)
     / (1 + z²/n). Unlike p ± z √(p(1 − p)/n) it stays inside [0, 1] and is not empty at 0/n
-    or n/n. NaN, NaN for n = 0."""
+    or n/n. NaN, NaN for n = 0. The bounds are held to p: in floating point centre − half at
+    0/n and centre + half at n/n land a rounding off it (1e-17 above 0 for 0 of 3, 1 − 1e-16 for
+    10 of 10), on the wrong side, and an error bar drawn from p to them is negative."""
     if n <= 0:
         return math.nan, math.nan
     p, d = k / n, 1 + z * z / n
     centre = (p + z * z / (2 * n)) / d
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, centre - half), min(1.0, centre + half)
+    return max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half))
 
 
 def rate_text(c) -> str:

@@ -40,9 +40,10 @@ def test_wilson_known_values_and_limits():
     # It narrows as n grows, always holds the point rate, and is undefined at n = 0.
     widths = [study.wilson(n // 2, n)[1] - study.wilson(n // 2, n)[0] for n in (2, 20, 200)]
     assert widths[0] > widths[1] > widths[2] > 0
-    for k in range(0, 21):
-        a, b = study.wilson(k, 20)
-        assert 0 <= a <= k / 20 <= b <= 1
+    for n in range(1, 201):
+        for k in range(n + 1):
+            a, b = study.wilson(k, n)
+            assert 0 <= a <= k / n <= b <= 1, (k, n, a, b)
     assert all(math.isnan(v) for v in study.wilson(0, 0))
 
 
