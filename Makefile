@@ -224,7 +224,7 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
 # ---- Tests: `make test` (the README's test command) and `make test-deep`, what CI runs (.ci/run)
 .PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c test-c-native \
   test-first-header validate test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 \
-  test-platforms check-binaries test-win64 pytest test-robot-c robot-c-installed test-robot-examples test-robust \
+  test-platforms check-binaries test-win64 pytest test-robot-c memcheck-robot-c robot-c-installed test-robot-examples test-robust \
   memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio test-study-dask test-importers \
   importers-src fmusim omsimulator
 # test: every layer's tests on this machine's platform. test-deep: the heavy checks that change
@@ -232,7 +232,7 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
 test: check test-c test-c-native test-fmi3-headers test-c3 pytest test-robot-c
 	@$(RUN) leftovers
 test-deep: mutation-check memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \
-  $(if $(AARCH64),test-aarch64) test-platforms pytest-deep test-robot-examples test-robust
+  $(if $(AARCH64),test-aarch64) test-platforms pytest-deep memcheck-robot-c test-robot-examples test-robust
 	@$(RUN) leftovers
 check:
 	$(CARGO) fmt --check
@@ -279,8 +279,8 @@ test-fresh-clone:
 # The robot API as its users build it: against `make install` into a private prefix.
 robot-c-installed: lib | pkg-config-tool
 	@$(MAKE) --no-print-directory install PREFIX=$(abspath target/robot-capi/prefix) >/dev/null
-test-robot-c: robot-c-installed valgrind-installed
-	@$(RUN) test-robot-c
+test-robot-c memcheck-robot-c: robot-c-installed valgrind-installed
+	@$(RUN) $@
 test-robot-examples: valgrind-installed pkg-config-tool cmake-installed
 	@$(RUN) test-robot-examples
 # tests/fmu_abi.rs on the packaged FMUs, --release as `make fmus` built them.

@@ -368,7 +368,8 @@ cmd_test_robot_examples() {
 
 # test-robot-c: tests/c/robot_c_driver.c on the shipped Panda, against the library that
 # robot-c-installed put in target/robot-capi/prefix (through pkg-config, as its users build): as
-# C99 and C++17, with ASan and UBSan, and under valgrind.
+# C99 and C++17, with ASan and UBSan. memcheck-robot-c: the C99 driver under valgrind (test-deep).
+cmd_memcheck_robot_c() { cmd_test_robot_c memcheck; }
 cmd_test_robot_c() {
   local dir=target/robot-capi prefix=$PWD/target/robot-capi/prefix pkg warn=("${WARN[@]}" -Itests/c)
   local args=(packaging/robots/panda.urdf panda_hand_tcp)
@@ -376,13 +377,16 @@ cmd_test_robot_c() {
   pkg+=("-Wl,-rpath,$prefix/lib" -lpthread -lm)
   mkdir -p $dir
   run $CC -std=c99 "${warn[@]}" -o $dir/driver tests/c/robot_c_driver.c "${pkg[@]}"
+  if [ "${1:-}" = memcheck ]; then
+    run "${VALGRIND[@]}" $dir/driver "${args[@]}" 0.5
+    return
+  fi
   run $CXX -x c++ -std=c++17 "${warn[@]}" -o $dir/driver_cxx tests/c/robot_c_driver.c -x none "${pkg[@]}"
   run $CC -std=c99 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all \
     "${warn[@]}" -o $dir/driver_asan tests/c/robot_c_driver.c "${pkg[@]}"
   run $dir/driver "${args[@]}"
   run $dir/driver_cxx "${args[@]}"
   run env ASAN_OPTIONS=detect_leaks=1 $dir/driver_asan "${args[@]}"
-  run "${VALGRIND[@]}" $dir/driver "${args[@]}" 0.5
 }
 # test-win64 FMU_DIR: tests/platforms/scenario.c, the paper's 62 s scenario (as the Rust has it:
 # fmu-package --scenario) through the fmi2* exports, natively over the linux64 libraries and built
