@@ -136,15 +136,15 @@ venv-stale:
 # ---- The libraries, one build per platform, and the FMUs packaged from them
 lib:
 	$(CARGO) build --release -p ekf_allocator --lib
-# linux64 and aarch64 for glibc 2.17 by cargo-zigbuild; win64 by mingw, importing system DLLs only.
+# glibc 2.17 by cargo-zigbuild, win64 by mingw (system DLLs only); both standards in one build.
 lib-linux64 lib3-linux64: $(BUILD_STAMP)
-	$(ZIGBUILD) $(if $(filter lib3-%,$@),$(FMU3_CRATES),$(FMU_CRATES)) --target $(ZIG_TARGET)
+	$(ZIGBUILD) $(FMU_CRATES) $(FMU3_CRATES) --target $(ZIG_TARGET)
 lib3-aarch64-linux: $(BUILD_STAMP)
 	@$(RUN) rust-target aarch64-unknown-linux-gnu
 	$(ZIGBUILD) $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
 lib-win64 lib3-win64: mingw
 	@$(RUN) rust-target $(WIN64_TARGET)
-	$(CARGO) build --quiet --release $(if $(filter lib3-%,$@),$(FMU3_CRATES),$(FMU_CRATES)) --target $(WIN64_TARGET)
+	$(CARGO) build --quiet --release $(FMU_CRATES) $(FMU3_CRATES) --target $(WIN64_TARGET)
 
 fmus: lib fmus3 $(addprefix lib-,$(PLATFORMS)) shipped-robot-fmus
 	$(FMU_PACKAGE) $(addprefix --platform ,$(PLATFORMS)) --out $(FMU_DIR)
