@@ -121,9 +121,8 @@ $(BUILD_STAMP): requirements-build.txt
 	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements-build.txt
 	touch $@
 
-.PHONY: help clean venv venv-stale lib lib-linux64 lib-win64 lib3-linux64 lib3-win64 \
-  lib3-aarch64-linux fmus fmus3 eka-fmu robot-fmus robots-list shipped-robot-fmus print-shipped-robots \
-  print-platforms wheel ssp demo install uninstall header model-description
+.PHONY: help clean venv venv-stale lib lib-linux64 lib-win64 lib3-linux64 lib3-win64 lib3-aarch64-linux fmus fmus3 eka-fmu \
+  robot-fmus robots-list shipped-robot-fmus print-shipped-robots print-platforms wheel ssp demo install uninstall header model-description
 help:
 	@cat mk/help.txt
 clean:
@@ -136,13 +135,14 @@ venv-stale:
 # ---- The libraries, one build per platform, and the FMUs packaged from them
 lib:
 	$(CARGO) build --release -p ekf_allocator --lib
-# glibc 2.17 by cargo-zigbuild, win64 by mingw (system DLLs only); both standards in one build.
-lib-linux64 lib3-linux64: $(BUILD_STAMP)
+# glibc 2.17 by cargo-zigbuild, win64 by mingw (system DLLs only); lib3-<p> is lib-<p>: one build.
+lib-linux64: $(BUILD_STAMP)
 	$(ZIGBUILD) $(FMU_CRATES) $(FMU3_CRATES) --target $(ZIG_TARGET)
+lib3-linux64 lib3-win64: lib3-%: lib-%
 lib3-aarch64-linux: $(BUILD_STAMP)
 	@$(RUN) rust-target aarch64-unknown-linux-gnu
 	$(ZIGBUILD) $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
-lib-win64 lib3-win64: mingw
+lib-win64: mingw
 	@$(RUN) rust-target $(WIN64_TARGET)
 	$(CARGO) build --quiet --release $(FMU_CRATES) $(FMU3_CRATES) --target $(WIN64_TARGET)
 

@@ -1,8 +1,6 @@
 """Shared fixtures: the packaged FMUs (built by `make fmus`), one paper run per session, and the
 native closed loop of eka-chain (`reach`, built by `make chain-probe`)."""
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 

@@ -29,7 +29,8 @@ from fmpy import extract, read_model_description, supported_platforms
 from fmpy.validation import validate_fmu
 
 import cosim
-from robotloop import chain_example, check_arm_against_aba, close_loop, count, errors, method_codes, slave, starts, vrs
+from robotloop import (chain_example, check_arm_against_aba, close_loop, count, errors, method_codes,
+                       slave, starts, vrs)
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS_DIR = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
