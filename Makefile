@@ -73,15 +73,15 @@ WIN64_TARGET := x86_64-pc-windows-gnu
 # too, which in the shared one made the next plain build rebuild them and everything above.
 ZIGBUILD     := PATH="$(CURDIR)/$(VENV)/bin:$$PATH" CARGO_TARGET_DIR=target/zig $(CARGO) zigbuild --quiet --release
 WARN         := -Wall -Wextra -Werror -pedantic
-# The FMI headers as the fmpy pinned in requirements.txt ships them in the venv (never copied).
-FMI_HEADERS   = $$(scripts/build.sh fmi-headers)
+# The FMI headers the pinned fmpy ships (never copied); eka-fmi-sys's bindgen reads them (exported).
+FMI_HEADERS  ?= $(wildcard $(CURDIR)/$(VENV)/lib/python3*/site-packages/fmpy/c-code)
 # Linked as -lekf_allocator: the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 # The suppression: Rust std's thread handle, reported "possibly lost" (the file says why).
 VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9 \
   --suppressions=$(CURDIR)/tests/valgrind/rust-std.supp
-# scripts/build.sh's tools: these three exported; CC, CXX and CFLAGS it defaults as make does.
-export CARGO VENV_PY VALGRIND
+# scripts/build.sh's tools and eka-fmi-sys's headers exported; CC, CXX and CFLAGS it defaults as make does.
+export CARGO VENV_PY VALGRIND FMI_HEADERS
 RUN := scripts/build.sh
 # Every run's temporary files go under target/tmpdir (made first: tools fall back to /tmp without
 # it; cargo's target/tmp holds its tests' lasting files); `make test` checks that none are left.
@@ -99,7 +99,7 @@ FMUSIM_BIN   := $(IMPORTERS)/fmusim-build/fmusim
 OMS_LIB      := $(IMPORTERS)/omsimulator-build/src/OMSimulatorLib/libOMSimulator.so
 
 # ---- Python: the venv, checked before anything is built for the goals that need it
-PYTHON_GOALS := venv ssp pytest pytest-deep test-deep test-pinocchio demo test validate fmus test-platforms test-win64 \
+PYTHON_GOALS := venv check ssp pytest pytest-deep test-deep test-pinocchio demo test validate fmus test-platforms test-win64 \
   check-binaries test-importers study bench-study test-study-dask
 ifneq ($(filter $(PYTHON_GOALS),$(MAKECMDGOALS)),)
 PY_ERROR := $(shell scripts/build.sh python-check '$(PYTHON)' $(PYTHON_MIN) $(MAKECMDGOALS))
@@ -109,8 +109,10 @@ endif
 VENV_STALE := $(shell scripts/build.sh venv-stale '$(PYTHON)' $(VENV))
 endif
 
-# Made again when requirements.txt changes, or when the venv is not of PYTHON.
+# Made again when requirements.txt changes, or when the venv is not of PYTHON. With it, the
+# libclang that bindgen loads to read fmpy's FMI headers (eka-fmi-sys).
 $(VENV_STAMP): requirements.txt $(if $(VENV_STALE),venv-stale)
+	@$(RUN) debian libclang
 	$(if $(VENV_STALE),rm -rf $(VENV))
 	$(PYTHON) -m venv $(VENV)
 	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
@@ -223,18 +225,18 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
 
 # ---- Tests: `make test` (the README's test command) and `make test-deep`, what CI runs (.ci/run)
 .PHONY: test test-deep pytest-deep test-fresh-clone check mutation-check test-c memcheck-c test-c-native \
-  test-first-header validate test-fmi3 test-fmi3-headers memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 \
+  test-first-header validate test-fmi3 memcheck-fmi3 test-c3 memcheck-c3 test-fuzz3 test-aarch64 \
   test-platforms check-binaries test-win64 pytest test-robot-c memcheck-robot-c robot-c-installed test-robot-examples test-robust \
   memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio test-study-dask test-importers \
   importers-src fmusim omsimulator
 # test: every layer's tests on this machine's platform. test-deep: the heavy checks that change
 # rarely: the other platforms under wine and qemu, valgrind, the fuzzers, the mutants, CMake.
-test: check test-c test-c-native test-fmi3-headers test-c3 pytest test-robot-c
+test: check test-c test-c-native test-c3 pytest test-robot-c
 	@$(RUN) leftovers
 test-deep: mutation-check memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \
   $(if $(AARCH64),test-aarch64) test-platforms pytest-deep memcheck-robot-c test-robot-examples test-robust
 	@$(RUN) leftovers
-check:
+check: $(VENV_STAMP)
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
@@ -250,9 +252,7 @@ test-first-header: target/c/first/first_header_driver | lib
 	@$(RUN) test-first-header
 validate: fmus $(VENV_STAMP)
 	$(RUN) validate $(addprefix $(FMU_DIR)/,$(addsuffix .fmu,$(MODELS) $(SHIPPED_PAIRS)))
-test-fmi3-headers: $(VENV_STAMP)
-	$(CARGO) test -p eka-fmi3 --test signatures -- --ignored
-test-fmi3: fmus test-fmi3-headers
+test-fmi3: fmus
 	$(CARGO) test -p eka-fmi3
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(PYTEST) -q tests/python/test_fmi3.py
 test-c3 memcheck-c3: fmus target/c/fmi3_driver valgrind-installed

@@ -38,7 +38,7 @@ fail() { echo "$*" >&2; exit 1; }
 apt_install() {
   local sudo=; [ "$(id -u)" = 0 ] || sudo=sudo
   $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive DEBCONF_NOWARNINGS=yes \
-    $sudo apt-get install -y -qq "$@"
+    $sudo apt-get install -y -qq ${APT_NO_RECOMMENDS:+--no-install-recommends} "$@"
 }
 cmd_debs() {
   local p missing=()
@@ -61,6 +61,7 @@ cmd_debian() {
     cmake-installed) cmd_need cmake cmake ;;
     mingw) cmd_need x86_64-w64-mingw32-gcc gcc-mingw-w64-x86-64-win32 'leave Windows out with PLATFORMS=linux64' ;;
     aarch64-tools) cmd_need aarch64-linux-gnu-gcc gcc-aarch64-linux-gnu; cmd_need qemu-aarch64 qemu-user ;;
+    libclang) APT_NO_RECOMMENDS=1 cmd_debs libclang1-14 libclang-common-14-dev ;;
     robot-bench-debs) cmd_debs liborocos-kdl-dev libeigen3-dev liburdfdom-headers-dev ;;
     importers-apt) cmd_debs cmake make g++ pkg-config libsundials-dev libxml2-dev zlib1g-dev libminizip-dev ;;
     *) fail "debian: no tools for $1" ;;
@@ -91,10 +92,6 @@ cmd_venv_stale() {
   venv=$("$2/bin/python" -c "$PY_ID" 2>/dev/null) || venv=
   [ -n "$venv" ] && [ "$venv" = "$id" ] && return
   echo "$2 was made from another Python (${venv:-none that runs}); making it again from $id"
-}
-# The FMI headers (2.0 and 3.0) that the fmpy of requirements.txt ships in the venv.
-cmd_fmi_headers() {
-  echo "$("$VENV_PY" -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code"
 }
 
 # old-header older|first IN OUT: include/ekf_allocator.h as a program built against an older
@@ -298,7 +295,7 @@ cmd_test_aarch64() {
 # test-robust: tests/fmu_abi.rs on the packaged FMUs (FMU_DIR, ABI_LOGGER, FUZZ_SEQUENCES and
 # FUZZ_SEED from make), with the venv's FMI headers.
 cmd_test_robust() {
-  run env FMI_HEADERS="$(cmd_fmi_headers)" CC="$CC" $CARGO test --release --test fmu_abi -- --ignored --test-threads=2
+  run env CC="$CC" $CARGO test --release --test fmu_abi -- --ignored --test-threads=2
 }
 # robustness-totals MAKE...: test-robust and memcheck-robust, their totals into one file.
 cmd_robustness_totals() {

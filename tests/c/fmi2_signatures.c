@@ -1,27 +1,13 @@
-/* The fmi2* functions of this project against the FMI 2.0 standard's own headers (fmpy ships
- * them; they are compiled against where they are, never copied here). Compiled, never run, by
- * tests/fmu_abi/headers.rs with -Werror -pedantic-errors and two generated headers:
- *
- *   fmi2_exports.h  the prototypes of the exports, written by build.rs (cbindgen) from
- *                   export_fmi2! in src/fmi2/src/export.rs
- *   fmi2_host.h     the function types tests/fmu_abi/ffi.rs calls the exports through, as
- *                   typedefs ffi_<name>_t, written by the test from ffi.rs's table
- *
- * Compiled twice:
- *   - with fmi2Functions.h, which declares every function: an exported prototype that differs
- *     from the standard's is an error ("conflicting types");
- *   - with -DFMI2_EXPORTS_ONLY and fmi2FunctionTypes.h alone: the generated prototypes are the
- *     only declarations, so a function missing from export_fmi2! is an undeclared identifier.
- * Each time, every export and every ffi.rs type is assigned to the standard's fmi2<name>TYPE*:
- * a drifted signature is an incompatible pointer, an ffi.rs function that is missing an unknown
- * type. The list below is the standard's Co-Simulation API (FMI 2.0, §2.1 and §4.2), all of it. */
-#ifdef FMI2_EXPORTS_ONLY
+/* The function types through which tests/fmu_abi/ffi.rs (the suite's foreign host) calls the
+ * fmi2* exports, against the FMI 2.0 standard's own headers (fmpy ships them; they are compiled
+ * against where they are, never copied here). Compiled, never run, by tests/fmu_abi/headers.rs
+ * with -Werror -pedantic-errors and one generated header, fmi2_host.h: ffi.rs's table as typedefs
+ * ffi_<name>_t. Each is assigned to the standard's fmi2<name>TYPE*: a drifted signature is an
+ * incompatible pointer, a function missing from the table an unknown type. The list below is the
+ * standard's Co-Simulation API (FMI 2.0, §2.1 and §4.2), all of it. The exports themselves are
+ * checked as they compile (export_fmi2!, eka-fmi-sys). */
 #include "fmi2FunctionTypes.h"
-#else
-#include "fmi2Functions.h"
-#endif
 
-#include "fmi2_exports.h"
 #include "fmi2_host.h"
 
 #define FMI2_CS_FUNCTIONS(X)                                                                     \
@@ -36,8 +22,6 @@
     X(fmi2GetRealStatus) X(fmi2GetIntegerStatus) X(fmi2GetBooleanStatus)                         \
     X(fmi2GetStringStatus)
 
-#define CHECK(name)                                                                              \
-    name##TYPE *const export_##name = name;                                                      \
-    name##TYPE *const host_##name = (ffi_##name##_t *)0;
+#define CHECK(name) name##TYPE *const host_##name = (ffi_##name##_t *)0;
 FMI2_CS_FUNCTIONS(CHECK)
 #undef CHECK

@@ -1,26 +1,22 @@
-//! The FMI 2.0 C ABI of this project checked against the standard's own headers, which fmpy ships
-//! in the venv (compiled against where they are, never copied into the tree):
+//! The FMI 2.0 C ABI as this suite's foreign host (tests/fmu_abi/ffi.rs) writes it, checked
+//! against the standard's own headers, which fmpy ships in the venv (compiled against where they
+//! are, never copied into the tree):
 //!
-//! * the prototypes of the crate's exports (OUT_DIR/fmi2_exports.h, written by build.rs from
-//!   `export_fmi2!`) and the function types of ffi.rs's table (rendered here as C typedefs) are
-//!   compiled with tests/c/fmi2_signatures.c, which assigns each to the standard's
-//!   `fmi2<name>TYPE*`; a drifted, missing or conflicting signature fails to compile, and altered
-//!   copies of both prove that it does;
+//! * the function types of ffi.rs's table (rendered here as C typedefs) are compiled with
+//!   tests/c/fmi2_signatures.c, which assigns each to the standard's `fmi2<name>TYPE*`; a drifted
+//!   or missing signature fails to compile, and altered copies of the table prove that it does;
 //! * tests/c/fmi2_layout.c prints the sizes, the offsets in `fmi2CallbackFunctions` and the
-//!   enumerator values the headers define, which must equal ffi.rs's and src/fmi2/src/types.rs's.
+//!   enumerator values the headers define, which must equal ffi.rs's.
 //!
-//! `#[ignore]`d in a plain `cargo test`, which runs before the venv exists; `make test-robust`
-//! runs them.
+//! The crates' own FMI types need no such test: eka-fmi-sys generates them from the same headers
+//! with bindgen, and `export_fmi2!` checks every export against its header type as it compiles.
+//! These tests are `#[ignore]`d in a plain `cargo test`; `make test-robust` runs them.
 
 use super::ffi;
-use eka_fmi2::types as fmi;
 use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-/// The prototypes build.rs generated from `export_fmi2!`.
-const EXPORTS_H: &str = include_str!(concat!(env!("OUT_DIR"), "/fmi2_exports.h"));
 
 /// The folder of fmi2Functions.h: $FMI_HEADERS, else fmpy's c-code/ in the project's .venv.
 fn headers() -> PathBuf {
@@ -81,102 +77,43 @@ fn host_header(signatures: &[(&str, &str, &str)]) -> String {
     h
 }
 
-/// Compiles tests/c/fmi2_signatures.c (syntax and types only) with these two generated headers,
-/// first with fmi2Functions.h, then with `-DFMI2_EXPORTS_ONLY`; the compiler's errors of the
-/// first pass that fails.
-fn compile_signatures(case: &str, exports: &str, host: &str) -> Result<(), String> {
-    eka_testkit::check_signatures(
-        &work_dir(case),
-        &[("fmi2_exports.h", exports), ("fmi2_host.h", host)],
-        &headers(),
-        &ffi::root().join("tests/c/fmi2_signatures.c"),
-        ("with fmi2Functions.h", "-DFMI2_EXPORTS_ONLY"),
-    )
-}
-
-/// `header` with `from` replaced by `to` inside the prototype of `func` (from its name to `;`).
-fn alter(header: &str, func: &str, from: &str, to: &str) -> String {
-    let start = header
-        .find(&format!(" {func}("))
-        .unwrap_or_else(|| panic!("no prototype of {func}"));
-    let start = header[..start].rfind('\n').map_or(0, |i| i + 1);
-    let end = start + header[start..].find(';').unwrap() + 1;
-    let proto = &header[start..end];
-    assert!(
-        proto.contains(from),
-        "{func}'s prototype has no `{from}`: {proto}"
+/// Compiles tests/c/fmi2_signatures.c (syntax and types only) with `host` as fmi2_host.h: the
+/// compiler's errors if it fails.
+fn compile_signatures(case: &str, host: &str) -> Result<(), String> {
+    let dir = work_dir(case);
+    std::fs::write(dir.join("fmi2_host.h"), host).unwrap();
+    let (inc_work, inc_fmi) = (
+        format!("-I{}", dir.display()),
+        format!("-I{}", headers().display()),
     );
-    format!(
-        "{}{}{}",
-        &header[..start],
-        proto.replacen(from, to, 1),
-        &header[end..]
-    )
+    let src = ffi::root().join("tests/c/fmi2_signatures.c");
+    let args = [
+        "-fsyntax-only".as_ref(),
+        inc_work.as_ref(),
+        inc_fmi.as_ref(),
+        src.as_os_str(),
+    ];
+    eka_testkit::strict_cc(&args)
 }
 
 #[test]
 #[ignore = "compiles C against the venv's fmpy headers: run `make test-robust`"]
-fn exports_and_ffi_have_the_standards_signatures() {
-    assert!(
-        EXPORTS_H.matches("fmi2").count() >= 34,
-        "build.rs generated too few prototypes:\n{EXPORTS_H}"
-    );
-    if let Err(e) = compile_signatures("as_built", EXPORTS_H, &host_header(ffi::SIGNATURES)) {
-        panic!("the fmi2 signatures differ from the standard's headers:\n{e}");
+fn ffi_has_the_standards_signatures() {
+    if let Err(e) = compile_signatures("as_written", &host_header(ffi::SIGNATURES)) {
+        panic!("tests/fmu_abi/ffi.rs's function types differ from the standard's headers:\n{e}");
     }
 }
 
 #[test]
 #[ignore = "compiles C against the venv's fmpy headers: run `make test-robust`"]
 fn a_drifted_or_missing_signature_fails_to_compile() {
-    let host = host_header(ffi::SIGNATURES);
-    compile_signatures("unaltered", EXPORTS_H, &host).expect("unaltered, the check compiles");
-    let fails = |case: &str, exports: &str, host: &str, func: &str| match compile_signatures(
-        case, exports, host,
-    ) {
+    let fails = |case: &str, host: &str, func: &str| match compile_signatures(case, host) {
         Ok(()) => panic!("{case}: compiled, although {func}'s signature is not the standard's"),
         Err(e) => assert!(
             e.contains(func),
             "{case}: the errors do not name {func}:\n{e}"
         ),
     };
-    // One export's prototype altered: a parameter's type, its constness, the result type.
-    for (case, func, from, to) in [
-        (
-            "export_param",
-            "fmi2DoStep",
-            "fmi2Real communicationStepSize",
-            "float communicationStepSize",
-        ),
-        (
-            "export_const",
-            "fmi2GetReal",
-            "fmi2Real *value",
-            "const fmi2Real *value",
-        ),
-        (
-            "export_size",
-            "fmi2SetDebugLogging",
-            "size_t nCategories",
-            "unsigned int nCategories",
-        ),
-        (
-            "export_result",
-            "fmi2FreeInstance",
-            "void fmi2FreeInstance",
-            "fmi2Status fmi2FreeInstance",
-        ),
-    ] {
-        fails(case, &alter(EXPORTS_H, func, from, to), &host, func);
-    }
-    // One export missing: fmi2Functions.h still declares it, the second pass does not.
-    let missing = alter(
-        EXPORTS_H,
-        "fmi2CancelStep",
-        "fmi2Status fmi2CancelStep(fmi2Component c);",
-        "",
-    );
-    fails("export_missing", &missing, &host, "fmi2CancelStep");
     // ffi.rs's table altered: a parameter's type, a result's type, a function left out.
     let altered = |sym: &str, params: &'static str, ret: &'static str| {
         let table: Vec<(&str, &str, &str)> = ffi::SIGNATURES
@@ -192,26 +129,21 @@ fn a_drifted_or_missing_signature_fails_to_compile() {
         host_header(&table)
     };
     let step = altered("fmi2DoStep", "Comp, f64, usize, c_int", "Status");
-    fails("ffi_param", EXPORTS_H, &step, "fmi2DoStep");
+    fails("ffi_param", &step, "fmi2DoStep");
     let get = altered(
         "fmi2GetInteger",
         "Comp, *const u32, usize, *mut u32",
         "Status",
     );
-    fails("ffi_pointee", EXPORTS_H, &get, "fmi2GetInteger");
+    fails("ffi_pointee", &get, "fmi2GetInteger");
     let version = altered("fmi2GetVersion", "", "*const f64");
-    fails("ffi_result", EXPORTS_H, &version, "fmi2GetVersion");
+    fails("ffi_result", &version, "fmi2GetVersion");
     let without: Vec<_> = ffi::SIGNATURES
         .iter()
         .copied()
         .filter(|(s, _, _)| *s != "fmi2GetStringStatus")
         .collect();
-    fails(
-        "ffi_missing",
-        EXPORTS_H,
-        &host_header(&without),
-        "fmi2GetStringStatus",
-    );
+    fails("ffi_missing", &host_header(&without), "fmi2GetStringStatus");
 }
 
 /// What tests/c/fmi2_layout.c prints, compiled against the standard's headers: key → value.
@@ -312,78 +244,6 @@ fn ffi_layout() -> BTreeMap<String, String> {
     v
 }
 
-/// src/fmi2/src/types.rs's view of every key of fmi2_layout.c.
-fn crate_layout() -> BTreeMap<String, String> {
-    use fmi::*;
-    let cb = |off: usize| off.to_string();
-    type Cb = fmi2CallbackFunctions;
-    view(&[
-        (
-            "sizeof(fmi2Component)",
-            size_of::<fmi2Component>().to_string(),
-        ),
-        (
-            "sizeof(fmi2FMUstate)",
-            size_of::<fmi2FMUstate>().to_string(),
-        ),
-        (
-            "sizeof(fmi2ValueReference)",
-            size_of::<fmi2ValueReference>().to_string(),
-        ),
-        ("sizeof(fmi2Real)", size_of::<fmi2Real>().to_string()),
-        ("sizeof(fmi2Integer)", size_of::<fmi2Integer>().to_string()),
-        ("sizeof(fmi2Boolean)", size_of::<fmi2Boolean>().to_string()),
-        ("sizeof(fmi2Byte)", size_of::<fmi2Byte>().to_string()),
-        ("sizeof(fmi2String)", size_of::<fmi2String>().to_string()),
-        ("sizeof(fmi2Status)", size_of::<fmi2Status>().to_string()),
-        ("sizeof(fmi2Type)", size_of::<fmi2Type>().to_string()),
-        (
-            "sizeof(fmi2StatusKind)",
-            size_of::<fmi2StatusKind>().to_string(),
-        ),
-        ("sizeof(fmi2CallbackFunctions)", size_of::<Cb>().to_string()),
-        (
-            "offsetof(fmi2CallbackFunctions.logger)",
-            cb(offset_of!(Cb, logger)),
-        ),
-        (
-            "offsetof(fmi2CallbackFunctions.allocateMemory)",
-            cb(offset_of!(Cb, allocateMemory)),
-        ),
-        (
-            "offsetof(fmi2CallbackFunctions.freeMemory)",
-            cb(offset_of!(Cb, freeMemory)),
-        ),
-        (
-            "offsetof(fmi2CallbackFunctions.stepFinished)",
-            cb(offset_of!(Cb, stepFinished)),
-        ),
-        (
-            "offsetof(fmi2CallbackFunctions.componentEnvironment)",
-            cb(offset_of!(Cb, componentEnvironment)),
-        ),
-        (
-            "fmi2TypesPlatform",
-            TYPES_PLATFORM.to_str().unwrap().to_string(),
-        ),
-        ("fmi2Version", VERSION.to_str().unwrap().to_string()),
-        ("fmi2True", fmi2True.to_string()),
-        ("fmi2False", fmi2False.to_string()),
-        ("fmi2OK", (fmi2Status::fmi2OK as i32).to_string()),
-        ("fmi2Warning", (fmi2Status::fmi2Warning as i32).to_string()),
-        ("fmi2Discard", (fmi2Status::fmi2Discard as i32).to_string()),
-        ("fmi2Error", (fmi2Status::fmi2Error as i32).to_string()),
-        ("fmi2Fatal", (fmi2Status::fmi2Fatal as i32).to_string()),
-        ("fmi2Pending", (fmi2Status::fmi2Pending as i32).to_string()),
-        ("fmi2ModelExchange", fmi2ModelExchange.to_string()),
-        ("fmi2CoSimulation", fmi2CoSimulation.to_string()),
-        ("fmi2DoStepStatus", fmi2DoStepStatus.to_string()),
-        ("fmi2PendingStatus", fmi2PendingStatus.to_string()),
-        ("fmi2LastSuccessfulTime", fmi2LastSuccessfulTime.to_string()),
-        ("fmi2Terminated", fmi2Terminated.to_string()),
-    ])
-}
-
 /// The keys of `c` that `rust` gives another value or none, except those in `unknown` (which
 /// `rust` may not know); and the keys `rust` has that `c` does not.
 fn mismatches(
@@ -409,36 +269,24 @@ const NOT_IN_FFI: [&str; 4] = ["fmi2TypesPlatform", "fmi2Version", "fmi2True", "
 
 #[test]
 #[ignore = "compiles C against the venv's fmpy headers: run `make test-robust`"]
-fn ffi_and_crate_types_have_the_standards_layout() {
+fn ffi_types_have_the_standards_layout() {
     let c = c_layout();
     assert!(c.len() >= 30, "fmi2_layout.c printed too little: {c:?}");
-    let (ffi, types) = (
-        mismatches(&c, &ffi_layout(), &NOT_IN_FFI),
-        mismatches(&c, &crate_layout(), &[]),
-    );
-    assert!(
-        ffi.is_empty() && types.is_empty(),
-        "tests/fmu_abi/ffi.rs:\n{}\nsrc/fmi2/src/types.rs:\n{}",
-        ffi.join("\n"),
-        types.join("\n")
-    );
+    let bad = mismatches(&c, &ffi_layout(), &NOT_IN_FFI);
+    assert!(bad.is_empty(), "tests/fmu_abi/ffi.rs:\n{}", bad.join("\n"));
     // The comparison sees a drift: one offset, one enumerator, one size, one name.
     for (key, wrong) in [
         ("offsetof(fmi2CallbackFunctions.stepFinished)", "16"),
         ("fmi2Terminated", "4"),
         ("sizeof(fmi2Status)", "8"),
     ] {
-        for (what, mut rust, unknown) in [
-            ("ffi.rs", ffi_layout(), &NOT_IN_FFI[..]),
-            ("types.rs", crate_layout(), &[][..]),
-        ] {
-            rust.insert(key.into(), wrong.into());
-            let bad = mismatches(&c, &rust, unknown);
-            assert!(
-                bad.len() == 1 && bad[0].starts_with(key),
-                "{what} with {key} = {wrong}: {bad:?}"
-            );
-        }
+        let mut rust = ffi_layout();
+        rust.insert(key.into(), wrong.into());
+        let bad = mismatches(&c, &rust, &NOT_IN_FFI);
+        assert!(
+            bad.len() == 1 && bad[0].starts_with(key),
+            "ffi.rs with {key} = {wrong}: {bad:?}"
+        );
     }
     let mut renamed = ffi_layout();
     let v = renamed.remove("fmi2Pending").unwrap();

@@ -8,8 +8,8 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 
 /// What an export returns when a panic was caught in it, chosen by its return type: a status
 /// type says error (or fatal, when the panic left an instance fatal), NULL for a pointer, 0 for a
-/// count, nothing for `()`. The status types implement it where they are defined (fmi2Status in
-/// eka-fmi2, fmi3Status in eka-fmi3, EkaStatus in the C API).
+/// count, nothing for `()`. The status types implement it where they are defined (fmi2Status and
+/// fmi3Status in eka-fmi-sys, EkaStatus in the C API).
 pub trait PanicOrDefault {
     /// After a panic that leaves the instance, if there is one, in the error state.
     const PANICKED: Self;

@@ -17,12 +17,10 @@ type Snapshot = super::state::Snapshot<f64>;
 use super::types::*;
 use super::xml::fnv1a_128;
 use crate::resources::{Registry as Models, resource_dir};
-use eka_engine::fmi::{
-    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
-};
+use eka_engine::fmi::{CAT_ERROR, c_str, c_string_lossy};
 use eka_engine::instance::{Checks, Logging, Lookup, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
-use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus};
+use eka_engine::{ERROR_STATE, FATAL_STATE, Framed};
 use std::ffi::{CStr, CString, c_char};
 use std::sync::{Mutex, MutexGuard};
 
@@ -122,7 +120,7 @@ pub struct Instance {
     lookup: &'static Lookup<BaseType>,
     guid_hash: u128,
     name: CString,
-    logger: Option<fmi2CallbackLogger>,
+    logger: fmi2CallbackLogger,
     env: fmi2ComponentEnvironment,
     logging: Logging,
     phase: Phase,
@@ -156,7 +154,7 @@ fn lookup_of(info: &'static ModelInfo) -> &'static Lookup<BaseType> {
 
 /// Call the host's logger, the text as the argument of a `"%s"` format.
 fn emit(
-    logger: Option<fmi2CallbackLogger>,
+    logger: fmi2CallbackLogger,
     env: fmi2ComponentEnvironment,
     name: &CStr,
     status: fmi2Status,
@@ -181,18 +179,6 @@ fn emit(
     }
 }
 
-impl LogStatus for fmi2Status {
-    fn category(self) -> usize {
-        match self {
-            fmi2Status::fmi2OK | fmi2Status::fmi2Pending => CAT_CALLS,
-            fmi2Status::fmi2Warning => CAT_WARNING,
-            fmi2Status::fmi2Discard => CAT_DISCARD,
-            fmi2Status::fmi2Error => CAT_ERROR,
-            fmi2Status::fmi2Fatal => CAT_FATAL,
-        }
-    }
-}
-
 impl Instance {
     pub fn phase(&self) -> Phase {
         self.phase
@@ -208,11 +194,6 @@ impl Instance {
 /// `*const c_char` of fmi2GetTypesPlatform and fmi2GetVersion); nothing for `()`
 /// (fmi2FreeInstance).
 pub use eka_engine::PanicOrDefault;
-
-impl PanicOrDefault for fmi2Status {
-    const PANICKED: Self = fmi2Status::fmi2Error;
-    const PANICKED_FATAL: Self = fmi2Status::fmi2Fatal;
-}
 
 // The frame of the exports without an instance (fmi2GetTypesPlatform, fmi2GetVersion,
 // fmi2FreeInstance): there is nobody to tell of a panic.

@@ -344,5 +344,8 @@ macro_rules! export_fmi2 {
                 unsafe { api::get_string_status(c, s, value) }
             }
         }
+        // Every function of a Co-Simulation FMU in fmi2Functions.h, each of the header's type:
+        // checked as it compiles.
+        $crate::types::check_fmi2_exports!(fmi2_exports);
     };
 }

@@ -68,9 +68,9 @@ fn callbacks(log: &Log) -> fmi2CallbackFunctions {
         *const c_char,
     );
     // SAFETY: see `record`.
-    let logger = unsafe { std::mem::transmute::<Fixed, fmi2CallbackLogger>(record) };
+    let logger = unsafe { std::mem::transmute::<Option<Fixed>, fmi2CallbackLogger>(Some(record)) };
     fmi2CallbackFunctions {
-        logger: Some(logger),
+        logger,
         allocateMemory: None,
         freeMemory: None,
         stepFinished: None,

@@ -15,12 +15,10 @@ use crate::clock::ClockSpec;
 use crate::state::{ClockState, Snapshot};
 use crate::table::{Table, Ty, Var};
 use crate::types::*;
-use eka_engine::fmi::{
-    CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING, c_str, c_string_lossy,
-};
+use eka_engine::fmi::{CAT_ERROR, c_str, c_string_lossy};
 use eka_engine::instance::{Checks, Logging, Lookup, Times, check_instance_name};
 use eka_engine::state::{self as fmu_state, LiveStates, Stateful};
-use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, LogStatus, guard};
+use eka_engine::{ERROR_STATE, FATAL_STATE, Framed, guard};
 use eka_fmi2::xml::fnv1a_128;
 use eka_fmi2::{Kind, Model, ModelEntry, SetWhen, Variable, Warnings};
 use std::ffi::{CString, c_char};
@@ -239,18 +237,6 @@ fn emit(
     }
 }
 
-impl LogStatus for fmi3Status {
-    fn category(self) -> usize {
-        match self {
-            fmi3Status::fmi3OK => CAT_CALLS,
-            fmi3Status::fmi3Warning => CAT_WARNING,
-            fmi3Status::fmi3Discard => CAT_DISCARD,
-            fmi3Status::fmi3Error => CAT_ERROR,
-            fmi3Status::fmi3Fatal => CAT_FATAL,
-        }
-    }
-}
-
 impl Instance {
     pub fn phase(&self) -> Phase {
         self.phase
@@ -270,11 +256,6 @@ impl Instance {
 /// instance fatal; NULL for the `fmi3Instance` of the instantiate functions and the
 /// `*const c_char` of fmi3GetVersion; nothing for `()` (fmi3FreeInstance).
 pub use eka_engine::PanicOrDefault;
-
-impl PanicOrDefault for fmi3Status {
-    const PANICKED: Self = fmi3Status::fmi3Error;
-    const PANICKED_FATAL: Self = fmi3Status::fmi3Fatal;
-}
 
 impl Framed for Instance {
     type Status = fmi3Status;

@@ -14,8 +14,8 @@
 /// engine's one panic boundary (`eka_engine::frame`); its fallback by return type (fmi3Error,
 /// NULL, nothing; [`crate::api::PanicOrDefault`]) is returned if anything panics: nothing
 /// unwinds across the C boundary. The functions are `#[unsafe(no_mangle)]`; defining them twice in one library is a
-/// link error. src/fmi3/build.rs cuts the module `fmi3_exports` out of this macro for cbindgen: the
-/// prototypes that tests/signatures.rs compiles against the standard's headers.
+/// link error. As it compiles, `check_fmi3_exports!` (eka-fmi-sys) checks that the module defines
+/// every function of fmi3Functions.h with the header's type.
 #[macro_export]
 macro_rules! export_fmi3 {
     (@exports) => {
@@ -725,6 +725,8 @@ macro_rules! export_fmi3 {
                 unsafe { api::unsupported(instance, "fmi3ActivateModelPartition", "Scheduled Execution (this FMU implements Co-Simulation only)") }
             }
         }
+        // Every function of fmi3Functions.h, each of the header's type: checked as it compiles.
+        $crate::types::check_fmi3_exports!(fmi3_exports);
     };
     (clocked: $spec:expr) => {
         /// The clocked form the exports serve (evaluated where `export_fmi3!` is invoked).

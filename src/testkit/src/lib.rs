@@ -1,7 +1,7 @@
 //! Test support of the workspace (a dev-dependency only): [`Counting`], a global allocator that
 //! counts allocations per thread, for the tests that prove a hot path allocates nothing; and
-//! [`fmi_headers`], the folder of the official FMI headers that the C signature checks compile
-//! against, and [`check_signatures`], the check itself.
+//! [`fmi_headers`], the folder of the official FMI headers that the C checks of the test host's
+//! types compile against (tests/fmu_abi/headers.rs), with [`strict_cc`].
 //!
 //! A `#[global_allocator]` must be declared in the test binary itself, so a test declares it with
 //! [`counting_allocator!`] (once per binary: each then has its own counter) and calls
@@ -114,35 +114,4 @@ pub fn strict_cc(args: &[&std::ffi::OsStr]) -> Result<(), String> {
     } else {
         Err(String::from_utf8_lossy(&out.stderr).into_owned())
     }
-}
-
-/// Compiles the C file `src` (syntax and types only) with `generated` (name and text of each
-/// header) written into the fresh folder `dir` ([`fresh_dir`]) and the official headers in `headers`: first with
-/// them (the pass `plain`, e.g. "with fmi3Functions.h"), then with `exports_only` (e.g.
-/// `-DFMI3_EXPORTS_ONLY`); the compiler's errors of the first pass that fails, after its name.
-pub fn check_signatures(
-    dir: &std::path::Path,
-    generated: &[(&str, &str)],
-    headers: &std::path::Path,
-    src: &std::path::Path,
-    (plain, exports_only): (&str, &str),
-) -> Result<(), String> {
-    for (name, text) in generated {
-        std::fs::write(dir.join(name), text).unwrap();
-    }
-    let (inc_work, inc_fmi) = (
-        format!("-I{}", dir.display()),
-        format!("-I{}", headers.display()),
-    );
-    for only in [None, Some(exports_only)] {
-        let mut args: Vec<&std::ffi::OsStr> = vec![
-            "-fsyntax-only".as_ref(),
-            inc_work.as_ref(),
-            inc_fmi.as_ref(),
-            src.as_os_str(),
-        ];
-        args.extend(only.map(std::ffi::OsStr::new));
-        strict_cc(&args).map_err(|e| format!("{}: {e}", only.unwrap_or(plain)))?;
-    }
-    Ok(())
 }
