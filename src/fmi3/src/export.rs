@@ -408,26 +408,6 @@ macro_rules! export_fmi3 {
                 unsafe { api::set_clock(instance, valueReferences, nValueReferences, values) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
-                instance: fmi3Instance,
-                valueReference: fmi3ValueReference,
-                nDependencies: *mut usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetNumberOfVariableDependencies", api::NO_DEPENDENCIES) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetVariableDependencies(
-                instance: fmi3Instance,
-                dependent: fmi3ValueReference,
-                elementIndicesOfDependent: *mut usize,
-                independents: *mut fmi3ValueReference,
-                elementIndicesOfIndependents: *mut usize,
-                dependencyKinds: *mut fmi3DependencyKind,
-                nDependencies: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetVariableDependencies", api::NO_DEPENDENCIES) }
-            }
-            #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3GetFMUState(
                 instance: fmi3Instance,
                 FMUState: *mut fmi3FMUState,
@@ -475,130 +455,6 @@ macro_rules! export_fmi3 {
                 unsafe { api::deserialize_fmu_state(instance, serializedState, size, FMUState) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
-                instance: fmi3Instance,
-                unknowns: *const fmi3ValueReference,
-                nUnknowns: usize,
-                knowns: *const fmi3ValueReference,
-                nKnowns: usize,
-                seed: *const fmi3Float64,
-                nSeed: usize,
-                sensitivity: *mut fmi3Float64,
-                nSensitivity: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetDirectionalDerivative", "providesDirectionalDerivatives=\"false\"") }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetAdjointDerivative(
-                instance: fmi3Instance,
-                unknowns: *const fmi3ValueReference,
-                nUnknowns: usize,
-                knowns: *const fmi3ValueReference,
-                nKnowns: usize,
-                seed: *const fmi3Float64,
-                nSeed: usize,
-                sensitivity: *mut fmi3Float64,
-                nSensitivity: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetAdjointDerivative", "providesAdjointDerivatives=\"false\"") }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3EnterConfigurationMode(
-                instance: fmi3Instance,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3EnterConfigurationMode", api::NO_CONFIGURATION) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3ExitConfigurationMode(
-                instance: fmi3Instance,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3ExitConfigurationMode", api::NO_CONFIGURATION) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetIntervalDecimal(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                intervals: *mut fmi3Float64,
-                qualifiers: *mut fmi3IntervalQualifier,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetIntervalDecimal", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetIntervalFraction(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                counters: *mut fmi3UInt64,
-                resolutions: *mut fmi3UInt64,
-                qualifiers: *mut fmi3IntervalQualifier,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetIntervalFraction", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetShiftDecimal(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                shifts: *mut fmi3Float64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetShiftDecimal", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetShiftFraction(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                counters: *mut fmi3UInt64,
-                resolutions: *mut fmi3UInt64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetShiftFraction", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3SetIntervalDecimal(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                intervals: *const fmi3Float64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3SetIntervalDecimal", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3SetIntervalFraction(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                counters: *const fmi3UInt64,
-                resolutions: *const fmi3UInt64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3SetIntervalFraction", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3SetShiftDecimal(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                shifts: *const fmi3Float64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3SetShiftDecimal", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3SetShiftFraction(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                counters: *const fmi3UInt64,
-                resolutions: *const fmi3UInt64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3SetShiftFraction", api::NO_CLOCKS) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3EvaluateDiscreteStates(
-                instance: fmi3Instance,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3EvaluateDiscreteStates", "providesEvaluateDiscreteStates=\"false\"") }
-            }
-            #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
                 instance: fmi3Instance,
                 discreteStatesNeedUpdate: *mut fmi3Boolean,
@@ -611,97 +467,10 @@ macro_rules! export_fmi3 {
                 unsafe { api::update_discrete_states(instance, discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3EnterContinuousTimeMode(
-                instance: fmi3Instance,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3EnterContinuousTimeMode", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
-                instance: fmi3Instance,
-                noSetFMUStatePriorToCurrentPoint: fmi3Boolean,
-                enterEventMode: *mut fmi3Boolean,
-                terminateSimulation: *mut fmi3Boolean,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3CompletedIntegratorStep", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3SetTime(
-                instance: fmi3Instance,
-                time: fmi3Float64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3SetTime", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3SetContinuousStates(
-                instance: fmi3Instance,
-                continuousStates: *const fmi3Float64,
-                nContinuousStates: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3SetContinuousStates", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
-                instance: fmi3Instance,
-                derivatives: *mut fmi3Float64,
-                nContinuousStates: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetContinuousStateDerivatives", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetEventIndicators(
-                instance: fmi3Instance,
-                eventIndicators: *mut fmi3Float64,
-                nEventIndicators: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetEventIndicators", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetContinuousStates(
-                instance: fmi3Instance,
-                continuousStates: *mut fmi3Float64,
-                nContinuousStates: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetContinuousStates", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
-                instance: fmi3Instance,
-                nominals: *mut fmi3Float64,
-                nContinuousStates: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetNominalsOfContinuousStates", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
-                instance: fmi3Instance,
-                nEventIndicators: *mut usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetNumberOfEventIndicators", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
-                instance: fmi3Instance,
-                nContinuousStates: *mut usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetNumberOfContinuousStates", api::MODEL_EXCHANGE) }
-            }
-            #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3EnterStepMode(
                 instance: fmi3Instance,
             ) -> fmi3Status {
                 unsafe { api::enter_step_mode(instance) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3GetOutputDerivatives(
-                instance: fmi3Instance,
-                valueReferences: *const fmi3ValueReference,
-                nValueReferences: usize,
-                orders: *const fmi3Int32,
-                values: *mut fmi3Float64,
-                nValues: usize,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3GetOutputDerivatives", "maxOutputDerivativeOrder=\"0\"") }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi3DoStep(
@@ -716,13 +485,71 @@ macro_rules! export_fmi3 {
             ) -> fmi3Status {
                 unsafe { api::do_step(instance, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime) }
             }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi3ActivateModelPartition(
-                instance: fmi3Instance,
-                clockReference: fmi3ValueReference,
-                activationTime: fmi3Float64,
-            ) -> fmi3Status {
-                unsafe { api::unsupported(instance, "fmi3ActivateModelPartition", "Scheduled Execution (this FMU implements Co-Simulation only)") }
+            // What this FMU does not implement: each logs why and returns fmi3Error.
+            $crate::unsupported_fmi3! {
+                fmi3GetNumberOfVariableDependencies(valueReference: fmi3ValueReference,
+                    nDependencies: *mut usize) api::NO_DEPENDENCIES;
+                fmi3GetVariableDependencies(dependent: fmi3ValueReference,
+                    elementIndicesOfDependent: *mut usize, independents: *mut fmi3ValueReference,
+                    elementIndicesOfIndependents: *mut usize,
+                    dependencyKinds: *mut fmi3DependencyKind, nDependencies: usize)
+                    api::NO_DEPENDENCIES;
+                fmi3GetDirectionalDerivative(unknowns: *const fmi3ValueReference, nUnknowns: usize,
+                    knowns: *const fmi3ValueReference, nKnowns: usize, seed: *const fmi3Float64,
+                    nSeed: usize, sensitivity: *mut fmi3Float64, nSensitivity: usize)
+                    "providesDirectionalDerivatives=\"false\"";
+                fmi3GetAdjointDerivative(unknowns: *const fmi3ValueReference, nUnknowns: usize,
+                    knowns: *const fmi3ValueReference, nKnowns: usize, seed: *const fmi3Float64,
+                    nSeed: usize, sensitivity: *mut fmi3Float64, nSensitivity: usize)
+                    "providesAdjointDerivatives=\"false\"";
+                fmi3EnterConfigurationMode() api::NO_CONFIGURATION;
+                fmi3ExitConfigurationMode() api::NO_CONFIGURATION;
+                fmi3GetIntervalDecimal(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, intervals: *mut fmi3Float64,
+                    qualifiers: *mut fmi3IntervalQualifier) api::NO_CLOCKS;
+                fmi3GetIntervalFraction(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, counters: *mut fmi3UInt64,
+                    resolutions: *mut fmi3UInt64, qualifiers: *mut fmi3IntervalQualifier)
+                    api::NO_CLOCKS;
+                fmi3GetShiftDecimal(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, shifts: *mut fmi3Float64) api::NO_CLOCKS;
+                fmi3GetShiftFraction(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, counters: *mut fmi3UInt64,
+                    resolutions: *mut fmi3UInt64) api::NO_CLOCKS;
+                fmi3SetIntervalDecimal(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, intervals: *const fmi3Float64) api::NO_CLOCKS;
+                fmi3SetIntervalFraction(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, counters: *const fmi3UInt64,
+                    resolutions: *const fmi3UInt64) api::NO_CLOCKS;
+                fmi3SetShiftDecimal(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, shifts: *const fmi3Float64) api::NO_CLOCKS;
+                fmi3SetShiftFraction(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, counters: *const fmi3UInt64,
+                    resolutions: *const fmi3UInt64) api::NO_CLOCKS;
+                fmi3EvaluateDiscreteStates() "providesEvaluateDiscreteStates=\"false\"";
+                fmi3EnterContinuousTimeMode() api::MODEL_EXCHANGE;
+                fmi3CompletedIntegratorStep(noSetFMUStatePriorToCurrentPoint: fmi3Boolean,
+                    enterEventMode: *mut fmi3Boolean, terminateSimulation: *mut fmi3Boolean)
+                    api::MODEL_EXCHANGE;
+                fmi3SetTime(time: fmi3Float64) api::MODEL_EXCHANGE;
+                fmi3SetContinuousStates(continuousStates: *const fmi3Float64,
+                    nContinuousStates: usize) api::MODEL_EXCHANGE;
+                fmi3GetContinuousStateDerivatives(derivatives: *mut fmi3Float64,
+                    nContinuousStates: usize) api::MODEL_EXCHANGE;
+                fmi3GetEventIndicators(eventIndicators: *mut fmi3Float64, nEventIndicators: usize)
+                    api::MODEL_EXCHANGE;
+                fmi3GetContinuousStates(continuousStates: *mut fmi3Float64,
+                    nContinuousStates: usize) api::MODEL_EXCHANGE;
+                fmi3GetNominalsOfContinuousStates(nominals: *mut fmi3Float64,
+                    nContinuousStates: usize) api::MODEL_EXCHANGE;
+                fmi3GetNumberOfEventIndicators(nEventIndicators: *mut usize) api::MODEL_EXCHANGE;
+                fmi3GetNumberOfContinuousStates(nContinuousStates: *mut usize) api::MODEL_EXCHANGE;
+                fmi3GetOutputDerivatives(valueReferences: *const fmi3ValueReference,
+                    nValueReferences: usize, orders: *const fmi3Int32, values: *mut fmi3Float64,
+                    nValues: usize) "maxOutputDerivativeOrder=\"0\"";
+                fmi3ActivateModelPartition(clockReference: fmi3ValueReference,
+                    activationTime: fmi3Float64)
+                    "Scheduled Execution (this FMU implements Co-Simulation only)";
             }
         }
         // Every function of fmi3Functions.h, each of the header's type: checked as it compiles.
@@ -743,4 +570,18 @@ macro_rules! export_fmi3 {
         static __FMI3_FORMS: $crate::api::Forms = $crate::api::Forms::Plain($registry);
         $crate::export_fmi3!(@exports);
     };
+}
+
+/// The exports of what this FMU does not implement, for `export_fmi3!`: each `name(params) why;`
+/// becomes `fmi3<Name>(instance, params) -> fmi3Status`, which tells the host `why` and returns
+/// fmi3Error (`api::unsupported`). The instance comes first in every one of them.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! unsupported_fmi3 {
+    ($($name:ident($($arg:ident: $ty:ty),*) $why:expr;)*) => {$(
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(instance: fmi3Instance, $($arg: $ty),*) -> fmi3Status {
+            unsafe { $crate::api::unsupported(instance, stringify!($name), $why) }
+        }
+    )*};
 }
