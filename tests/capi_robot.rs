@@ -131,17 +131,44 @@ impl A {
         dq: &mut [f64],
     ) -> EkaStatus {
         unsafe {
-            eka_robot_allocator_step(
+            raw_step(
                 self.0,
-                q.as_ptr(),
-                qd.as_ptr(),
+                q,
+                qd,
                 q.len(),
-                y_ref.as_ptr(),
-                y_ref.len(),
+                y_ref,
                 tau.as_mut_ptr(),
                 dq.as_mut_ptr(),
             )
         }
+    }
+}
+
+/// `eka_robot_allocator_step` on any handle `a`, with any `n` and output pointers (m is
+/// `y_ref`'s length), for the refusals that [`A::step`] cannot make.
+///
+/// # Safety
+/// `a` is NULL or any pointer; q and qd hold n values; tau and dq are NULL or hold n.
+unsafe fn raw_step(
+    a: *mut EkaRobotAllocator,
+    q: &[f64],
+    qd: &[f64],
+    n: usize,
+    y_ref: &[f64],
+    tau: *mut f64,
+    dq: *mut f64,
+) -> EkaStatus {
+    unsafe {
+        eka_robot_allocator_step(
+            a,
+            q.as_ptr(),
+            qd.as_ptr(),
+            n,
+            y_ref.as_ptr(),
+            y_ref.len(),
+            tau,
+            dq,
+        )
     }
 }
 
@@ -736,30 +763,12 @@ fn nulls_sizes_and_bad_inputs_are_refused_and_change_nothing() {
     }
     unsafe {
         check(
-            eka_robot_allocator_step(
-                a.0,
-                q.as_ptr(),
-                qd.as_ptr(),
-                n,
-                y.as_ptr(),
-                7,
-                ptr::null_mut(),
-                ptr::null_mut(),
-            ),
+            raw_step(a.0, &q, &qd, n, &y, ptr::null_mut(), ptr::null_mut()),
             EKA_NULL_POINTER,
             "tau_out is NULL",
         );
         check(
-            eka_robot_allocator_step(
-                a.0,
-                q.as_ptr(),
-                qd.as_ptr(),
-                6,
-                y.as_ptr(),
-                7,
-                tau.as_mut_ptr(),
-                ptr::null_mut(),
-            ),
+            raw_step(a.0, &q, &qd, 6, &y, tau.as_mut_ptr(), ptr::null_mut()),
             EKA_INVALID_INPUT,
             "n = 6",
         );
@@ -771,16 +780,7 @@ fn nulls_sizes_and_bad_inputs_are_refused_and_change_nothing() {
     }
     // dq_out may be NULL.
     unsafe {
-        let st = eka_robot_allocator_step(
-            a.0,
-            q.as_ptr(),
-            qd.as_ptr(),
-            n,
-            y.as_ptr(),
-            7,
-            tau.as_mut_ptr(),
-            ptr::null_mut(),
-        );
+        let st = raw_step(a.0, &q, &qd, n, &y, tau.as_mut_ptr(), ptr::null_mut());
         assert_eq!(st, EKA_OK);
     }
 }
@@ -839,16 +839,7 @@ fn handles_that_are_not_live_are_caught() {
     let stale = a.0;
     drop(a);
     unsafe {
-        let st = eka_robot_allocator_step(
-            stale,
-            q.as_ptr(),
-            qd.as_ptr(),
-            6,
-            y.as_ptr(),
-            3,
-            tau.as_mut_ptr(),
-            dq.as_mut_ptr(),
-        );
+        let st = raw_step(stale, &q, &qd, 6, &y, tau.as_mut_ptr(), dq.as_mut_ptr());
         assert_eq!(st, EKA_INVALID_HANDLE);
         assert!(last_error().contains("a is not a live EkaRobotAllocator"));
         assert_eq!(eka_robot_allocator_reset(stale), EKA_INVALID_HANDLE);
