@@ -66,6 +66,23 @@ pub fn inertial(rng: &mut Lcg) -> String {
     )
 }
 
+/// Appends the link `link` with a random `<inertial>` and the joint `joint` of type `kind` from
+/// `parent` to it at a random origin, `tail` (its axis and limit, if any) closing the joint.
+fn link_and_joint(
+    s: &mut String,
+    rng: &mut Lcg,
+    [link, joint, kind, parent]: [&str; 4],
+    tail: &str,
+) {
+    let inertial = inertial(rng);
+    let (xyz, rpy) = (v3(rng.vec3(0.5)), v3(rng.vec3(3.0)));
+    writeln!(
+        s,
+        "<link name=\"{link}\">{inertial}</link>\n<joint name=\"{joint}\" type=\"{kind}\"><parent link=\"{parent}\"/><child link=\"{link}\"/><origin xyz=\"{xyz}\" rpy=\"{rpy}\"/>{tail}</joint>"
+    )
+    .unwrap();
+}
+
 /// A random chain of `n` moving joints (revolute, continuous and prismatic, random axes and
 /// origins), a fixed joint inside it, a side branch hanging off the first link (a revolute joint
 /// and a prismatic one, which sit at 0), and a fixed tip link `tip`. `branch_kind` is the type of
@@ -83,46 +100,25 @@ pub fn random_urdf(rng: &mut Lcg, n: usize, branch_kind: &str) -> String {
             "revolute" => "<limit lower=\"-2.5\" upper=\"2\" effort=\"80\" velocity=\"2\"/>",
             _ => "",
         };
-        writeln!(
-            s,
-            "<link name=\"l{i}\">{}</link>\n<joint name=\"j{i}\" type=\"{kind}\"><parent link=\"{parent}\"/><child link=\"l{i}\"/><origin xyz=\"{}\" rpy=\"{}\"/><axis xyz=\"{}\"/>{limit}</joint>",
-            inertial(rng),
-            v3(rng.vec3(0.5)),
-            v3(rng.vec3(3.0)),
-            v3(axis)
-        )
-        .unwrap();
-        parent = format!("l{i}");
+        let (link, axis) = (format!("l{i}"), v3(axis));
+        let tail = format!("<axis xyz=\"{axis}\"/>{limit}");
+        link_and_joint(&mut s, rng, [&link, &format!("j{i}"), kind, &parent], &tail);
+        parent = link;
         if i == 2 {
             // A fixed joint inside the chain, to a link with mass.
-            writeln!(
-                s,
-                "<link name=\"l2b\">{}</link>\n<joint name=\"f2\" type=\"fixed\"><parent link=\"l2\"/><child link=\"l2b\"/><origin xyz=\"{}\" rpy=\"{}\"/></joint>",
-                inertial(rng),
-                v3(rng.vec3(0.5)),
-                v3(rng.vec3(3.0))
-            )
-            .unwrap();
+            link_and_joint(&mut s, rng, ["l2b", "f2", "fixed", "l2"], "");
             parent = "l2b".into();
         }
     }
     let limit = "<limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/>";
-    writeln!(
-        s,
-        "<link name=\"br\">{}</link>\n<joint name=\"jb\" type=\"{branch_kind}\"><parent link=\"l1\"/><child link=\"br\"/><origin xyz=\"{}\" rpy=\"{}\"/><axis xyz=\"0 1 0\"/>{limit}</joint>",
-        inertial(rng),
-        v3(rng.vec3(0.5)),
-        v3(rng.vec3(3.0))
-    )
-    .unwrap();
-    writeln!(
-        s,
-        "<link name=\"br2\">{}</link>\n<joint name=\"jb2\" type=\"prismatic\"><parent link=\"br\"/><child link=\"br2\"/><origin xyz=\"{}\" rpy=\"{}\"/><axis xyz=\"1 0 0\"/>{limit}</joint>",
-        inertial(rng),
-        v3(rng.vec3(0.5)),
-        v3(rng.vec3(3.0))
-    )
-    .unwrap();
+    let branch = [
+        ("br", "jb", branch_kind, "l1", "0 1 0"),
+        ("br2", "jb2", "prismatic", "br", "1 0 0"),
+    ];
+    for (link, joint, kind, parent, axis) in branch {
+        let tail = format!("<axis xyz=\"{axis}\"/>{limit}");
+        link_and_joint(&mut s, rng, [link, joint, kind, parent], &tail);
+    }
     writeln!(
         s,
         "<link name=\"tip\"/>\n<joint name=\"ft\" type=\"fixed\"><parent link=\"{parent}\"/><child link=\"tip\"/><origin xyz=\"{}\" rpy=\"{}\"/></joint>\n</robot>",
