@@ -59,24 +59,17 @@ fn planar_urdf_through_the_generic_path_gives_the_papers_results() {
         for (a, b) in s.final_errors.iter().zip(&reference.final_errors) {
             assert!((a - b).abs() < 1e-9, "end error {a} vs {b}");
         }
-        assert!(
-            (s.max_y2 - reference.max_vr).abs() < 1e-9,
-            "{} vs {}",
-            s.max_y2,
-            reference.max_vr
-        );
-        assert!(
-            (s.max_rate - reference.max_rate).abs() < 1e-9,
-            "{} vs {}",
-            s.max_rate,
-            reference.max_rate
-        );
-        assert!(
-            (s.max_commanded_rate - reference.max_commanded_rate).abs() < 1e-9,
-            "{} vs {}",
-            s.max_commanded_rate,
-            reference.max_commanded_rate
-        );
+        for (what, a, b) in [
+            ("max |y2|", s.max_y2, reference.max_vr),
+            ("max |qd|", s.max_rate, reference.max_rate),
+            (
+                "max commanded rate",
+                s.max_commanded_rate,
+                reference.max_commanded_rate,
+            ),
+        ] {
+            assert!((a - b).abs() < 1e-9, "{what}: {a} vs {b}");
+        }
         println!(
             "differences: end {:e} {:e}, max |y2| {:e}, max |qd| {:e}",
             (s.final_errors[0] - reference.final_errors[0]).abs(),
