@@ -96,6 +96,13 @@ mod tests {
         Box::new(planar(method, &arm(), &cfg).unwrap())
     }
 
+    /// The Δq of a fresh `method` with `cfg` at [`REGULAR`] for [`W`].
+    fn regular_step(method: Method, cfg: AllocConfig) -> [f64; 3] {
+        let mut dq = [0.0; 3];
+        make(method, cfg).allocate(&REGULAR, &W, &mut dq);
+        dq
+    }
+
     /// det(J Jᵀ) at `q` (the square of Yoshikawa's manipulability).
     fn manipulability2(q: &[f64]) -> f64 {
         det2(&gram2(&j_at(q)))
@@ -106,9 +113,7 @@ mod tests {
 
     #[test]
     fn pseudo_inverse_solves_the_task_with_least_norm() {
-        let mut a = make(Method::PseudoInverse, AllocConfig::default());
-        let mut dq = [0.0; 3];
-        a.allocate(&REGULAR, &W, &mut dq);
+        let dq = regular_step(Method::PseudoInverse, AllocConfig::default());
         let j = j_at(&REGULAR);
         assert!((mul2(&j, &dq) - W).norm() < 1e-15);
         // Least norm: Δq has no component in the null space of J.
@@ -129,15 +134,11 @@ mod tests {
     #[test]
     fn dls_tends_to_pinv_and_is_shorter() {
         let mut cfg = AllocConfig::default();
-        let mut p = make(Method::PseudoInverse, cfg);
-        let mut pinv = [0.0; 3];
-        p.allocate(&REGULAR, &W, &mut pinv);
+        let pinv = regular_step(Method::PseudoInverse, cfg);
         let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
         for lambda in [0.3, 0.05, 1e-4] {
             cfg.dls_lambda = lambda;
-            let mut d = make(Method::DlsFixed, cfg);
-            let mut dq = [0.0; 3];
-            d.allocate(&REGULAR, &W, &mut dq);
+            let dq = regular_step(Method::DlsFixed, cfg);
             assert!(norm(&dq) <= norm(&pinv) * (1.0 + 1e-12));
             if lambda == 1e-4 {
                 for (a, b) in dq.iter().zip(&pinv) {
@@ -160,9 +161,7 @@ mod tests {
 
     #[test]
     fn transpose_step_is_the_best_along_j_jt_w() {
-        let mut t = make(Method::JacobianTranspose, AllocConfig::default());
-        let mut dq = [0.0; 3];
-        t.allocate(&REGULAR, &W, &mut dq);
+        let dq = regular_step(Method::JacobianTranspose, AllocConfig::default());
         let j = j_at(&REGULAR);
         let best = (W - mul2(&j, &dq)).norm();
         for s in [0.9, 1.1] {
