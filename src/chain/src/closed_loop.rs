@@ -24,7 +24,7 @@
 use eka_core::alloc::task::saturate_slice;
 use eka_core::alloc::{
     AllocConfig, ConfigError, EkfOrder, JointLimits, Method, TaskBaseline, TaskDls, TaskEkf,
-    TaskKinematics,
+    TaskKinematics, TaskParts,
 };
 use eka_core::dynamics::Rk4;
 use nalgebra::{DMatrix, Matrix6xX, Quaternion, UnitQuaternion, Vector3};
@@ -222,36 +222,29 @@ enum ChainAllocator {
 }
 
 impl ChainAllocator {
-    fn kinematics(&self) -> &ChainTask {
+    /// The task, the configuration and the rate bounds, which every method holds alike.
+    fn parts(&self) -> &TaskParts<ChainTask> {
         match self {
-            ChainAllocator::Ekf(e) => e.kinematics(),
-            ChainAllocator::Dls(d) => d.parts().kinematics(),
-            ChainAllocator::Baseline(b) => b.parts().kinematics(),
+            ChainAllocator::Ekf(e) => e.parts(),
+            ChainAllocator::Dls(d) => d.parts(),
+            ChainAllocator::Baseline(b) => b.parts(),
         }
+    }
+
+    fn parts_mut(&mut self) -> &mut TaskParts<ChainTask> {
+        match self {
+            ChainAllocator::Ekf(e) => e.parts_mut(),
+            ChainAllocator::Dls(d) => d.parts_mut(),
+            ChainAllocator::Baseline(b) => b.parts_mut(),
+        }
+    }
+
+    fn kinematics(&self) -> &ChainTask {
+        self.parts().kinematics()
     }
 
     fn kinematics_mut(&mut self) -> &mut ChainTask {
-        match self {
-            ChainAllocator::Ekf(e) => e.kinematics_mut(),
-            ChainAllocator::Dls(d) => d.kinematics_mut(),
-            ChainAllocator::Baseline(b) => b.parts_mut().kinematics_mut(),
-        }
-    }
-
-    fn config(&self) -> &AllocConfig {
-        match self {
-            ChainAllocator::Ekf(e) => e.config(),
-            ChainAllocator::Dls(d) => d.parts().config(),
-            ChainAllocator::Baseline(b) => b.parts().config(),
-        }
-    }
-
-    fn qd_sat(&self) -> &[f64] {
-        match self {
-            ChainAllocator::Ekf(e) => e.qd_sat(),
-            ChainAllocator::Dls(d) => d.parts().qd_sat(),
-            ChainAllocator::Baseline(b) => b.parts().qd_sat(),
-        }
+        self.parts_mut().kinematics_mut()
     }
 
     fn allocate(&mut self, q: &[f64], w: &[f64], dq: &mut [f64]) {
@@ -412,12 +405,12 @@ impl ChainController {
 
     /// The allocator's configuration (Ts, the tuning).
     pub fn config(&self) -> &AllocConfig {
-        self.alloc.config()
+        self.alloc.parts().config()
     }
 
     /// The per-joint rate bounds q̇_sat,i in use.
     pub fn qd_sat(&self) -> &[f64] {
-        self.alloc.qd_sat()
+        self.alloc.parts().qd_sat()
     }
 
     /// How many joint-limit rows the last sample processed (0 for a baseline).
@@ -543,7 +536,7 @@ impl ChainController {
 
     /// One sample without the checks of [`Self::sample`]: its τ into `self.tau`.
     fn step(&mut self, q: &[f64], qd: &[f64], y_ref: &[f64]) {
-        let cfg = *self.alloc.config();
+        let cfg = *self.alloc.parts().config();
         let task = self.alloc.kinematics_mut();
         task.set_reference(y_ref);
         task.residual(q, &mut self.r, &mut self.y);

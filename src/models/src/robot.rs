@@ -1769,8 +1769,9 @@ mod tests {
                 let q: Vec<f64> = (0..3).map(|i| arm.get_real(am.q.vr(i))).collect();
                 let qd: Vec<f64> = (0..3).map(|i| arm.get_real(am.qd.vr(i))).collect();
                 pair_step(&mut alloc, &mut arm, k);
-                dls.kinematics_mut().set_reference(&[0.3, 0.5]);
-                dls.kinematics_mut().residual(&q, &mut rr, &mut y);
+                let task = dls.parts_mut().kinematics_mut();
+                task.set_reference(&[0.3, 0.5]);
+                task.residual(&q, &mut rr, &mut y);
                 saturate_slice(&mut rr, cfg.alloc.w_sat, cfg.alloc.w_saturation);
                 dls.allocate(&q, &rr, &mut dq);
                 dynamics.gravity_torque(&r.chain, &q, &mut g);

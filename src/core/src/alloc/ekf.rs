@@ -538,9 +538,9 @@ mod tests {
         let n = e.n;
         let dim = e.dim();
         let second = e.order == EkfOrder::Second;
-        let c = &e.cfg.ekf;
+        let c = &e.parts.cfg.ekf;
         let mut kin = KinematicsWorkspace::new(n);
-        e.kin.arm().update(q, &mut kin);
+        e.parts.kin.arm().update(q, &mut kin);
         let mut j = DMatrix::zeros(2, n);
         let mut h = DMatrix::zeros(2, n);
         PlanarArm::jacobian(&kin, &mut j);
@@ -581,7 +581,7 @@ mod tests {
             }
         }
         // k from an independent dense projector.
-        let k1 = c.k_scale * w.norm() / e.cfg.w_sat * e.cfg.qd_sat * e.cfg.ts;
+        let k1 = c.k_scale * w.norm() / e.parts.cfg.w_sat * e.parts.cfg.qd_sat * e.parts.cfg.ts;
         let ones = DVector::from_element(n, 1.0);
         let kv = match c.null_space {
             NullSpaceMode::ProjectJ if projector == Projector::Shared => {
@@ -978,7 +978,7 @@ mod tests {
                 Allocator::allocate(&mut a, &q, &w, &mut da);
                 if n == 3 {
                     // `allocate` with the run-time-dimension step forced.
-                    TaskKinematics::update(&mut b.kin, &q, &mut b.j, &mut b.h);
+                    TaskKinematics::update(&mut b.parts.kin, &q, &mut b.j, &mut b.h);
                     b.step::<0>(&[w.x, w.y]);
                     db.copy_from_slice(&b.v.as_slice()[..n]);
                     clamp_step(&mut db, cfg.qd_sat * cfg.ts);

@@ -175,8 +175,9 @@ impl JointLimits {
 
 /// The m-dimensional EKF allocator; see the module documentation.
 pub struct TaskEkf<K: TaskKinematics> {
-    pub(super) kin: K,
-    pub(super) cfg: AllocConfig,
+    /// The kinematics, the configuration and the per-joint rate limits q̇_sat,i (rad/s or m/s),
+    /// checked as every task allocator checks them.
+    pub(super) parts: TaskParts<K>,
     pub(super) order: EkfOrder,
     pub(super) n: usize,
     pub(super) m: usize,
@@ -190,8 +191,6 @@ pub struct TaskEkf<K: TaskKinematics> {
     pub(super) last_dq: Vec<f64>,
     pub(super) f: DVector<f64>,
     pub(super) qn: DVector<f64>,
-    /// Per-joint rate limits q̇_sat,i (rad/s or m/s).
-    pub(super) qd_sat: Vec<f64>,
     pub(super) limits: Option<JointLimits>,
     /// The measured q, for the limit rows.
     pub(super) q_now: Vec<f64>,
@@ -222,17 +221,15 @@ impl<K: TaskKinematics> TaskEkf<K> {
         qd_sat: Option<Vec<f64>>,
         limits: Option<JointLimits>,
     ) -> Result<Self, ConfigError> {
-        // The checks every task allocator makes (the baselines' TaskParts).
-        let TaskParts { kin, cfg, qd_sat } = TaskParts::new(kin, cfg, qd_sat)?;
-        let (n, m) = (kin.n(), kin.m());
+        let parts = TaskParts::new(kin, cfg, qd_sat)?;
+        let (n, m) = (parts.kin.n(), parts.kin.m());
         if let Some(l) = &limits {
             l.validate(n)?;
         }
-        let (i2, i3, f, qn) = layout(&cfg, order, n, m);
+        let (i2, i3, f, qn) = layout(&parts.cfg, order, n, m);
         let dim = f.len();
         let mut e = Self {
-            kin,
-            cfg,
+            parts,
             order,
             n,
             m,
@@ -244,7 +241,6 @@ impl<K: TaskKinematics> TaskEkf<K> {
             last_dq: vec![0.0; n],
             f,
             qn,
-            qd_sat,
             limits,
             q_now: vec![0.0; n],
             active: 0,
@@ -271,21 +267,14 @@ impl<K: TaskKinematics> TaskEkf<K> {
         self.m
     }
 
-    pub fn kinematics(&self) -> &K {
-        &self.kin
+    /// The kinematics, the configuration and the rate bounds.
+    pub fn parts(&self) -> &TaskParts<K> {
+        &self.parts
     }
 
-    /// The kinematics, e.g. to set the reference of a pose task before [`TaskEkf::allocate`].
-    pub fn kinematics_mut(&mut self) -> &mut K {
-        &mut self.kin
-    }
-
-    pub fn config(&self) -> &AllocConfig {
-        &self.cfg
-    }
-
-    pub fn qd_sat(&self) -> &[f64] {
-        &self.qd_sat
+    /// The same, e.g. to set the reference of a pose task before [`TaskEkf::allocate`].
+    pub fn parts_mut(&mut self) -> &mut TaskParts<K> {
+        &mut self.parts
     }
 
     pub fn limits(&self) -> Option<&JointLimits> {
@@ -316,7 +305,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
         self.v.fill(0.0);
         self.v_prior.fill(0.0);
         self.p.fill(0.0);
-        self.p.fill_diagonal(self.cfg.ekf.p0);
+        self.p.fill_diagonal(self.parts.cfg.ekf.p0);
         self.last_dq.fill(0.0);
         self.k.fill(0.0);
         self.active = 0;
@@ -335,7 +324,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
             w.len(),
             self.m
         );
-        self.kin.update(q, &mut self.j, &mut self.h);
+        self.parts.kin.update(q, &mut self.j, &mut self.h);
         self.q_now.copy_from_slice(q);
         self.filter_step(w);
         self.active = 0;
@@ -343,7 +332,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
             self.limit_rows();
         }
         dq[..n].copy_from_slice(&self.v.as_slice()[..n]);
-        let factor = clamp_step_per_joint(dq, &self.qd_sat, self.cfg.ts);
+        let factor = clamp_step_per_joint(dq, &self.parts.qd_sat, self.parts.cfg.ts);
         if let Some(l) = &self.limits {
             // What the sequential rows leave (rounding, a q outside its guarded interval) is
             // clipped; the scaling above only moves Δq towards 0, which keeps the rows' result.
@@ -354,7 +343,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
                 dq[i] = dq[i].clamp(down, up);
             }
         }
-        if self.cfg.ekf.clamp_state && factor != 1.0 {
+        if self.parts.cfg.ekf.clamp_state && factor != 1.0 {
             self.v.as_mut_slice()[..n].copy_from_slice(&dq[..n]);
         }
         self.last_dq.copy_from_slice(dq);
@@ -395,7 +384,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
 
     /// k of eqs. (22)–(23) for the current J, H and w, into `self.k`.
     fn compute_k(&mut self, w: &[f64]) {
-        let c = self.cfg;
+        let c = self.parts.cfg;
         let mut w2 = 0.0;
         for x in w {
             w2 += x * x;
@@ -424,7 +413,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
             NullSpaceMode::Zero => self.kvec[..n].fill(0.0),
         }
         for i in 0..n {
-            self.k[i] = k0 * self.qd_sat[i] * c.ts * self.kvec[i];
+            self.k[i] = k0 * self.parts.qd_sat[i] * c.ts * self.kvec[i];
         }
     }
 
@@ -506,12 +495,12 @@ impl<K: TaskKinematics> TaskEkf<K> {
         debug_assert_eq!(dim, self.v.len());
         let (n, i2, i3) = (self.n, self.i2, self.i3);
         let second = self.order == EkfOrder::Second;
-        let f3 = self.cfg.ekf.f[2];
+        let f3 = self.parts.cfg.ekf.f[2];
         let (f, qn) = (self.f.as_slice(), self.qn.as_slice());
         let mut st = filter_rows!(self, dim);
         st.predict(f, qn, i3, f3, w);
         if second {
-            self.kin.feed_forward(&self.last_dq, &mut self.ff);
+            self.parts.kin.feed_forward(&self.last_dq, &mut self.ff);
         } else {
             self.ff.fill(0.0);
         }
@@ -521,14 +510,14 @@ impl<K: TaskKinematics> TaskEkf<K> {
             &self.j,
             &self.h,
             &self.ff,
-            self.cfg.ekf.r_model,
+            self.parts.cfg.ekf.r_model,
             &mut self.row,
         );
         if second {
-            st.square_rows(n, i2, self.cfg.ekf.r_square);
+            st.square_rows(n, i2, self.parts.cfg.ekf.r_square);
         }
         self.compute_k(w);
-        let r_sat = self.cfg.ekf.r_sat;
+        let r_sat = self.parts.cfg.ekf.r_sat;
         let mut st = filter_rows!(self, dim);
         for i in 0..n {
             let dz = (self.k[i] - st.vp[i]) - 1.0 * (st.v[i] - st.vp[i]);
@@ -616,13 +605,13 @@ impl<K: TaskKinematics> TaskDls<K> {
         })
     }
 
-    pub fn kinematics_mut(&mut self) -> &mut K {
-        self.parts.kinematics_mut()
-    }
-
     /// The kinematics, the configuration and the rate bounds.
     pub fn parts(&self) -> &TaskParts<K> {
         &self.parts
+    }
+
+    pub fn parts_mut(&mut self) -> &mut TaskParts<K> {
+        &mut self.parts
     }
 
     /// Δq for the measured `q` and the saturated increment `w` (m entries).

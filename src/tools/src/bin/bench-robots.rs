@@ -615,10 +615,13 @@ fn speed(
         let mut dq = vec![0.0; n];
         let (mut active_min, mut active_max) = (usize::MAX, 0);
         let ekf = ctl.ekf_mut().expect("an EKF method");
-        ekf.kinematics_mut().set_reference(&y_ref);
+        ekf.parts_mut().kinematics_mut().set_reference(&y_ref);
         let t = median_ns(c / 10, b, || {
-            ekf.kinematics_mut()
-                .residual(&qk, &mut r, &mut y[..spec.task.output_dim()]);
+            ekf.parts_mut().kinematics_mut().residual(
+                &qk,
+                &mut r,
+                &mut y[..spec.task.output_dim()],
+            );
             let mut w = [0.0; 6];
             w[..m].copy_from_slice(&r);
             saturate_slice(&mut w[..m], alloc.w_sat, alloc.w_saturation);
