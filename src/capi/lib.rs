@@ -127,26 +127,44 @@ impl EkaConfig {
         for (k, p) in params::REAL.iter().enumerate() {
             (p.get_mut)(&mut c).copy_from_slice(self.real_field(k));
         }
-        for (k, p) in params::ENUMS.iter().enumerate() {
-            let v = *self.enum_field(k);
-            if !(p.set)(&mut c, v) {
-                let lo = p.items.iter().map(|i| i.value).min().unwrap_or(0);
-                let hi = p.items.iter().map(|i| i.value).max().unwrap_or(0);
-                let prefix = EkaConfig::enum_prefix(k);
-                return Err(format!(
-                    "{} = {v} is not an {prefix}_* code ({lo} to {hi})",
-                    p.name
-                ));
-            }
-        }
-        for (k, p) in params::BOOLS.iter().enumerate() {
-            match *self.bool_field(k) {
-                0 => (p.set)(&mut c, false),
-                1 => (p.set)(&mut c, true),
-                v => return Err(format!("{} = {v} is not 0 or 1", p.name)),
-            }
-        }
+        let code = |k| (*self.enum_field(k), Self::enum_prefix(k));
+        set_codes(&mut c, code, |k| *self.bool_field(k))?;
         Ok(c)
+    }
+}
+
+/// Sets the enumerated and Boolean tuning values of `c` from a C config's codes (`code(k)`: that
+/// of `params::ENUMS[k]` and its C prefix) and flags (`flag(k)`: that of `params::BOOLS[k]`): a
+/// code is compared with the core's, never cast into its enum, and an unknown code or a flag other
+/// than 0 or 1 is refused by name. For `EkaConfig` and `EkaRobotConfig` alike.
+fn set_codes(
+    c: &mut ControllerConfig,
+    code: impl Fn(usize) -> (i32, &'static str),
+    flag: impl Fn(usize) -> u8,
+) -> Result<(), String> {
+    for (k, p) in params::ENUMS.iter().enumerate() {
+        let (v, prefix) = code(k);
+        if !(p.set)(c, v) {
+            let lo = p.items.iter().map(|i| i.value).min().unwrap_or(0);
+            let hi = p.items.iter().map(|i| i.value).max().unwrap_or(0);
+            return Err(format!(
+                "{} = {v} is not an {prefix}_* code ({lo} to {hi})",
+                p.name
+            ));
+        }
+    }
+    for (k, p) in params::BOOLS.iter().enumerate() {
+        (p.set)(c, flag_value(p.name, flag(k))?);
+    }
+    Ok(())
+}
+
+/// The C flag `name` = `v`: 0 or 1, anything else refused by name.
+fn flag_value(name: &str, v: u8) -> Result<bool, String> {
+    match v {
+        0 => Ok(false),
+        1 => Ok(true),
+        v => Err(format!("{name} = {v} is not 0 or 1")),
     }
 }
 
@@ -191,6 +209,11 @@ struct Fail(EkaStatus, String);
 
 fn null(arg: &str) -> Fail {
     Fail(EkaStatus::EKA_NULL_POINTER, format!("{arg} is NULL"))
+}
+
+/// Refuses a NULL pointer argument `arg`.
+fn non_null<T>(p: *const T, arg: &str) -> Result<(), Fail> {
+    if p.is_null() { Err(null(arg)) } else { Ok(()) }
 }
 
 fn invalid_input(msg: impl Display) -> Fail {
@@ -246,6 +269,42 @@ unsafe fn write_step(tau: &[f64], dq: &[f64], tau_out: *mut f64, dq_out: *mut f6
             std::ptr::copy(dq.as_ptr(), dq_out, dq.len());
         }
     }
+}
+
+/// Refuses a NULL `out`, then sets `*out` to NULL, so that a call that fails leaves NULL there.
+///
+/// # Safety
+/// `out` is NULL or writable.
+unsafe fn clear_out<T>(out: *mut *mut T) -> Result<(), Fail> {
+    non_null(out, "out")?;
+    // SAFETY: non-NULL and writable (the caller's promise).
+    unsafe { out.write(std::ptr::null_mut()) };
+    Ok(())
+}
+
+/// Refuses a step on a handle whose last step panicked (`poisoned`), until `reset` clears it.
+fn refuse_poisoned(poisoned: bool, reset: &str) -> Result<(), Fail> {
+    if poisoned {
+        Err(Fail(
+            EkaStatus::EKA_PANIC,
+            format!("a previous step panicked; call {reset} first"),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// Runs a handle's sample with its `poisoned` flag set, so that a sample that panics (reported
+/// by the export's guard) leaves the handle refusing steps; a refused sample, undone, is
+/// `EKA_INVALID_INPUT` with its reason.
+fn sample_flagged<T, E: Display>(
+    poisoned: &mut bool,
+    sample: impl FnOnce() -> Result<T, E>,
+) -> Result<T, Fail> {
+    *poisoned = true;
+    let sampled = sample();
+    *poisoned = false;
+    sampled.map_err(|e| invalid_input(format_args!("{e}")))
 }
 
 /// Refuses a non-finite entry of `x`, naming it (`name[i]`).
@@ -360,9 +419,7 @@ pub extern "C" fn eka_method_name(method: EkaMethod) -> *const c_char {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn eka_config_default(out: *mut EkaConfig, size: usize) -> EkaStatus {
     guard("eka_config_default", || {
-        if out.is_null() {
-            return Err(null("out"));
-        }
+        non_null(out, "out")?;
         check_struct_size(size).map_err(|e| Fail(EkaStatus::EKA_INVALID_CONFIG, e))?;
         let c = EkaConfig::from_controller_config(&ControllerConfig::default())
             .expect("the default arm fits in EKA_MAX_JOINTS");
@@ -400,14 +457,9 @@ pub unsafe extern "C" fn eka_allocator_new(
     out: *mut *mut EkaAllocator,
 ) -> EkaStatus {
     guard("eka_allocator_new", || {
-        if out.is_null() {
-            return Err(null("out"));
-        }
-        // SAFETY: non-NULL and writable.
-        unsafe { out.write(std::ptr::null_mut()) };
-        if cfg.is_null() {
-            return Err(null("cfg"));
-        }
+        // SAFETY: NULL or writable.
+        unsafe { clear_out(out) }?;
+        non_null(cfg, "cfg")?;
         let invalid = |e: &dyn Display| Fail(EkaStatus::EKA_INVALID_CONFIG, format!("cfg: {e}"));
         // The size field first, through a raw pointer: a struct from another header version may
         // be shorter than ours, and no reference to the whole of it may be formed before this.
@@ -424,7 +476,7 @@ pub unsafe extern "C" fn eka_allocator_new(
             tau: vec![0.0; n],
             poisoned: false,
         });
-        // SAFETY: as above.
+        // SAFETY: non-NULL (clear_out) and writable.
         unsafe { out.write(Box::into_raw(a)) };
         Ok(())
     })
@@ -478,16 +530,9 @@ pub unsafe extern "C" fn eka_allocator_step(
         // SAFETY: NULL or a live handle used by this thread only.
         let a = unsafe { a.as_mut() }.ok_or_else(|| null("a"))?;
         for (p, name) in [(q, "q"), (qd, "qd"), (tau_out.cast_const(), "tau_out")] {
-            if p.is_null() {
-                return Err(null(name));
-            }
+            non_null(p, name)?;
         }
-        if a.poisoned {
-            return Err(Fail(
-                EkaStatus::EKA_PANIC,
-                "a previous step panicked; call eka_allocator_reset first".into(),
-            ));
-        }
+        refuse_poisoned(a.poisoned, "eka_allocator_reset")?;
         let joints = a.ctl.n();
         if n != joints {
             return Err(invalid_input(format_args!(
@@ -510,13 +555,11 @@ pub unsafe extern "C" fn eka_allocator_step(
                 )));
             }
         }
-        a.poisoned = true;
-        let sampled = a
-            .ctl
-            .try_sample(q, qd, &Vector2::new(y_ref_x, y_ref_y), &mut a.tau);
-        a.poisoned = false;
+        let y_ref = Vector2::new(y_ref_x, y_ref_y);
         // Refused and undone: the allocator is as it was, and the outputs are not written.
-        sampled.map_err(|e| invalid_input(format_args!("{e}")))?;
+        sample_flagged(&mut a.poisoned, || {
+            a.ctl.try_sample(q, qd, &y_ref, &mut a.tau)
+        })?;
         // SAFETY: the caller provides n writable doubles at tau_out (and at dq_out unless NULL).
         unsafe { write_step(&a.tau, a.ctl.last_dq(), tau_out, dq_out) };
         Ok(())

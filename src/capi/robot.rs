@@ -10,7 +10,8 @@
 //! new handle is given the address of a freed one, the old pointer names the new handle.
 
 use super::{
-    EkaRobotConfig, EkaStatus, Fail, check_finite, guard, invalid_input, null, write_step,
+    EkaRobotConfig, EkaStatus, Fail, check_finite, clear_out, flag_value, guard, invalid_input,
+    non_null, refuse_poisoned, sample_flagged, set_codes, write_step,
 };
 use eka_chain::closed_loop::{ChainController, ChainPlant};
 use eka_chain::robot::{RobotSettings, advance, check_ranges, tuning_params};
@@ -136,9 +137,7 @@ fn with_robot<T>(
     r: *const EkaRobot,
     body: impl FnOnce(&EkaRobot) -> Result<T, Fail>,
 ) -> Result<T, Fail> {
-    if r.is_null() {
-        return Err(null("r"));
-    }
+    non_null(r, "r")?;
     let table = live();
     if table.get(&(r as usize)) != Some(&Kind::Robot) {
         return Err(not_live("r", Kind::Robot));
@@ -154,9 +153,7 @@ fn with_allocator<T>(
     a: *mut EkaRobotAllocator,
     body: impl FnOnce(&mut EkaRobotAllocator) -> Result<T, Fail>,
 ) -> Result<T, Fail> {
-    if a.is_null() {
-        return Err(null("a"));
-    }
+    non_null(a, "a")?;
     let table = live();
     if table.get(&(a as usize)) != Some(&Kind::Allocator) {
         return Err(not_live("a", Kind::Allocator));
@@ -253,9 +250,7 @@ fn invalid_config(msg: impl Display) -> Fail {
 /// # Safety
 /// `p` is NULL or a NUL-terminated string.
 unsafe fn text<'a>(p: *const c_char, arg: &str) -> Result<&'a str, Fail> {
-    if p.is_null() {
-        return Err(null(arg));
-    }
+    non_null(p, arg)?;
     // SAFETY: non-NULL and NUL-terminated (the caller's promise).
     unsafe { CStr::from_ptr(p) }
         .to_str()
@@ -267,18 +262,11 @@ unsafe fn text<'a>(p: *const c_char, arg: &str) -> Result<&'a str, Fail> {
 /// # Safety
 /// `p` is NULL or points to `n` readable doubles.
 unsafe fn doubles<'a>(p: *const f64, n: usize, arg: &str) -> Result<&'a [f64], Fail> {
-    if p.is_null() {
-        return Err(null(arg));
-    }
+    non_null(p, arg)?;
     // SAFETY: non-NULL, and the caller provides n doubles.
     let s = unsafe { std::slice::from_raw_parts(p, n) };
     check_finite(arg, s)?;
     Ok(s)
-}
-
-/// Refuses a NULL output pointer.
-fn out_ptr(p: *mut f64, arg: &str) -> Result<(), Fail> {
-    if p.is_null() { Err(null(arg)) } else { Ok(()) }
 }
 
 /// Copies `v` to `out` once every entry is finite; a result that is not is refused (and nothing
@@ -348,11 +336,8 @@ pub unsafe extern "C" fn eka_robot_from_urdf_file(
     out: *mut *mut EkaRobot,
 ) -> EkaStatus {
     guard("eka_robot_from_urdf_file", || {
-        if out.is_null() {
-            return Err(null("out"));
-        }
-        // SAFETY: non-NULL and writable.
-        unsafe { out.write(std::ptr::null_mut()) };
+        // SAFETY: NULL or writable.
+        unsafe { clear_out(out) }?;
         // SAFETY: the caller's promises.
         let (path, tip) = unsafe { (text(path, "path")?, text(tip, "tip")?) };
         let xml = std::fs::read_to_string(path)
@@ -376,14 +361,9 @@ pub unsafe extern "C" fn eka_robot_from_urdf(
     out: *mut *mut EkaRobot,
 ) -> EkaStatus {
     guard("eka_robot_from_urdf", || {
-        if out.is_null() {
-            return Err(null("out"));
-        }
-        // SAFETY: non-NULL and writable.
-        unsafe { out.write(std::ptr::null_mut()) };
-        if xml.is_null() {
-            return Err(null("xml"));
-        }
+        // SAFETY: NULL or writable.
+        unsafe { clear_out(out) }?;
+        non_null(xml, "xml")?;
         // SAFETY: the caller provides len bytes at xml.
         let bytes = unsafe { std::slice::from_raw_parts(xml.cast::<u8>(), len) };
         let xml = std::str::from_utf8(bytes)
@@ -502,7 +482,7 @@ unsafe fn compute<const K: usize>(
         }
         // SAFETY: NULL or 3 readable doubles.
         let g = unsafe { self::gravity(gravity) }?;
-        out_ptr(out, out_name)?;
+        non_null(out, out_name)?;
         expected(r)?;
         r.with_work(|chain, w| {
             run(chain, r.task, w, read, g);
@@ -623,8 +603,8 @@ pub unsafe extern "C" fn eka_robot_kinematics(
             r.check_n(n)?;
             // SAFETY: the caller provides n readable doubles at q.
             let q = unsafe { doubles(q, n, "q") }?;
-            out_ptr(y_out, "y_out")?;
-            out_ptr(j_out, "j_out")?;
+            non_null(y_out, "y_out")?;
+            non_null(j_out, "j_out")?;
             check_task_dim(r, m)?;
             check_len(len, 6 * n, format_args!("the 6 x {n} Jacobian"))?;
             r.with_work(|chain, w| {
@@ -810,8 +790,8 @@ pub unsafe extern "C" fn eka_robot_integrate(
                     self::gravity(gravity)?,
                 )
             };
-            out_ptr(q_out, "q_out")?;
-            out_ptr(qd_out, "qd_out")?;
+            non_null(q_out, "q_out")?;
+            non_null(qd_out, "qd_out")?;
             if !(h > 0.0 && h <= EKA_ROBOT_MAX_STEP) {
                 return Err(invalid_input(format_args!(
                     "h = {h} is not within (0, {EKA_ROBOT_MAX_STEP}] s"
@@ -888,33 +868,15 @@ impl EkaRobotConfig {
         for p in tuning_params() {
             (p.get_mut)(&mut c).copy_from_slice(self.real_field(real_index(p)));
         }
-        for (k, p) in params::ENUMS.iter().enumerate() {
-            let v = *self.enum_field(k);
-            if !(p.set)(&mut c, v) {
-                let lo = p.items.iter().map(|i| i.value).min().unwrap_or(0);
-                let hi = p.items.iter().map(|i| i.value).max().unwrap_or(0);
-                let prefix = EkaRobotConfig::enum_prefix(k);
-                return Err(format!(
-                    "{} = {v} is not an {prefix}_* code ({lo} to {hi})",
-                    p.name
-                ));
-            }
-        }
-        let flag = |name: &str, v: u8| match v {
-            0 => Ok(false),
-            1 => Ok(true),
-            v => Err(format!("{name} = {v} is not 0 or 1")),
-        };
-        for (k, p) in params::BOOLS.iter().enumerate() {
-            (p.set)(&mut c, flag(p.name, *self.bool_field(k))?);
-        }
+        let code = |k| (*self.enum_field(k), Self::enum_prefix(k));
+        set_codes(&mut c, code, |k| *self.bool_field(k))?;
         Ok(RobotSettings {
             tuning: c,
             qd_sat: self.qd_sat[..n].to_vec(),
             gravity: self.gravity,
             t_v: self.t_v,
             limit_margin: self.limit_margin,
-            joint_limits: flag("joint_limits", self.joint_limits)?,
+            joint_limits: flag_value("joint_limits", self.joint_limits)?,
         })
     }
 }
@@ -964,9 +926,7 @@ pub unsafe extern "C" fn eka_robot_config_default(
 ) -> EkaStatus {
     guard("eka_robot_config_default", || {
         with_robot(r, |r| {
-            if cfg.is_null() {
-                return Err(null("cfg"));
-            }
+            non_null(cfg, "cfg")?;
             check_robot_config_size(size)?;
             let c = EkaRobotConfig::from_settings(
                 &RobotSettings::defaults(&r.chain, r.task),
@@ -997,15 +957,10 @@ pub unsafe extern "C" fn eka_robot_allocator_new(
     out: *mut *mut EkaRobotAllocator,
 ) -> EkaStatus {
     guard("eka_robot_allocator_new", || {
-        if out.is_null() {
-            return Err(null("out"));
-        }
-        // SAFETY: non-NULL and writable.
-        unsafe { out.write(std::ptr::null_mut()) };
+        // SAFETY: NULL or writable.
+        unsafe { clear_out(out) }?;
         let a = with_robot(r, |r| {
-            if cfg.is_null() {
-                return Err(null("cfg"));
-            }
+            non_null(cfg, "cfg")?;
             // The size first, through a raw pointer: a struct from another header version may be
             // shorter than ours. SAFETY: non-NULL; struct_size is the first field.
             let size = unsafe { std::ptr::addr_of!((*cfg).struct_size).read_unaligned() };
@@ -1027,7 +982,7 @@ pub unsafe extern "C" fn eka_robot_allocator_new(
             }))
         })?;
         // Registered once the robot's read lock is released (the table's write lock waits for it).
-        // SAFETY: as above.
+        // SAFETY: non-NULL (clear_out) and writable.
         unsafe { out.write(register(a, Kind::Allocator)) };
         Ok(())
     })
@@ -1083,17 +1038,9 @@ pub unsafe extern "C" fn eka_robot_allocator_step(
                     doubles(y_ref, m, "y_ref")?,
                 )
             };
-            out_ptr(tau_out, "tau_out")?;
-            if a.poisoned {
-                return Err(Fail(
-                    EkaStatus::EKA_PANIC,
-                    "a previous step panicked; call eka_robot_allocator_reset first".into(),
-                ));
-            }
-            a.poisoned = true;
-            let sampled = a.ctl.sample(q, qd, y_ref, &mut a.tau);
-            a.poisoned = false;
-            sampled.map_err(|e| invalid_input(format_args!("{e}")))?;
+            non_null(tau_out, "tau_out")?;
+            refuse_poisoned(a.poisoned, "eka_robot_allocator_reset")?;
+            sample_flagged(&mut a.poisoned, || a.ctl.sample(q, qd, y_ref, &mut a.tau))?;
             // SAFETY: n writable doubles at tau_out (and dq_out unless NULL).
             unsafe { write_step(&a.tau, a.ctl.last_dq(), tau_out, dq_out) };
             Ok(())
