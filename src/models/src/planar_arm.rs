@@ -219,11 +219,9 @@ impl PlanarArmModel {
         m
     }
 
-    /// (q, q̇) := (q0, q̇0).
     fn reset_state(&mut self) {
         let l = self.layout;
-        self.values.copy_within(l.q0.range(), l.q.first as usize);
-        self.values.copy_within(l.qd0.range(), l.qd.first as usize);
+        reset_arm_state(&mut self.values, [l.q0, l.qd0, l.q, l.qd]);
     }
 
     fn build(&self) -> Result<Arm, String> {
@@ -265,6 +263,32 @@ impl PlanarArmModel {
         self.values[l.y.range()].copy_from_slice(&[y.x, y.y]);
         self.values[l.kinetic_energy.first as usize] = ke;
     }
+}
+
+/// (q, q̇) := (q0, q̇0) in the values of an arm model (the planar arm, the robot arms) whose spans
+/// are `[q0, qd0, q, qd]`.
+pub(crate) fn reset_arm_state(values: &mut [f64], [q0, qd0, q, qd]: [Span; 4]) {
+    values.copy_within(q0.range(), q.first as usize);
+    values.copy_within(qd0.range(), qd.first as usize);
+}
+
+/// A start value `value` set at `vr` shows in the state it starts before initialisation: a q0 or
+/// q̇0 entry (spans as [`reset_arm_state`]'s) is copied to q or q̇. Whether `vr` was one.
+pub(crate) fn show_start(
+    values: &mut [f64],
+    [q0, qd0, q, qd]: [Span; 4],
+    vr: u32,
+    value: f64,
+) -> bool {
+    let Some((i, state)) = q0
+        .index(vr)
+        .map(|i| (i, q))
+        .or_else(|| qd0.index(vr).map(|i| (i, qd)))
+    else {
+        return false;
+    };
+    values[state.vr(i) as usize] = value;
+    true
 }
 
 /// One communication step of an arm model whose values hold (q, q̇) and τ in the spans
@@ -334,11 +358,7 @@ impl Model for PlanarArmModel {
         self.values[vr as usize] = value;
         if l.parameters().contains(&(vr as usize)) {
             // Before initialisation the outputs show the initial state being set up.
-            if let Some(i) = l.q0.index(vr) {
-                self.values[l.q.vr(i) as usize] = value;
-            } else if let Some(i) = l.qd0.index(vr) {
-                self.values[l.qd.vr(i) as usize] = value;
-            }
+            show_start(&mut self.values, [l.q0, l.qd0, l.q, l.qd], vr, value);
             if self.arm.is_none() {
                 self.update_derived();
             }

@@ -19,7 +19,7 @@
 use crate::ekf_allocator::{
     SampleGrid, allocator_values, due, enumeration, enumeration_as, read_values,
 };
-use crate::planar_arm::{load_arm, save_arm, step_state};
+use crate::planar_arm::{load_arm, reset_arm_state, save_arm, show_start, step_state};
 use eka_chain::closed_loop::{ChainControlConfig, ChainController, ChainPlant};
 pub use eka_chain::robot::{DEFAULT_LIMIT_MARGIN, DEFAULT_T_V, TUNING, default_ts, ranges};
 use eka_chain::robot::{RobotSettings, advance, check_ranges, tuning_params};
@@ -628,8 +628,7 @@ impl RobotArm {
 
     fn reset_state(&mut self) {
         let l = self.layout;
-        self.values.copy_within(l.q0.range(), l.q.first as usize);
-        self.values.copy_within(l.qd0.range(), l.qd.first as usize);
+        reset_arm_state(&mut self.values, [l.q0, l.qd0, l.q, l.qd]);
     }
 
     fn update_y(&mut self) {
@@ -654,13 +653,10 @@ impl Model for RobotArm {
     fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
         let l = self.layout;
         self.values[vr as usize] = value;
-        if self.built.is_none() {
-            if let Some(i) = l.q0.index(vr) {
-                self.values[l.q.vr(i) as usize] = value;
-                self.update_y();
-            } else if let Some(i) = l.qd0.index(vr) {
-                self.values[l.qd.vr(i) as usize] = value;
-            }
+        // Before initialisation y shows the start being set up (a q̇0 leaves it as it is).
+        if self.built.is_none() && show_start(&mut self.values, [l.q0, l.qd0, l.q, l.qd], vr, value)
+        {
+            self.update_y();
         }
         Ok(())
     }
