@@ -542,6 +542,21 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// One 1 ms step of `d` from (q0, q̇0) under `u` against [`reference_rk4`] over it in `steps`
+    /// sub-steps: [max |Δq|, max |Δq̇|] between the two, and max |q − q0|, how far the step moved.
+    fn ms_step_error(
+        d: &mut ArmDynamics,
+        [q0, qd0]: [&[f64]; 2],
+        u: &[f64],
+        steps: usize,
+    ) -> [f64; 3] {
+        let (mut q, mut qd) = (q0.to_vec(), qd0.to_vec());
+        d.integrate(&mut q, &mut qd, u, 1e-3);
+        let (mut qr, mut qdr) = (q0.to_vec(), qd0.to_vec());
+        reference_rk4(d, &mut qr, &mut qdr, u, 1e-3, steps);
+        [max_diff(&q, &qr), max_diff(&qd, &qdr), max_diff(&q, q0)]
+    }
+
     fn random_arm(n: usize, rng: &mut Rng) -> ArmDynamics {
         let l = rng.uniform_vec(n, 0.2, 1.0);
         ArmDynamics::new(&l, rng.uniform(1.0, 5.0)).unwrap()
@@ -764,14 +779,11 @@ mod tests {
             };
             let qd0 = rng.uniform_vec(3, -10.0, 10.0);
             let u = rng.uniform_vec(3, -30.0, 30.0);
-            let (mut q, mut qd) = (q0.clone(), qd0.clone());
-            d.integrate(&mut q, &mut qd, &u, 1e-3);
-            let (mut qr, mut qdr) = (q0.clone(), qd0.clone());
-            reference_rk4(&mut d, &mut qr, &mut qdr, &u, 1e-3, 1000);
-            worst_q = worst_q.max(max_diff(&q, &qr));
-            worst_qd = worst_qd.max(max_diff(&qd, &qdr));
+            let [eq, eqd, moved] = ms_step_error(&mut d, [&q0, &qd0], &u, 1000);
+            worst_q = worst_q.max(eq);
+            worst_qd = worst_qd.max(eqd);
             // Not vacuous: the step moves the state well beyond the tolerance.
-            assert!(max_diff(&q, &q0) > 1e-3);
+            assert!(moved > 1e-3);
         }
         println!(
             "1 ms step vs 1e-6 s reference: max |Δq| = {worst_q:.2e} rad, max |Δq̇| = {worst_qd:.2e} rad/s"
@@ -862,11 +874,7 @@ mod tests {
             let q0 = rng.uniform_vec(3, -3.0, 3.0);
             let qd0 = rng.uniform_vec(3, -50.0, 50.0);
             let u = rng.uniform_vec(3, -300.0, 300.0);
-            let (mut q, mut qd) = (q0.clone(), qd0.clone());
-            d.integrate(&mut q, &mut qd, &u, 1e-3);
-            let (mut qr, mut qdr) = (q0.clone(), qd0.clone());
-            reference_rk4(&mut d, &mut qr, &mut qdr, &u, 1e-3, 2000);
-            worst = worst.max(max_diff(&q, &qr));
+            worst = worst.max(ms_step_error(&mut d, [&q0, &qd0], &u, 2000)[0]);
         }
         println!("fast motion, 1 ms step vs 5e-7 s reference: max |Δq| = {worst:.2e} rad");
         assert!(worst < 1e-9, "max |Δq| = {worst:e}");
