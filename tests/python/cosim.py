@@ -127,6 +127,16 @@ def arr(prefix: str, n: int) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(1, n + 1)]
 
 
+def release(units, dirs=()):
+    """The `finally` of a master that instantiated its own slaves: terminates and frees each of
+    `units`, then removes the extraction folders `dirs`."""
+    for s in units:
+        s.terminate()
+        s.freeInstance()
+    for d in dirs:
+        shutil.rmtree(d, ignore_errors=True)
+
+
 class Extraction:
     """An FMU extracted into a folder of its own (`dir`). `remove()` removes the folder; so does
     the object's end (garbage collection, or the interpreter's exit) when nobody called it: keep

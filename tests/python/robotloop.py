@@ -136,9 +136,7 @@ def close_loop(paths, target, seconds, alloc_params=None, arm_params=None, gravi
             qs.append(state[:n])
             ys.append(arm.getReal(r_y))
     finally:
-        for s in (alloc, arm):
-            s.terminate()
-            s.freeInstance()
+        cosim.release((alloc, arm))
     return np.array(qs), np.array(ys), step_ratio, qd_sat
 
 

@@ -440,11 +440,7 @@ def close_loop3(paths, target, steps, start):
             state = arm.getFloat64(vr(1, "q", "qd"), 2 * n)
             rows.append(state + out)
     finally:
-        for x in s:
-            x.terminate()
-            x.freeInstance()
-        for d in dirs:
-            shutil.rmtree(d, ignore_errors=True)
+        cosim.release(s, dirs)
     return np.array(rows)
 
 
@@ -475,9 +471,7 @@ def close_loop2(paths, target, steps, start):
             state = arm.getReal(vrs(mds[1], q + qd))
             rows.append(state + out)
     finally:
-        for x in (alloc, arm):
-            x.terminate()
-            x.freeInstance()
+        cosim.release((alloc, arm))
     return np.array(rows)
 
 

@@ -2,7 +2,6 @@
 generic models as the paper's pair, closed through fmpy to reachable targets."""
 
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -71,11 +70,7 @@ def close_loop(paths, target, seconds, q0=None):
             state = arm.getReal(r_state)
             rows.append([t + h] + arm.getReal(r_y) + state[n:])
     finally:
-        for s in units:
-            s.terminate()
-            s.freeInstance()
-        for d in dirs:
-            shutil.rmtree(d, ignore_errors=True)
+        cosim.release(units, dirs)
     return np.array(rows), qd_sat
 
 
