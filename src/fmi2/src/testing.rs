@@ -1,6 +1,6 @@
 //! Test support of both FMI layers' in-process tests (this crate's, and eka-fmi3's through the
 //! `testing` feature of its dev-dependency): [`FAULTY`], a model that fails on demand. x = 13
-//! panics in `do_step`, x = 7 fails it; its constructions (Instantiate, Reset) and copies (Get /
+//! panics in `do_step`, x = 7 fails it, x = 5 warns; its constructions (Instantiate, Reset) and copies (Get /
 //! SetFMUstate) in a thread panic while [`PANIC_ON_CREATE`] / [`PANIC_ON_CLONE`] are set there
 //! (each test runs in its own thread).
 
@@ -34,7 +34,13 @@ fn create_faulty() -> Box<dyn Model> {
 }
 
 const FAULTY_VARS: [Variable; 2] = [
-    Variable::real_input("x", 0, "13 panics in do_step, 7 fails it", 0.0, None),
+    Variable::real_input(
+        "x",
+        0,
+        "13 panics in do_step, 7 fails it, 5 warns",
+        0.0,
+        None,
+    ),
     Variable::real_output("y", 1, "x", None),
 ];
 
@@ -65,7 +71,10 @@ impl Model for Faulty {
     fn exit_initialization(&mut self, _: f64, _: &mut Warnings) -> Result<(), String> {
         Ok(())
     }
-    fn do_step(&mut self, _t: f64, _h: f64, _: &mut Warnings) -> Result<(), String> {
+    fn do_step(&mut self, _t: f64, _h: f64, w: &mut Warnings) -> Result<(), String> {
+        if self.x == 5.0 {
+            w.warn("five is a warning");
+        }
         if self.x == 13.0 {
             panic!("thirteen");
         }

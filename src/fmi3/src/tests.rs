@@ -395,6 +395,26 @@ fn reset_recovers_from_the_error_state_with_the_start_values() {
     assert_eq!(get_f64(&i, &[vr(&i, "q")], 3), (fmi3OK, vec![0.0; 3]));
 }
 
+/// A model's warning is an fmi3Warning, logged under logStatusWarning (the category a status
+/// maps to, eka-fmi-sys's `LogStatus`), and the step is taken.
+#[test]
+fn model_warnings_give_fmi3_warning_under_their_category() {
+    let i = new(&FAULTY);
+    assert_eq!(unsafe { fmi3SetDebugLogging(i.c, true, 0, null()) }, fmi3OK);
+    assert_eq!(enter_init(&i, None), fmi3OK);
+    assert_eq!(unsafe { fmi3ExitInitializationMode(i.c) }, fmi3OK);
+    assert_eq!(set_f64(&i, &[0], &[5.0]), fmi3OK);
+    let s = step(&i, 0.0, 0.1);
+    assert_eq!((s.status, s.last), (fmi3Warning, 0.1));
+    let log = i.log.0.lock().unwrap();
+    assert!(
+        log.iter().any(|(s, c, m)| *s == fmi3Warning
+            && c == "logStatusWarning"
+            && m.contains("five is a warning")),
+        "{log:?}"
+    );
+}
+
 /// A panic in the model is an fmi3Error, logged, never an unwind into the host; a panic while
 /// recovering (a broken constructor in fmi3Reset) is fmi3Fatal, after which only
 /// fmi3FreeInstance works.
