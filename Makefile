@@ -195,7 +195,7 @@ model-description:
 vpath %.c tests/c tests/platforms
 target/c target/c/aarch64 target/win64 target/robot-bench:
 	mkdir -p $@
-target/c/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | target/c
+target/c/%: %.c tests/c/check.h tests/c/xml_attr.h tests/c/file_uri.h $(VENV_STAMP) | target/c
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools target/c/aarch64
 	aarch64-linux-gnu-gcc $(CFLAGS) $(WARN) -DFMI3_PLATFORM='"aarch64-linux"' -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm

@@ -16,6 +16,7 @@
 #include <string.h>
 
 #include "fmi2FunctionTypes.h" /* the standard's, from fmpy: see the Makefile */
+#include "file_uri.h"
 
 /* ---------------------------------------------------------------------------------------------
  * Loading. */
@@ -78,23 +79,6 @@ static char resources[8192];
 /* Whether the FMU carries its model in resources/ (a robot FMU of the generic libraries). */
 static int needs_resources;
 
-/* "file://" + the absolute path, each byte outside RFC 3986's unreserved set and '/'
- * percent-encoded. Returns 0 when it does not fit. */
-static int file_uri(const char *dir, char *out, size_t cap) {
-    char *abs = realpath(dir, NULL);
-    if (!abs) return 0;
-    size_t k = (size_t)snprintf(out, cap, "file://");
-    int ok = 1;
-    for (const unsigned char *c = (const unsigned char *)abs; *c && ok; c++) {
-        int plain = (*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') ||
-                    strchr("-._~/", *c);
-        int n = plain ? snprintf(out + k, cap - k, "%c", *c) : snprintf(out + k, cap - k, "%%%02X", *c);
-        if (n < 0 || (size_t)n >= cap - k) ok = 0; else k += (size_t)n;
-    }
-    free(abs);
-    int n = snprintf(out + k, cap - k, "/resources");
-    return ok && n > 0 && (size_t)n < cap - k;
-}
 static double step_size = 1e-3;
 
 static int attr(const char *from, const char *end, const char *key, char *out, size_t n) {
