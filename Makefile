@@ -202,7 +202,7 @@ target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch
 target/c/libabi_logger.so: tests/c/abi_logger.c $(VENV_STAMP) | target/c
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
 # -O2: the loops of a master built for speed (the frame's cost is measured, not the C's).
-target/c/bench_%: tests/c/bench_%.c tests/c/bench_fmu.h $(VENV_STAMP) | lib target/c
+target/c/bench_%: tests/c/bench_%.c $(wildcard tests/c/*.h) $(VENV_STAMP) | lib target/c
 	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -Iinclude -o $@ $< -ldl $(NATIVE_LDFLAGS)
 target/win64/%.exe: %.c $(VENV_STAMP) | mingw target/win64
 	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -I"$(FMI_HEADERS)" -o $@ $<

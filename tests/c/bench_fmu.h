@@ -1,7 +1,8 @@
-/* What the benchmark masters bench_step.c and bench_frame.c share: the packaged EkfAllocator's
- * library opened with dlopen, its fmi2* functions looked up by name, one Co-Simulation instance
- * initialised, the thread's CPU clock and a comparison for qsort. Compiled against the standard's
- * headers (FMI_HEADERS, from fmpy). Each program includes it once. */
+/* What the benchmark masters bench_step.c, bench_frame.c and bench_frame_robot.c share: a
+ * packaged allocator's library opened with dlopen, its fmi2* functions looked up by name, one
+ * Co-Simulation instance initialised, the thread's CPU clock and a comparison for qsort.
+ * Compiled against the standard's headers (FMI_HEADERS, from fmpy). Each program includes it
+ * once. */
 #ifndef BENCH_FMU_H
 #define BENCH_FMU_H
 
@@ -85,9 +86,10 @@ static void parse_args(int argc, char **argv, const char *what, long steps, int 
     if (!(a->h > 0) || a->steps <= 0 || a->reps <= 0 || a->reps > max_reps) exit(2);
 }
 
-/* The library at `path` opened, F filled, and an instance of `guid` through initialisation;
- * exits with status 1 (and a message) if any of it fails. */
-static fmi2Component open_instance(const char *path, const char *guid) {
+/* The library at `path` opened, F filled, and an instance of `guid` through initialisation, given
+ * `resources` as its fmuResourceLocation ("" for the planar FMUs, which read nothing); exits with
+ * status 1 (and a message) if any of it fails. */
+static fmi2Component open_instance(const char *path, const char *guid, const char *resources) {
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "dlopen %s: %s\n", path, dlerror());
@@ -105,7 +107,8 @@ static fmi2Component open_instance(const char *path, const char *guid) {
     FUNCS(LOAD)
 #undef LOAD
     fmi2Component c =
-        F.Instantiate("bench", fmi2CoSimulation, guid, "", &bench_callbacks, fmi2False, fmi2False);
+        F.Instantiate("bench", fmi2CoSimulation, guid, resources, &bench_callbacks, fmi2False,
+                      fmi2False);
     if (!c) {
         fprintf(stderr, "fmi2Instantiate returned NULL\n");
         exit(1);
@@ -116,12 +119,12 @@ static fmi2Component open_instance(const char *path, const char *guid) {
     return c;
 }
 
-/* What both programs start with: argv parsed into `a` (parse_args), and the instance of
- * open_instance. */
+/* What the programs start with: argv parsed into `a` (parse_args), and the instance of
+ * open_instance given `resources`. */
 static fmi2Component bench_open(int argc, char **argv, const char *what, long steps, int reps,
-                                int max_reps, struct bench_args *a) {
+                                int max_reps, const char *resources, struct bench_args *a) {
     parse_args(argc, argv, what, steps, reps, max_reps, a);
-    return open_instance(a->path, a->guid);
+    return open_instance(a->path, a->guid, resources);
 }
 
 #endif

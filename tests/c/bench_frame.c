@@ -15,72 +15,69 @@
  * over its batches, in ns, and their ratio, as "frame_ratio <FMU / native>". Never a test: it
  * measures, it asserts nothing about speed. */
 #define _POSIX_C_SOURCE 200809L
-#include "bench_fmu.h"
+#include "bench_alternate.h"
 #include "ekf_allocator.h"
+
+/* Both sides: the FMU's instance, value references and outputs, the native allocator and its
+ * outputs, the inputs they share. */
+struct sides {
+    fmi2Component c;
+    double h, t;
+    fmi2ValueReference vr_y[2], vr_q[3], vr_qd[3], out_vr[6];
+    fmi2Real out[6];
+    EkaAllocator *a;
+    double tau[3], dq[3];
+    fmi2Real y_ref[2], q[3], qd[3];
+};
+
+static void fmu_batch(void *ctx, long steps) {
+    struct sides *s = ctx;
+    for (long k = 0; k < steps; k++) {
+        CHECK(F.SetReal(s->c, s->vr_y, 2, s->y_ref));
+        CHECK(F.SetReal(s->c, s->vr_q, 3, s->q));
+        CHECK(F.SetReal(s->c, s->vr_qd, 3, s->qd));
+        CHECK(F.DoStep(s->c, s->t, s->h, fmi2True));
+        CHECK(F.GetReal(s->c, s->out_vr, 6, s->out));
+        s->t += s->h;
+    }
+}
+
+static void native_batch(void *ctx, long steps) {
+    struct sides *s = ctx;
+    for (long k = 0; k < steps; k++)
+        CHECK(eka_allocator_step(s->a, s->q, s->qd, 3, s->y_ref[0], s->y_ref[1], s->tau, s->dq));
+}
+
+static int same(const void *ctx) {
+    const struct sides *s = ctx;
+    return !memcmp(s->out, s->tau, sizeof s->tau) && !memcmp(s->out + 3, s->dq, sizeof s->dq);
+}
 
 int main(int argc, char **argv) {
     struct bench_args args;
-    fmi2Component c = bench_open(argc, argv, "[steps per batch] [batches]", 20000, 15, 999, &args);
-    const fmi2ValueReference in0 = args.in0;
-    const long steps = args.steps;
-    const int batches = args.reps;
-    EkaConfig cfg;
-    CHECK(eka_config_default(&cfg, sizeof cfg));
-    EkaAllocator *a = NULL;
-    CHECK(eka_allocator_new(&cfg, &a));
-
     /* The joints hold a configuration away from any singularity, the target 0.3 m away (the
      * inputs of bench_step.c). */
-    const fmi2Real y_ref[2] = {0.55, 0.65};
-    const fmi2Real q[3] = {0.3, 0.3 + 0.7 * 0.963558, 0.3 + 0.7 * 0.515501};
-    const fmi2Real qd[3] = {0, 0, 0};
-    fmi2ValueReference vr_y[2] = {in0, in0 + 1}, vr_q[3], vr_qd[3], out_vr[6];
+    struct sides s = {.y_ref = {0.55, 0.65},
+                      .q = {0.3, 0.3 + 0.7 * 0.963558, 0.3 + 0.7 * 0.515501},
+                      .qd = {0, 0, 0}};
+    s.c = bench_open(argc, argv, "[steps per batch] [batches]", 20000, 15, BENCH_MAX_BATCHES, "",
+                     &args);
+    s.h = args.h;
+    EkaConfig cfg;
+    CHECK(eka_config_default(&cfg, sizeof cfg));
+    CHECK(eka_allocator_new(&cfg, &s.a));
+    s.vr_y[0] = args.in0;
+    s.vr_y[1] = args.in0 + 1;
     for (int i = 0; i < 3; i++) {
-        vr_q[i] = in0 + 2 + (fmi2ValueReference)i;
-        vr_qd[i] = in0 + 5 + (fmi2ValueReference)i;
+        s.vr_q[i] = args.in0 + 2 + (fmi2ValueReference)i;
+        s.vr_qd[i] = args.in0 + 5 + (fmi2ValueReference)i;
     }
-    for (int i = 0; i < 6; i++) out_vr[i] = args.out0 + (fmi2ValueReference)i;
-    fmi2Real out[6];
-    double tau[3], dq[3], t = 0.0;
-    double fmu_ns[999], native_ns[999];
-    for (int b = -1; b < batches; b++) {
-        /* A warm-up batch of each side first, not counted. */
-        double t0 = clock_s(CLOCK_THREAD_CPUTIME_ID);
-        for (long k = 0; k < steps; k++) {
-            CHECK(F.SetReal(c, vr_y, 2, y_ref));
-            CHECK(F.SetReal(c, vr_q, 3, q));
-            CHECK(F.SetReal(c, vr_qd, 3, qd));
-            CHECK(F.DoStep(c, t, args.h, fmi2True));
-            CHECK(F.GetReal(c, out_vr, 6, out));
-            t += args.h;
-        }
-        double t1 = clock_s(CLOCK_THREAD_CPUTIME_ID);
-        for (long k = 0; k < steps; k++)
-            CHECK(eka_allocator_step(a, q, qd, 3, y_ref[0], y_ref[1], tau, dq));
-        double t2 = clock_s(CLOCK_THREAD_CPUTIME_ID);
-        if (memcmp(out, tau, sizeof tau) != 0 || memcmp(out + 3, dq, sizeof dq) != 0) {
-            fprintf(stderr, "bench_frame: the FMU and the native API computed different "
-                            "numbers after batch %d\n", b + 1);
-            return 1;
-        }
-        if (b >= 0) {
-            fmu_ns[b] = (t1 - t0) / (double)steps * 1e9;
-            native_ns[b] = (t2 - t1) / (double)steps * 1e9;
-        }
-    }
-    CHECK(F.Terminate(c));
-    F.FreeInstance(c);
-    eka_allocator_free(a);
-
-    qsort(fmu_ns, (size_t)batches, sizeof fmu_ns[0], cmp);
-    qsort(native_ns, (size_t)batches, sizeof native_ns[0], cmp);
-    double f = fmu_ns[batches / 2], n = native_ns[batches / 2];
-    printf("%d alternated batches of %ld samples each, median thread CPU time per sample:\n",
-           batches, steps);
-    printf("  EkfAllocator FMU (3 fmi2SetReal, fmi2DoStep, fmi2GetReal): %.0f ns "
-           "(batches %.0f-%.0f)\n", f, fmu_ns[0], fmu_ns[batches - 1]);
-    printf("  native eka_allocator_step:                                %.0f ns "
-           "(batches %.0f-%.0f)\n", n, native_ns[0], native_ns[batches - 1]);
-    printf("frame_ratio %.3f\n", f / n);
+    for (int i = 0; i < 6; i++) s.out_vr[i] = args.out0 + (fmi2ValueReference)i;
+    bench_alternate("bench_frame", &s, fmu_batch, native_batch, same, args.steps, args.reps,
+                    "EkfAllocator FMU (3 fmi2SetReal, fmi2DoStep, fmi2GetReal)",
+                    "native eka_allocator_step");
+    CHECK(F.Terminate(s.c));
+    F.FreeInstance(s.c);
+    eka_allocator_free(s.a);
     return 0;
 }
