@@ -239,17 +239,22 @@ cmd_bench() {
 # bench-step OUT FMU_DIR: the divan median of the bare EKF step (ekf2 generic n = 3), the packaged
 # EkfAllocator's step through its C ABI (median of BENCH_STEP_RUNS x BENCH_STEP_STEPS steps of
 # tests/c/bench_step.c), and their difference, the cost of the FMI frame, in µs; then that step
-# (three fmi2SetReal) against eka_allocator_step in alternated batches (tests/c/bench_frame.c).
+# (three fmi2SetReal) against eka_allocator_step in alternated batches (tests/c/bench_frame.c),
+# and the shipped PandaAllocator's against eka_robot_allocator_step (tests/c/bench_frame_robot.c).
 cmd_bench_step() {
   local out=$1 fmu=$2 exe=target/c/bench_step steps=$BENCH_STEP_STEPS runs=$BENCH_STEP_RUNS
   local md guid h in0 out0 so bare f
   mkdir -p "$out"
   echo "$CARGO bench --bench allocate -- 'ekf2::generic::3\$' | tee $out/bench-step-ekf.txt"
   $CARGO bench --bench allocate -- 'ekf2::generic::3$' | tee "$out/bench-step-ekf.txt"
-  md=$fmu/EkfAllocator/modelDescription.xml so=$fmu/EkfAllocator/binaries/linux64/EkfAllocator.so
-  guid=$(sed -n 's/.* guid="\([^"]*\)".*/\1/p' "$md" | head -1)
-  h=$(sed -n 's/.*<DefaultExperiment.* stepSize="\([^"]*\)".*/\1/p' "$md" | head -1)
+  # The model description, library, GUID and step size of the FMU $fmu/$1.
+  of() {
+    md=$fmu/$1/modelDescription.xml so=$fmu/$1/binaries/linux64/$1.so
+    guid=$(sed -n 's/.* guid="\([^"]*\)".*/\1/p' "$md" | head -1)
+    h=$(sed -n 's/.*<DefaultExperiment.* stepSize="\([^"]*\)".*/\1/p' "$md" | head -1)
+  }
   vr() { sed -n "s/.*<ScalarVariable name=\"$1\" valueReference=\"\([0-9]*\)\".*/\1/p" "$md"; }
+  of EkfAllocator
   in0=$(vr 'y_ref\[1\]') out0=$(vr 'tau\[1\]')
   echo "$exe $so $guid $in0 $out0 $h $steps $runs"
   "$exe" "$so" "$guid" "$in0" "$out0" "$h" "$steps" "$runs" > "$out/bench-step-fmu.txt" \
@@ -264,6 +269,11 @@ cmd_bench_step() {
     printf "the FMI frame (difference):                %.3f us\n", f - b }' | tee "$out/bench-step.txt"
   echo "target/c/bench_frame $so $guid $in0 $out0 $h"
   target/c/bench_frame "$so" "$guid" "$in0" "$out0" "$h" | tee "$out/bench-frame.txt"
+  of PandaAllocator
+  local robot=("$fmu/PandaAllocator" "$(vr 'q\[1\]')" "$(vr 'qd\[1\]')" "$(vr 'dq\[1\]')"
+    "$so" "$guid" "$(vr 'y_ref\[1\]')" "$(vr 'tau\[1\]')" "$h")
+  echo "target/c/bench_frame_robot ${robot[*]}"
+  target/c/bench_frame_robot "${robot[@]}" | tee "$out/bench-frame-robot.txt"
 }
 
 # test-aarch64 FMU3_DIR MODEL...: every FMI 3.0 FMU's aarch64-linux library run by the C driver
