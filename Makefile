@@ -195,14 +195,14 @@ model-description:
 vpath %.c tests/c tests/platforms
 target/c target/c/aarch64 target/win64 target/robot-bench:
 	mkdir -p $@
-target/c/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | target/c
+target/c/%: %.c tests/c/check.h tests/c/xml_attr.h tests/c/file_uri.h $(VENV_STAMP) | target/c
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 target/c/aarch64/%: %.c tests/c/check.h tests/c/xml_attr.h $(VENV_STAMP) | aarch64-tools target/c/aarch64
 	aarch64-linux-gnu-gcc $(CFLAGS) $(WARN) -DFMI3_PLATFORM='"aarch64-linux"' -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 target/c/libabi_logger.so: tests/c/abi_logger.c $(VENV_STAMP) | target/c
 	$(CC) $(CFLAGS) $(WARN) -I"$(FMI_HEADERS)" -shared -fPIC -o $@ $<
 # -O2: the loops of a master built for speed (the frame's cost is measured, not the C's).
-target/c/bench_%: tests/c/bench_%.c tests/c/bench_fmu.h $(VENV_STAMP) | lib target/c
+target/c/bench_%: tests/c/bench_%.c $(wildcard tests/c/*.h) $(VENV_STAMP) | lib target/c
 	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -Iinclude -o $@ $< -ldl $(NATIVE_LDFLAGS)
 target/win64/%.exe: %.c $(VENV_STAMP) | mingw target/win64
 	x86_64-w64-mingw32-gcc -std=c99 -O1 $(WARN) -I"$(FMI_HEADERS)" -o $@ $<
@@ -318,7 +318,7 @@ $(IMPORTERS)/oms_loop: tests/importers/oms_loop.c $(OMS_LIB)
   bench-robot-quality bench-ik robot-bench-peers robot-bench-flags
 bench: bench-step
 	@$(RUN) bench $(BENCH_OUT) $(BENCH_PYTHON)
-bench-step: fmus target/c/bench_step target/c/bench_frame
+bench-step: fmus target/c/bench_step target/c/bench_frame target/c/bench_frame_robot
 	@$(RUN) bench-step $(BENCH_OUT) $(FMU_DIR)
 bench-eka-fmu: fmus $(VENV_STAMP)
 	$(VENV_PY) scripts/bench_eka_fmu.py --runs 20 --markdown docs/benchmarks.md
