@@ -100,7 +100,7 @@ OMS_LIB      := $(IMPORTERS)/omsimulator-build/src/OMSimulatorLib/libOMSimulator
 
 # ---- Python: the venv, checked before anything is built for the goals that need it
 PYTHON_GOALS := venv check ssp pytest pytest-deep test-deep test-pinocchio demo test validate fmus test-platforms test-win64 \
-  check-binaries test-importers study bench-study test-study-dask
+  check-binaries test-importers study bench-study test-study-dask model-description mutation-check wheel
 ifneq ($(filter $(PYTHON_GOALS),$(MAKECMDGOALS)),)
 PY_ERROR := $(shell scripts/build.sh python-check '$(PYTHON)' $(PYTHON_MIN) $(MAKECMDGOALS))
 ifneq ($(PY_ERROR),)
@@ -117,8 +117,8 @@ $(VENV_STAMP): requirements.txt $(if $(VENV_STALE),venv-stale)
 	$(PYTHON) -m venv $(VENV)
 	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
 	touch $@
-# The build tools (cargo-zigbuild, zig, maturin), in the same venv.
-$(BUILD_STAMP): requirements-build.txt
+# The build tools (cargo-zigbuild, zig, maturin), in the same venv, after fmpy's FMI headers.
+$(BUILD_STAMP): requirements-build.txt $(VENV_STAMP)
 	$(PYTHON) -m venv $(VENV)
 	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-compile -r requirements-build.txt
 	touch $@
@@ -144,7 +144,7 @@ lib3-linux64 lib3-win64: lib3-%: lib-%
 lib3-aarch64-linux: $(BUILD_STAMP)
 	@$(RUN) rust-target aarch64-unknown-linux-gnu
 	$(ZIGBUILD) $(FMU3_CRATES) --target aarch64-unknown-linux-gnu.2.17
-lib-win64: mingw
+lib-win64: mingw $(VENV_STAMP)
 	@$(RUN) rust-target $(WIN64_TARGET)
 	$(CARGO) build --quiet --release $(FMU_CRATES) $(FMU3_CRATES) --target $(WIN64_TARGET)
 
@@ -188,7 +188,7 @@ install uninstall:
 	@$(RUN) $@
 header:
 	@$(RUN) header
-model-description:
+model-description: $(VENV_STAMP)
 	$(CARGO) run --quiet --bin fmu-package -- --write-top-level
 
 # ---- C programs (their folders: the first rule). Those that load FMUs use the venv's FMI headers.
@@ -240,7 +240,7 @@ check: $(VENV_STAMP)
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
-mutation-check:
+mutation-check: $(VENV_STAMP)
 	CARGO=$(CARGO) scripts/mutation-check.sh
 # The C drivers on every packaged FMU of each standard; memcheck-: under valgrind.
 test-c memcheck-c: fmus target/c/fmu_driver valgrind-installed
@@ -257,7 +257,7 @@ test-fmi3: fmus
 	FMU_DIR=$(FMU_DIR) FMU3_DIR=$(FMU3_DIR) $(PYTEST) -q tests/python/test_fmi3.py
 test-c3 memcheck-c3: fmus target/c/fmi3_driver valgrind-installed
 	@set -e; for m in $(C_MODELS3); do $(if $(filter memcheck-%,$@),$(VALGRIND)) target/c/fmi3_driver $(FMU3_DIR)/$$m $$m; done
-memcheck-fmi3: valgrind-installed
+memcheck-fmi3: valgrind-installed $(VENV_STAMP)
 	FMI3_FUZZ_SEQUENCES=2000 CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$(VALGRIND)" $(CARGO) test -p eka-fmi3 --lib -- --test-threads=1
 test-fuzz3: fmus
 	FMU3_DIR=$(FMU3_DIR) $(CARGO) test --release --test fmu3_fuzz -- --ignored --nocapture
@@ -323,9 +323,9 @@ bench-step: fmus target/c/bench_step target/c/bench_frame target/c/bench_frame_r
 bench-eka-fmu: fmus $(VENV_STAMP)
 	$(VENV_PY) scripts/bench_eka_fmu.py --runs 20 --markdown docs/benchmarks.md
 # With BENCH_SCHEDULER (or STUDY_SCHEDULER) set, on that Dask cluster in chunks of cases.
-bench-quality: $(if $(strip $(BENCH_SCHEDULER)),$(VENV_STAMP))
+bench-quality: $(VENV_STAMP)
 	@$(RUN) bench-quality '$(strip $(BENCH_SCHEDULER))'
-study-bin:
+study-bin: $(VENV_STAMP)
 	$(CARGO) build --release --bin study-case --bin bench-quality
 study: study-bin $(VENV_STAMP) $(if $(STUDY_PAIR),fmus)
 	$(VENV_PY) scripts/study.py --out out/study $(STUDY_ARGS)
@@ -341,7 +341,7 @@ $(PIN_PEER): benches/robots/pin_peer.cpp $(PEER_DEPS) $(VENV_STAMP) | robot-benc
 	@ROBOT_CXXFLAGS='$(ROBOT_CXXFLAGS)' NATIVE_LDFLAGS='$(NATIVE_LDFLAGS)' $(RUN) pin-peer $@ $<
 robot-bench-peers: $(KDL_PEER) $(PIN_PEER)
 bench-robots: $(PIN_PEER)
-bench-robots bench-robot-quality bench-ik: $(KDL_PEER)
+bench-robots bench-robot-quality bench-ik: $(KDL_PEER) $(VENV_STAMP)
 	@ROBOT_CXXFLAGS='$(ROBOT_CXXFLAGS)' $(RUN) $@
 
 # ---- Tools from Debian, each installed only when missing (the script names the packages)
