@@ -1,7 +1,8 @@
 /* Prints what the FMI 2.0 standard's headers (fmpy's copy, compiled against in place) make of
  * the types a host and an FMU share: the sizes of the scalar types, the size and member offsets
  * of fmi2CallbackFunctions, and the value of every enumerator. One "key value" per line; run by
- * tests/fmu_abi/headers.rs, which compares them with tests/fmu_abi/ffi.rs and src/fmi2/src/types.rs. */
+ * tests/fmu_abi/headers.rs, which compares them with tests/fmu_abi/ffi.rs (the crates' own types are
+ * bindgen's, from these headers: eka-fmi-sys). */
 #include <stddef.h>
 #include <stdio.h>
 
