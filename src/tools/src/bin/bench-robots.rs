@@ -45,7 +45,7 @@ use eka_chain::{Chain, Dynamics, JointKind, Kinematics, Task};
 use eka_core::alloc::TaskKinematics;
 use eka_core::alloc::task::{clamp_step_per_joint, saturate_slice};
 use eka_core::study::segment_distance;
-use eka_fmi2::{Kind, Model, Warnings};
+use eka_fmi2::{BaseType, Kind, Model, Warnings};
 use eka_models::robot::{Robot, RobotAllocator, allocator_table};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::io::{BufRead, BufReader, Write};
@@ -488,7 +488,8 @@ struct LoopSettings {
     w_saturation: Option<i32>,
     /// The tuning at the robot's scale ([`RobotSettings::scale_tuning`]).
     scaled: bool,
-    /// Real parameters of the allocator set by name after the rest (`--set NAME=VALUE`).
+    /// Parameters of the allocator set by name after the rest (`--set NAME=VALUE`): Real ones,
+    /// and an enumeration by its code.
     overrides: &'static [(String, f64)],
 }
 
@@ -496,11 +497,11 @@ struct LoopSettings {
 fn configured_allocator(robot: &Arc<Robot>, s: LoopSettings) -> RobotAllocator {
     let mut a = RobotAllocator::new(robot.clone());
     let (vars, l) = allocator_table(robot);
-    let vr_of = |name: &str| {
+    let var = |name: &str| {
         let v = vars.iter().find(|v| v.name == name);
         v.unwrap_or_else(|| panic!("the allocator has no parameter {name}"))
-            .value_reference
     };
+    let vr_of = |name: &str| var(name).value_reference;
     a.set_real(l.t_v.first, s.tv).expect("T_v");
     for (vr, j) in l.qd_sat.range().zip(robot.chain.joints()) {
         let v = j.limits.velocity;
@@ -526,7 +527,16 @@ fn configured_allocator(robot: &Arc<Robot>, s: LoopSettings) -> RobotAllocator {
             .expect("w_saturation");
     }
     for (name, v) in s.overrides {
-        a.set_real(vr_of(name), *v).expect("--set value");
+        // An enumeration (null_space, method, ...) is an Integer variable: its code, set as one.
+        let p = var(name);
+        let set = match p.base_type() {
+            BaseType::Real => a.set_real(p.value_reference, *v),
+            BaseType::Integer if v.fract() == 0.0 && v.abs() <= i32::MAX as f64 => {
+                a.set_integer(p.value_reference, *v as i32)
+            }
+            t => Err(format!("a {} parameter, not a number", t.name())),
+        };
+        set.unwrap_or_else(|e| panic!("--set {name}={v}: {e}"));
     }
     a
 }
@@ -1963,6 +1973,10 @@ mod tests {
         assert_eq!((s.alloc, &s.kw), (d.alloc, &d.kw));
         assert!(parse(&["--set", "nonsense"]).is_err());
         assert!(parse(&["--w-saturation", "diagonal"]).is_err());
+        // An enumeration by its code (an Integer variable of the FMU, set as one): it had been
+        // set as a Real, out of the Real table's range, and the run panicked.
+        let z = allocator_config(&r, parse(&["--set", "null_space=2"]).unwrap().settings);
+        assert_eq!(z.alloc.ekf.null_space, eka_core::alloc::NullSpaceMode::Zero);
     }
 
     /// `--methods` keeps only the methods named, in the table's order; an unknown method or a
