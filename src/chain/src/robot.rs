@@ -233,15 +233,19 @@ impl RobotSettings {
     }
 
     /// The rule of the robot defaults (docs/paper-notes.md §15): from the paper's values,
-    /// R_model = R_model⁰ s_y², the model's noise the same fraction of what the task moves in a
-    /// sample, and f1 = 1 − (1 − f1⁰) s_q for s_q < 1 (the paper's f1⁰ = 2/3 otherwise): the
+    /// R_model = R_model⁰ min(s_y, 1)², the model's noise the same fraction of what the task moves
+    /// in a sample, which w_sat (the paper's) bounds however fast the joints are, and f1 = 1 − (1 − f1⁰) s_q for s_q < 1 (the paper's f1⁰ = 2/3 otherwise): the
     /// prior of eq. (20) drops the same fraction of d_q⁰ = 10⁻² rad a sample as on the paper's
     /// arm, not a third of a Δq that is 1/s_q times smaller. The other values stay the paper's.
     pub fn robot_rule(&mut self, chain: &Chain) {
         let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         let (s_q, s_y) = self.scales(chain);
         let ekf = &mut self.tuning.alloc.ekf;
-        ekf.r_model = paper.alloc.ekf.r_model * s_y * s_y;
+        // Capped at the paper's: a rate bound above the paper's arm's moves the task no further
+        // in a sample than w_sat lets it, and R_model x s_y² made the filter creep (finger_edu's
+        // 1000 rad/s: 0 of 10 targets, against 6 of 10 at the paper's R_model; paper-notes §17).
+        let s = s_y.min(1.0);
+        ekf.r_model = paper.alloc.ekf.r_model * s * s;
         let f1 = paper.alloc.ekf.f[0];
         if s_q < 1.0 {
             ekf.f[0] = 1.0 - (1.0 - f1) * s_q;

@@ -70,10 +70,11 @@ fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
     }
 }
 
-/// A robot whose joints move more per sample than the paper's (s_q > 1) keeps the paper's f1:
-/// the rule never shortens the prior's memory below the paper's.
+/// A robot whose joints move more per sample than the paper's (s_q > 1, s_y > 1) keeps the
+/// paper's f1 and R_model: the rule never shortens the prior's memory below the paper's, and
+/// w_sat bounds the task's motion in a sample however fast the joints are.
 #[test]
-fn a_faster_arm_keeps_the_papers_f1() {
+fn a_faster_arm_keeps_the_papers_f1_and_r_model() {
     let chain = Chain::from_urdf_str(&planar_urdf(), "tip").unwrap();
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
     let mut d = RobotSettings::defaults(&chain, Task::Planar);
@@ -82,7 +83,7 @@ fn a_faster_arm_keeps_the_papers_f1() {
     let (s_q, s_y) = d.scales(&chain);
     assert_eq!((s_q, s_y), (2.0, 2.0));
     assert_eq!(d.tuning.alloc.ekf.f, paper.ekf.f);
-    assert_eq!(d.tuning.alloc.ekf.r_model, paper.ekf.r_model * 4.0);
+    assert_eq!(d.tuning.alloc.ekf.r_model, paper.ekf.r_model);
 }
 
 /// At the tables' Ts the defaults for a Ts are the defaults to the bit; at another Ts only Ts
