@@ -1,11 +1,12 @@
-/* What the frame benchmarks bench_frame.c and bench_frame_robot.c share: batches of samples
- * alternated between an FMU and the native C API in one process, so that the machine's drifts of
- * speed fall on both alike, timed in the thread's CPU time, the two sides' outputs compared after
- * every batch. Each program includes it once. */
+/* What the frame benchmarks bench_frame.c, bench_frame_robot.c (FMI 2.0) and bench_frame3.c
+ * (FMI 3.0) share: batches of samples alternated between an FMU and the native C API in one
+ * process, so that the machine's drifts of speed fall on both alike, timed in the thread's CPU
+ * time, the two sides' outputs compared after every batch. Each program includes it once, beside
+ * bench_fmu.h or bench_fmu3.h. */
 #ifndef BENCH_ALTERNATE_H
 #define BENCH_ALTERNATE_H
 
-#include "bench_fmu.h"
+#include "bench_common.h"
 
 /* The most batches a side runs. */
 #define BENCH_MAX_BATCHES 999

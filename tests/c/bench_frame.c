@@ -15,57 +15,38 @@
  * over its batches, in ns, and their ratio, as "frame_ratio <FMU / native>". Never a test: it
  * measures, it asserts nothing about speed. */
 #define _POSIX_C_SOURCE 200809L
-#include "bench_alternate.h"
-#include "ekf_allocator.h"
+#include "bench_fmu.h"
+#include "bench_planar.h"
 
-/* Both sides: the FMU's instance, value references and outputs, the native allocator and its
- * outputs, the inputs they share. */
+/* Both sides: the planar sample's numbers (first), the FMU's instance, time and value
+ * references. */
 struct sides {
+    struct planar p;
     fmi2Component c;
     double h, t;
     fmi2ValueReference vr_y[2], vr_q[3], vr_qd[3], out_vr[6];
-    fmi2Real out[6];
-    EkaAllocator *a;
-    double tau[3], dq[3];
-    fmi2Real y_ref[2], q[3], qd[3];
 };
 
 static void fmu_batch(void *ctx, long steps) {
     struct sides *s = ctx;
     for (long k = 0; k < steps; k++) {
-        CHECK(F.SetReal(s->c, s->vr_y, 2, s->y_ref));
-        CHECK(F.SetReal(s->c, s->vr_q, 3, s->q));
-        CHECK(F.SetReal(s->c, s->vr_qd, 3, s->qd));
+        CHECK(F.SetReal(s->c, s->vr_y, 2, s->p.in));
+        CHECK(F.SetReal(s->c, s->vr_q, 3, s->p.in + 2));
+        CHECK(F.SetReal(s->c, s->vr_qd, 3, s->p.in + 5));
         CHECK(F.DoStep(s->c, s->t, s->h, fmi2True));
-        CHECK(F.GetReal(s->c, s->out_vr, 6, s->out));
+        CHECK(F.GetReal(s->c, s->out_vr, 6, s->p.out));
         s->t += s->h;
     }
 }
 
-static void native_batch(void *ctx, long steps) {
-    struct sides *s = ctx;
-    for (long k = 0; k < steps; k++)
-        CHECK(eka_allocator_step(s->a, s->q, s->qd, 3, s->y_ref[0], s->y_ref[1], s->tau, s->dq));
-}
-
-static int same(const void *ctx) {
-    const struct sides *s = ctx;
-    return !memcmp(s->out, s->tau, sizeof s->tau) && !memcmp(s->out + 3, s->dq, sizeof s->dq);
-}
-
 int main(int argc, char **argv) {
     struct bench_args args;
-    /* The joints hold a configuration away from any singularity, the target 0.3 m away (the
-     * inputs of bench_step.c). */
-    struct sides s = {.y_ref = {0.55, 0.65},
-                      .q = {0.3, 0.3 + 0.7 * 0.963558, 0.3 + 0.7 * 0.515501},
-                      .qd = {0, 0, 0}};
-    s.c = bench_open(argc, argv, "[steps per batch] [batches]", 20000, 15, BENCH_MAX_BATCHES, "",
-                     &args);
+    struct sides s = {0};
+    planar_init(&s.p);
+    parse_args(argc, argv, 0, BENCH_USAGE " [steps per batch] [batches]", 20000, 15,
+               BENCH_MAX_BATCHES, &args);
+    s.c = open_instance(args.path, args.guid, "");
     s.h = args.h;
-    EkaConfig cfg;
-    CHECK(eka_config_default(&cfg, sizeof cfg));
-    CHECK(eka_allocator_new(&cfg, &s.a));
     s.vr_y[0] = args.in0;
     s.vr_y[1] = args.in0 + 1;
     for (int i = 0; i < 3; i++) {
@@ -73,11 +54,9 @@ int main(int argc, char **argv) {
         s.vr_qd[i] = args.in0 + 5 + (fmi2ValueReference)i;
     }
     for (int i = 0; i < 6; i++) s.out_vr[i] = args.out0 + (fmi2ValueReference)i;
-    bench_alternate("bench_frame", &s, fmu_batch, native_batch, same, args.steps, args.reps,
-                    "EkfAllocator FMU (3 fmi2SetReal, fmi2DoStep, fmi2GetReal)",
-                    "native eka_allocator_step");
+    planar_run("bench_frame", &s.p, fmu_batch, &args,
+               "EkfAllocator FMU (3 fmi2SetReal, fmi2DoStep, fmi2GetReal)");
     CHECK(F.Terminate(s.c));
     F.FreeInstance(s.c);
-    eka_allocator_free(s.a);
     return 0;
 }

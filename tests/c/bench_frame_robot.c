@@ -23,12 +23,13 @@
  * nothing about speed. */
 #define _POSIX_C_SOURCE 200809L
 #define _XOPEN_SOURCE 700 /* realpath */
+#include "bench_fmu.h"
 #include "bench_alternate.h"
 #include "ekf_allocator.h"
 #include "file_uri.h"
 
 #define MAXN 16
-#define ROBOT_ARGS 4 /* the arguments before bench_fmu.h's */
+#define ROBOT_ARGS 4 /* the arguments before bench_frame.c's */
 
 /* The value of `key` in robot.txt's text (`key = value` lines, '#' comments), into out; 0 if
  * there is no such line. */
@@ -117,12 +118,11 @@ static int same(const void *ctx) {
 }
 
 int main(int argc, char **argv) {
-    if (argc < ROBOT_ARGS + 5) {
-        fprintf(stderr, "usage: %s <unpacked FMU dir> <vr of q[1]> <vr of qd[1]> <vr of dq[1]> "
-                        "<Allocator.so> <GUID> <vr of y_ref[1]> <vr of tau[1]> [step size] "
-                        "[steps per batch] [batches]\n", argv[0]);
-        return 2;
-    }
+    struct bench_args args;
+    parse_args(argc, argv, ROBOT_ARGS,
+               "<unpacked FMU dir> <vr of q[1]> <vr of qd[1]> <vr of dq[1]> <Allocator.so> <GUID> "
+               "<vr of y_ref[1]> <vr of tau[1]> [step size] [steps per batch] [batches]",
+               2000, 15, BENCH_MAX_BATCHES, &args);
     const char *dir = argv[1];
     const fmi2ValueReference q0 = (fmi2ValueReference)strtoul(argv[2], NULL, 10),
                              qd0 = (fmi2ValueReference)strtoul(argv[3], NULL, 10),
@@ -132,12 +132,8 @@ int main(int argc, char **argv) {
         fprintf(stderr, "%s: no file URI of its resources\n", dir);
         return 2;
     }
-    /* The rest as bench_frame.c takes it. */
-    argv[ROBOT_ARGS] = argv[0];
-    struct bench_args args;
     struct sides s = {0};
-    s.c = bench_open(argc - ROBOT_ARGS, argv + ROBOT_ARGS, "[steps per batch] [batches]", 2000,
-                     15, BENCH_MAX_BATCHES, resources, &args);
+    s.c = open_instance(args.path, args.guid, resources);
     s.h = args.h;
 
     EkaRobot *r = fmu_robot(dir);

@@ -18,7 +18,8 @@
 
 int main(int argc, char **argv) {
     struct bench_args args;
-    fmi2Component c = bench_open(argc, argv, "[steps] [runs]", 200000, 3, 99, "", &args);
+    parse_args(argc, argv, 0, BENCH_USAGE " [steps] [runs]", 200000, 3, 99, &args);
+    fmi2Component c = open_instance(args.path, args.guid, "");
     const int runs = args.reps;
 
     /* y_ref[1..2], q[1..3], qd[1..3]; tau[1..3], dq[1..3] (consecutive value references).
