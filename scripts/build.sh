@@ -240,20 +240,24 @@ cmd_bench() {
 # EkfAllocator's step through its C ABI (median of BENCH_STEP_RUNS x BENCH_STEP_STEPS steps of
 # tests/c/bench_step.c), and their difference, the cost of the FMI frame, in µs; then that step
 # (three fmi2SetReal) against eka_allocator_step in alternated batches (tests/c/bench_frame.c),
-# and the shipped PandaAllocator's against eka_robot_allocator_step (tests/c/bench_frame_robot.c).
+# the shipped PandaAllocator's against eka_robot_allocator_step (tests/c/bench_frame_robot.c), and
+# the FMI 3.0 EkfAllocator's of FMU3_DIR (target/fmu3 unless set) against eka_allocator_step
+# (tests/c/bench_frame3.c).
 cmd_bench_step() {
   local out=$1 fmu=$2 exe=target/c/bench_step steps=$BENCH_STEP_STEPS runs=$BENCH_STEP_RUNS
   local md guid h in0 out0 so bare f
   mkdir -p "$out"
   echo "$CARGO bench --bench allocate -- 'ekf2::generic::3\$' | tee $out/bench-step-ekf.txt"
   $CARGO bench --bench allocate -- 'ekf2::generic::3$' | tee "$out/bench-step-ekf.txt"
-  # The model description, library, GUID and step size of the FMU $fmu/$1.
+  # The model description, library, GUID (FMI 3.0: instantiationToken) and step size of the FMU
+  # $fmu/$1, or with $2 and $3 of the FMU $2/$1 and its library for the platform $3.
   of() {
-    md=$fmu/$1/modelDescription.xml so=$fmu/$1/binaries/linux64/$1.so
-    guid=$(sed -n 's/.* guid="\([^"]*\)".*/\1/p' "$md" | head -1)
+    md=${2:-$fmu}/$1/modelDescription.xml so=${2:-$fmu}/$1/binaries/${3:-linux64}/$1.so
+    guid=$(sed -n 's/.* \(guid\|instantiationToken\)="\([^"]*\)".*/\2/p' "$md" | head -1)
     h=$(sed -n 's/.*<DefaultExperiment.* stepSize="\([^"]*\)".*/\1/p' "$md" | head -1)
   }
-  vr() { sed -n "s/.*<ScalarVariable name=\"$1\" valueReference=\"\([0-9]*\)\".*/\1/p" "$md"; }
+  # The value reference of the variable $1 (an FMI 2.0 ScalarVariable, an FMI 3.0 Float64...).
+  vr() { sed -n "s/.*<[A-Za-z0-9]* name=\"$1\" valueReference=\"\([0-9]*\)\".*/\1/p" "$md"; }
   of EkfAllocator
   in0=$(vr 'y_ref\[1\]') out0=$(vr 'tau\[1\]')
   echo "$exe $so $guid $in0 $out0 $h $steps $runs"
@@ -274,6 +278,10 @@ cmd_bench_step() {
     "$so" "$guid" "$(vr 'y_ref\[1\]')" "$(vr 'tau\[1\]')" "$h")
   echo "target/c/bench_frame_robot ${robot[*]}"
   target/c/bench_frame_robot "${robot[@]}" | tee "$out/bench-frame-robot.txt"
+  of EkfAllocator "${FMU3_DIR:-target/fmu3}" x86_64-linux
+  local planar3=("$(vr q)" "$(vr qd)" "$(vr dq)" "$so" "$guid" "$(vr y_ref)" "$(vr tau)" "$h")
+  echo "target/c/bench_frame3 ${planar3[*]}"
+  target/c/bench_frame3 "${planar3[@]}" | tee "$out/bench-frame3.txt"
 }
 
 # test-aarch64 FMU3_DIR MODEL...: every FMI 3.0 FMU's aarch64-linux library run by the C driver
