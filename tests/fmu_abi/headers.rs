@@ -18,9 +18,9 @@ use std::mem::{offset_of, size_of};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// The folder of fmi2Functions.h: $FMI_HEADERS, else fmpy's c-code/ in the project's .venv.
+/// The folder of fmi2Functions.h: the headers the crates' FMI types were generated from.
 fn headers() -> PathBuf {
-    eka_testkit::fmi_headers(&ffi::root(), "fmi2Functions.h", "make test-robust")
+    PathBuf::from(eka_fmi_sys::HEADERS)
 }
 
 /// A fresh folder for one compilation.

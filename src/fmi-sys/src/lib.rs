@@ -69,6 +69,10 @@ pub mod fmi3 {
 
 include!(concat!(env!("OUT_DIR"), "/exports.rs"));
 
+/// The folder of the headers these types were generated from (`$FMI_HEADERS`, else the venv's
+/// fmpy `c-code/`), for the tests that check other code against the same headers.
+pub const HEADERS: &str = env!("EKA_FMI_HEADERS");
+
 use eka_engine::fmi::{CAT_CALLS, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_WARNING};
 use eka_engine::{LogStatus, PanicOrDefault};
 use fmi2::fmi2Status;

@@ -1,7 +1,7 @@
 //! Test support of the workspace (a dev-dependency only): [`Counting`], a global allocator that
 //! counts allocations per thread, for the tests that prove a hot path allocates nothing; and
-//! [`fmi_headers`], the folder of the official FMI headers that the C checks of the test host's
-//! types compile against (tests/fmu_abi/headers.rs), with [`strict_cc`].
+//! [`strict_cc`] and [`fresh_dir`], for the C checks of the test host's types against the FMI
+//! headers (tests/fmu_abi/headers.rs).
 //!
 //! A `#[global_allocator]` must be declared in the test binary itself, so a test declares it with
 //! [`counting_allocator!`] (once per binary: each then has its own counter) and calls
@@ -59,32 +59,6 @@ pub fn allocations(f: impl FnOnce()) -> usize {
         "allocations: no counting_allocator!() in this binary"
     );
     n
-}
-
-/// The folder of the official FMI headers (`header`, e.g. fmi2Functions.h, must be in it):
-/// $FMI_HEADERS, else fmpy's c-code/ in the .venv of the repository at `root`; `make` names the
-/// target that makes the venv, for the message when there is none.
-pub fn fmi_headers(root: &std::path::Path, header: &str, make: &str) -> std::path::PathBuf {
-    let dir = match std::env::var_os("FMI_HEADERS") {
-        Some(d) => std::path::PathBuf::from(d),
-        None => {
-            let py = root.join(".venv/bin/python");
-            let code = "import fmpy, os; print(os.path.dirname(fmpy.__file__))";
-            let out = std::process::Command::new(&py).args(["-c", code]).output();
-            let out = out.unwrap_or_else(|e| {
-                panic!("{}: {e}: run `{make}` (it makes the venv)", py.display())
-            });
-            assert!(out.status.success(), "{} cannot import fmpy", py.display());
-            let dir = String::from_utf8(out.stdout).expect("a UTF-8 path");
-            std::path::PathBuf::from(dir.trim()).join("c-code")
-        }
-    };
-    assert!(
-        dir.join(header).is_file(),
-        "no {header} in {}",
-        dir.display()
-    );
-    dir
 }
 
 /// `dir`, emptied (or created).
