@@ -319,7 +319,7 @@ $(IMPORTERS)/oms_loop: tests/importers/oms_loop.c $(OMS_LIB)
 bench: bench-step
 	@$(RUN) bench $(BENCH_OUT) $(BENCH_PYTHON)
 bench-step: fmus target/c/bench_step target/c/bench_frame target/c/bench_frame_robot target/c/bench_frame3
-	@$(RUN) bench-step $(BENCH_OUT) $(FMU_DIR)
+	@$(RUN) bench-step $(BENCH_OUT) $(FMU_DIR) $(FMU3_DIR)
 bench-eka-fmu: fmus $(VENV_STAMP)
 	$(VENV_PY) scripts/bench_eka_fmu.py --runs 20 --markdown docs/benchmarks.md
 # With BENCH_SCHEDULER (or STUDY_SCHEDULER) set, on that Dask cluster in chunks of cases.

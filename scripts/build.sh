@@ -236,15 +236,15 @@ cmd_bench() {
   $CARGO bench --bench fmu | tee "$1/bench-fmu.txt"
   run "$2" scripts/bench_plot.py "$1/bench-allocate.txt" --out "$1"
 }
-# bench-step OUT FMU_DIR: the divan median of the bare EKF step (ekf2 generic n = 3), the packaged
+# bench-step OUT FMU_DIR FMU3_DIR: the divan median of the bare EKF step (ekf2 generic n = 3), the packaged
 # EkfAllocator's step through its C ABI (median of BENCH_STEP_RUNS x BENCH_STEP_STEPS steps of
 # tests/c/bench_step.c), and their difference, the cost of the FMI frame, in µs; then that step
 # (three fmi2SetReal) against eka_allocator_step in alternated batches (tests/c/bench_frame.c),
 # the shipped PandaAllocator's against eka_robot_allocator_step (tests/c/bench_frame_robot.c), and
-# the FMI 3.0 EkfAllocator's of FMU3_DIR (target/fmu3 unless set) against eka_allocator_step
+# the FMI 3.0 EkfAllocator's of FMU3_DIR against eka_allocator_step
 # (tests/c/bench_frame3.c).
 cmd_bench_step() {
-  local out=$1 fmu=$2 exe=target/c/bench_step steps=$BENCH_STEP_STEPS runs=$BENCH_STEP_RUNS
+  local out=$1 fmu=$2 fmu3=$3 exe=target/c/bench_step steps=$BENCH_STEP_STEPS runs=$BENCH_STEP_RUNS
   local md guid h in0 out0 so bare f
   mkdir -p "$out"
   echo "$CARGO bench --bench allocate -- 'ekf2::generic::3\$' | tee $out/bench-step-ekf.txt"
@@ -278,7 +278,7 @@ cmd_bench_step() {
     "$so" "$guid" "$(vr 'y_ref\[1\]')" "$(vr 'tau\[1\]')" "$h")
   echo "target/c/bench_frame_robot ${robot[*]}"
   target/c/bench_frame_robot "${robot[@]}" | tee "$out/bench-frame-robot.txt"
-  of EkfAllocator "${FMU3_DIR:-target/fmu3}" x86_64-linux
+  of EkfAllocator "$fmu3" x86_64-linux
   local planar3=("$(vr q)" "$(vr qd)" "$(vr dq)" "$so" "$guid" "$(vr y_ref)" "$(vr tau)" "$h")
   echo "target/c/bench_frame3 ${planar3[*]}"
   target/c/bench_frame3 "${planar3[@]}" | tee "$out/bench-frame3.txt"
