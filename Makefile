@@ -73,15 +73,15 @@ WIN64_TARGET := x86_64-pc-windows-gnu
 # too, which in the shared one made the next plain build rebuild them and everything above.
 ZIGBUILD     := PATH="$(CURDIR)/$(VENV)/bin:$$PATH" CARGO_TARGET_DIR=target/zig $(CARGO) zigbuild --quiet --release
 WARN         := -Wall -Wextra -Werror -pedantic
-# The FMI headers the pinned fmpy ships (never copied); eka-fmi-sys's bindgen reads them (exported).
-FMI_HEADERS  ?= $(wildcard $(CURDIR)/$(VENV)/lib/python3*/site-packages/fmpy/c-code)
+# The FMI headers the pinned fmpy ships (never copied), asked of the venv as a recipe runs.
+FMI_HEADERS  ?= $$(scripts/build.sh fmi-headers)
 # Linked as -lekf_allocator: the executable needs libekf_allocator.so, found through the rpath.
 NATIVE_LDFLAGS := -Ltarget/release -Wl,-rpath,$(CURDIR)/target/release -lekf_allocator -lm
 # The suppression: Rust std's thread handle, reported "possibly lost" (the file says why).
 VALGRIND := valgrind -q --leak-check=full --errors-for-leak-kinds=definite,indirect --error-exitcode=9 \
   --suppressions=$(CURDIR)/tests/valgrind/rust-std.supp
-# scripts/build.sh's tools and eka-fmi-sys's headers exported; CC, CXX and CFLAGS it defaults as make does.
-export CARGO VENV_PY VALGRIND FMI_HEADERS
+# scripts/build.sh's tools: these three exported; CC, CXX and CFLAGS it defaults as make does.
+export CARGO VENV_PY VALGRIND
 RUN := scripts/build.sh
 # Every run's temporary files go under target/tmpdir (made first: tools fall back to /tmp without
 # it; cargo's target/tmp holds its tests' lasting files); `make test` checks that none are left.
@@ -241,7 +241,7 @@ check: $(VENV_STAMP)
 	$(CARGO) clippy --all-targets -- -D warnings
 	$(CARGO) test
 mutation-check: $(VENV_STAMP)
-	CARGO=$(CARGO) scripts/mutation-check.sh
+	FMI_HEADERS="$(FMI_HEADERS)" CARGO=$(CARGO) scripts/mutation-check.sh
 # The C drivers on every packaged FMU of each standard; memcheck-: under valgrind.
 test-c memcheck-c: fmus target/c/fmu_driver valgrind-installed
 	@set -e; for m in $(C_MODELS); do $(if $(filter memcheck-%,$@),$(VALGRIND)) target/c/fmu_driver $(FMU_DIR)/$$m $$m; done

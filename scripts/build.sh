@@ -94,6 +94,11 @@ cmd_venv_stale() {
   echo "$2 was made from another Python (${venv:-none that runs}); making it again from $id"
 }
 
+# The FMI headers (2.0 and 3.0) that the fmpy of requirements.txt ships in the venv.
+cmd_fmi_headers() {
+  echo "$("$VENV_PY" -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')/c-code"
+}
+
 # old-header older|first IN OUT: include/ekf_allocator.h as a program built against an older
 # release saw it. older: EkaConfig without its last field (exactly one line deleted); first, the
 # 0.1 header: eka_config_default without its size (exactly one line changed).

@@ -3,8 +3,9 @@
 //! time that a module defines every function the header declares (for FMI 2.0, those of a
 //! Co-Simulation FMU), each as a value of the header's `fmi<v><Name>TYPE`.
 //!
-//! The headers: the folder `$FMI_HEADERS` (the Makefile exports it), else fmpy's `c-code/` in the
-//! repository's `.venv` (what a plain `cargo build` after `make venv` finds).
+//! The headers: the folder `$FMI_HEADERS` (`make mutation-check` sets it for its copy of the tree,
+//! which has no venv), else fmpy's `c-code/` in the repository's `.venv` (what make's builds and a
+//! plain `cargo build` after `make venv` find).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
