@@ -57,20 +57,44 @@ impl VrIndex {
 }
 
 /// What a get or set checks of one variable, precomputed for the fast path of every call: its
-/// type (the layer's `B`), the states it may be set in (their bits), the range of its values
-/// (infinite where open; an i32 is exact as an f64) and how many of the model's scalars it holds
-/// (one, but for an FMI 3.0 array, whose elements share their range and settability).
+/// type (the layer's `B`), the states it may be set in (their bits), the finite values it takes
+/// (its range, an open end at ±`f64::MAX`; an i32 is exact as an f64) and how many of the
+/// model's scalars it holds from which one on (one, but for an FMI 3.0 array, whose elements
+/// share their range and settability).
 #[derive(Clone, Copy, Debug)]
 pub struct Checks<B> {
     /// None for a value reference of no variable (in [`Lookup`]'s table by value reference).
     pub base: Option<B>,
     pub settable: u32,
-    pub lo: f64,
-    pub hi: f64,
+    lo: f64,
+    hi: f64,
+    /// The model's value reference of its first scalar (FMI 2.0: the variable's own).
+    pub first: u32,
     pub len: u32,
 }
 
 impl<B> Checks<B> {
+    /// The checks of a variable of type `base` holding the model's scalars `scalars` (first,
+    /// len), settable in the states of the bits `settable`, whose values lie in [min, max]
+    /// (None: open).
+    pub fn new(
+        base: B,
+        settable: u32,
+        (min, max): (Option<f64>, Option<f64>),
+        (first, len): (u32, u32),
+    ) -> Self {
+        Checks {
+            base: Some(base),
+            settable,
+            lo: min.map_or(-f64::MAX, |m| m.max(-f64::MAX)),
+            hi: max.map_or(f64::MAX, |m| m.min(f64::MAX)),
+            first,
+            len,
+        }
+    }
+
+    /// Whether `x` is finite and within the variable's range: its bounds are finite, so the
+    /// two comparisons refuse NaN and ±∞ as well.
     #[inline(always)]
     pub fn within(&self, x: f64) -> bool {
         x >= self.lo && x <= self.hi
@@ -98,6 +122,7 @@ impl<B: Copy + PartialEq> Lookup<B> {
             settable: 0,
             lo: 0.0,
             hi: 0.0,
+            first: 0,
             len: 0,
         };
         let by_vr = match &index {
@@ -149,12 +174,22 @@ impl<B: Copy + PartialEq> Lookup<B> {
         n: usize,
         pass: impl Fn(&Checks<B>, T) -> bool,
     ) -> bool {
+        if !ARRAYS {
+            // One value a value reference: n is checked once, not at every element.
+            return n == vrs.len()
+                && vrs.iter().enumerate().all(|(j, &r)| {
+                    // SAFETY: j < n values, the caller's promise.
+                    self.get(r, want).is_some_and(|c| {
+                        c.settable & phase != 0 && pass(c, unsafe { *values.add(j) })
+                    })
+                });
+        }
         let mut k = 0;
         for &r in vrs {
             let Some(c) = self.get(r, want) else {
                 return false;
             };
-            let len = if ARRAYS { c.len as usize } else { 1 };
+            let len = c.len as usize;
             if c.settable & phase == 0 || len > n - k {
                 return false;
             }
@@ -244,10 +279,11 @@ impl Times {
     /// and the end not past the stop time that `set_by` (the function that sets it) set.
     #[inline]
     pub fn step_end(&self, t: f64, h: f64, set_by: &str) -> Result<f64, String> {
-        if !t.is_finite() {
+        // Each a range test, two comparisons that NaN fails as well.
+        if !(-f64::MAX..=f64::MAX).contains(&t) {
             return Err(format!("currentCommunicationPoint = {t} is not finite"));
         }
-        if !h.is_finite() || h <= 0.0 {
+        if !(h > 0.0 && h <= f64::MAX) {
             return Err(format!(
                 "communicationStepSize = {h} must be finite and > 0"
             ));

@@ -11,7 +11,9 @@
 #![allow(clippy::missing_safety_doc)]
 
 use super::LOG_CATEGORIES;
-use super::model::{BaseType, ModelEntry, ModelInfo, SetWhen, Variable, Warnings};
+use super::model::{
+    BaseType, ModelEntry, ModelInfo, SetWhen, Variable, Warnings, read_reals, write_reals,
+};
 /// What an `fmi2FMUstate` points to: its extra the last successful time.
 type Snapshot = super::state::Snapshot<f64>;
 use super::types::*;
@@ -146,7 +148,8 @@ fn lookup_of(info: &'static ModelInfo) -> &'static Lookup<BaseType> {
         (INIT, SetWhen::Initialization),
         (STEP, SetWhen::Stepping),
     ];
-    let checks = (info.variables.iter()).map(|v| v.checks(v.base_type(), 1, &when));
+    let checks =
+        (info.variables.iter()).map(|v| v.checks(v.base_type(), (v.value_reference, 1), &when));
     let l: &'static Lookup<BaseType> = Box::leak(Box::new(Lookup::new(&vrs, checks.collect())));
     all.push((key, l));
     l
@@ -562,8 +565,7 @@ pub unsafe fn get_real(
     nvr: usize,
     value: *mut fmi2Real,
 ) -> fmi2Status {
-    let get = |m: &dyn super::Model, vrs: &[u32], out: &mut [f64]| m.get_reals(vrs, out);
-    unsafe { get_values(c, "fmi2GetReal", BaseType::Real, vr, nvr, value, get) }
+    unsafe { get_values(c, "fmi2GetReal", BaseType::Real, vr, nvr, value, read_reals) }
 }
 
 pub unsafe fn get_integer(
@@ -674,9 +676,9 @@ pub unsafe fn set_real(
             vr,
             nvr,
             value,
-            |k, x| x.is_finite() && k.within(x),
+            |k, x| k.within(x),
             |v, x: f64| v.check_real(x),
-            |m, vrs, xs| m.set_reals(vrs, xs),
+            write_reals,
         )
     }
 }

@@ -504,6 +504,35 @@ impl<T: Model + Clone> CloneModel for T {
     }
 }
 
+/// The Reals of `vrs` (checked value references of the model's Reals) into `values` (as many):
+/// read in place from [`Model::reals`], else by [`Model::get_reals`].
+#[inline(always)]
+pub fn read_reals(m: &dyn Model, vrs: &[u32], values: &mut [f64]) {
+    match m.reals() {
+        Some(reals) => {
+            for (v, &vr) in values.iter_mut().zip(vrs) {
+                *v = reals[vr as usize];
+            }
+        }
+        None => m.get_reals(vrs, values),
+    }
+}
+
+/// The Reals of `vrs` (checked, as [`read_reals`]) set to `values` (as many), in order: written
+/// in place into [`Model::reals_mut`], else by [`Model::set_reals`], whose first error this is.
+#[inline(always)]
+pub fn write_reals(m: &mut dyn Model, vrs: &[u32], values: &[f64]) -> Result<(), (usize, String)> {
+    match m.reals_mut() {
+        Some(reals) => {
+            for (&vr, &x) in vrs.iter().zip(values) {
+                reals[vr as usize] = x;
+            }
+            Ok(())
+        }
+        None => m.set_reals(vrs, values),
+    }
+}
+
 /// A model's values and equations. The layer calls these only with value references of the
 /// model's table, of the right base type, in a state where the call is legal, with finite values
 /// inside the table's min/max: a model checks only what the table cannot say (e.g. relations
@@ -517,15 +546,28 @@ impl<T: Model + Clone> CloneModel for T {
 pub trait Model: CloneModel + Send + 'static {
     fn get_real(&self, vr: u32) -> f64;
     fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String>;
+    /// The model's Reals as one array indexed by value reference, where getting and setting a
+    /// Real is reading and writing its element and nothing else: both standards' getters and
+    /// setters then read and write it in place, with no call a value ([`read_reals`],
+    /// [`write_reals`]). None (the default): they call [`Model::get_reals`] and
+    /// [`Model::set_reals`].
+    fn reals(&self) -> Option<&[f64]> {
+        None
+    }
+    /// [`Model::reals`], to write: Some exactly when it is.
+    fn reals_mut(&mut self) -> Option<&mut [f64]> {
+        None
+    }
     /// [`Model::get_real`] of each of `vrs` into `values` (as many): what fmi2GetReal calls, in
-    /// one call rather than one per value (a model whose Reals are an array can index it).
+    /// one call rather than one per value, for a model without [`Model::reals`].
     fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
         for (v, &vr) in values.iter_mut().zip(vrs) {
             *v = self.get_real(vr);
         }
     }
     /// [`Model::set_real`] of each of `vrs` to `values` (as many), in order: what fmi2SetReal
-    /// calls, once checked. The first error, with the position of its value reference.
+    /// calls, once checked, for a model without [`Model::reals_mut`]. The first error, with the
+    /// position of its value reference.
     fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), (usize, String)> {
         for (i, (&vr, &x)) in vrs.iter().zip(values).enumerate() {
             self.set_real(vr, x).map_err(|e| (i, e))?;
@@ -948,23 +990,18 @@ impl Variable {
 }
 
 impl Variable {
-    /// The fast path's [`Checks`] of this variable as one of type `base` holding `len` scalars:
+    /// The fast path's [`Checks`] of this variable as one of type `base` holding the model's
+    /// scalars `scalars` (first, len):
     /// settable in the states whose bits `when` pairs with a [`SetWhen`] that allows it, in the
     /// range of a Real or an Integer.
-    pub fn checks<B>(&self, base: B, len: u32, when: &[(u32, SetWhen)]) -> Checks<B> {
+    pub fn checks<B>(&self, base: B, scalars: (u32, u32), when: &[(u32, SetWhen)]) -> Checks<B> {
         let settable = (when.iter().filter(|(_, w)| w.allows(self))).fold(0, |m, (bit, _)| m | bit);
         let (lo, hi) = match self.kind {
             Kind::Real { min, max, .. } => (min, max),
             Kind::Integer { min, max, .. } => (min.map(f64::from), max.map(f64::from)),
             Kind::Boolean { .. } => (None, None),
         };
-        Checks {
-            base: Some(base),
-            settable,
-            lo: lo.unwrap_or(f64::NEG_INFINITY),
-            hi: hi.unwrap_or(f64::INFINITY),
-            len,
-        }
+        Checks::new(base, settable, (lo, hi), scalars)
     }
 }
 

@@ -174,14 +174,8 @@ fn compiled_form(
         (EVENT | STEP, SetWhen::Stepping),
     ];
     let checks = (table.vars.iter()).map(|v| match v.head() {
-        Some(e) => e.checks(v.ty(), v.len, &when),
-        None => Checks {
-            base: Some(v.ty()),
-            settable: 0,
-            lo: f64::NEG_INFINITY,
-            hi: f64::INFINITY,
-            len: v.len,
-        },
+        Some(e) => e.checks(v.ty(), (v.first, v.len), &when),
+        None => Checks::new(v.ty(), 0, (None, None), (v.first, v.len)),
     });
     let vrs: Vec<u32> = table.vars.iter().map(|v| v.vr).collect();
     let c: &'static Compiled = Box::leak(Box::new(Compiled {
@@ -793,6 +787,15 @@ pub trait Value: Copy {
         false
     }
     fn set(m: &mut dyn Model, vr: u32, x: Self) -> Result<(), String>;
+    /// The model's elements of type `TY` as one array, read and written in place
+    /// ([`Model::reals`]); None (the default): one [`Value::get`] or [`Value::set`] an element.
+    fn in_place(_: &dyn Model) -> Option<&[Self]> {
+        None
+    }
+    /// [`Value::in_place`], to write.
+    fn in_place_mut(_: &mut dyn Model) -> Option<&mut [Self]> {
+        None
+    }
 }
 
 impl Value for f64 {
@@ -800,11 +803,17 @@ impl Value for f64 {
     fn get(m: &dyn Model, vr: u32) -> f64 {
         m.get_real(vr)
     }
+    fn in_place(m: &dyn Model) -> Option<&[f64]> {
+        m.reals()
+    }
+    fn in_place_mut(m: &mut dyn Model) -> Option<&mut [f64]> {
+        m.reals_mut()
+    }
     fn check(v: &Variable, x: f64) -> Result<(), String> {
         v.check_real(x)
     }
     fn pass(c: &Checks<Ty>, x: f64) -> bool {
-        x.is_finite() && c.within(x)
+        c.within(x)
     }
     fn set(m: &mut dyn Model, vr: u32, x: f64) -> Result<(), String> {
         m.set_real(vr, x)
@@ -933,6 +942,7 @@ pub unsafe fn get_values<T: Value>(
                 check_vrs(inst, T::TY, vrs, n_values)?;
             }
             let table = inst.table();
+            let in_place = T::in_place(&*inst.model);
             let mut k = 0;
             for &r in vrs {
                 let var = table.get(r).expect("checked");
@@ -942,10 +952,18 @@ pub unsafe fn get_values<T: Value>(
                     k += 1;
                     continue;
                 }
-                for e in var.first..var.first + var.len {
-                    *values.add(k) = T::get(&*inst.model, e);
-                    k += 1;
+                let (first, len) = (var.first as usize, var.len as usize);
+                // SAFETY: k + len <= n_values (checked), values points to n_values.
+                let out = std::slice::from_raw_parts_mut(values.add(k), len);
+                match in_place {
+                    Some(all) => out.copy_from_slice(&all[first..first + len]),
+                    None => {
+                        for (o, e) in out.iter_mut().zip(var.first..) {
+                            *o = T::get(&*inst.model, e);
+                        }
+                    }
                 }
+                k += len;
             }
             Ok(fmi3Status::fmi3OK)
         })
@@ -985,14 +1003,29 @@ pub unsafe fn set_values<T: Value>(
                     }
                 }
             }
+            // Each variable's elements and its values, in order (k + len <= n_values, checked).
             let mut k = 0;
-            for &r in vrs {
-                let var = table.get(r).expect("checked");
-                for e in var.first..var.first + var.len {
-                    T::set(&mut *inst.model, e, *values.add(k))
-                        .map_err(|m| format!("valueReference {r} (\"{}\"): {m}", var.name))?;
-                    k += 1;
-                }
+            let mut runs = vrs.iter().map(|&r| {
+                let c = lookup.get(r, T::TY).expect("checked");
+                // SAFETY: values points to n_values.
+                let new = std::slice::from_raw_parts(values.add(k), c.len as usize);
+                k += new.len();
+                (r, c.first, new)
+            });
+            let model = &mut *inst.model;
+            match T::in_place_mut(model) {
+                Some(all) => runs.for_each(|(_, first, new)| {
+                    all[first as usize..][..new.len()].copy_from_slice(new);
+                }),
+                None => runs.try_for_each(|(r, first, new)| {
+                    for (&x, e) in new.iter().zip(first..) {
+                        T::set(&mut *model, e, x).map_err(|m| {
+                            let name = &table.get(r).expect("checked").name;
+                            format!("valueReference {r} (\"{name}\"): {m}")
+                        })?;
+                    }
+                    Ok::<(), String>(())
+                })?,
             }
             Ok(fmi3Status::fmi3OK)
         })

@@ -617,7 +617,7 @@ fn a_set_is_accepted_exactly_when_its_variable_and_values_pass_the_full_checks()
     use crate::table::Ty;
     use eka_fmi2::{Kind, SetWhen, Variable};
     fn edges(lo: Option<f64>, hi: Option<f64>, start: f64) -> Vec<f64> {
-        let mut xs = vec![start, f64::NAN, f64::INFINITY];
+        let mut xs = vec![start, f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
         for x in lo.into_iter().chain(hi) {
             xs.extend([x, x.next_down(), x.next_up(), x - 1.0, x + 1.0]);
         }

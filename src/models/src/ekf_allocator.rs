@@ -371,6 +371,14 @@ macro_rules! allocator_values {
             self.reals[vr as usize]
         }
 
+        fn reals(&self) -> Option<&[f64]> {
+            Some(&self.reals)
+        }
+
+        fn reals_mut(&mut self) -> Option<&mut [f64]> {
+            Some(&mut self.reals)
+        }
+
         fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
             self.reals[vr as usize] = value;
             Ok(())
@@ -463,19 +471,6 @@ pub(crate) fn read_values(
 
 impl Model for EkfAllocator {
     allocator_values!();
-
-    fn get_reals(&self, vrs: &[u32], values: &mut [f64]) {
-        for (v, &vr) in values.iter_mut().zip(vrs) {
-            *v = self.reals[vr as usize];
-        }
-    }
-
-    fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), (usize, String)> {
-        for (&vr, &x) in vrs.iter().zip(values) {
-            self.reals[vr as usize] = x;
-        }
-        Ok(())
-    }
 
     fn exit_initialization(&mut self, t0: f64, _w: &mut Warnings) -> Result<(), String> {
         let cfg = self.to_config()?;
