@@ -826,57 +826,18 @@ eka_engine::state_functions!(Instance, fmi2FMUstate, fmi2Byte, de_serialize_fmu_
 // ------------------------------------------------------------------------------------------------
 // Unsupported optional functions.
 
-#[allow(clippy::too_many_arguments)]
-pub unsafe fn get_directional_derivative(
+/// An optional function this FMU does not provide (`why`: the model description's attribute that
+/// says so): fmi2Error with the reason logged, in the states of `mask`, as any other call.
+pub unsafe fn unsupported(
     c: fmi2Component,
-    _unknown: *const fmi2ValueReference,
-    _n_unknown: usize,
-    _known: *const fmi2ValueReference,
-    _n_known: usize,
-    _dv_known: *const fmi2Real,
-    _dv_unknown: *mut fmi2Real,
+    func: &'static str,
+    mask: u32,
+    why: &str,
 ) -> fmi2Status {
     unsafe {
-        call(
-            c,
-            "fmi2GetDirectionalDerivative",
-            mask::DIRECTIONAL_DERIVATIVE,
-            |_| Err("not supported by this FMU (providesDirectionalDerivative=\"false\")".into()),
-        )
-    }
-}
-
-pub unsafe fn set_real_input_derivatives(
-    c: fmi2Component,
-    _vr: *const fmi2ValueReference,
-    _nvr: usize,
-    _order: *const fmi2Integer,
-    _value: *const fmi2Real,
-) -> fmi2Status {
-    unsafe {
-        call(
-            c,
-            "fmi2SetRealInputDerivatives",
-            mask::SET_REAL_INPUT_DERIVATIVES,
-            |_| Err("not supported by this FMU (canInterpolateInputs=\"false\")".into()),
-        )
-    }
-}
-
-pub unsafe fn get_real_output_derivatives(
-    c: fmi2Component,
-    _vr: *const fmi2ValueReference,
-    _nvr: usize,
-    _order: *const fmi2Integer,
-    _value: *mut fmi2Real,
-) -> fmi2Status {
-    unsafe {
-        call(
-            c,
-            "fmi2GetRealOutputDerivatives",
-            mask::GET_REAL_OUTPUT_DERIVATIVES,
-            |_| Err("not supported by this FMU (maxOutputDerivativeOrder=\"0\")".into()),
-        )
+        call(c, func, mask, |_| {
+            Err(format!("not supported by this FMU ({why})"))
+        })
     }
 }
 

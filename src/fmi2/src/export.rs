@@ -241,47 +241,19 @@ macro_rules! export_fmi2 {
             ) -> fmi2Status {
                 unsafe { api::de_serialize_fmu_state(c, serializedState, size, FMUstate) }
             }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
-                c: fmi2Component,
-                vUnknown_ref: *const fmi2ValueReference,
-                nUnknown: usize,
-                vKnown_ref: *const fmi2ValueReference,
-                nKnown: usize,
-                dvKnown: *const fmi2Real,
-                dvUnknown: *mut fmi2Real,
-            ) -> fmi2Status {
-                unsafe {
-                    api::get_directional_derivative(
-                        c,
-                        vUnknown_ref,
-                        nUnknown,
-                        vKnown_ref,
-                        nKnown,
-                        dvKnown,
-                        dvUnknown,
-                    )
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                nvr: usize,
-                order: *const fmi2Integer,
-                value: *const fmi2Real,
-            ) -> fmi2Status {
-                unsafe { api::set_real_input_derivatives(c, vr, nvr, order, value) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                nvr: usize,
-                order: *const fmi2Integer,
-                value: *mut fmi2Real,
-            ) -> fmi2Status {
-                unsafe { api::get_real_output_derivatives(c, vr, nvr, order, value) }
+            // What this FMU does not provide: each logs why and returns fmi2Error, in the states
+            // its mask allows.
+            $crate::unsupported_fmi2! {
+                fmi2GetDirectionalDerivative(vUnknown_ref: *const fmi2ValueReference,
+                    nUnknown: usize, vKnown_ref: *const fmi2ValueReference, nKnown: usize,
+                    dvKnown: *const fmi2Real, dvUnknown: *mut fmi2Real)
+                    DIRECTIONAL_DERIVATIVE "providesDirectionalDerivative=\"false\"";
+                fmi2SetRealInputDerivatives(vr: *const fmi2ValueReference, nvr: usize,
+                    order: *const fmi2Integer, value: *const fmi2Real)
+                    SET_REAL_INPUT_DERIVATIVES "canInterpolateInputs=\"false\"";
+                fmi2GetRealOutputDerivatives(vr: *const fmi2ValueReference, nvr: usize,
+                    order: *const fmi2Integer, value: *mut fmi2Real)
+                    GET_REAL_OUTPUT_DERIVATIVES "maxOutputDerivativeOrder=\"0\"";
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DoStep(
@@ -348,4 +320,19 @@ macro_rules! export_fmi2 {
         // checked as it compiles.
         $crate::types::check_fmi2_exports!(fmi2_exports);
     };
+}
+
+/// Inside `export_fmi2!`: the exports of the optional functions this FMU does not provide, each
+/// `name(args) MASK why;` refused by [`crate::api::unsupported`] with `why`, the model
+/// description's attribute that says so.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! unsupported_fmi2 {
+    ($($name:ident($($arg:ident: $ty:ty),*) $mask:ident $why:expr;)*) => {$(
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(c: fmi2Component, $($arg: $ty),*) -> fmi2Status {
+            $(let _ = $arg;)*
+            unsafe { api::unsupported(c, stringify!($name), api::mask::$mask, $why) }
+        }
+    )*};
 }

@@ -611,14 +611,33 @@ fn all_calls() -> Vec<(&'static str, u32, Call)> {
             let mut n = 0;
             api::serialized_fmu_state_size(f.c, null_mut(), &mut n) // NULL: Error anyway
         }),
+        // The unsupported functions' exports (export_fmi2!) are api::unsupported with these.
         ("fmi2GetDirectionalDerivative", 0, |f| unsafe {
-            api::get_directional_derivative(f.c, null(), 0, null(), 0, null(), null_mut())
+            let why = "providesDirectionalDerivative=\"false\"";
+            api::unsupported(
+                f.c,
+                "fmi2GetDirectionalDerivative",
+                mask::DIRECTIONAL_DERIVATIVE,
+                why,
+            )
         }),
         ("fmi2SetRealInputDerivatives", 0, |f| unsafe {
-            api::set_real_input_derivatives(f.c, null(), 0, null(), null())
+            let why = "canInterpolateInputs=\"false\"";
+            api::unsupported(
+                f.c,
+                "fmi2SetRealInputDerivatives",
+                mask::SET_REAL_INPUT_DERIVATIVES,
+                why,
+            )
         }),
         ("fmi2GetRealOutputDerivatives", 0, |f| unsafe {
-            api::get_real_output_derivatives(f.c, null(), 0, null(), null_mut())
+            let why = "maxOutputDerivativeOrder=\"0\"";
+            api::unsupported(
+                f.c,
+                "fmi2GetRealOutputDerivatives",
+                mask::GET_REAL_OUTPUT_DERIVATIVES,
+                why,
+            )
         }),
         ("fmi2DoStep", mask::DO_STEP, |f| f.step(0.0, 0.01)),
         ("fmi2CancelStep", mask::CANCEL_STEP, |f| unsafe {
