@@ -518,23 +518,6 @@ fn first_bad_pivot(m: &nalgebra::DMatrix<f64>) -> Option<usize> {
     let n = m.nrows();
     let scale = (0..n).map(|k| m[(k, k)].abs()).fold(0.0, f64::max);
     let mut l = m.clone();
-    for j in 0..n {
-        let mut d = l[(j, j)];
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
-        }
-        if d.is_nan() || d <= 1e-12 * scale || !d.is_finite() {
-            return Some(j);
-        }
-        let d = d.sqrt();
-        l[(j, j)] = d;
-        for i in j + 1..n {
-            let mut s = l[(i, j)];
-            for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
-            }
-            l[(i, j)] = s / d;
-        }
-    }
-    None
+    let bad = |d: f64| d.is_nan() || d <= 1e-12 * scale || !d.is_finite();
+    eka_core::dynamics::cholesky_lower(&mut l, |d| !bad(d)).err()
 }

@@ -180,14 +180,21 @@ fn suffix_sum(x: &mut [f64]) {
 /// Cholesky A = L Lᵀ on the lower triangle of `a` (the strict upper triangle is left as is);
 /// `false` when a pivot is not positive and finite.
 fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    cholesky_lower(a, |d| d > 0.0 && d.is_finite()).is_ok()
+}
+
+/// Cholesky A = L Lᵀ on the lower triangle of `a` (the strict upper triangle is left as is),
+/// stopped at the first pivot d_j (before its square root) that `pivot_ok` refuses: `Err(j)`.
+/// Allocates nothing.
+pub fn cholesky_lower(a: &mut DMatrix<f64>, pivot_ok: impl Fn(f64) -> bool) -> Result<(), usize> {
     let n = a.nrows();
     for j in 0..n {
         let mut d = a[(j, j)];
         for k in 0..j {
             d -= a[(j, k)] * a[(j, k)];
         }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
+        if !pivot_ok(d) {
+            return Err(j);
         }
         let d = d.sqrt();
         a[(j, j)] = d;
@@ -199,7 +206,7 @@ fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
             a[(i, j)] = s / d;
         }
     }
-    true
+    Ok(())
 }
 
 /// x = (L Lᵀ)⁻¹ b with L the lower triangle of `l`.
