@@ -47,6 +47,21 @@ fn vr(entry: &'static eka_fmi3::ModelEntry, name: &str) -> u32 {
     t.vars.iter().find(|v| v.name == name).unwrap().vr
 }
 
+/// One FMU's sample at `time`, each call fmi3OK: `values` set at the references `vin`, a step
+/// of 1 ms, the values at `vout` read into `out`.
+fn sample(c: fmi3Instance, time: f64, vin: &[u32], values: &[f64], vout: &[u32], out: &mut [f64]) {
+    let ok = fmi3Status::fmi3OK;
+    let (mut e, mut t, mut r, mut last) = (false, false, false, 0.0);
+    unsafe {
+        let set = fmi3SetFloat64(c, vin.as_ptr(), vin.len(), values.as_ptr(), values.len());
+        assert_eq!(set, ok);
+        let step = fmi3DoStep(c, time, 1e-3, true, &mut e, &mut t, &mut r, &mut last);
+        assert_eq!(step, ok);
+        let get = fmi3GetFloat64(c, vout.as_ptr(), vout.len(), out.as_mut_ptr(), out.len());
+        assert_eq!(get, ok);
+    }
+}
+
 #[test]
 fn counter_sees_the_allocations_of_an_fmu_state() {
     let c = instantiate(&eka_models::planar_arm::ENTRY);
@@ -73,34 +88,12 @@ fn closed_loop_get_set_and_step_allocate_nothing() {
     let mut inputs = [0.0f64; 8];
     inputs[6] = -1.2;
     let mut outputs = [0.0f64; 6];
-    let (mut e, mut t, mut r, mut last) = (false, false, false, 0.0);
-    let mut step = |k: usize| unsafe {
+    let mut step = |k: usize| {
         let time = k as f64 * 1e-3;
-        let ok = fmi3Status::fmi3OK;
-        assert_eq!(
-            fmi3SetFloat64(alloc, alloc_in.as_ptr(), 3, inputs.as_ptr(), 8),
-            ok
-        );
-        assert_eq!(
-            fmi3DoStep(alloc, time, 1e-3, true, &mut e, &mut t, &mut r, &mut last),
-            ok
-        );
-        assert_eq!(
-            fmi3GetFloat64(alloc, alloc_out.as_ptr(), 2, outputs.as_mut_ptr(), 6),
-            ok
-        );
-        assert_eq!(
-            fmi3SetFloat64(arm, arm_in.as_ptr(), 1, outputs.as_ptr(), 3),
-            ok
-        );
-        assert_eq!(
-            fmi3DoStep(arm, time, 1e-3, true, &mut e, &mut t, &mut r, &mut last),
-            ok
-        );
-        assert_eq!(
-            fmi3GetFloat64(arm, arm_out.as_ptr(), 2, inputs.as_mut_ptr(), 6),
-            ok
-        );
+        sample(alloc, time, &alloc_in, &inputs, &alloc_out, &mut outputs);
+        // The allocator's τ into the arm, the arm's q and q̇ back (y_ref stays in inputs[6..]).
+        let tau = &outputs[..3];
+        sample(arm, time, &arm_in, tau, &arm_out, &mut inputs[..6]);
     };
     for k in 0..10 {
         step(k); // warm-up: whatever is made once is made now
