@@ -113,16 +113,21 @@ fn instantiate_raw(
     }
 }
 
+/// A Co-Simulation instance of `entry` named "inst", logging to `log` with logging off.
+fn instantiate_cs(log: &Log, entry: &ModelEntry) -> fmi2Component {
+    instantiate_raw(
+        log,
+        Some(c"inst"),
+        fmi2CoSimulation,
+        Some(entry.guid()),
+        false,
+    )
+}
+
 impl Fmu {
     fn new(entry: &ModelEntry) -> Fmu {
         let log = Box::new(Log::default());
-        let c = instantiate_raw(
-            &log,
-            Some(c"inst"),
-            fmi2CoSimulation,
-            Some(entry.guid()),
-            false,
-        );
+        let c = instantiate_cs(&log, entry);
         assert!(!c.is_null(), "{:?}", log.take());
         Fmu { c, log }
     }
@@ -731,12 +736,19 @@ fn every_function_in_every_state() {
     assert!(cases >= 27 * 5);
 }
 
-#[test]
-fn after_an_error_a_saved_state_restores_the_run() {
+/// An initialized example with u = 1, stepped once from 0 to 0.5: the start of the error-state
+/// tests.
+fn stepped_once() -> Fmu {
     let f = Fmu::example();
     f.init();
     assert_eq!(f.set_real(&[VR_U], &[1.0]), fmi2OK);
     assert_eq!(f.step(0.0, 0.5), fmi2OK);
+    f
+}
+
+#[test]
+fn after_an_error_a_saved_state_restores_the_run() {
+    let f = stepped_once();
     let s = f.get_state();
     let y = f.y();
     assert_eq!(f.step(0.7, 0.5), fmi2Error); // wrong communication point
@@ -759,10 +771,7 @@ fn after_an_error_a_saved_state_restores_the_run() {
 /// deserialization that failed; a state taken in the error state restores the error state.
 #[test]
 fn the_error_state_allows_getters_logging_and_every_state_function() {
-    let f = Fmu::example();
-    f.init();
-    assert_eq!(f.set_real(&[VR_U], &[1.0]), fmi2OK);
-    assert_eq!(f.step(0.0, 0.5), fmi2OK);
+    let f = stepped_once();
     let good = f.get_state();
     let bytes = f.serialize(good);
     f.free_state(good);
@@ -960,24 +969,29 @@ fn values_are_checked_and_a_rejected_set_changes_nothing() {
         f.init();
         assert_eq!(f.get_real(VR_K).1, 1.0);
     }
-    let f = in_phase(Phase::Instantiated);
-    assert_eq!(f.set_real(&[VR_T], &[0.0]), fmi2Error);
-    assert!(
-        f.expect_error("fmi2SetReal")
-            .contains("outside [1e-6, inf]")
-    );
-    let f = in_phase(Phase::Instantiated);
-    assert_eq!(f.set_integer(&[VR_N_SUB], &[0]), fmi2Error);
-    assert!(
-        f.expect_error("fmi2SetInteger")
-            .contains("outside [1, 1000]")
-    );
-    let f = in_phase(Phase::Instantiated);
-    assert_eq!(f.set_boolean(&[VR_CLAMP], &[2]), fmi2Error);
-    assert!(
-        f.expect_error("fmi2SetBoolean")
-            .contains("neither fmi2True")
-    );
+    // Outside a variable's range: refused, the message giving the range.
+    let outside: [(&str, Call, &str); 3] = [
+        (
+            "fmi2SetReal",
+            |f| f.set_real(&[VR_T], &[0.0]),
+            "outside [1e-6, inf]",
+        ),
+        (
+            "fmi2SetInteger",
+            |f| f.set_integer(&[VR_N_SUB], &[0]),
+            "outside [1, 1000]",
+        ),
+        (
+            "fmi2SetBoolean",
+            |f| f.set_boolean(&[VR_CLAMP], &[2]),
+            "neither fmi2True",
+        ),
+    ];
+    for (func, set, needle) in outside {
+        let f = in_phase(Phase::Instantiated);
+        assert_eq!(set(&f), fmi2Error, "{func}");
+        assert!(f.expect_error(func).contains(needle), "{func}");
+    }
     // A model-level check at exit: clamp with |y_start| > 1.
     let f = in_phase(Phase::Instantiated);
     assert_eq!(f.set_real(&[VR_Y_START], &[2.0]), fmi2OK);
@@ -1163,13 +1177,7 @@ fn a_panic_while_recovering_leaves_the_instance_fatal() {
 fn a_panic_in_instantiate_returns_null_and_is_logged() {
     let log = Log::default();
     PANIC_ON_CREATE.set(true);
-    let c = instantiate_raw(
-        &log,
-        Some(c"inst"),
-        fmi2CoSimulation,
-        Some(FAULTY.guid()),
-        false,
-    );
+    let c = instantiate_cs(&log, &FAULTY);
     PANIC_ON_CREATE.set(false);
     assert!(c.is_null());
     let errors = log.errors();
@@ -1272,11 +1280,17 @@ fn run(f: &Fmu, t0: f64, n: usize) -> Vec<u64> {
     out
 }
 
-#[test]
-fn get_set_state_round_trip_is_bit_exact() {
+/// An initialized example that ran `n` samples of [`run`] from t = 0.
+fn ran(n: usize) -> Fmu {
     let f = Fmu::example();
     f.init();
-    run(&f, 0.0, 10);
+    run(&f, 0.0, n);
+    f
+}
+
+#[test]
+fn get_set_state_round_trip_is_bit_exact() {
+    let f = ran(10);
     let s = f.get_state();
     let a = run(&f, 0.1, 20);
     assert_eq!(f.set_state(s), fmi2OK);
@@ -1314,9 +1328,7 @@ fn serialized_state_restores_in_a_fresh_instance() {
 
 #[test]
 fn garbage_truncated_corrupted_and_foreign_states_are_rejected() {
-    let f = Fmu::example();
-    f.init();
-    run(&f, 0.0, 3);
+    let f = ran(3);
     let s = f.get_state();
     let good = f.serialize(s);
     f.free_state(s);
