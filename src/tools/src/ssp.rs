@@ -490,30 +490,33 @@ mod tests {
 
     #[test]
     fn unbound_inputs_and_bindings_ecos_cannot_apply_are_refused() {
-        let (a, b) = (b"a".as_slice(), b"b".as_slice());
-        let mut s = paper(a, b);
-        s.components[1].bound.pop();
-        assert!(
-            ssd(&s)
-                .unwrap_err()
-                .contains("y_ref[2]: an input neither connected")
-        );
-        let mut s = paper(a, b);
-        s.components[0].bound.push(("q0[1]".into(), 0.5));
-        assert!(
-            ssd(&s)
-                .unwrap_err()
-                .contains("differs from its start value")
-        );
-        let mut s = paper(a, b);
-        s.components[1].bound.push(("q[1]".into(), 0.5));
-        assert!(ssd(&s).unwrap_err().contains("is connected"));
-        let mut s = paper(a, b);
-        s.components[1].bound.push(("nothing".into(), 0.5));
-        assert!(ssd(&s).unwrap_err().contains("no such variable"));
-        let mut s = paper(a, b);
-        s.components[1].bound[0].1 = f64::NAN;
-        assert!(ssd(&s).unwrap_err().contains("only finite"));
+        // The edit of the paper's system, and what the refusal says.
+        type Edit = fn(&mut System);
+        let cases: [(Edit, &str); 5] = [
+            (
+                |s| drop(s.components[1].bound.pop()),
+                "y_ref[2]: an input neither connected",
+            ),
+            (
+                |s| s.components[0].bound.push(("q0[1]".into(), 0.5)),
+                "differs from its start value",
+            ),
+            (
+                |s| s.components[1].bound.push(("q[1]".into(), 0.5)),
+                "is connected",
+            ),
+            (
+                |s| s.components[1].bound.push(("nothing".into(), 0.5)),
+                "no such variable",
+            ),
+            (|s| s.components[1].bound[0].1 = f64::NAN, "only finite"),
+        ];
+        for (edit, wanted) in cases {
+            let mut s = paper(b"a", b"b");
+            edit(&mut s);
+            let e = ssd(&s).unwrap_err();
+            assert!(e.contains(wanted), "{wanted}: {e}");
+        }
     }
 
     #[test]
