@@ -65,34 +65,27 @@ pub fn closed_loop_cases() {
             });
         }
     }
-    // Tuning at its extremes; F at its bounds.
-    let extremes: Vec<(&str, f64)> = vec![
+    // Tuning at its extremes (the covariances both tiny and huge); F at its bounds.
+    let mut extremes: Vec<(&str, f64)> = vec![
         ("Q[1]", 0.0),
         ("Q[2]", 0.0),
         ("Q[3]", 0.0),
         ("Q[1]", 1e3),
         ("Q[3]", 1e3),
-        ("P0", 1e-300),
-        ("P0", 1e300),
-        ("R_model", 1e-300),
-        ("R_model", 1e300),
-        ("R_square", 1e-300),
-        ("R_square", 1e300),
-        ("R_sat", 1e-300),
-        ("R_sat", 1e300),
-        ("F[1]", 1.0),
-        ("F[2]", 1.0),
-        ("F[3]", 1.0),
-        ("F[1]", 1e-300),
-        ("F[2]", 1e-300),
-        ("F[3]", 1e-300),
-        ("k_scale", 0.0),
-        ("k_scale", 1e6),
-        ("w_sat", 1e-12),
-        ("w_sat", 1e3),
-        ("qd_sat", 1e-9),
-        ("qd_sat", 1e6),
     ];
+    for n in ["P0", "R_model", "R_square", "R_sat"] {
+        extremes.extend([(n, 1e-300), (n, 1e300)]);
+    }
+    for v in [1.0, 1e-300] {
+        extremes.extend([("F[1]", v), ("F[2]", v), ("F[3]", v)]);
+    }
+    for (n, low, high) in [
+        ("k_scale", 0.0, 1e6),
+        ("w_sat", 1e-12, 1e3),
+        ("qd_sat", 1e-9, 1e6),
+    ] {
+        extremes.extend([(n, low), (n, high)]);
+    }
     for (n, v) in extremes {
         cases.push(Case {
             what: format!("{n} = {v:e}"),
