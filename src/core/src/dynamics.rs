@@ -604,6 +604,16 @@ mod tests {
             })
     }
 
+    /// Asserts |got_k − want_k| < tol at every k of `want`, naming `what` and k.
+    fn assert_close(got: &[f64], want: &[f64], tol: f64, what: &str) {
+        for k in 0..want.len() {
+            assert!(
+                (got[k] - want[k]).abs() < tol,
+                "{what}, k = {k}: {got:?}, expected {want:?}"
+            );
+        }
+    }
+
     /// Ȧ along q̇ at q: the central difference of A between q ± eps q̇.
     fn mass_rate(d: &mut ArmDynamics, q: &[f64], qd: &[f64], eps: f64) -> DMatrix<f64> {
         let qp: Vec<f64> = q.iter().zip(qd).map(|(a, b)| a + eps * b).collect();
@@ -680,12 +690,7 @@ mod tests {
             ];
             let c = cq(&mut d, &q, &qd);
             let sc = m2 * l1 * lc2 * (qd[0].abs() + qd[1].abs()).powi(2);
-            for k in 0..2 {
-                assert!(
-                    (c[k] - expect_c[k]).abs() < 1e-13 * sc,
-                    "Cq = {c:?}, expected {expect_c:?}"
-                );
-            }
+            assert_close(&c, &expect_c, 1e-13 * sc, "Cq");
         }
     }
 
@@ -710,12 +715,7 @@ mod tests {
             }
             let c = cq(&mut d, &q, &qd);
             let scale = mass(&mut d, &q).abs().max() * qd.iter().map(|x| x * x).sum::<f64>();
-            for j in 0..n {
-                assert!(
-                    (c[j] - expect[j]).abs() < 1e-7 * scale,
-                    "n = {n}, j = {j}: {c:?} vs {expect}"
-                );
-            }
+            assert_close(&c, expect.as_slice(), 1e-7 * scale, &format!("n = {n}"));
         }
     }
 
