@@ -91,6 +91,22 @@ pub struct UrdfRobot {
     pub joints: Vec<UrdfJoint>,
 }
 
+/// The attributes of `<inertia>`, in the order of [`inertia_entries`].
+pub const INERTIA_ATTRIBUTES: [&str; 6] = ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"];
+
+/// The six independent entries of a symmetric inertia, as `<inertia>` gives them: ixx, ixy, ixz,
+/// iyy, iyz, izz (the upper triangle, row by row).
+pub fn inertia_entries(i: &Matrix3<f64>) -> [f64; 6] {
+    [
+        i[(0, 0)],
+        i[(0, 1)],
+        i[(0, 2)],
+        i[(1, 1)],
+        i[(1, 2)],
+        i[(2, 2)],
+    ]
+}
+
 fn bad(element: &str, attribute: &str, value: &str, rule: &str) -> ChainError {
     ChainError::BadNumber {
         element: element.to_string(),
@@ -208,10 +224,7 @@ fn inertial(link: roxmltree::Node, name: &str) -> Result<Option<UrdfInertial>, C
     })?;
     let iel = format!("{element} <inertia>");
     let mut v = [0.0; 6];
-    for (k, a) in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"]
-        .iter()
-        .enumerate()
-    {
+    for (k, a) in INERTIA_ATTRIBUTES.iter().enumerate() {
         v[k] = number(&iel, a, required(in_el, &iel, a)?)?;
     }
     let [ixx, ixy, ixz, iyy, iyz, izz] = v;

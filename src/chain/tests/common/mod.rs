@@ -52,17 +52,12 @@ pub fn inertial(rng: &mut Lcg) -> String {
     let d = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(a, b, c));
     let i = r.matrix() * d * r.matrix().transpose();
     let rpy2 = rng.vec3(3.0);
+    let [ixx, ixy, ixz, iyy, iyz, izz] = eka_chain::urdf::inertia_entries(&i);
     format!(
-        "<inertial><origin xyz=\"{}\" rpy=\"{}\"/><mass value=\"{:?}\"/><inertia ixx=\"{:?}\" ixy=\"{:?}\" ixz=\"{:?}\" iyy=\"{:?}\" iyz=\"{:?}\" izz=\"{:?}\"/></inertial>",
+        "<inertial><origin xyz=\"{}\" rpy=\"{}\"/><mass value=\"{:?}\"/><inertia ixx=\"{ixx:?}\" ixy=\"{ixy:?}\" ixz=\"{ixz:?}\" iyy=\"{iyy:?}\" iyz=\"{iyz:?}\" izz=\"{izz:?}\"/></inertial>",
         v3(rng.vec3(0.2)),
         v3(rpy2),
         rng.uniform(0.5, 3.0),
-        i[(0, 0)],
-        i[(0, 1)],
-        i[(0, 2)],
-        i[(1, 1)],
-        i[(1, 2)],
-        i[(2, 2)]
     )
 }
 

@@ -137,8 +137,9 @@ fn kdl_chain_text(chain: &Chain, gravity: &Vector3<f64>) -> String {
     for (j, b) in chain.joints().iter().zip(chain.bodies()) {
         let r = j.tree_rotation.transpose(); // column-major storage: the transpose is row-major
         let (c, ic) = (b.com(), b.inertia_com());
+        let [ixx, ixy, ixz, iyy, iyz, izz] = eka_chain::urdf::inertia_entries(&ic);
         s += &format!(
-            "joint {} {} {} {} {} {} {} {} {} {} {} {} {}\n",
+            "joint {} {} {} {} {} {} {} {ixx} {ixy} {ixz} {iyy} {iyz} {izz}\n",
             if j.kind == JointKind::Prismatic {
                 "P"
             } else {
@@ -150,12 +151,6 @@ fn kdl_chain_text(chain: &Chain, gravity: &Vector3<f64>) -> String {
             nums(r.as_slice()),
             b.mass,
             nums(c.as_slice()),
-            ic[(0, 0)],
-            ic[(0, 1)],
-            ic[(0, 2)],
-            ic[(1, 1)],
-            ic[(1, 2)],
-            ic[(2, 2)]
         );
     }
     let (r, p) = chain.tip_offset();
