@@ -141,6 +141,11 @@ fn fresh_o(f: &Fmu) -> O {
     }
 }
 
+/// `v`, or NULL when the sequence is passing NULL pointers.
+fn or_null<T>(null: bool, v: &mut T) -> *mut T {
+    if null { std::ptr::null_mut() } else { v }
+}
+
 impl Run<'_> {
     /// Before initialisation, outputs read are the values the parameters imply (PlanarArm's y,
     /// kinetic_energy): NaN when changed parameters describe no arm, which
@@ -160,6 +165,12 @@ impl Run<'_> {
             "rerun with the FUZZ_SEED printed above",
             self.trace.join("\n  ")
         );
+    }
+
+    /// [`Self::check`] of a call that must succeed when `ok` and fail with fmi2Error otherwise;
+    /// whether it returned fmi2OK.
+    fn passes(&mut self, func: &str, args: String, allowed: &[Phase], ok: bool, s: Status) -> bool {
+        self.check(func, args, allowed, &[if ok { OK } else { ERROR }], s) == OK
     }
 
     /// Check one call: `want` are the statuses the spec allows; on fmi2Error the oracle enters
@@ -310,14 +321,13 @@ impl Run<'_> {
                         .pick(&[10.0, 0.05, 0.0, -1.0, f64::INFINITY, f64::NAN]);
                 let ok = start.is_finite() && (!defined || (stop.is_finite() && stop >= start));
                 let s = unsafe { (l.setup_experiment)(x, 0, 0.0, start, defined as i32, stop) };
-                if self.check(
+                if self.passes(
                     "fmi2SetupExperiment",
                     format!("{start}, {defined}, {stop}"),
                     &[Phase::Instantiated],
-                    &[if ok { OK } else { ERROR }],
+                    ok,
                     s,
-                ) == OK
-                {
+                ) {
                     self.o.start = start;
                     self.o.time = start;
                     self.o.stop = defined.then_some(stop);
@@ -383,13 +393,7 @@ impl Run<'_> {
                 };
                 let ok = vr.is_empty() || (!pv && !pr && self.elements_ok(&vr, ty, None));
                 let func = format!("fmi2Get{ty}");
-                if self.check(
-                    &func,
-                    format!("{vr:?}"),
-                    GET,
-                    &[if ok { OK } else { ERROR }],
-                    s,
-                ) == OK
+                if self.passes(&func, format!("{vr:?}"), GET, ok, s)
                     && out.iter().any(|v| !v.is_finite())
                     && !self.undefined_outputs_allowed()
                 {
@@ -401,13 +405,7 @@ impl Run<'_> {
                 let mut out = vec![std::ptr::null(); vr.len()];
                 let s = unsafe { (l.get_string)(x, vr.as_ptr(), vr.len(), out.as_mut_ptr()) };
                 let ok = vr.is_empty();
-                self.check(
-                    "fmi2GetString",
-                    format!("{vr:?}"),
-                    GET,
-                    &[if ok { OK } else { ERROR }],
-                    s,
-                );
+                self.passes("fmi2GetString", format!("{vr:?}"), GET, ok, s);
             }
             9..=12 => {
                 let ty = ["Real", "Real", "Integer", "Boolean"][self.rng.below(4)];
@@ -450,14 +448,7 @@ impl Run<'_> {
                 };
                 let ok = vr.is_empty() || (!pv && !pval && self.elements_ok(&vr, ty, Some(&vals)));
                 let func = format!("fmi2Set{ty}");
-                if self.check(
-                    &func,
-                    format!("{vr:?} = {vals:?}"),
-                    SET,
-                    &[if ok { OK } else { ERROR }],
-                    s,
-                ) == OK
-                {
+                if self.passes(&func, format!("{vr:?} = {vals:?}"), SET, ok, s) {
                     for (r, v) in vr.iter().zip(&vals) {
                         let var = self.f.md.by_vr(*r).unwrap();
                         if var.causality == "parameter" && var.start != Some(*v) {
@@ -500,9 +491,7 @@ impl Run<'_> {
                     None
                 };
                 let mut p: State = idx.map_or(std::ptr::null_mut(), |i| self.states[i].ptr);
-                let s = unsafe {
-                    (l.get_fmu_state)(x, if null { std::ptr::null_mut() } else { &mut p })
-                };
+                let s = unsafe { (l.get_fmu_state)(x, or_null(null, &mut p)) };
                 let want = if null { ERROR } else { OK };
                 if self.check(
                     "fmi2GetFMUstate",
@@ -533,14 +522,13 @@ impl Run<'_> {
                 };
                 let ok = o.is_some() && !foreign;
                 let s = unsafe { (l.set_fmu_state)(x, p) };
-                if self.check(
+                if self.passes(
                     "fmi2SetFMUstate",
                     format!("foreign {foreign}, NULL {}", p.is_null()),
                     ALL,
-                    &[if ok { OK } else { ERROR }],
+                    ok,
                     s,
-                ) == OK
-                {
+                ) {
                     self.o = o.unwrap();
                 }
             }
@@ -549,14 +537,13 @@ impl Run<'_> {
                 let mut p = i.map_or(std::ptr::null_mut(), |i| self.states[i].ptr);
                 let foreign = i.is_some_and(|i| self.states[i].foreign);
                 let s = unsafe { (l.free_fmu_state)(x, &mut p) };
-                if self.check(
+                if self.passes(
                     "fmi2FreeFMUstate",
                     format!("foreign {foreign}"),
                     ALL,
-                    &[if foreign { ERROR } else { OK }],
+                    !foreign,
                     s,
-                ) == OK
-                {
+                ) {
                     if let Some(i) = i {
                         self.states.remove(i);
                     }
@@ -571,26 +558,18 @@ impl Run<'_> {
                 let ok = i.is_some_and(|i| !self.states[i].foreign);
                 let mut n = 0usize;
                 let s = unsafe { (l.serialized_size)(x, p, &mut n) };
-                if self.check(
-                    "fmi2SerializedFMUstateSize",
-                    String::new(),
-                    STATE,
-                    &[if ok { OK } else { ERROR }],
-                    s,
-                ) == OK
-                {
+                if self.passes("fmi2SerializedFMUstateSize", String::new(), STATE, ok, s) {
                     let short = self.rng.chance(0.05);
                     let mut b = vec![0u8; n];
                     let m = if short { n - 1 } else { n };
                     let s = unsafe { (l.serialize)(x, p, b.as_mut_ptr() as *mut c_char, m) };
-                    if self.check(
+                    if self.passes(
                         "fmi2SerializeFMUstate",
                         format!("size {m} of {n}"),
                         STATE,
-                        &[if short { ERROR } else { OK }],
+                        !short,
                         s,
-                    ) == OK
-                    {
+                    ) {
                         let o = self.states[i.unwrap()].o.clone();
                         self.bytes.push((b, o, false));
                     }
@@ -619,14 +598,13 @@ impl Run<'_> {
                 let ok = !(names.contains(&"bogus") || null && n > 0);
                 let s = unsafe { (l.set_debug_logging)(x, on as i32, n, pp) };
                 let allowed = ALL;
-                if self.check(
+                if self.passes(
                     "fmi2SetDebugLogging",
                     format!("{on}, {names:?}"),
                     allowed,
-                    &[if ok { OK } else { ERROR }],
+                    ok,
                     s,
-                ) == OK
-                {
+                ) {
                     if n == 0 {
                         self.cats = [on; 5];
                     } else {
@@ -642,31 +620,11 @@ impl Run<'_> {
                 let (mut vs, mut vr, mut vi, mut vp) = (0, 0.0, 0, std::ptr::null());
                 let s = unsafe {
                     match which {
-                        0 => (l.get_status)(
-                            x,
-                            kind,
-                            if null { std::ptr::null_mut() } else { &mut vs },
-                        ),
-                        1 => (l.get_real_status)(
-                            x,
-                            kind,
-                            if null { std::ptr::null_mut() } else { &mut vr },
-                        ),
-                        2 => (l.get_integer_status)(
-                            x,
-                            kind,
-                            if null { std::ptr::null_mut() } else { &mut vi },
-                        ),
-                        3 => (l.get_boolean_status)(
-                            x,
-                            kind,
-                            if null { std::ptr::null_mut() } else { &mut vi },
-                        ),
-                        _ => (l.get_string_status)(
-                            x,
-                            kind,
-                            if null { std::ptr::null_mut() } else { &mut vp },
-                        ),
+                        0 => (l.get_status)(x, kind, or_null(null, &mut vs)),
+                        1 => (l.get_real_status)(x, kind, or_null(null, &mut vr)),
+                        2 => (l.get_integer_status)(x, kind, or_null(null, &mut vi)),
+                        3 => (l.get_boolean_status)(x, kind, or_null(null, &mut vi)),
+                        _ => (l.get_string_status)(x, kind, or_null(null, &mut vp)),
                     }
                 };
                 let want = if !(0..=3).contains(&kind) || null {
