@@ -20,6 +20,7 @@ mod stress;
 use ffi::*;
 use host::*;
 use std::ffi::{CString, c_char};
+use std::ptr::{null, null_mut};
 
 const NEEDS: &str = "drives the packaged FMUs: run `make test-robust`";
 
@@ -394,6 +395,17 @@ fn every_function_in_every_state() {
     ck.finish("every_function_in_every_state");
 }
 
+/// A misuse of one function: its name in the case, the status it must return, the function that
+/// must say so and the words its message must hold, and the call on an instance and the vr of a
+/// Real variable.
+type Misuse = (
+    &'static str,
+    Status,
+    &'static str,
+    &'static [&'static str],
+    fn(&Inst, u32) -> Status,
+);
+
 fn inst_ready(id: &str, phase: Phase) -> Inst {
     let mut x = Inst::new(fmu(id), "args", true);
     x.drive_to(phase);
@@ -741,102 +753,75 @@ fn value_references_values_and_steps() {
                     );
                 }
             }
-            // A Real's vr through the Integer, Boolean and String functions: the wrong type.
+            // A Real's vr through the Integer, Boolean and String functions: the wrong type; NULL
+            // arrays with nvr > 0; nvr = 0 with NULL arrays is a no-op.
             let real = md.of_type("Real").next().unwrap().vr;
-            let x = inst_ready(id, phase);
-            let mut i = 0;
-            let s = unsafe { (x.lib().get_integer)(x.c, &real, 1, &mut i) };
-            ck.status(
-                &format!("{id} {phase:?} int of real"),
-                s,
-                ERROR,
-                &x.log.take(),
-                "fmi2GetInteger",
-                &["is a Real variable"],
-            );
-            let x = inst_ready(id, phase);
-            let s = unsafe { (x.lib().get_boolean)(x.c, &real, 1, &mut i) };
-            ck.status(
-                &format!("{id} {phase:?} bool of real"),
-                s,
-                ERROR,
-                &x.log.take(),
-                "fmi2GetBoolean",
-                &["is a Real variable"],
-            );
-            let x = inst_ready(id, phase);
-            let mut p = std::ptr::null();
-            let s = unsafe { (x.lib().get_string)(x.c, &real, 1, &mut p) };
-            ck.status(
-                &format!("{id} {phase:?} string of real"),
-                s,
-                ERROR,
-                &x.log.take(),
-                "fmi2GetString",
-                &["is a Real variable"],
-            );
-            // NULL arrays with nvr > 0; nvr = 0 with NULL arrays is a no-op.
-            let x = inst_ready(id, phase);
-            let s = unsafe { (x.lib().get_real)(x.c, std::ptr::null(), 1, &mut 0.0) };
-            ck.status(
-                &format!("{id} {phase:?} NULL vr"),
-                s,
-                ERROR,
-                &x.log.take(),
-                "fmi2GetReal",
-                &["vr is NULL"],
-            );
-            let x = inst_ready(id, phase);
-            let s = unsafe { (x.lib().get_real)(x.c, &real, 1, std::ptr::null_mut()) };
-            ck.status(
-                &format!("{id} {phase:?} NULL value"),
-                s,
-                ERROR,
-                &x.log.take(),
-                "fmi2GetReal",
-                &["value is NULL"],
-            );
-            let x = inst_ready(id, phase);
-            let s = unsafe { (x.lib().get_real)(x.c, std::ptr::null(), 0, std::ptr::null_mut()) };
-            ck.status(
-                &format!("{id} {phase:?} nvr 0"),
-                s,
-                OK,
-                &x.log.take(),
-                "fmi2GetReal",
-                &[],
-            );
-            if phase != T {
-                let x = inst_ready(id, phase);
-                let s = unsafe { (x.lib().set_real)(x.c, &real, 1, std::ptr::null()) };
-                ck.status(
-                    &format!("{id} {phase:?} set NULL value"),
-                    s,
+            let gets: [Misuse; 6] = [
+                (
+                    "int of real",
                     ERROR,
-                    &x.log.take(),
+                    "fmi2GetInteger",
+                    &["is a Real variable"],
+                    |x, real| unsafe { (x.lib().get_integer)(x.c, &real, 1, &mut 0) },
+                ),
+                (
+                    "bool of real",
+                    ERROR,
+                    "fmi2GetBoolean",
+                    &["is a Real variable"],
+                    |x, real| unsafe { (x.lib().get_boolean)(x.c, &real, 1, &mut 0) },
+                ),
+                (
+                    "string of real",
+                    ERROR,
+                    "fmi2GetString",
+                    &["is a Real variable"],
+                    |x, real| unsafe { (x.lib().get_string)(x.c, &real, 1, &mut null()) },
+                ),
+                (
+                    "NULL vr",
+                    ERROR,
+                    "fmi2GetReal",
+                    &["vr is NULL"],
+                    |x, _| unsafe { (x.lib().get_real)(x.c, null(), 1, &mut 0.0) },
+                ),
+                (
+                    "NULL value",
+                    ERROR,
+                    "fmi2GetReal",
+                    &["value is NULL"],
+                    |x, real| unsafe { (x.lib().get_real)(x.c, &real, 1, null_mut()) },
+                ),
+                ("nvr 0", OK, "fmi2GetReal", &[], |x, _| unsafe {
+                    (x.lib().get_real)(x.c, null(), 0, null_mut())
+                }),
+            ];
+            let sets: [Misuse; 3] = [
+                (
+                    "set NULL value",
+                    ERROR,
                     "fmi2SetReal",
                     &["value is NULL"],
-                );
-                let x = inst_ready(id, phase);
-                let s = unsafe { (x.lib().set_real)(x.c, std::ptr::null(), 0, std::ptr::null()) };
-                ck.status(
-                    &format!("{id} {phase:?} set nvr 0"),
-                    s,
-                    OK,
-                    &x.log.take(),
-                    "fmi2SetReal",
-                    &[],
-                );
-                let x = inst_ready(id, phase);
-                let s = unsafe { (x.lib().set_string)(x.c, std::ptr::null(), 2, std::ptr::null()) };
-                ck.status(
-                    &format!("{id} {phase:?} set string NULL"),
-                    s,
+                    |x, real| unsafe { (x.lib().set_real)(x.c, &real, 1, null()) },
+                ),
+                ("set nvr 0", OK, "fmi2SetReal", &[], |x, _| unsafe {
+                    (x.lib().set_real)(x.c, null(), 0, null())
+                }),
+                (
+                    "set string NULL",
                     ERROR,
-                    &x.log.take(),
                     "fmi2SetString",
                     &["vr is NULL"],
-                );
+                    |x, _| unsafe { (x.lib().set_string)(x.c, null(), 2, null()) },
+                ),
+            ];
+            // No fmi2SetXXX in the terminated state.
+            let sets: &[Misuse] = if phase == T { &[] } else { &sets };
+            for (what, want, func, needles, call) in gets.iter().chain(sets) {
+                let x = inst_ready(id, phase);
+                let s = call(&x, real);
+                let case = format!("{id} {phase:?} {what}");
+                ck.status(&case, s, *want, &x.log.take(), func, needles);
             }
         }
         // Settability: every variable, in every state that has fmi2SetXXX, by the spec's table.
@@ -1069,61 +1054,56 @@ fn value_references_values_and_steps() {
             "fmi2SetDebugLogging",
             &["categories is NULL"],
         );
-        // Status kinds out of range, NULL value pointers.
-        let x = inst_ready(id, S);
-        let mut r = 0.0;
-        let s = unsafe { (x.lib().get_real_status)(x.c, 9, &mut r) };
-        ck.status(
-            &format!("{id} status kind 9"),
-            s,
-            ERROR,
-            &x.log.take(),
-            "fmi2GetRealStatus",
-            &["not an fmi2StatusKind"],
-        );
-        let x = inst_ready(id, S);
-        let s =
-            unsafe { (x.lib().get_real_status)(x.c, LAST_SUCCESSFUL_TIME, std::ptr::null_mut()) };
-        ck.status(
-            &format!("{id} NULL status value"),
-            s,
-            ERROR,
-            &x.log.take(),
-            "fmi2GetRealStatus",
-            &["value is NULL"],
-        );
-        // FMU-state pointers.
-        let x = inst_ready(id, S);
-        let s = unsafe { (x.lib().get_fmu_state)(x.c, std::ptr::null_mut()) };
-        ck.status(
-            &format!("{id} GetFMUstate(NULL)"),
-            s,
-            ERROR,
-            &x.log.take(),
-            "fmi2GetFMUstate",
-            &["NULL"],
-        );
-        let x = inst_ready(id, S);
-        let s = unsafe { (x.lib().set_fmu_state)(x.c, std::ptr::null_mut()) };
-        ck.status(
-            &format!("{id} SetFMUstate(NULL)"),
-            s,
-            ERROR,
-            &x.log.take(),
-            "fmi2SetFMUstate",
-            &["NULL"],
-        );
-        let x = inst_ready(id, S);
-        let mut n = 0usize;
-        let s = unsafe { (x.lib().serialized_size)(x.c, std::ptr::null_mut(), &mut n) };
-        ck.status(
-            &format!("{id} size of NULL"),
-            s,
-            ERROR,
-            &x.log.take(),
-            "fmi2SerializedFMUstateSize",
-            &["NULL"],
-        );
+        // Status kinds out of range, NULL value pointers; NULL FMU-state pointers.
+        let pointers: [Misuse; 5] = [
+            (
+                "status kind 9",
+                ERROR,
+                "fmi2GetRealStatus",
+                &["not an fmi2StatusKind"],
+                |x, _| unsafe { (x.lib().get_real_status)(x.c, 9, &mut 0.0) },
+            ),
+            (
+                "NULL status value",
+                ERROR,
+                "fmi2GetRealStatus",
+                &["value is NULL"],
+                |x, _| unsafe { (x.lib().get_real_status)(x.c, LAST_SUCCESSFUL_TIME, null_mut()) },
+            ),
+            (
+                "GetFMUstate(NULL)",
+                ERROR,
+                "fmi2GetFMUstate",
+                &["NULL"],
+                |x, _| unsafe { (x.lib().get_fmu_state)(x.c, null_mut()) },
+            ),
+            (
+                "SetFMUstate(NULL)",
+                ERROR,
+                "fmi2SetFMUstate",
+                &["NULL"],
+                |x, _| unsafe { (x.lib().set_fmu_state)(x.c, null_mut()) },
+            ),
+            (
+                "size of NULL",
+                ERROR,
+                "fmi2SerializedFMUstateSize",
+                &["NULL"],
+                |x, _| unsafe { (x.lib().serialized_size)(x.c, null_mut(), &mut 0) },
+            ),
+        ];
+        for (what, want, func, needles, call) in pointers {
+            let x = inst_ready(id, S);
+            let s = call(&x, 0);
+            ck.status(
+                &format!("{id} {what}"),
+                s,
+                want,
+                &x.log.take(),
+                func,
+                needles,
+            );
+        }
         let x = inst_ready(id, S);
         let st = x.get_state();
         let s = unsafe { (x.lib().serialize)(x.c, st, std::ptr::null_mut(), 10) };
