@@ -180,14 +180,21 @@ fn suffix_sum(x: &mut [f64]) {
 /// Cholesky A = L Lᵀ on the lower triangle of `a` (the strict upper triangle is left as is);
 /// `false` when a pivot is not positive and finite.
 fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    cholesky_lower(a, |d| d > 0.0 && d.is_finite()).is_ok()
+}
+
+/// Cholesky A = L Lᵀ on the lower triangle of `a` (the strict upper triangle is left as is),
+/// stopped at the first pivot d_j (before its square root) that `pivot_ok` refuses: `Err(j)`.
+/// Allocates nothing.
+pub fn cholesky_lower(a: &mut DMatrix<f64>, pivot_ok: impl Fn(f64) -> bool) -> Result<(), usize> {
     let n = a.nrows();
     for j in 0..n {
         let mut d = a[(j, j)];
         for k in 0..j {
             d -= a[(j, k)] * a[(j, k)];
         }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
+        if !pivot_ok(d) {
+            return Err(j);
         }
         let d = d.sqrt();
         a[(j, j)] = d;
@@ -199,7 +206,7 @@ fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
             a[(i, j)] = s / d;
         }
     }
-    true
+    Ok(())
 }
 
 /// x = (L Lᵀ)⁻¹ b with L the lower triangle of `l`.
@@ -597,6 +604,16 @@ mod tests {
             })
     }
 
+    /// Asserts |got_k − want_k| < tol at every k of `want`, naming `what` and k.
+    fn assert_close(got: &[f64], want: &[f64], tol: f64, what: &str) {
+        for k in 0..want.len() {
+            assert!(
+                (got[k] - want[k]).abs() < tol,
+                "{what}, k = {k}: {got:?}, expected {want:?}"
+            );
+        }
+    }
+
     /// Ȧ along q̇ at q: the central difference of A between q ± eps q̇.
     fn mass_rate(d: &mut ArmDynamics, q: &[f64], qd: &[f64], eps: f64) -> DMatrix<f64> {
         let qp: Vec<f64> = q.iter().zip(qd).map(|(a, b)| a + eps * b).collect();
@@ -673,12 +690,7 @@ mod tests {
             ];
             let c = cq(&mut d, &q, &qd);
             let sc = m2 * l1 * lc2 * (qd[0].abs() + qd[1].abs()).powi(2);
-            for k in 0..2 {
-                assert!(
-                    (c[k] - expect_c[k]).abs() < 1e-13 * sc,
-                    "Cq = {c:?}, expected {expect_c:?}"
-                );
-            }
+            assert_close(&c, &expect_c, 1e-13 * sc, "Cq");
         }
     }
 
@@ -703,12 +715,7 @@ mod tests {
             }
             let c = cq(&mut d, &q, &qd);
             let scale = mass(&mut d, &q).abs().max() * qd.iter().map(|x| x * x).sum::<f64>();
-            for j in 0..n {
-                assert!(
-                    (c[j] - expect[j]).abs() < 1e-7 * scale,
-                    "n = {n}, j = {j}: {c:?} vs {expect}"
-                );
-            }
+            assert_close(&c, expect.as_slice(), 1e-7 * scale, &format!("n = {n}"));
         }
     }
 
