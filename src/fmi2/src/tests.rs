@@ -557,6 +557,32 @@ fn every_mask_is_the_standards() {
     assert!(checked >= 30 * EVERY_PHASE.len(), "{checked}");
 }
 
+/// The optional functions this FMU does not provide, as export_fmi2! writes them: each export
+/// is `api::unsupported` with its name, mask and reason.
+const UNSUPPORTED: [(&str, u32, &str); 3] = [
+    (
+        "fmi2GetDirectionalDerivative",
+        api::mask::DIRECTIONAL_DERIVATIVE,
+        "providesDirectionalDerivative=\"false\"",
+    ),
+    (
+        "fmi2SetRealInputDerivatives",
+        api::mask::SET_REAL_INPUT_DERIVATIVES,
+        "canInterpolateInputs=\"false\"",
+    ),
+    (
+        "fmi2GetRealOutputDerivatives",
+        api::mask::GET_REAL_OUTPUT_DERIVATIVES,
+        "maxOutputDerivativeOrder=\"0\"",
+    ),
+];
+
+/// The call of [`UNSUPPORTED`]'s function `i` on `f`.
+fn unsupported(f: &Fmu, i: usize) -> fmi2Status {
+    let (func, mask, why) = UNSUPPORTED[i];
+    unsafe { api::unsupported(f.c, func, mask, why) }
+}
+
 /// Each function with arguments valid in the states that allow it, and its mask.
 fn all_calls() -> Vec<(&'static str, u32, Call)> {
     use api::mask;
@@ -616,34 +642,9 @@ fn all_calls() -> Vec<(&'static str, u32, Call)> {
             let mut n = 0;
             api::serialized_fmu_state_size(f.c, null_mut(), &mut n) // NULL: Error anyway
         }),
-        // The unsupported functions' exports (export_fmi2!) are api::unsupported with these.
-        ("fmi2GetDirectionalDerivative", 0, |f| unsafe {
-            let why = "providesDirectionalDerivative=\"false\"";
-            api::unsupported(
-                f.c,
-                "fmi2GetDirectionalDerivative",
-                mask::DIRECTIONAL_DERIVATIVE,
-                why,
-            )
-        }),
-        ("fmi2SetRealInputDerivatives", 0, |f| unsafe {
-            let why = "canInterpolateInputs=\"false\"";
-            api::unsupported(
-                f.c,
-                "fmi2SetRealInputDerivatives",
-                mask::SET_REAL_INPUT_DERIVATIVES,
-                why,
-            )
-        }),
-        ("fmi2GetRealOutputDerivatives", 0, |f| unsafe {
-            let why = "maxOutputDerivativeOrder=\"0\"";
-            api::unsupported(
-                f.c,
-                "fmi2GetRealOutputDerivatives",
-                mask::GET_REAL_OUTPUT_DERIVATIVES,
-                why,
-            )
-        }),
+        ("fmi2GetDirectionalDerivative", 0, |f| unsupported(f, 0)),
+        ("fmi2SetRealInputDerivatives", 0, |f| unsupported(f, 1)),
+        ("fmi2GetRealOutputDerivatives", 0, |f| unsupported(f, 2)),
         ("fmi2DoStep", mask::DO_STEP, |f| f.step(0.0, 0.01)),
         ("fmi2CancelStep", mask::CANCEL_STEP, |f| unsafe {
             api::cancel_step(f.c)
