@@ -14,7 +14,9 @@ measurement delay, another Ts; src/core/src/study.rs says exactly what each does
                              src/chain/src/study.rs); its results go to OUT/<ALLOCATOR>-<ARM>/
 
 Writes OUT (out/study/): cases.csv, appended as cases finish (a rerun skips the cases already
-there with the same seed and horizon), summary.md, success.png, tconv.png. Case i of a level is
+there with the same seed and horizon, if the same build wrote them: cases.key holds the runner's,
+the robot's and the FMUs' hash, and another build's cases.csv moves to cases.csv.stale),
+summary.md, success.png, tconv.png. Case i of a level is
 the same start, target and noise stream for every method and level (seeded by its index), so its
 result does not depend on the worker that ran it or on the order. Bad arguments and an
 unreachable scheduler are refused with one line, before any work and before anything is written.
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import math
 import os
 import shutil
@@ -260,11 +263,38 @@ def progress(n, total, t0, final=False, name="study"):
           end=end, file=sys.stderr, flush=True)
 
 
+def build_key(a, robot=None) -> str:
+    """What the cases' results depend on besides their lines: the runner's bytes, the robot it
+    runs (a robot pair's URDF, tip and task), and on the FMU path the two FMUs' bytes. A
+    rebuild that changes any of them (a default, a fix) makes the finished cases stale."""
+    h = hashlib.sha256(Path(a.binary).read_bytes())
+    if robot:
+        urdf, tip, task = robot.rsplit(":", 2)
+        h.update(Path(urdf).read_bytes() + f"\0{tip}\0{task}".encode())
+    if a.path == "fmu":
+        for id in a.pair:
+            h.update(sc.cosim.fmu_path(id, a.fmu_dir).read_bytes())
+    return h.hexdigest()
+
+
+def check_build(csv_path: Path, key: str):
+    """Keeps cases.csv only if it was written by the build of `key` (cases.key beside it):
+    otherwise it moves to cases.csv.stale, replacing an older one, and every case runs again."""
+    key_path = csv_path.with_suffix(".key")
+    if csv_path.exists() and (not key_path.exists() or key_path.read_text().strip() != key):
+        csv_path.replace(csv_path.with_suffix(".csv.stale"))
+        print(f"study: {csv_path} was written by another build (runner, robot or FMUs); "
+              f"moved to cases.csv.stale", file=sys.stderr, flush=True)
+    key_path.write_text(key + "\n")
+
+
 def execute(a, work, out: Path, robot=None) -> float:
-    """Runs the cases not yet in cases.csv; returns the cases per second of this run."""
+    """Runs the cases not yet in cases.csv (those of another build are stale: `check_build`);
+    returns the cases per second of this run."""
     from distributed import as_completed
 
     csv_path = out / "cases.csv"
+    check_build(csv_path, build_key(a, robot))
     done = read_done(csv_path, a.seed, a.horizon)
     todo = [w for w in work if w[0] not in done]
     print(f"study: {len(work)} cases, {len(work) - len(todo)} already in {csv_path}, "

@@ -164,3 +164,13 @@ def test_rerun_resumes_without_redoing_finished_cases(tmp_path):
     again = (out / "cases.csv").read_text().splitlines()
     assert again[:6] == full[:6] and sorted(again) == sorted(full)
     assert (out / "summary.md").read_text() == summary
+    # Cases of another build (another runner, robot or FMUs: cases.key) are not reused: they
+    # move to cases.csv.stale and every case runs again, to the same numbers here.
+    key = (out / "cases.key").read_text()
+    assert len(key.strip()) == 64
+    (out / "cases.key").write_text("0" * 64 + "\n")
+    p = subprocess.run(args, check=True, capture_output=True, text=True, timeout=300)
+    assert "written by another build" in p.stderr and "0 already in" in p.stderr, p.stderr
+    assert (out / "cases.csv.stale").read_text().splitlines() == again
+    assert sorted((out / "cases.csv").read_text().splitlines()) == sorted(full)
+    assert (out / "cases.key").read_text() == key
