@@ -65,27 +65,6 @@ pub fn default_w_saturation(task: Task) -> WSaturation {
     }
 }
 
-/// The position task's priors (docs/paper-notes.md §18), set on the paper's tuning by
-/// [`RobotSettings::defaults_at`]: Δy's prior pinned to w (process noise Q[3] = 10⁻⁸ and decay
-/// F[3] = 0.01 instead of the paper's 4·10⁻⁶ and 0.5) and Δq's loosened (Q[1] = 10⁻³ instead of
-/// 4·10⁻⁶). With them the EKF's paths are 3 to 13 times narrower on every position-task arm
-/// measured and the SO-101 converges ten times faster, with as many targets reached within the
-/// limits as the best baseline. The pose and planar tasks keep the paper's: on the Panda's pose
-/// task they cost targets at the limits (§16).
-pub const POSITION_PRIORS: PositionPriors = PositionPriors {
-    q_dq: 1e-3,
-    q_dy: 1e-8,
-    f_dy: 0.01,
-};
-
-/// [`POSITION_PRIORS`]' values: Q[1], Q[3] and F[3] of the tuning tables.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PositionPriors {
-    pub q_dq: f64,
-    pub q_dy: f64,
-    pub f_dy: f64,
-}
-
 /// Everything a robot allocator takes besides its chain and task: the robot FMU's parameters
 /// and the C API's `EkaRobotConfig`.
 #[derive(Clone, Debug, PartialEq)]
@@ -109,8 +88,8 @@ impl RobotSettings {
     /// The defaults: the tuning tables' (the paper's) with R_model and f1 at the robot's scale
     /// ([`RobotSettings::robot_rule`]), each joint's URDF velocity limit as its q̇_sat (the
     /// tables' q̇_sat where the URDF gives none), [`DEFAULT_GRAVITY`], [`DEFAULT_T_V`] (the
-    /// tables' Ts of 1 ms), [`DEFAULT_LIMIT_MARGIN`], the limit rows on, the saturation of w
-    /// of `task` ([`default_w_saturation`]) and for the position task [`POSITION_PRIORS`]. On the paper's arm (three links of 0.4 m, no
+    /// tables' Ts of 1 ms), [`DEFAULT_LIMIT_MARGIN`], the limit rows on and the saturation of w
+    /// of `task` ([`default_w_saturation`]). On the paper's arm (three links of 0.4 m, no
     /// velocity limits in its URDF, the planar task) these are the paper's values exactly.
     pub fn defaults(chain: &Chain, task: Task) -> Self {
         Self::defaults_at(chain, task, default_ts())
@@ -125,10 +104,6 @@ impl RobotSettings {
         let mut tuning = params::defaults(params::DEFAULT_LENGTHS.to_vec());
         tuning.alloc.ts = ts;
         tuning.alloc.w_saturation = default_w_saturation(task);
-        if task == Task::Position {
-            let (ekf, p) = (&mut tuning.alloc.ekf, POSITION_PRIORS);
-            (ekf.q[0], ekf.q[2], ekf.f[2]) = (p.q_dq, p.q_dy, p.f_dy);
-        }
         let qd_sat = chain
             .joints()
             .iter()

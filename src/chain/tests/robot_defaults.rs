@@ -5,7 +5,7 @@ mod common;
 
 use common::planar_urdf;
 use eka_chain::Chain;
-use eka_chain::robot::{POSITION_PRIORS, RobotSettings};
+use eka_chain::robot::RobotSettings;
 use eka_chain::task::Task;
 use eka_core::alloc::WSaturation;
 use eka_core::params;
@@ -29,8 +29,7 @@ fn the_paper_arm_gets_the_papers_tuning_to_the_bit() {
 
 /// On the shipped Panda and UR5, whose joints move 4 and 3 times less per sample than the
 /// paper's at their URDF rate limits: R_model by s_y², f1 = 1 − (1 − f1⁰) s_q, w saturated by
-/// its norm and the position task's priors (`POSITION_PRIORS`: Q[1], Q[3], F[3]) for the UR5's
-/// position task; every other value the paper's.
+/// its norm for the UR5's position task; every other value the paper's.
 #[test]
 fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
     let paper = params::defaults(params::DEFAULT_LENGTHS.to_vec()).alloc;
@@ -67,14 +66,7 @@ fn a_real_arm_gets_r_model_and_f1_at_its_scale() {
         rest.ekf.f[0] = paper.ekf.f[0];
         assert_eq!(rest.w_saturation, w_saturation);
         rest.w_saturation = paper.w_saturation;
-        let p = POSITION_PRIORS;
-        let priors = (e.q[0], e.q[2], e.f[2]);
-        if task == Task::Position {
-            assert_eq!(priors, (p.q_dq, p.q_dy, p.f_dy));
-            let k = &paper.ekf;
-            (rest.ekf.q[0], rest.ekf.q[2], rest.ekf.f[2]) = (k.q[0], k.q[2], k.f[2]);
-        }
-        assert_eq!(rest, paper, "{task:?}");
+        assert_eq!(rest, paper);
     }
 }
 
