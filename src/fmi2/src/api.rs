@@ -826,13 +826,31 @@ eka_engine::state_functions!(Instance, fmi2FMUstate, fmi2Byte, de_serialize_fmu_
 // ------------------------------------------------------------------------------------------------
 // Unsupported optional functions.
 
-/// An optional function this FMU does not provide (`why`: the model description's attribute that
-/// says so): fmi2Error with the reason logged, in the states of `mask`, as any other call.
+/// An optional function this FMU does not provide: the states in which it is called as any other
+/// function (its mask) and the model description's attribute that says it is not provided.
+pub type Unsupported = (u32, &'static str);
+/// fmi2GetDirectionalDerivative.
+pub const NO_DIRECTIONAL_DERIVATIVE: Unsupported = (
+    mask::DIRECTIONAL_DERIVATIVE,
+    "providesDirectionalDerivative=\"false\"",
+);
+/// fmi2SetRealInputDerivatives.
+pub const NO_INPUT_DERIVATIVES: Unsupported = (
+    mask::SET_REAL_INPUT_DERIVATIVES,
+    "canInterpolateInputs=\"false\"",
+);
+/// fmi2GetRealOutputDerivatives.
+pub const NO_OUTPUT_DERIVATIVES: Unsupported = (
+    mask::GET_REAL_OUTPUT_DERIVATIVES,
+    "maxOutputDerivativeOrder=\"0\"",
+);
+
+/// The optional function `func` this FMU does not provide: fmi2Error with the reason logged, in
+/// the states of its mask, as any other call.
 pub unsafe fn unsupported(
     c: fmi2Component,
     func: &'static str,
-    mask: u32,
-    why: &str,
+    (mask, why): Unsupported,
 ) -> fmi2Status {
     unsafe {
         call(c, func, mask, |_| {

@@ -247,13 +247,13 @@ macro_rules! export_fmi2 {
                 fmi2GetDirectionalDerivative(vUnknown_ref: *const fmi2ValueReference,
                     nUnknown: usize, vKnown_ref: *const fmi2ValueReference, nKnown: usize,
                     dvKnown: *const fmi2Real, dvUnknown: *mut fmi2Real)
-                    DIRECTIONAL_DERIVATIVE "providesDirectionalDerivative=\"false\"";
+                    NO_DIRECTIONAL_DERIVATIVE;
                 fmi2SetRealInputDerivatives(vr: *const fmi2ValueReference, nvr: usize,
                     order: *const fmi2Integer, value: *const fmi2Real)
-                    SET_REAL_INPUT_DERIVATIVES "canInterpolateInputs=\"false\"";
+                    NO_INPUT_DERIVATIVES;
                 fmi2GetRealOutputDerivatives(vr: *const fmi2ValueReference, nvr: usize,
                     order: *const fmi2Integer, value: *mut fmi2Real)
-                    GET_REAL_OUTPUT_DERIVATIVES "maxOutputDerivativeOrder=\"0\"";
+                    NO_OUTPUT_DERIVATIVES;
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DoStep(
@@ -323,16 +323,16 @@ macro_rules! export_fmi2 {
 }
 
 /// Inside `export_fmi2!`: the exports of the optional functions this FMU does not provide, each
-/// `name(args) MASK why;` refused by [`crate::api::unsupported`] with `why`, the model
-/// description's attribute that says so.
+/// `name(args) WHAT;` refused by [`crate::api::unsupported`] with `api::WHAT`, its mask and the
+/// model description's attribute that says so.
 #[doc(hidden)]
 #[macro_export]
 macro_rules! unsupported_fmi2 {
-    ($($name:ident($($arg:ident: $ty:ty),*) $mask:ident $why:expr;)*) => {$(
+    ($($name:ident($($arg:ident: $ty:ty),*) $what:ident;)*) => {$(
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $name(c: fmi2Component, $($arg: $ty),*) -> fmi2Status {
             $(let _ = $arg;)*
-            unsafe { api::unsupported(c, stringify!($name), api::mask::$mask, $why) }
+            unsafe { api::unsupported(c, stringify!($name), api::$what) }
         }
     )*};
 }

@@ -558,29 +558,20 @@ fn every_mask_is_the_standards() {
 }
 
 /// The optional functions this FMU does not provide, as export_fmi2! writes them: each export
-/// is `api::unsupported` with its name, mask and reason.
-const UNSUPPORTED: [(&str, u32, &str); 3] = [
+/// is `api::unsupported` with its name and its `api::Unsupported`.
+const UNSUPPORTED: [(&str, api::Unsupported); 3] = [
     (
         "fmi2GetDirectionalDerivative",
-        api::mask::DIRECTIONAL_DERIVATIVE,
-        "providesDirectionalDerivative=\"false\"",
+        api::NO_DIRECTIONAL_DERIVATIVE,
     ),
-    (
-        "fmi2SetRealInputDerivatives",
-        api::mask::SET_REAL_INPUT_DERIVATIVES,
-        "canInterpolateInputs=\"false\"",
-    ),
-    (
-        "fmi2GetRealOutputDerivatives",
-        api::mask::GET_REAL_OUTPUT_DERIVATIVES,
-        "maxOutputDerivativeOrder=\"0\"",
-    ),
+    ("fmi2SetRealInputDerivatives", api::NO_INPUT_DERIVATIVES),
+    ("fmi2GetRealOutputDerivatives", api::NO_OUTPUT_DERIVATIVES),
 ];
 
 /// The call of [`UNSUPPORTED`]'s function `i` on `f`.
 fn unsupported(f: &Fmu, i: usize) -> fmi2Status {
-    let (func, mask, why) = UNSUPPORTED[i];
-    unsafe { api::unsupported(f.c, func, mask, why) }
+    let (func, what) = UNSUPPORTED[i];
+    unsafe { api::unsupported(f.c, func, what) }
 }
 
 /// Each function with arguments valid in the states that allow it, and its mask.
