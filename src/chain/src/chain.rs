@@ -518,6 +518,6 @@ fn first_bad_pivot(m: &nalgebra::DMatrix<f64>) -> Option<usize> {
     let n = m.nrows();
     let scale = (0..n).map(|k| m[(k, k)].abs()).fold(0.0, f64::max);
     let mut l = m.clone();
-    let bad = |d: f64| d.is_nan() || d <= 1e-12 * scale || !d.is_finite();
-    eka_core::dynamics::cholesky_lower(&mut l, |d| !bad(d)).err()
+    // A pivot passes above 1e-12 of the largest diagonal entry and finite (NaN fails both).
+    eka_core::dynamics::cholesky_lower(&mut l, |d| d > 1e-12 * scale && d.is_finite()).err()
 }
