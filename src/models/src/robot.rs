@@ -653,9 +653,11 @@ impl Model for RobotArm {
     fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
         let l = self.layout;
         self.values[vr as usize] = value;
-        // Before initialisation y shows the start being set up (a q̇0 leaves it as it is).
-        if self.built.is_none() && show_start(&mut self.values, [l.q0, l.qd0, l.q, l.qd], vr, value)
-        {
+        // Before initialisation q and q̇ show the start being set up, and y follows q (only a q0
+        // moves it).
+        let start = self.built.is_none()
+            && show_start(&mut self.values, [l.q0, l.qd0, l.q, l.qd], vr, value);
+        if start && l.q0.index(vr).is_some() {
             self.update_y();
         }
         Ok(())
