@@ -941,24 +941,24 @@ pub unsafe fn get_values<T: Value>(
             if !inst.compiled.lookup.can_get::<true>(vrs, T::TY, n_values) {
                 check_vrs(inst, T::TY, vrs, n_values)?;
             }
-            let table = inst.table();
+            let (lookup, time_vr) = (&inst.compiled.lookup, inst.table().time_vr);
             let in_place = T::in_place(&*inst.model);
             let mut k = 0;
             for &r in vrs {
-                let var = table.get(r).expect("checked");
-                if var.independent {
-                    // Only f64 has an independent variable: `time`.
+                if r == time_vr {
+                    // The independent variable, a Float64 (so T is f64): no scalar of the model.
                     *(values.add(k) as *mut f64) = inst.times.time;
                     k += 1;
                     continue;
                 }
-                let (first, len) = (var.first as usize, var.len as usize);
+                let c = lookup.get(r, T::TY).expect("checked");
+                let (first, len) = (c.first as usize, c.len as usize);
                 // SAFETY: k + len <= n_values (checked), values points to n_values.
                 let out = std::slice::from_raw_parts_mut(values.add(k), len);
                 match in_place {
                     Some(all) => out.copy_from_slice(&all[first..first + len]),
                     None => {
-                        for (o, e) in out.iter_mut().zip(var.first..) {
+                        for (o, e) in out.iter_mut().zip(c.first..) {
                             *o = T::get(&*inst.model, e);
                         }
                     }
