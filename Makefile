@@ -229,11 +229,11 @@ target/c/first/first_header_driver: tests/c/first_header_driver.c tests/c/first_
   test-platforms check-binaries test-win64 pytest test-robot-c memcheck-robot-c robot-c-installed test-robot-examples test-robust \
   memcheck-robust robustness-totals abi-logger chain-probe test-chain test-pinocchio test-study-dask test-importers \
   importers-src fmusim omsimulator
-# test: every layer's tests on this machine's platform. test-deep: the heavy checks that change
-# rarely: the other platforms under wine and qemu, valgrind, the fuzzers, the mutants, CMake.
-test: check test-c test-c-native test-c3 pytest test-robot-c
+# test: every layer's tests and its mutants on this machine's platform. test-deep: the heavy
+# checks that change rarely: the other platforms under wine and qemu, valgrind, the fuzzers, CMake.
+test: check mutation-check test-c test-c-native test-c3 pytest test-robot-c
 	@$(RUN) leftovers
-test-deep: mutation-check memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \
+test-deep: memcheck-c memcheck-fmi3 memcheck-c3 test-fuzz3 \
   $(if $(AARCH64),test-aarch64) test-platforms pytest-deep memcheck-robot-c test-robot-examples test-robust
 	@$(RUN) leftovers
 check: $(VENV_STAMP)

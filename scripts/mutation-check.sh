@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Mutation check across the layers (make mutation-check, part of make test-deep).
+# Mutation check across the layers (make mutation-check, part of make test).
 #
 # tests/mutants.tsv lists the mutants: a file, an exact text in it, what it becomes, and the one
 # test that must fail on it. In one copy of the tree, each mutant in turn is applied, that test
