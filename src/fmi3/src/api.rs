@@ -1032,6 +1032,22 @@ pub unsafe fn set_values<T: Value>(
     }
 }
 
+/// fmi3GetBinary and fmi3SetBinary refuse valueSizes NULL where there are values to size, in
+/// the function's frame; else None.
+unsafe fn null_sizes(
+    c: fmi3Instance,
+    func: &'static str,
+    mask: u32,
+    null: bool,
+    n_values: usize,
+) -> Option<fmi3Status> {
+    (n_values > 0 && null).then(|| unsafe {
+        call(c, func, mask, |_| {
+            Err(format!("valueSizes is NULL but nValues = {n_values}"))
+        })
+    })
+}
+
 /// fmi3GetBinary: refused by the look-up for any value reference (no Binary variables).
 pub unsafe fn get_binary(
     c: fmi3Instance,
@@ -1041,22 +1057,10 @@ pub unsafe fn get_binary(
     values: *mut fmi3Binary,
     n_values: usize,
 ) -> fmi3Status {
-    if n_values > 0 && sizes.is_null() {
-        return unsafe {
-            call(c, "fmi3GetBinary", mask::GET, |_| {
-                Err(format!("valueSizes is NULL but nValues = {n_values}"))
-            })
-        };
-    }
+    let func = "fmi3GetBinary";
     unsafe {
-        get_values(
-            c,
-            "fmi3GetBinary",
-            vr,
-            nvr,
-            values as *mut BinaryValue,
-            n_values,
-        )
+        null_sizes(c, func, mask::GET, sizes.is_null(), n_values)
+            .unwrap_or_else(|| get_values(c, func, vr, nvr, values as *mut BinaryValue, n_values))
     }
 }
 
@@ -1069,22 +1073,10 @@ pub unsafe fn set_binary(
     values: *const fmi3Binary,
     n_values: usize,
 ) -> fmi3Status {
-    if n_values > 0 && sizes.is_null() {
-        return unsafe {
-            call(c, "fmi3SetBinary", mask::SET, |_| {
-                Err(format!("valueSizes is NULL but nValues = {n_values}"))
-            })
-        };
-    }
+    let func = "fmi3SetBinary";
     unsafe {
-        set_values(
-            c,
-            "fmi3SetBinary",
-            vr,
-            nvr,
-            values as *const BinaryValue,
-            n_values,
-        )
+        null_sizes(c, func, mask::SET, sizes.is_null(), n_values)
+            .unwrap_or_else(|| set_values(c, func, vr, nvr, values as *const BinaryValue, n_values))
     }
 }
 

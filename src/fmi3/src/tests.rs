@@ -607,6 +607,36 @@ fn get_and_set_check_value_references_types_counts_and_values() {
     assert!(i.log.text().contains("cannot be set in state StepMode"));
 }
 
+/// fmi3GetBinary and fmi3SetBinary refuse valueSizes NULL where there are values to size; with
+/// sizes, the look-up refuses any value reference (the models have no Binary variables).
+#[test]
+fn binary_calls_need_value_sizes() {
+    let i = alloc();
+    let q = vr(&i, "q");
+    assert_eq!(enter_init(&i, None), fmi3OK);
+    let (mut out, mut size) = ([null(); 1], 0usize);
+    let (out, size) = (out.as_mut_ptr(), &mut size as *mut usize);
+    let calls: [(&str, &dyn Fn() -> fmi3Status); 3] = [
+        (
+            "fmi3GetBinary: valueSizes is NULL but nValues = 1",
+            &|| unsafe { fmi3GetBinary(i.c, &q, 1, null_mut(), out, 1) },
+        ),
+        (
+            "fmi3SetBinary: valueSizes is NULL but nValues = 1",
+            &|| unsafe { fmi3SetBinary(i.c, &q, 1, null(), out, 1) },
+        ),
+        ("is a Float64 variable, not Binary", &|| unsafe {
+            fmi3GetBinary(i.c, &q, 1, size, out, 1)
+        }),
+    ];
+    for (said, call) in calls {
+        assert_eq!(call(), fmi3Error, "{said}");
+        assert!(i.log.text().contains(said), "{said}: {}", i.log.text());
+        unsafe { fmi3Reset(i.c) };
+        assert_eq!(enter_init(&i, None), fmi3OK);
+    }
+}
+
 /// Every variable of both models, set in every state that allows sets to values at and past
 /// the edges of its range: accepted exactly when the standard's table lets it be set then and
 /// every value passes its element's check (what the fast path of the engine's `Lookup` must
