@@ -326,7 +326,7 @@ bench-eka-fmu: fmus $(VENV_STAMP)
 bench-quality: $(VENV_STAMP)
 	@$(RUN) bench-quality '$(strip $(BENCH_SCHEDULER))'
 study-bin: $(VENV_STAMP)
-	$(CARGO) build --release --bin study-case --bin bench-quality
+	$(CARGO) build --release -p eka-tools --bin study-case --bin bench-quality
 study: study-bin $(VENV_STAMP) $(if $(STUDY_PAIR),fmus)
 	$(VENV_PY) scripts/study.py --out out/study $(STUDY_ARGS)
 bench-study: study-bin $(VENV_STAMP)

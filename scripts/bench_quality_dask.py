@@ -12,7 +12,7 @@ i is drawn from its own seeded stream and the files hold exact values, so the ta
 plain local run of the same cases and seed makes (only the header line's timing differs).
 
 Without a scheduler it runs on a LocalCluster sized to the machine. Workers of an existing
-cluster need this repository, built (`cargo build --release --bin bench-quality`), at the same
+cluster need this repository, built (`cargo build --release -p eka-tools --bin bench-quality`), at the same
 path, as the study's workers do (scripts/study.py). The scheduler address is checked, and the
 binary's arguments too (by a one-case run here), before any task is sent.
 """
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
             raise StudyError("--cases and --chunk must be > 0")
         if not Path(binary).is_file():
             raise StudyError(f"{binary} not found: build it with "
-                             "`cargo build --release --bin bench-quality`")
+                             "`cargo build --release -p eka-tools --bin bench-quality`")
         if a.scheduler:
             check_scheduler(a.scheduler, "BENCH_SCHEDULER")
         # The options are the binary's: a one-case, short run here refuses bad ones up front.

@@ -532,9 +532,9 @@ cmd_importer() {
 cmd_bench_quality() {
   local md=(--markdown docs/benchmarks.md) args; read -ra args <<< "$QUALITY_ARGS"
   if [ -z "$1" ]; then
-    run $CARGO run --release --bin bench-quality -- --cases "$QUALITY_CASES" "${md[@]}" "${args[@]}"
+    run $CARGO run --release -p eka-tools --bin bench-quality -- --cases "$QUALITY_CASES" "${md[@]}" "${args[@]}"
   else
-    run $CARGO build --release --bin bench-quality
+    run $CARGO build --release -p eka-tools --bin bench-quality
     run "$VENV_PY" scripts/bench_quality_dask.py --scheduler "$1" --cases "$QUALITY_CASES" "${md[@]}" "${args[@]}"
   fi
 }

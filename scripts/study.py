@@ -68,7 +68,7 @@ class StudyError(Exception):
 
 def describe(binary) -> tuple[list[str], dict]:
     if not Path(binary).is_file():
-        raise StudyError(f"{binary} not found: build it with `cargo build --release --bin study-case`")
+        raise StudyError(f"{binary} not found: build it with `cargo build --release -p eka-tools --bin study-case`")
     out = subprocess.run([str(binary), "--describe"], capture_output=True, text=True,
                          timeout=60, check=True).stdout
     methods, ranges = [], {}
