@@ -36,8 +36,10 @@ def run(tmp_path_factory):
             pytest.skip(f"example-robot-data has no {urdf}")
     subprocess.run(["make", "--no-print-directory", str(KDL_PEER.relative_to(ROOT))], cwd=ROOT,
                    check=True)
-    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "bench-robots"], cwd=ROOT,
-                   check=True)
+    # -p eka-tools, as make study-bin and fmus build it: without it cargo selects every default
+    # member, whose features build eka-fmi2 and what is above it again.
+    subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "eka-tools", "--bin",
+                    "bench-robots"], cwd=ROOT, check=True)
     tmp = tmp_path_factory.mktemp("bench-robots")
     md = tmp / "bench.md"
     md.write_text(MARKED)
