@@ -945,8 +945,9 @@ pub unsafe fn get_values<T: Value>(
             let in_place = T::in_place(&*inst.model);
             let mut k = 0;
             for &r in vrs {
-                if r == time_vr {
-                    // The independent variable, a Float64 (so T is f64): no scalar of the model.
+                if T::TY == Ty::Float64 && r == time_vr {
+                    // The independent variable, a Float64 (so T is f64, and the first test is
+                    // known at compile time): no scalar of the model.
                     *(values.add(k) as *mut f64) = inst.times.time;
                     k += 1;
                     continue;

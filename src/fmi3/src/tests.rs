@@ -635,6 +635,11 @@ fn binary_calls_need_value_sizes() {
         unsafe { fmi3Reset(i.c) };
         assert_eq!(enter_init(&i, None), fmi3OK);
     }
+    // no values, nothing to size: valueSizes may be NULL
+    let none = unsafe { fmi3GetBinary(i.c, null(), 0, null_mut(), null_mut(), 0) };
+    assert_eq!(none, fmi3OK);
+    let none = unsafe { fmi3SetBinary(i.c, null(), 0, null(), null(), 0) };
+    assert_eq!(none, fmi3OK);
 }
 
 /// Every variable of both models, set in every state that allows sets to values at and past
@@ -744,6 +749,18 @@ fn time_is_the_independent_variable() {
     assert_eq!(unsafe { fmi3ExitInitializationMode(i.c) }, fmi3OK);
     assert_eq!(step(&i, 2.5, 0.5).status, fmi3OK);
     assert_eq!(get_f64(&i, &[time], 1), (fmi3OK, vec![3.0]));
+    // between arrays and scalars, in place, the others' values where they are read alone
+    let (q, ts) = (vr(&i, "q"), vr(&i, "Ts"));
+    let (s, all) = get_f64(&i, &[q, time, ts, time], 6);
+    assert_eq!(s, fmi3OK);
+    assert_eq!(all[..3], get_f64(&i, &[q], 3).1[..]);
+    assert_eq!(all[3..], [3.0, get_f64(&i, &[ts], 1).1[0], 3.0]);
+    // a Float64: refused to the getters of other types (whose values it would not fit)
+    let mut x = 0i32;
+    assert_eq!(unsafe { fmi3GetInt32(i.c, &time, 1, &mut x, 1) }, fmi3Error);
+    assert!(i.log.text().contains("is a Float64 variable, not Int32"));
+    unsafe { fmi3Reset(i.c) };
+    assert_eq!(enter_init(&i, None), fmi3OK);
     assert_eq!(set_f64(&i, &[time], &[0.0]), fmi3Error);
     assert!(i.log.text().contains("independent variable"));
 }
