@@ -12,7 +12,7 @@
 //! smallest normal, a negative subnormal): from then on a step may also refuse, with a message,
 //! but never return fmi3OK with a non-finite output. Seeded (FMI3_FUZZ_SEED, default 1; FMI3_FUZZ_SEQUENCES, default 440,000 over the FMUs
 //! found, so that each robot library, shared by the Panda's and the UR5's FMUs, gets 1e5 and
-//! more). `#[ignore]`d in a plain `cargo test`: `make test-fuzz3` (part of `make test`) packages
+//! more). `#[ignore]`d in a plain `cargo test`: `make test-fuzz3` (part of `make test-deep`) packages
 //! the FMUs first.
 #![allow(clippy::missing_safety_doc)]
 

@@ -3,7 +3,7 @@
 //! determinism, threads, a state-machine fuzzer and the allocator in closed loop with the arm.
 //!
 //! These tests need the packaged binaries and the C logger, so they are `#[ignore]`d in a plain
-//! `cargo test`; `make test-robust` (part of `make test`) builds both and runs them.
+//! `cargo test`; `make test-robust` (part of `make test-deep`) builds both and runs them.
 #![allow(clippy::missing_safety_doc)]
 
 #[path = "fmu_abi/ffi.rs"]

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -151,3 +152,22 @@ def test_target_times_gives_each_recipe_its_own_seconds(tmp_path):
     rows = [line.split() for line in out.splitlines()]
     assert rows == [["121", "s", "lib"], ["30", "s", "fmus"], ["10", "s", "pytest"],
                     ["2", "s", "test"]], out
+
+
+def test_every_crate_resolves_the_same_syn():
+    """One syn for every build (eka-core's and eka-engine's feature request, docs/architecture.md):
+    whichever workspace crate a command selects, cargo resolves syn 2 with the same features, so
+    no command builds a syn of its own, and nalgebra and every crate above it again."""
+    meta = subprocess.run(["cargo", "metadata", "--no-deps", "--format-version", "1"], cwd=ROOT,
+                          capture_output=True, text=True, check=True).stdout
+    names = sorted(p["name"] for p in json.loads(meta)["packages"])
+    assert "eka-core" in names and "ekf_allocator" in names, names
+    features = {}
+    for name in names:
+        r = subprocess.run(["cargo", "tree", "-p", name, "-e", "normal,build", "-i", "syn@2",
+                            "-f", "{f}", "--depth", "0"], cwd=ROOT, capture_output=True,
+                           text=True)
+        if r.returncode == 0 and r.stdout.strip():
+            features[name] = r.stdout.splitlines()[0].strip()
+    assert len(features) >= 10, features
+    assert len(set(features.values())) == 1, "\n".join(f"{k}: {v}" for k, v in features.items())

@@ -473,7 +473,7 @@ const EVERY_PHASE: &[Phase] = &Phase::ALL;
 /// The FMI 2.0 CS table of allowed calls (§4.2.4, "state machine of calling sequence"), for the
 /// states this layer can be in, written here from the standard and not from `api::mask`: a mask
 /// changed in the layer fails `every_mask_is_the_standards` and `every_function_in_every_state`
-/// (`scripts/mutation-check.sh` does so in `make test-deep`). FreeInstance, allowed everywhere, is
+/// (`scripts/mutation-check.sh` does so in `make test`). FreeInstance, allowed everywhere, is
 /// not a masked call.
 fn standard_allows(func: &str, phase: Phase) -> bool {
     use Phase::*;
