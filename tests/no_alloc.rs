@@ -43,6 +43,36 @@ fn allocator_steps_allocate_nothing() {
     }
 }
 
+/// The filter with its direction rows (TaskEkf::set_direction_rows), first and second order.
+#[test]
+fn direction_rows_allocate_nothing() {
+    use eka_core::alloc::{EkfOrder, PlanarTask, TaskEkf};
+    for (n, order) in [(3, EkfOrder::Second), (7, EkfOrder::First)] {
+        let arm = PlanarArm::new(&vec![0.4; n]).unwrap();
+        let mut e = TaskEkf::new(
+            PlanarTask::new(arm),
+            AllocConfig::default(),
+            order,
+            None,
+            None,
+        )
+        .unwrap();
+        e.set_direction_rows(Some(1e-8)).unwrap();
+        let mut dq = vec![0.0; n];
+        let mut q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64).collect();
+        let count = allocations(|| {
+            for k in 0..200 {
+                let w = [0.005 * (k as f64).cos(), 0.004];
+                e.allocate(&q, &w, &mut dq);
+                for (qi, d) in q.iter_mut().zip(&dq) {
+                    *qi += d;
+                }
+            }
+        });
+        assert_eq!(count, 0, "n = {n}, {order:?}: {count} allocations");
+    }
+}
+
 #[test]
 fn controller_and_dynamics_steps_allocate_nothing() {
     let mut ctl = Controller::new(ControllerConfig::default()).unwrap();

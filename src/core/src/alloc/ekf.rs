@@ -363,6 +363,66 @@ impl Rows<'_> {
         }
     }
 
+    /// The direction rows of [`super::task::TaskEkf::set_direction_rows`]: for an orthonormal
+    /// basis u_1 … u_{m−1} of the complement of w (the columns of the Householder reflection
+    /// that maps w to the first axis, but the first), the rows 0 = u_kᵀ J Δq with noise `r`,
+    /// linear in the state (innovation −c v against the running estimate). They ask that the
+    /// task motion the filter commands be along w; nothing for w = 0 or m = 1.
+    #[inline(always)]
+    pub fn direction_rows(
+        &mut self,
+        n: usize,
+        j: &DMatrix<f64>,
+        w: &[f64],
+        r: f64,
+        row: &mut [f64],
+    ) {
+        let m = w.len();
+        let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if m < 2 || !(norm > 0.0 && norm.is_finite()) {
+            return;
+        }
+        // v = ŵ + sign(ŵ_0) e_0, H = I − 2 v vᵀ / (vᵀ v): H's columns 1 … m−1 are orthonormal
+        // and orthogonal to w (H w ∝ e_0), and the sign keeps vᵀ v ≥ 1 away from cancellation.
+        let mut v = [0.0; MAX_DIRECTION_M];
+        for (x, wi) in v.iter_mut().zip(w) {
+            *x = wi / norm;
+        }
+        v[0] += if v[0] >= 0.0 { 1.0 } else { -1.0 };
+        let vv: f64 = v[..m].iter().map(|x| x * x).sum();
+        let dim = self.dim;
+        for k in 1..m {
+            // u = H e_k = e_k − 2 v_k v / vᵀv
+            let mut u = [0.0; MAX_DIRECTION_M];
+            for (i, x) in u[..m].iter_mut().enumerate() {
+                *x = -2.0 * v[k] * v[i] / vv;
+            }
+            u[k] += 1.0;
+            let row = &mut row[..dim];
+            row.fill(0.0);
+            let mut cv = 0.0;
+            for i in 0..n {
+                let mut c = 0.0;
+                for (t, ut) in u[..m].iter().enumerate() {
+                    c += ut * j[(t, i)];
+                }
+                row[i] = c;
+                cv += c * self.v[i];
+            }
+            let (p, pc) = (&mut self.p[..dim * dim], &mut self.pc[..dim]);
+            symv_lower(dim, p, row, pc);
+            let mut s = r;
+            for i in 0..n {
+                s += row[i] * pc[i];
+            }
+            let gain = -cv / s;
+            for (x, y) in self.v[..dim].iter_mut().zip(pc.iter()) {
+                *x += gain * y;
+            }
+            rank1_lower(dim, p, pc, -1.0 / s);
+        }
+    }
+
     /// A row e_i (P c is column i) with innovation `dz` and noise `r`: the m3 rows, and the
     /// joint-limit rows of [`super::task::JointLimits`]. Those are processed outside the
     /// filter's compiled step, at a run-time dimension: the shipped arms' dimensions (20, 15)
@@ -414,6 +474,9 @@ impl Rows<'_> {
         rank1_lower(dim, p, pc, -1.0 / s);
     }
 }
+
+/// The largest task dimension the direction rows take (the pose task's error has 6).
+pub const MAX_DIRECTION_M: usize = 8;
 
 /// The length of a filter's state: v (d), P in full (d²), the last Δq (n).
 pub(super) fn filter_state_len(d: usize, n: usize) -> usize {

@@ -183,6 +183,8 @@ pub struct TaskEkf<K: TaskKinematics> {
     pub(super) m: usize,
     pub(super) i2: usize,
     pub(super) i3: usize,
+    /// The noise of the direction rows ([`TaskEkf::set_direction_rows`]); None: none.
+    pub(super) direction_r: Option<f64>,
     pub(super) v: DVector<f64>,
     pub(super) v_prior: DVector<f64>,
     /// Covariance: only the lower triangle (row ≥ column) is kept up to date; the entries above
@@ -235,6 +237,7 @@ impl<K: TaskKinematics> TaskEkf<K> {
             m,
             i2,
             i3,
+            direction_r: None,
             v: DVector::zeros(dim),
             v_prior: DVector::zeros(dim),
             p: DMatrix::zeros(dim, dim),
@@ -275,6 +278,30 @@ impl<K: TaskKinematics> TaskEkf<K> {
     /// The same, e.g. to set the reference of a pose task before [`TaskEkf::allocate`].
     pub fn parts_mut(&mut self) -> &mut TaskParts<K> {
         &mut self.parts
+    }
+
+    /// Direction rows (docs/paper-notes.md §19): after the task rows of each sample, m − 1 rows
+    /// 0 = u_kᵀ J Δq with noise `r`, u_k an orthonormal basis of the complement of w, so that
+    /// the task motion the filter commands is along w (a straight path for a saturated w that
+    /// keeps its direction, `WSaturation::Norm`). None (the default, the paper's filter): no
+    /// rows, and every number as before. Off the paper's method: measured, not a default.
+    pub fn set_direction_rows(&mut self, r: Option<f64>) -> Result<(), ConfigError> {
+        if let Some(r) = r
+            && !(r > 0.0 && r.is_finite())
+        {
+            return Err(ConfigError(format!(
+                "the direction rows' noise must be finite and > 0, not {r}"
+            )));
+        }
+        if r.is_some() && self.m > super::ekf::MAX_DIRECTION_M {
+            return Err(ConfigError(format!(
+                "direction rows take a task of at most {} dimensions, not {}",
+                super::ekf::MAX_DIRECTION_M,
+                self.m
+            )));
+        }
+        self.direction_r = r;
+        Ok(())
     }
 
     pub fn limits(&self) -> Option<&JointLimits> {
@@ -515,6 +542,9 @@ impl<K: TaskKinematics> TaskEkf<K> {
         );
         if second {
             st.square_rows(n, i2, self.parts.cfg.ekf.r_square);
+        }
+        if let Some(r) = self.direction_r {
+            st.direction_rows(n, &self.j, w, r, &mut self.row);
         }
         self.compute_k(w);
         let r_sat = self.parts.cfg.ekf.r_sat;
@@ -817,6 +847,14 @@ mod tests {
     }
 
     /// The second-order filter on `arm` with `limits`.
+    /// w = sat(target − tip) of the planar arm at q, as the loop gives it to an allocator.
+    fn planar_w(arm: &PlanarArm, q: &[f64], target: &Vector2<f64>, cfg: &AllocConfig) -> [f64; 2] {
+        let mut w = [0.0; 2];
+        w.copy_from_slice((target - arm.forward(q)).as_slice());
+        saturate_slice(&mut w, cfg.w_sat, cfg.w_saturation);
+        w
+    }
+
     fn planar_filter(
         arm: &PlanarArm,
         cfg: AllocConfig,
@@ -847,9 +885,7 @@ mod tests {
             let (mut q, mut dq) = (vec![0.3, 0.2, 0.3], vec![0.0; 3]);
             let (mut q2_max, mut active) = (0.0f64, 0);
             for _ in 0..20000 {
-                let mut w = [0.0; 2];
-                w.copy_from_slice((target - arm.forward(&q)).as_slice());
-                saturate_slice(&mut w, cfg.w_sat, cfg.w_saturation);
+                let w = planar_w(&arm, &q, &target, &cfg);
                 e.allocate(&q, &w, &mut dq);
                 active += e.active_limit_rows();
                 for i in 0..3 {
@@ -873,6 +909,71 @@ mod tests {
                 assert!(active > 0, "the limit rows never acted");
             }
             assert!(err < 1e-6, "{ns:?}: error {err}");
+        }
+    }
+
+    /// The direction rows (paper-notes §19) make the commanded task motion J Δq parallel to w:
+    /// on the planar arm, with w saturated by its norm (so it points at the target), the tip
+    /// goes straight to the target, where the paper's filter curves away; both reach it. A noise
+    /// that is not finite and positive is refused, and None restores the paper's filter.
+    #[test]
+    fn direction_rows_send_the_tip_straight() {
+        let arm = PlanarArm::new(&[0.4; 3]).unwrap();
+        let (start, target) = (vec![0.3, 0.9, 0.6], Vector2::new(-0.5, 0.4));
+        let cfg = AllocConfig {
+            w_saturation: WSaturation::Norm,
+            ..Default::default()
+        };
+        // 3000 samples: (largest distance of the tip from the segment, largest |J Δq ⊥ w| /
+        // |J Δq|, final error).
+        let run = |rows: Option<f64>| {
+            let mut e = planar_filter(&arm, cfg, None);
+            e.set_direction_rows(rows).unwrap();
+            let (mut q, mut dq) = (start.clone(), vec![0.0; 3]);
+            let (a, b) = (arm.forward(&q), target);
+            let (mut off, mut across) = (0.0f64, 0.0f64);
+            for _ in 0..3000 {
+                let w = planar_w(&arm, &q, &target, &cfg);
+                e.allocate(&q, &w, &mut dq);
+                // J Δq of the 0.4 m links: column i = Σ_{k ≥ i} 0.4 (−sin θ_k, cos θ_k).
+                let (mut jd, mut th) = (Vector2::zeros(), 0.0);
+                for k in 0..3 {
+                    th += q[k];
+                    let lever = Vector2::new(-th.sin(), th.cos()) * 0.4;
+                    jd += lever * dq[..=k].iter().sum::<f64>();
+                }
+                let wn = Vector2::new(w[0], w[1]).normalize();
+                if jd.norm() > 1e-9 {
+                    across = across.max((jd - wn * jd.dot(&wn)).norm() / jd.norm());
+                }
+                for i in 0..3 {
+                    q[i] += dq[i];
+                }
+                let p = arm.forward(&q);
+                let t = ((p - a).dot(&(b - a)) / (b - a).norm_squared()).clamp(0.0, 1.0);
+                off = off.max((p - (a + (b - a) * t)).norm());
+            }
+            (off, across, (target - arm.forward(&q)).norm())
+        };
+        let (free_off, free_across, free_err) = run(None);
+        let (off, across, err) = run(Some(1e-10));
+        println!("free: {free_off:e} m off, {free_across:e} across; rows: {off:e}, {across:e}");
+        assert!(free_err < 1e-9 && err < 1e-9, "{free_err} {err}");
+        assert!(
+            free_off > 1e-2,
+            "the paper's filter went straight already: {free_off}"
+        );
+        assert!(
+            off < 1e-2 * free_off,
+            "{off} m off the segment with the rows, {free_off} without"
+        );
+        assert!(
+            across < 1e-3 && free_across > 1e-1,
+            "{across} {free_across}"
+        );
+        let mut e = planar_filter(&arm, cfg, None);
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(e.set_direction_rows(Some(bad)).is_err(), "{bad}");
         }
     }
 
