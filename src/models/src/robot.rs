@@ -956,6 +956,12 @@ impl Clone for RobotAllocator {
 }
 
 impl RobotAllocator {
+    /// The controller built at initialisation (None before): for experiments on the filter that
+    /// are no parameter of the FMU (bench-robots' `--direction-rows`).
+    pub fn controller_mut(&mut self) -> Option<&mut ChainController> {
+        self.controller.as_mut()
+    }
+
     pub fn new(robot: Arc<Robot>) -> Self {
         let (n, m) = (robot.n(), robot.m());
         let layout = AllocatorLayout::new(n, m);

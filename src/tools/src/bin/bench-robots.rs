@@ -237,6 +237,7 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
             w_saturation: None,
             scaled: false,
             overrides: &[],
+            direction_rows: None,
         },
         methods: Vec::new(),
         markdown: Vec::new(),
@@ -273,6 +274,13 @@ fn parse_args(args: impl Iterator<Item = String>) -> Result<Options, String> {
                 all.push((name.to_string(), num(x.to_string())?));
                 // The settings are Copy and live for the whole run.
                 o.settings.overrides = Box::leak(all.into_boxed_slice());
+            }
+            "--direction-rows" => {
+                let r = num(val()?)?;
+                if !(r > 0.0 && r.is_finite()) {
+                    return Err(format!("--direction-rows {r}: give a noise > 0"));
+                }
+                o.settings.direction_rows = Some(r);
             }
             "--w-saturation" => {
                 let name = val()?;
@@ -486,6 +494,9 @@ struct LoopSettings {
     /// Parameters of the allocator set by name after the rest (`--set NAME=VALUE`): Real ones,
     /// and an enumeration by its code.
     overrides: &'static [(String, f64)],
+    /// The EKF's direction rows with this noise (`--direction-rows R`, TaskEkf's
+    /// set_direction_rows, docs/paper-notes.md §19); None: none, as the FMUs.
+    direction_rows: Option<f64>,
 }
 
 /// A robot allocator with its defaults but for the settings of `s`.
@@ -1204,6 +1215,11 @@ fn run_case(
             let (_, layout) = allocator_table(robot);
             a.set_integer(layout.enums.first, *value)?;
             a.exit_initialization(0.0, &mut Warnings::default())?;
+            if let Some(r) = settings.direction_rows
+                && let Some(ekf) = a.controller_mut().and_then(|c| c.ekf_mut())
+            {
+                ekf.set_direction_rows(Some(r)).map_err(|e| e.to_string())?;
+            }
             Controller::Allocator(Box::new(a), layout, ts)
         }
         Method::Kdl(which) => {
@@ -1968,6 +1984,11 @@ mod tests {
         assert_eq!((s.alloc, &s.kw), (d.alloc, &d.kw));
         assert!(parse(&["--set", "nonsense"]).is_err());
         assert!(parse(&["--w-saturation", "diagonal"]).is_err());
+        // The direction rows (paper-notes §19) reach the quality loop's allocator; no noise ≤ 0.
+        let o = parse(&["--direction-rows", "1e-8"]).unwrap();
+        assert_eq!(o.settings.direction_rows, Some(1e-8));
+        assert_eq!(parse(&[]).unwrap().settings.direction_rows, None);
+        assert!(parse(&["--direction-rows", "0"]).is_err());
         // An enumeration by its code (an Integer variable of the FMU, set as one): it had been
         // set as a Real, out of the Real table's range, and the run panicked.
         let z = allocator_config(&r, parse(&["--set", "null_space=2"]).unwrap().settings);
