@@ -319,11 +319,7 @@ impl Rows<'_> {
                 s += row[i] * pc[i];
             }
             s += pc[i3 + r];
-            let gain = dz / s;
-            for (x, y) in v.iter_mut().zip(pc.iter()) {
-                *x += gain * y;
-            }
-            rank1_lower(dim, p, pc, -1.0 / s);
+            row_update(dim, v, p, pc, dz, s);
         }
     }
 
@@ -355,11 +351,7 @@ impl Rows<'_> {
                 pc[b] = p[i * dim + b] * c0 + p[j2 * dim + b] * c1;
             }
             let s = r_square + c0 * pc[i] + c1 * pc[j2];
-            let gain = dz / s;
-            for (x, y) in v.iter_mut().zip(pc.iter()) {
-                *x += gain * y;
-            }
-            rank1_lower(dim, p, pc, -1.0 / s);
+            row_update(dim, v, p, pc, dz, s);
         }
     }
 
@@ -415,11 +407,7 @@ impl Rows<'_> {
             for i in 0..n {
                 s += row[i] * pc[i];
             }
-            let gain = -cv / s;
-            for (x, y) in self.v[..dim].iter_mut().zip(pc.iter()) {
-                *x += gain * y;
-            }
-            rank1_lower(dim, p, pc, -1.0 / s);
+            row_update(dim, &mut self.v[..dim], p, pc, -cv, s);
         }
     }
 
@@ -467,12 +455,19 @@ impl Rows<'_> {
         }
         pc[i..].copy_from_slice(&p[i * dim + i..(i + 1) * dim]);
         let s = r + 1.0 * pc[i];
-        let gain = dz / s;
-        for (x, y) in v.iter_mut().zip(pc.iter()) {
-            *x += gain * y;
-        }
-        rank1_lower(dim, p, pc, -1.0 / s);
+        row_update(dim, v, p, pc, dz, s);
     }
+}
+
+/// The end of every row of the filter, with P c in `pc` and s = r + c P cᵀ: v ← v + (dz / s) P c
+/// and the lower triangle of P ← P − (P c)(P c)ᵀ / s.
+#[inline(always)]
+fn row_update(dim: usize, v: &mut [f64], p: &mut [f64], pc: &[f64], dz: f64, s: f64) {
+    let gain = dz / s;
+    for (x, y) in v.iter_mut().zip(pc.iter()) {
+        *x += gain * y;
+    }
+    rank1_lower(dim, p, pc, -1.0 / s);
 }
 
 /// The largest task dimension the direction rows take (the pose task's error has 6).

@@ -846,7 +846,6 @@ mod tests {
         }
     }
 
-    /// The second-order filter on `arm` with `limits`.
     /// w = sat(target − tip) of the planar arm at q, as the loop gives it to an allocator.
     fn planar_w(arm: &PlanarArm, q: &[f64], target: &Vector2<f64>, cfg: &AllocConfig) -> [f64; 2] {
         let mut w = [0.0; 2];
@@ -855,6 +854,7 @@ mod tests {
         w
     }
 
+    /// The second-order filter on `arm` with `limits`.
     fn planar_filter(
         arm: &PlanarArm,
         cfg: AllocConfig,
@@ -929,19 +929,17 @@ mod tests {
         let run = |rows: Option<f64>| {
             let mut e = planar_filter(&arm, cfg, None);
             e.set_direction_rows(rows).unwrap();
+            let mut task = PlanarTask::new(arm.clone());
+            let (mut j, mut h) = (DMatrix::zeros(2, 3), DMatrix::zeros(2, 3));
             let (mut q, mut dq) = (start.clone(), vec![0.0; 3]);
             let (a, b) = (arm.forward(&q), target);
             let (mut off, mut across) = (0.0f64, 0.0f64);
             for _ in 0..3000 {
                 let w = planar_w(&arm, &q, &target, &cfg);
                 e.allocate(&q, &w, &mut dq);
-                // J Δq of the 0.4 m links: column i = Σ_{k ≥ i} 0.4 (−sin θ_k, cos θ_k).
-                let (mut jd, mut th) = (Vector2::zeros(), 0.0);
-                for k in 0..3 {
-                    th += q[k];
-                    let lever = Vector2::new(-th.sin(), th.cos()) * 0.4;
-                    jd += lever * dq[..=k].iter().sum::<f64>();
-                }
+                task.update(&q, &mut j, &mut h);
+                let jd =
+                    Vector2::from_iterator((&j * DVector::from_column_slice(&dq)).iter().copied());
                 let wn = Vector2::new(w[0], w[1]).normalize();
                 if jd.norm() > 1e-9 {
                     across = across.max((jd - wn * jd.dot(&wn)).norm() / jd.norm());
